@@ -1,0 +1,298 @@
+// nanobind bindings of the pronghorn core. Errors from the core (a false
+// return with a reason, or a Status) become Python exceptions in one place:
+// raise_if().
+#include <nanobind/eigen/dense.h>
+#include <nanobind/nanobind.h>
+#include <nanobind/stl/array.h>
+#include <nanobind/stl/shared_ptr.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
+
+#include <Eigen/Geometry>
+
+#include "pronghorn/controller.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using namespace pronghorn;
+
+namespace {
+
+void raise_if(bool ok, const std::string& error) {
+  if (!ok) throw nb::value_error(error.c_str());
+}
+
+template <int N>
+Eigen::Matrix<double, N, 1> fixed(const Eigen::Ref<const Eigen::VectorXd>& x, const char* what) {
+  if (x.size() != N) throw nb::value_error((std::string(what) + ": expected " + std::to_string(N) + " values, got " +
+                                            std::to_string(x.size()))
+                                               .c_str());
+  return x;
+}
+
+Mat3 rotation_from_quat_xyzw(const Eigen::Ref<const Eigen::VectorXd>& quat) {
+  const Eigen::Vector4d c = fixed<4>(quat, "quaternion (x, y, z, w)");
+  if (!c.allFinite()) throw nb::value_error("quaternion contains NaN or Inf");
+  if (std::abs(c.norm() - 1.0) > 1e-3) throw nb::value_error("quaternion is not unit norm (|norm - 1| > 1e-3)");
+  return Eigen::Quaterniond(c(3), c(0), c(1), c(2)).normalized().toRotationMatrix();
+}
+
+std::array<bool, 6> mask_from(const std::vector<bool>& m) {
+  if (m.size() != 6) throw nb::value_error("task mask: expected 6 booleans [x y z roll pitch yaw]");
+  std::array<bool, 6> out{};
+  for (std::size_t i = 0; i < 6; ++i) out[i] = m[i];
+  return out;
+}
+
+void check_state(const RobotModel& m, const Eigen::Ref<const Eigen::VectorXd>& q,
+                 const Eigen::Ref<const Eigen::VectorXd>& v) {
+  if (q.size() != m.nq() || v.size() != m.nv())
+    throw nb::value_error(("q and v must have sizes " + std::to_string(m.nq()) + " and " + std::to_string(m.nv()))
+                              .c_str());
+  if (!q.allFinite() || !v.allFinite()) throw nb::value_error("q or v contains NaN or Inf");
+}
+
+int frame_or_raise(const RobotModel& m, const std::string& name) {
+  const int fid = m.frame_id(name);
+  if (fid < 0) throw nb::value_error(("unknown frame '" + name + "'").c_str());
+  return fid;
+}
+
+/// Convenience evaluator for tests and tools (allocates; not the real-time path).
+struct Evaluator {
+  std::shared_ptr<const RobotModel> model;
+  std::shared_ptr<KinematicsData> data;
+};
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+  m.doc() = "pronghorn C++ core: Pinocchio dynamics, projected inverse dynamics, impedance and the contact QP";
+
+  nb::enum_<Status>(m, "Status")
+      .value("OK", Status::kOk)
+      .value("QP_RELAXED", Status::kQpRelaxed)
+      .value("QP_FAILED", Status::kQpFailed)
+      .value("BAD_SIZE", Status::kBadSize)
+      .value("NON_FINITE", Status::kNonFinite)
+      .value("BAD_QUATERNION", Status::kBadQuaternion)
+      .value("NOT_READY", Status::kNotReady);
+  m.def("status_message", [](Status s) { return std::string(status_message(s)); });
+
+  nb::class_<RobotModel>(m, "RobotModel")
+      .def(
+          "__init__",
+          [](RobotModel* self, const std::string& urdf,
+             const std::vector<std::tuple<std::string, std::string, std::array<double, 3>>>& points) {
+            std::vector<ContactPointSpec> specs;
+            for (const auto& [name, parent, off] : points) specs.push_back({name, parent, Vec3(off[0], off[1], off[2])});
+            try {
+              new (self) RobotModel(urdf, specs);
+            } catch (const std::exception& e) {
+              throw nb::value_error(e.what());
+            }
+          },
+          "urdf_path"_a, "points"_a, "Load a URDF with a free-flyer root and add contact points (name, parent_frame, offset).")
+      .def_prop_ro("nq", &RobotModel::nq)
+      .def_prop_ro("nv", &RobotModel::nv)
+      .def_prop_ro("nj", &RobotModel::nj)
+      .def_prop_ro("joint_names", &RobotModel::joint_names)
+      .def_prop_ro("effort_limit", &RobotModel::effort_limit)
+      .def_prop_ro("lower_position_limit", &RobotModel::lower_position_limit)
+      .def_prop_ro("upper_position_limit", &RobotModel::upper_position_limit)
+      .def_prop_ro("total_mass", &RobotModel::total_mass)
+      .def_prop_ro("point_names",
+                   [](const RobotModel& r) {
+                     std::vector<std::string> out;
+                     for (int i = 0; i < r.num_points(); ++i) out.push_back(r.point_name(i));
+                     return out;
+                   })
+      .def("has_frame", [](const RobotModel& r, const std::string& n) { return r.frame_id(n) >= 0; });
+
+  nb::class_<Evaluator>(m, "Kinematics", "Evaluate M, h, Jacobians, drifts and poses at a state (tests and tools).")
+      .def(
+          "__init__",
+          [](Evaluator* self, std::shared_ptr<RobotModel> model) {
+            new (self) Evaluator{model, model->make_data()};
+          },
+          "model"_a)
+      .def(
+          "compute",
+          [](Evaluator& e, const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v) {
+            check_state(*e.model, q, v);
+            e.model->compute(q, v, *e.data);
+          },
+          "q"_a, "v"_a)
+      .def("mass_matrix", [](Evaluator& e) { return Eigen::MatrixXd(e.model->mass_matrix(*e.data)); })
+      .def("nonlinear_effects", [](Evaluator& e) { return Eigen::VectorXd(e.model->nonlinear_effects(*e.data)); })
+      .def(
+          "frame_jacobian",
+          [](Evaluator& e, const std::string& name) {
+            BMat<6, kMaxNv> J(6, e.model->nv());
+            e.model->frame_jacobian(frame_or_raise(*e.model, name), *e.data, J);
+            return Eigen::MatrixXd(J);
+          },
+          "frame"_a, "6 × nv LOCAL_WORLD_ALIGNED Jacobian.")
+      .def(
+          "frame_drift", [](Evaluator& e, const std::string& name) {
+            return Eigen::VectorXd(e.model->frame_drift(frame_or_raise(*e.model, name), *e.data));
+          },
+          "frame"_a, "J̇ v: classical linear and angular acceleration at zero q̈ (world axes).")
+      .def(
+          "frame_pose",
+          [](Evaluator& e, const std::string& name) {
+            Vec3 p;
+            Mat3 R;
+            e.model->frame_pose(frame_or_raise(*e.model, name), *e.data, p, R);
+            return std::make_tuple(Eigen::Vector3d(p), Eigen::Matrix3d(R));
+          },
+          "frame"_a)
+      .def(
+          "frame_velocity",
+          [](Evaluator& e, const std::string& name) {
+            return Eigen::VectorXd(e.model->frame_velocity(frame_or_raise(*e.model, name), *e.data));
+          },
+          "frame"_a);
+
+  nb::class_<WholeBodyController>(m, "WholeBodyController")
+      .def(
+          "__init__",
+          [](WholeBodyController* self, std::shared_ptr<RobotModel> model, double control_period, bool prioritized_base,
+             double mu, double damping, double f_min) {
+            if (!(control_period > 0.0 && control_period < 1.0))
+              throw nb::value_error("control_period must be in (0, 1) s");
+            if (!(damping > 0.0 && damping < 1.0)) throw nb::value_error("damping must be in (0, 1)");
+            if (!(f_min >= 0.0 && std::isfinite(f_min))) throw nb::value_error("f_min must be finite and >= 0");
+            ControllerOptions opt;
+            opt.control_period = control_period;
+            opt.prioritized_base = prioritized_base;
+            opt.damping = damping;
+            opt.qp.f_min = f_min;
+            new (self) WholeBodyController(model, opt);
+            std::string err;
+            if (!self->set_mu(mu, &err)) {
+              self->~WholeBodyController();
+              throw nb::value_error(err.c_str());
+            }
+          },
+          "model"_a, "control_period"_a = 1.0 / 400.0, "prioritized_base"_a = true, "mu"_a = 0.6,
+          "damping"_a = 1e-3, "f_min"_a = 0.0)
+      .def(
+          "set_contacts",
+          [](WholeBodyController& c, const std::vector<std::string>& names) {
+            std::string err;
+            raise_if(c.set_contacts(names, &err), err);
+          },
+          "names"_a, "Active contact set: any subset of feet and prongs (empty = flight).")
+      .def(
+          "set_contact_normals",
+          [](WholeBodyController& c, const Eigen::Ref<const Eigen::MatrixXd>& normals) {
+            if (normals.rows() != c.num_contacts() || normals.cols() != 3)
+              throw nb::value_error("contact normals must be k × 3 for the k active contacts");
+            std::string err;
+            for (int i = 0; i < c.num_contacts(); ++i) raise_if(c.set_contact_normal(i, normals.row(i).transpose(), &err), err);
+          },
+          "normals"_a)
+      .def(
+          "add_task",
+          [](WholeBodyController& c, const std::string& frame, const std::vector<bool>& mask, int priority) {
+            std::string err;
+            const int i = c.add_task(frame, mask_from(mask), priority, &err);
+            raise_if(i >= 0, err);
+            return i;
+          },
+          "frame"_a, "mask"_a, "priority"_a,
+          "Task on a frame or contact point; mask selects [x y z roll pitch yaw]; priority 0 = swing, 1 = base.")
+      .def(
+          "set_task_active",
+          [](WholeBodyController& c, int i, bool a) {
+            std::string err;
+            raise_if(c.set_task_active(i, a, &err), err);
+          },
+          "index"_a, "active"_a)
+      .def(
+          "set_task_mask",
+          [](WholeBodyController& c, int i, const std::vector<bool>& mask) {
+            std::string err;
+            raise_if(c.set_task_mask(i, mask_from(mask), &err), err);
+          },
+          "index"_a, "mask"_a)
+      .def(
+          "set_task_gains",
+          [](WholeBodyController& c, int i, const Eigen::Ref<const Eigen::VectorXd>& kp,
+             const Eigen::Ref<const Eigen::VectorXd>& kd) {
+            std::string err;
+            raise_if(c.set_task_gains(i, fixed<6>(kp, "kp"), fixed<6>(kd, "kd"), &err), err);
+          },
+          "index"_a, "kp"_a, "kd"_a, "Acceleration-level gains per axis: ẍ_des = ẍ_d − kd ė − kp e.")
+      .def(
+          "set_task_reference",
+          [](WholeBodyController& c, int i, const Eigen::Ref<const Eigen::VectorXd>& p,
+             const Eigen::Ref<const Eigen::VectorXd>& quat_xyzw, const Eigen::Ref<const Eigen::VectorXd>& v,
+             const Eigen::Ref<const Eigen::VectorXd>& a) {
+            std::string err;
+            const Vec3 pp = fixed<3>(p, "position");
+            if (!pp.allFinite()) throw nb::value_error("task reference contains NaN or Inf");
+            raise_if(c.set_task_reference(i, pp, rotation_from_quat_xyzw(quat_xyzw), fixed<6>(v, "velocity"),
+                                          fixed<6>(a, "acceleration"), &err),
+                     err);
+          },
+          "index"_a, "position"_a, "quat_xyzw"_a, "velocity"_a, "acceleration"_a)
+      .def_prop_rw(
+          "mu", [](WholeBodyController& c) { return c.options().qp.mu; },
+          [](WholeBodyController& c, double mu) {
+            std::string err;
+            raise_if(c.set_mu(mu, &err), err);
+          })
+      .def_prop_rw(
+          "prioritized_base", [](WholeBodyController& c) { return c.options().prioritized_base; },
+          [](WholeBodyController& c, bool b) { c.options().prioritized_base = b; })
+      .def(
+          "compute",
+          [](WholeBodyController& c, const Eigen::Ref<const Eigen::VectorXd>& q,
+             const Eigen::Ref<const Eigen::VectorXd>& v) {
+            const Status s = c.compute(q, v);
+            if (s == Status::kBadSize || s == Status::kNonFinite || s == Status::kBadQuaternion ||
+                s == Status::kNotReady)
+              throw nb::value_error(status_message(s));
+            return s;
+          },
+          "q"_a, "v"_a, "One control tick; returns the Status (OK, QP_RELAXED or QP_FAILED).")
+      .def_prop_ro("tau", [](const WholeBodyController& c) { return Eigen::VectorXd(c.tau()); })
+      .def_prop_ro("tau_m", [](const WholeBodyController& c) { return Eigen::VectorXd(c.tau_m()); })
+      .def_prop_ro("tau_c", [](const WholeBodyController& c) { return Eigen::VectorXd(c.tau_c()); })
+      .def_prop_ro("contact_forces", [](const WholeBodyController& c) { return Eigen::VectorXd(c.lambda()); },
+                   "λ* (3k, world axes), the controller's contact-force estimate.")
+      .def_prop_ro("qdd", [](const WholeBodyController& c) { return Eigen::VectorXd(c.qdd()); })
+      .def_prop_ro("contact_rank", &WholeBodyController::contact_rank)
+      .def_prop_ro("num_contacts", &WholeBodyController::num_contacts)
+      .def_prop_ro("status", &WholeBodyController::last_status)
+      .def_prop_ro("saturated", &WholeBodyController::saturated)
+      .def_prop_ro("qp_iterations", &WholeBodyController::qp_iterations)
+      .def(
+          "task_error",
+          [](const WholeBodyController& c, int i) {
+            if (i < 0 || i >= c.num_tasks()) throw nb::value_error("task index out of range");
+            return Eigen::VectorXd(c.task(i).error);
+          },
+          "index"_a, "[p − p_d; log(R R_dᵀ)] (world axes) at the last tick.")
+      .def(
+          "task_velocity",
+          [](const WholeBodyController& c, int i) {
+            if (i < 0 || i >= c.num_tasks()) throw nb::value_error("task index out of range");
+            return Eigen::VectorXd(c.task(i).velocity);
+          },
+          "index"_a)
+      .def(
+          "force_estimate",
+          [](const WholeBodyController& c, int i) {
+            if (i < 0 || i >= c.num_tasks()) throw nb::value_error("task index out of range");
+            return Eigen::VectorXd(c.task(i).force_estimate);
+          },
+          "index"_a, "Eq. 12 external force estimate on a swing-level task (6, world axes; unselected axes 0).")
+      .def("projector", [](const WholeBodyController& c) { return Eigen::MatrixXd(c.projector()); })
+      .def("hierarchy_residual", [](const WholeBodyController& c) { return Eigen::MatrixXd(c.hierarchy_residual()); })
+      .def("constrained_inverse_inertia",
+           [](const WholeBodyController& c) { return Eigen::MatrixXd(c.constrained_inverse_inertia()); });
+}

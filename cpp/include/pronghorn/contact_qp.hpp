@@ -1,0 +1,84 @@
+// Constrained-space QP (paper eqs. 6–7), solved with proxsuite (dense).
+//
+// Given q̈ from the constraint-free law (fixed: P B τ_c = 0 means τ_c cannot
+// change it), the full dynamics M q̈ + h = B (τ_m + τ_c) + J_cᵀ λ split into
+// their 6 base rows, which constrain λ, and their joint rows, which give τ_c:
+//
+//   r₀ = M q̈ + h − B τ_m,   τ_c(λ) = r₀,j − J_c,jᵀ λ,
+//   min_λ ½‖τ_c(λ)‖² + ½ε‖λ‖²
+//   s.t. J_c,bᵀ λ = r₀,b                                   (eq. 6, base rows)
+//        τ_min ≤ τ_m + τ_c(λ) ≤ τ_max                      (torque limits)
+//        nᵢᵀλᵢ ≥ f_min, |t_{1,2}ᵀλᵢ| ≤ μ/√2 · nᵢᵀλᵢ          (4-edge pyramid)
+//
+// This is the paper's QP with the equality (eq. 6 with P B τ_c = 0)
+// eliminated exactly: r₀ lies in range(J_cᵀ) because P r₀ = 0, so the base rows
+// are always consistent and every solution closes the full dynamics.
+//
+// When it fails (infeasible or iteration cap), a relaxed problem is solved:
+// variables [τ_c; λ], q̈ = q̈_m + M_c⁻¹ P B τ_c, the constrained-space rows
+// Uᵀ(M q̈ + h − B τ − J_cᵀλ) = 0 kept, P B τ_c = 0 moved into the cost with a
+// large weight, friction (f_min = 0) and torque limits kept hard: tracking
+// yields to physics instead of the robot pulling on the ground.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "pronghorn/types.hpp"
+
+namespace pronghorn {
+
+struct QpProblemBuffers;  // proxsuite objects and their inputs for one contact count
+
+/// Outcome of one solve.
+enum class QpOutcome { kSolved, kFailed };
+
+class ContactQp {
+ public:
+  /// Preallocates problems for 1..max_contacts contacts and nj joints.
+  ContactQp(int nj, int max_contacts);
+  ~ContactQp();
+  ContactQp(const ContactQp&) = delete;
+  ContactQp& operator=(const ContactQp&) = delete;
+
+  /// Forget warm starts (call when the contact set changes).
+  void reset();
+
+  struct Settings {
+    double mu = 0.6;
+    double f_min = 0.0;
+    double eps_lambda = 1e-6;
+    double relax_weight = 1e4;
+    double eps_abs = 1e-7;
+    int max_iter = 200;
+  };
+
+  /// Hard QP. Jc: 3k × nv, normals: k × 3 (unit), r0: nv, tau_m: nj.
+  /// On success writes lambda (3k) and tau_c (nj).
+  QpOutcome solve_hard(int k, const BMat<kMaxContactDim, kMaxNv>& Jc,
+                       const BMat<kMaxContacts, 3>& normals, const VecNv& r0,
+                       const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max,
+                       const Settings& s, BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c);
+
+  /// Relaxed QP. E_tau = Uᵀ(M A B − B) (r × nj), E_lambda = −Uᵀ J_cᵀ (r × 3k),
+  /// e = −Uᵀ r0 (r), G = Wᵀ B (m × nj).
+  QpOutcome solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_tau,
+                          const BMat<kMaxNv, kMaxContactDim>& E_lambda,
+                          const VecNv& e, const BMat<kMaxNv, kMaxNv>& G,
+                          const BMat<kMaxContacts, 3>& normals,
+                          const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max,
+                          const Settings& s, BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c);
+
+  /// Iterations of the last solve.
+  int last_iterations() const { return last_iter_; }
+
+ private:
+  int nj_;
+  std::vector<std::unique_ptr<QpProblemBuffers>> hard_, relaxed_;
+  int last_iter_ = 0;
+};
+
+/// Two unit tangents orthogonal to n (t1 lies in the plane of n and world x when possible).
+void contact_tangents(const Vec3& n, Vec3& t1, Vec3& t2);
+
+}  // namespace pronghorn

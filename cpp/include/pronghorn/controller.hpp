@@ -1,0 +1,156 @@
+// WholeBodyController: the paper's QP-based semi-analytical whole-body
+// controller (eqs. 1–12) for one robot model.
+//
+// Tick (all workspace preallocated, no heap allocation after warm-up):
+//   1. M, h, J_c, J̇_c v, task Jacobians and drifts (RobotModel, Pinocchio).
+//   2. P = W Wᵀ from a rank-revealing QR of J_cᵀ; Ṗ v = −J_c⁺ J̇_c v.
+//   3. M_c⁻¹ P = W (Wᵀ M W)⁻¹ Wᵀ =: A  (block-triangular inverse of M_c = P M + I − P).
+//      Bias acceleration with τ = 0: q̈₀ = −M_c⁻¹(P h − Ṗ v) = Ṗ v − A (h + M Ṗ v).
+//   4. Swing level s (stacked, strict priority): Λ_s = (J_s A J_sᵀ)⁻¹,
+//      F_s = Λ_s (ẍ_des,s − J_s q̈₀ − J̇_s v) = h_c,s + Λ_s ẍ_des,s,
+//      N_s = I − J_sᵀ Λ_s J_s A.
+//      Base level b: "paper" mode uses eq. 10 as printed (Λ_b of the base
+//      alone); "prioritized" mode uses Λ_b|s = (J_b A N_s J_bᵀ)⁻¹ and
+//      F_b = Λ_b|s (ẍ_des,b − J_b A J_sᵀ F_s − J_b q̈₀ − J̇_b v), which removes
+//      the base's steady error under a swing task.
+//      Γ = J_sᵀ F_s + N_s J_bᵀ F_b;  τ_m = (P B)⁺ P Γ = (Wᵀ B)⁺ Wᵀ Γ   (eq. 9).
+//   5. q̈ = A B τ_m + q̈₀; constrained-space QP for λ, τ_c (eqs. 6–7, ContactQp).
+//   6. τ = τ_m + τ_c* (eq. 8), saturated at the effort limits; λ*.
+//   7. Eq. 12 force estimate at the swing level: F̂ = Λ_s (ẍ_s − ẍ_des,s), ẍ_s
+//      from the measured task velocity, low-pass filtered.
+#pragma once
+
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "pronghorn/contact_qp.hpp"
+#include "pronghorn/impedance.hpp"
+#include "pronghorn/projection.hpp"
+#include "pronghorn/robot_model.hpp"
+
+namespace pronghorn {
+
+struct ControllerOptions {
+  double control_period = 1.0 / 400.0;  ///< [s], for the eq. 12 acceleration estimate
+  double rank_tol = 1e-8;               ///< relative tolerance of the contact-rank QR
+  double damping = 1e-3;                ///< relative damping of near-singular Λ inverses
+  bool prioritized_base = true;         ///< false: eq. 10 as printed ("paper" mode)
+  double force_filter_hz = 30.0;        ///< eq. 12 estimate low-pass cut-off
+  ContactQp::Settings qp;
+};
+
+/// One operational-space task on a frame with a selection of its 6 axes
+/// [x y z roll pitch yaw] (world axes).
+struct Task {
+  int frame = -1;
+  int priority = 1;  ///< 0: swing level (high), 1: base level (low)
+  std::array<bool, 6> mask{true, true, true, true, true, true};
+  bool active = true;
+  int dim = 6;
+  Vec3 p_d = Vec3::Zero();
+  Mat3 R_d = Mat3::Identity();
+  Vec6 v_d = Vec6::Zero(), a_d = Vec6::Zero();
+  Vec6 kp = Vec6::Constant(100.0), kd = Vec6::Constant(20.0);
+  // outputs of the last tick (full 6D, world axes)
+  Vec6 error = Vec6::Zero(), velocity = Vec6::Zero(), prev_velocity = Vec6::Zero();
+  Vec6 acc_des = Vec6::Zero(), force_estimate = Vec6::Zero();
+  bool has_prev = false;
+};
+
+class WholeBodyController {
+ public:
+  WholeBodyController(std::shared_ptr<const RobotModel> model, const ControllerOptions& options);
+  WholeBodyController(const WholeBodyController&) = delete;
+  WholeBodyController& operator=(const WholeBodyController&) = delete;
+
+  const RobotModel& model() const { return *model_; }
+  ControllerOptions& options() { return opt_; }
+
+  // ---- configuration (not real-time; returns false with a reason) ----
+  /// Active contact set by point names (any subset of feet and prongs, no duplicates).
+  bool set_contacts(const std::vector<std::string>& names, std::string* error);
+  /// Contact normal (world, unit) of the i-th active contact.
+  bool set_contact_normal(int i, const Vec3& n, std::string* error);
+  /// Adds a task on a frame or contact point; returns its index or -1.
+  int add_task(const std::string& frame, const std::array<bool, 6>& mask, int priority, std::string* error);
+  bool set_task_active(int i, bool active, std::string* error);
+  bool set_task_mask(int i, const std::array<bool, 6>& mask, std::string* error);
+  bool set_task_gains(int i, const Vec6& kp, const Vec6& kd, std::string* error);
+  /// Reference: position, rotation, twist and acceleration (world axes).
+  bool set_task_reference(int i, const Vec3& p, const Mat3& R, const Vec6& v, const Vec6& a, std::string* error);
+  bool set_mu(double mu, std::string* error);
+
+  // ---- real-time ----
+  /// One tick at (q, v). Never throws, never allocates after warm-up.
+  Status compute(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v);
+
+  // ---- outputs of the last tick ----
+  const BVec<kMaxNv>& tau() const { return tau_; }        ///< nj, saturated
+  const BVec<kMaxNv>& tau_m() const { return tau_m_; }    ///< nj
+  const BVec<kMaxNv>& tau_c() const { return tau_c_; }    ///< nj
+  const BVec<kMaxContactDim>& lambda() const { return lambda_; }  ///< 3k, world axes
+  const VecNv& qdd() const { return qdd_; }               ///< nv, commanded acceleration
+  int contact_rank() const { return proj_.rank(); }
+  int num_contacts() const { return k_; }
+  const std::vector<int>& contacts() const { return contacts_; }
+  const Task& task(int i) const { return tasks_[static_cast<std::size_t>(i)]; }
+  int num_tasks() const { return static_cast<int>(tasks_.size()); }
+  Status last_status() const { return status_; }
+  int qp_iterations() const { return qp_.last_iterations(); }
+  bool saturated() const { return saturated_; }
+  /// Dense projector of the last tick (tests).
+  MatNv projector() const { return proj_.projector(); }
+  /// J_s M_c⁻¹ P N_s of the last tick (hierarchy test; zero when the swing task is well conditioned).
+  BMat<kMaxTaskDim, kMaxNv> hierarchy_residual() const;
+  const MatNv& constrained_inverse_inertia() const { return A_; }
+
+ private:
+  bool check_index(int i, std::string* error) const;
+  Status check_inputs(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v) const;
+  void evaluate_tasks();
+  void stack_level(int priority, BMat<kMaxTaskDim, kMaxNv>& J, BVec<kMaxTaskDim>& xdd_free, int& dim);
+  void update_force_estimates();
+
+  std::shared_ptr<const RobotModel> model_;
+  std::shared_ptr<KinematicsData> kin_;
+  ControllerOptions opt_;
+  int nv_, nj_;
+  BVec<kMaxNv> tau_max_;
+
+  std::vector<int> contacts_;  // point indices
+  int k_ = 0;
+  BMat<kMaxContacts, 3> normals_;
+  std::vector<Task> tasks_;
+
+  // workspace
+  BMat<kMaxContactDim, kMaxNv> Jc_;
+  BVec<kMaxContactDim> dJc_v_;
+  ContactProjection proj_;
+  MatNv M_, A_, Ns_, Y_;
+  VecNv h_, Pdot_v_, qdd0_, qdd_, gamma_, r0_, tmp_;
+  BMat<kMaxNv, kMaxNv> WtMW_;
+  Eigen::LLT<BMat<kMaxNv, kMaxNv>> wtmw_llt_;
+  std::vector<BMat<6, kMaxNv>> J_task_;
+  std::vector<Vec6> drift_task_;
+  BMat<kMaxTaskDim, kMaxNv> Js_, Jb_, JsA_, JbA_;
+  BVec<kMaxTaskDim> xdd_s_, xdd_b_, Fs_, Fb_;
+  MatTask Phi_, Lambda_s_, Lambda_b_;
+  DampedInverse inv_s_, inv_b_;
+  int ds_ = 0, db_ = 0;
+  BMat<kMaxNv, kMaxNv> G_;  // Wᵀ B (m × nj)
+  Eigen::CompleteOrthogonalDecomposition<BMat<kMaxNv, kMaxNv>> g_cod_;
+  VecNv wt_gamma_;
+  BVec<kMaxNv> tau_m_, tau_c_, tau_;
+  BVec<kMaxContactDim> lambda_;
+  BMat<kMaxNv, kMaxNv> E_tau_;
+  BMat<kMaxNv, kMaxContactDim> E_lambda_;
+  VecNv e_;
+  ContactQp qp_;
+  Status status_ = Status::kNotReady;
+  bool saturated_ = false;
+  bool contacts_changed_ = true;
+};
+
+}  // namespace pronghorn

@@ -1,0 +1,154 @@
+// Constrained-space QP with proxsuite (dense). See contact_qp.hpp for the maths.
+#include "pronghorn/contact_qp.hpp"
+
+#include <cmath>
+#include <limits>
+#include <proxsuite/proxqp/dense/dense.hpp>
+
+namespace pronghorn {
+
+namespace pq = proxsuite::proxqp;
+
+struct QpProblemBuffers {
+  QpProblemBuffers(int n, int n_eq, int n_in)
+      : qp(n, n_eq, n_in),
+        H(Eigen::MatrixXd::Zero(n, n)),
+        g(Eigen::VectorXd::Zero(n)),
+        A(Eigen::MatrixXd::Zero(n_eq, n)),
+        b(Eigen::VectorXd::Zero(n_eq)),
+        C(Eigen::MatrixXd::Zero(n_in, n)),
+        l(Eigen::VectorXd::Zero(n_in)),
+        u(Eigen::VectorXd::Zero(n_in)) {
+    qp.settings.eps_abs = 1e-7;
+    qp.settings.eps_rel = 0.0;
+    qp.settings.verbose = false;
+    qp.settings.initial_guess = pq::InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
+  }
+  pq::dense::QP<double> qp;
+  Eigen::MatrixXd H;
+  Eigen::VectorXd g;
+  Eigen::MatrixXd A;
+  Eigen::VectorXd b;
+  Eigen::MatrixXd C;
+  Eigen::VectorXd l, u;
+  bool initialized = false;
+
+  bool solve(const ContactQp::Settings& s, int& iterations) {
+    qp.settings.eps_abs = s.eps_abs;
+    qp.settings.max_iter = s.max_iter;
+    if (!initialized) {
+      qp.settings.initial_guess = pq::InitialGuessStatus::EQUALITY_CONSTRAINED_INITIAL_GUESS;
+      qp.init(H, g, A, b, C, l, u);
+      initialized = true;
+    } else {
+      qp.settings.initial_guess = pq::InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
+      qp.update(H, g, A, b, C, l, u, false);
+    }
+    qp.solve();
+    iterations = static_cast<int>(qp.results.info.iter);
+    const bool ok = qp.results.info.status == pq::QPSolverOutput::PROXQP_SOLVED && qp.results.x.allFinite();
+    if (!ok) initialized = false;  // never warm-start from a failed solve
+    return ok;
+  }
+};
+
+namespace {
+constexpr double kInf = 1e20;
+
+// Friction rows of contact c (5 rows from row0, columns from col0), l ≤ C x ≤ u.
+void friction_rows(QpProblemBuffers& p, int c, int row0, int col0, const Vec3& n, double mu, double f_min) {
+  Vec3 t1, t2;
+  contact_tangents(n, t1, t2);
+  const double mu_s = mu / std::sqrt(2.0);
+  p.C.block<1, 3>(row0, col0) = n.transpose();
+  p.l(row0) = f_min;
+  p.u(row0) = kInf;
+  const Vec3 faces[4] = {t1 - mu_s * n, -t1 - mu_s * n, t2 - mu_s * n, -t2 - mu_s * n};
+  for (int f = 0; f < 4; ++f) {
+    p.C.block<1, 3>(row0 + 1 + f, col0) = faces[f].transpose();
+    p.l(row0 + 1 + f) = -kInf;
+    p.u(row0 + 1 + f) = 0.0;
+  }
+  (void)c;
+}
+}  // namespace
+
+void contact_tangents(const Vec3& n, Vec3& t1, Vec3& t2) {
+  const Vec3 ref = std::abs(n.x()) < 0.9 ? Vec3::UnitX() : Vec3::UnitY();
+  t1 = (ref - n.dot(ref) * n).normalized();
+  t2 = n.cross(t1);
+}
+
+ContactQp::ContactQp(int nj, int max_contacts) : nj_(nj) {
+  for (int k = 1; k <= max_contacts; ++k) {
+    hard_.push_back(std::make_unique<QpProblemBuffers>(3 * k, 6, 5 * k + nj));
+    relaxed_.push_back(std::make_unique<QpProblemBuffers>(nj + 3 * k, 3 * k, 5 * k + nj));
+  }
+}
+
+ContactQp::~ContactQp() = default;
+
+void ContactQp::reset() {
+  for (auto& p : hard_) p->initialized = false;
+  for (auto& p : relaxed_) p->initialized = false;
+}
+
+QpOutcome ContactQp::solve_hard(int k, const BMat<kMaxContactDim, kMaxNv>& Jc, const BMat<kMaxContacts, 3>& normals,
+                                const VecNv& r0, const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max,
+                                const Settings& s, BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c) {
+  auto& p = *hard_[static_cast<std::size_t>(k - 1)];
+  const int n = 3 * k;
+  const auto Jcj = Jc.rightCols(nj_);  // 3k × nj
+  const auto r0j = r0.tail(nj_);
+  // cost ½‖r0_j − J_c,jᵀ λ‖² + ½ε‖λ‖²
+  p.H.noalias() = Jcj * Jcj.transpose();
+  p.H.diagonal().array() += s.eps_lambda;
+  p.g.noalias() = -(Jcj * r0j);
+  // base rows: J_c,bᵀ λ = r0_b
+  p.A = Jc.leftCols(6).transpose();
+  p.b = r0.head(6);
+  for (int c = 0; c < k; ++c) friction_rows(p, c, 5 * c, 3 * c, normals.row(c).transpose(), s.mu, s.f_min);
+  // torque limits: −τmax − τ_m − r0_j ≤ −J_c,jᵀ λ ≤ τmax − τ_m − r0_j
+  const int t0 = 5 * k;
+  p.C.block(t0, 0, nj_, n) = -Jcj.transpose();
+  p.l.segment(t0, nj_) = -tau_max - tau_m - r0j;
+  p.u.segment(t0, nj_) = tau_max - tau_m - r0j;
+  if (!p.solve(s, last_iter_)) return QpOutcome::kFailed;
+  lambda = p.qp.results.x;
+  tau_c = r0j;
+  tau_c.noalias() -= Jcj.transpose() * lambda;
+  return QpOutcome::kSolved;
+}
+
+QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_tau,
+                                   const BMat<kMaxNv, kMaxContactDim>& E_lambda, const VecNv& e,
+                                   const BMat<kMaxNv, kMaxNv>& G, const BMat<kMaxContacts, 3>& normals,
+                                   const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max, const Settings& s,
+                                   BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c) {
+  auto& p = *relaxed_[static_cast<std::size_t>(k - 1)];
+  const int n3 = 3 * k;
+  // cost ½‖τ_c‖² + ½w‖Wᵀ B τ_c‖² + ½ε‖λ‖²
+  p.H.setZero();
+  p.H.topLeftCorner(nj_, nj_).setIdentity();
+  p.H.topLeftCorner(nj_, nj_).noalias() += s.relax_weight * (G.transpose() * G);
+  p.H.bottomRightCorner(n3, n3).diagonal().setConstant(s.eps_lambda);
+  p.g.setZero();
+  // constrained-space rows (padded with 0 = 0 up to 3k rows)
+  p.A.setZero();
+  p.b.setZero();
+  p.A.block(0, 0, r, nj_) = E_tau;
+  p.A.block(0, nj_, r, n3) = E_lambda;
+  p.b.head(r) = e;
+  p.C.setZero();
+  for (int c = 0; c < k; ++c) friction_rows(p, c, 5 * c, nj_ + 3 * c, normals.row(c).transpose(), s.mu, 0.0);
+  const int t0 = 5 * k;
+  p.C.block(t0, 0, nj_, nj_).setIdentity();
+  p.l.segment(t0, nj_) = -tau_max - tau_m;
+  p.u.segment(t0, nj_) = tau_max - tau_m;
+  if (!p.solve(s, last_iter_)) return QpOutcome::kFailed;
+  tau_c = p.qp.results.x.head(nj_);
+  lambda = p.qp.results.x.tail(n3);
+  return QpOutcome::kSolved;
+}
+
+}  // namespace pronghorn

@@ -1,0 +1,456 @@
+// Projection, impedance and the whole-body controller tick (Eigen only; the
+// Pinocchio and proxsuite code lives in their own translation units).
+#include <Eigen/Geometry>
+#include <cmath>
+
+#include "pronghorn/controller.hpp"
+
+namespace pronghorn {
+
+const char* status_message(Status s) {
+  switch (s) {
+    case Status::kOk: return "ok";
+    case Status::kQpRelaxed: return "hard contact QP failed; relaxed QP used (tracking yields to physics)";
+    case Status::kQpFailed: return "contact QP failed (hard and relaxed); output is saturated tau_m with lambda = 0";
+    case Status::kBadSize: return "input has the wrong size";
+    case Status::kNonFinite: return "input contains NaN or Inf";
+    case Status::kBadQuaternion: return "base quaternion is not unit norm (|norm - 1| > 1e-3)";
+    case Status::kNotReady: return "controller has no task";
+  }
+  return "unknown status";
+}
+
+// ---------------------------------------------------------------- projection
+
+void ContactProjection::compute(const BMat<kMaxContactDim, kMaxNv>& Jc, int nv, double rank_tol) {
+  nv_ = nv;
+  k3_ = static_cast<int>(Jc.rows());
+  workspace_.resize(nv);
+  if (k3_ == 0) {
+    rank_ = 0;
+    Q_.setIdentity(nv, nv);
+    return;
+  }
+  JcT_ = Jc.transpose();
+  qr_.setThreshold(rank_tol);
+  qr_.compute(JcT_);
+  rank_ = static_cast<int>(qr_.rank());
+  Q_.setIdentity(nv, nv);
+  qr_.householderQ().evalTo(Q_, workspace_);
+  // (R_r R_rᵀ) for the pseudo-inverse, R_r = first r rows of R (r × 3k).
+  const auto R = qr_.matrixR().topRows(rank_).template triangularView<Eigen::Upper>();
+  RRt_.resize(rank_, rank_);
+  BMat<kMaxContactDim, kMaxContactDim> Rr = R;
+  RRt_.noalias() = Rr * Rr.transpose();
+}
+
+void ContactProjection::pinv_solve(const BVec<kMaxContactDim>& b, VecNv& out) {
+  out.setZero(nv_);
+  if (k3_ == 0 || rank_ == 0) return;
+  z_ = qr_.colsPermutation().transpose() * b;
+  BMat<kMaxContactDim, kMaxContactDim> Rr = qr_.matrixR().topRows(rank_).template triangularView<Eigen::Upper>();
+  y_.noalias() = Rr * z_;
+  RRt_.llt().solveInPlace(y_);
+  out.noalias() = U() * y_;
+}
+
+MatNv ContactProjection::projector() const {
+  MatNv P;
+  P.noalias() = W() * W().transpose();
+  return P;
+}
+
+// ---------------------------------------------------------------- impedance
+
+Vec3 log3(const Mat3& R) {
+  const Eigen::AngleAxisd aa(R);
+  return aa.angle() * aa.axis();
+}
+
+bool DampedInverse::compute(const MatTask& Phi, double damping, MatTask& Lambda) {
+  const int d = static_cast<int>(Phi.rows());
+  Lambda.resize(d, d);
+  if (d == 0) return false;
+  llt_.compute(Phi);
+  if (llt_.info() == Eigen::Success) {
+    const auto diag = llt_.matrixLLT().diagonal();
+    const double lo = diag.minCoeff(), hi = diag.maxCoeff();
+    if (lo * lo > damping * hi * hi) {
+      Lambda.setIdentity(d, d);
+      llt_.solveInPlace(Lambda);
+      return false;
+    }
+  }
+  eig_.compute(Phi);
+  const auto& ev = eig_.eigenvalues();
+  const double rho = damping * std::max(ev.maxCoeff(), 1e-12);
+  work_ = eig_.eigenvectors();
+  for (int i = 0; i < d; ++i) {
+    const double s = std::max(ev(i), 0.0);
+    work_.col(i) *= s / (s * s + rho * rho);
+  }
+  Lambda.noalias() = work_ * eig_.eigenvectors().transpose();
+  return true;
+}
+
+// ---------------------------------------------------------------- controller
+
+WholeBodyController::WholeBodyController(std::shared_ptr<const RobotModel> model, const ControllerOptions& options)
+    : model_(std::move(model)),
+      kin_(model_->make_data()),
+      opt_(options),
+      nv_(model_->nv()),
+      nj_(model_->nj()),
+      qp_(model_->nj(), model_->num_points()) {
+  tau_max_ = model_->effort_limit();
+  tasks_.reserve(kMaxTasks);
+  J_task_.resize(kMaxTasks);
+  drift_task_.resize(kMaxTasks);
+  contacts_.reserve(kMaxContacts);
+  for (auto& J : J_task_) J.setZero(6, nv_);
+  tau_.setZero(nj_);
+  tau_m_.setZero(nj_);
+  tau_c_.setZero(nj_);
+  qdd_.setZero(nv_);
+}
+
+bool WholeBodyController::set_contacts(const std::vector<std::string>& names, std::string* error) {
+  if (static_cast<int>(names.size()) > std::min(kMaxContacts, model_->num_points())) {
+    *error = "too many contacts";
+    return false;
+  }
+  std::vector<int> idx;
+  for (const auto& n : names) {
+    const int i = model_->point_index(n);
+    if (i < 0) {
+      *error = "unknown contact point '" + n + "'";
+      return false;
+    }
+    for (int j : idx)
+      if (j == i) {
+        *error = "duplicate contact point '" + n + "'";
+        return false;
+      }
+    idx.push_back(i);
+  }
+  if (idx != contacts_) contacts_changed_ = true;
+  contacts_ = idx;
+  k_ = static_cast<int>(idx.size());
+  normals_.resize(k_, 3);
+  for (int i = 0; i < k_; ++i) normals_.row(i) = Vec3::UnitZ().transpose();
+  return true;
+}
+
+bool WholeBodyController::set_contact_normal(int i, const Vec3& n, std::string* error) {
+  if (i < 0 || i >= k_) {
+    *error = "contact index out of range";
+    return false;
+  }
+  if (!n.allFinite() || n.norm() < 1e-6) {
+    *error = "contact normal must be finite and non-zero";
+    return false;
+  }
+  normals_.row(i) = n.normalized().transpose();
+  return true;
+}
+
+int WholeBodyController::add_task(const std::string& frame, const std::array<bool, 6>& mask, int priority,
+                                  std::string* error) {
+  if (static_cast<int>(tasks_.size()) >= kMaxTasks) {
+    *error = "too many tasks";
+    return -1;
+  }
+  if (priority != 0 && priority != 1) {
+    *error = "priority must be 0 (swing level) or 1 (base level)";
+    return -1;
+  }
+  int fid = model_->frame_id(frame);
+  if (fid < 0) {
+    *error = "unknown frame '" + frame + "'";
+    return -1;
+  }
+  Task t;
+  t.frame = fid;
+  t.priority = priority;
+  tasks_.push_back(t);
+  const int i = static_cast<int>(tasks_.size()) - 1;
+  if (!set_task_mask(i, mask, error)) {
+    tasks_.pop_back();
+    return -1;
+  }
+  return i;
+}
+
+bool WholeBodyController::check_index(int i, std::string* error) const {
+  if (i < 0 || i >= static_cast<int>(tasks_.size())) {
+    *error = "task index out of range";
+    return false;
+  }
+  return true;
+}
+
+bool WholeBodyController::set_task_active(int i, bool active, std::string* error) {
+  if (!check_index(i, error)) return false;
+  tasks_[static_cast<std::size_t>(i)].active = active;
+  tasks_[static_cast<std::size_t>(i)].has_prev = false;
+  return true;
+}
+
+bool WholeBodyController::set_task_mask(int i, const std::array<bool, 6>& mask, std::string* error) {
+  if (!check_index(i, error)) return false;
+  int dim = 0;
+  for (bool b : mask) dim += b ? 1 : 0;
+  if (dim == 0) {
+    *error = "task mask selects no axis";
+    return false;
+  }
+  auto& t = tasks_[static_cast<std::size_t>(i)];
+  t.mask = mask;
+  t.dim = dim;
+  return true;
+}
+
+bool WholeBodyController::set_task_gains(int i, const Vec6& kp, const Vec6& kd, std::string* error) {
+  if (!check_index(i, error)) return false;
+  if (!kp.allFinite() || !kd.allFinite() || (kp.array() < 0).any() || (kd.array() < 0).any()) {
+    *error = "gains must be finite and non-negative";
+    return false;
+  }
+  auto& t = tasks_[static_cast<std::size_t>(i)];
+  t.kp = kp;
+  t.kd = kd;
+  return true;
+}
+
+bool WholeBodyController::set_task_reference(int i, const Vec3& p, const Mat3& R, const Vec6& v, const Vec6& a,
+                                             std::string* error) {
+  if (!check_index(i, error)) return false;
+  if (!p.allFinite() || !R.allFinite() || !v.allFinite() || !a.allFinite()) {
+    *error = "task reference contains NaN or Inf";
+    return false;
+  }
+  if ((R.transpose() * R - Mat3::Identity()).norm() > 1e-6 || R.determinant() < 0) {
+    *error = "task reference rotation is not a rotation";
+    return false;
+  }
+  auto& t = tasks_[static_cast<std::size_t>(i)];
+  t.p_d = p;
+  t.R_d = R;
+  t.v_d = v;
+  t.a_d = a;
+  return true;
+}
+
+bool WholeBodyController::set_mu(double mu, std::string* error) {
+  if (!std::isfinite(mu) || mu <= 0.0 || mu > 10.0) {
+    *error = "friction coefficient mu must be in (0, 10]";
+    return false;
+  }
+  opt_.qp.mu = mu;
+  return true;
+}
+
+Status WholeBodyController::check_inputs(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                         const Eigen::Ref<const Eigen::VectorXd>& v) const {
+  if (q.size() != model_->nq() || v.size() != nv_) return Status::kBadSize;
+  if (!q.allFinite() || !v.allFinite()) return Status::kNonFinite;
+  if (std::abs(q.segment<4>(3).norm() - 1.0) > 1e-3) return Status::kBadQuaternion;
+  if (tasks_.empty()) return Status::kNotReady;
+  return Status::kOk;
+}
+
+void WholeBodyController::evaluate_tasks() {
+  for (std::size_t i = 0; i < tasks_.size(); ++i) {
+    auto& t = tasks_[i];
+    if (!t.active) continue;
+    model_->frame_jacobian(t.frame, *kin_, J_task_[i]);
+    drift_task_[i] = model_->frame_drift(t.frame, *kin_);
+    Vec3 p;
+    Mat3 R;
+    model_->frame_pose(t.frame, *kin_, p, R);
+    t.velocity = model_->frame_velocity(t.frame, *kin_);
+    t.error.head<3>() = p - t.p_d;
+    t.error.tail<3>() = log3(R * t.R_d.transpose());
+    const Vec6 verr = t.velocity - t.v_d;
+    t.acc_des = t.a_d - t.kd.cwiseProduct(verr) - t.kp.cwiseProduct(t.error);
+  }
+}
+
+// Stacks the active tasks of one priority level: J (d × nv) and the task-space
+// acceleration still to be produced, ẍ_des − J q̈₀ − J̇ v.
+void WholeBodyController::stack_level(int priority, BMat<kMaxTaskDim, kMaxNv>& J, BVec<kMaxTaskDim>& xdd, int& dim) {
+  dim = 0;
+  for (const auto& t : tasks_)
+    if (t.active && t.priority == priority) dim += t.dim;
+  J.resize(dim, nv_);
+  xdd.resize(dim);
+  int row = 0;
+  for (std::size_t i = 0; i < tasks_.size(); ++i) {
+    const auto& t = tasks_[i];
+    if (!t.active || t.priority != priority) continue;
+    for (int a = 0; a < 6; ++a) {
+      if (!t.mask[static_cast<std::size_t>(a)]) continue;
+      J.row(row) = J_task_[i].row(a);
+      xdd(row) = t.acc_des(a) - J_task_[i].row(a).dot(qdd0_) - drift_task_[i](a);
+      ++row;
+    }
+  }
+}
+
+Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                    const Eigen::Ref<const Eigen::VectorXd>& v) {
+  status_ = check_inputs(q, v);
+  if (status_ != Status::kOk) {
+    tau_.setZero(nj_);
+    return status_;
+  }
+  // 1. dynamics and kinematics
+  model_->compute(q, v, *kin_);
+  M_ = model_->mass_matrix(*kin_);
+  h_ = model_->nonlinear_effects(*kin_);
+  const int k3 = 3 * k_;
+  Jc_.resize(k3, nv_);
+  dJc_v_.resize(k3);
+  for (int c = 0; c < k_; ++c) {
+    const int fid = model_->point_frame(contacts_[static_cast<std::size_t>(c)]);
+    model_->frame_jacobian(fid, *kin_, J_task_[0]);  // scratch
+    Jc_.middleRows(3 * c, 3) = J_task_[0].topRows(3);
+    dJc_v_.segment(3 * c, 3) = model_->frame_drift(fid, *kin_).head<3>();
+  }
+  // 2. projector and Ṗ v = −J_c⁺ J̇_c v
+  proj_.compute(Jc_, nv_, opt_.rank_tol);
+  const int r = proj_.rank(), m = nv_ - r;
+  proj_.pinv_solve(dJc_v_, Pdot_v_);
+  Pdot_v_ = -Pdot_v_;
+  // 3. A = M_c⁻¹ P = W (Wᵀ M W)⁻¹ Wᵀ via Y = L⁻¹ Wᵀ, A = Yᵀ Y
+  const auto W = proj_.W();
+  Y_.noalias() = M_ * W;  // nv × m
+  WtMW_.noalias() = W.transpose() * Y_;
+  wtmw_llt_.compute(WtMW_);
+  Y_ = W.transpose();
+  wtmw_llt_.matrixL().solveInPlace(Y_);
+  A_.noalias() = Y_.transpose() * Y_;
+  tmp_ = h_;
+  tmp_.noalias() += M_ * Pdot_v_;
+  qdd0_ = Pdot_v_;
+  qdd0_.noalias() -= A_ * tmp_;
+  // 4. tasks and the swing > base hierarchy
+  evaluate_tasks();
+  stack_level(0, Js_, xdd_s_, ds_);
+  stack_level(1, Jb_, xdd_b_, db_);
+  gamma_.setZero(nv_);
+  Ns_.setIdentity(nv_, nv_);
+  if (ds_ > 0) {
+    JsA_.noalias() = Js_ * A_;
+    Phi_.noalias() = JsA_ * Js_.transpose();
+    inv_s_.compute(Phi_, opt_.damping, Lambda_s_);
+    Fs_.noalias() = Lambda_s_ * xdd_s_;
+    gamma_.noalias() = Js_.transpose() * Fs_;
+    BMat<kMaxNv, kMaxTaskDim> JsT_Ls = Js_.transpose() * Lambda_s_;
+    Ns_.noalias() -= JsT_Ls * JsA_;
+  }
+  if (db_ > 0) {
+    JbA_.noalias() = Jb_ * A_;
+    BMat<kMaxNv, kMaxTaskDim> NsJbT = Ns_ * Jb_.transpose();
+    if (opt_.prioritized_base && ds_ > 0) {
+      Phi_.noalias() = JbA_ * NsJbT;
+      Phi_ = 0.5 * (Phi_ + Phi_.transpose()).eval();
+      xdd_b_.noalias() -= JbA_ * gamma_;
+    } else {
+      Phi_.noalias() = JbA_ * Jb_.transpose();
+    }
+    inv_b_.compute(Phi_, opt_.damping, Lambda_b_);
+    Fb_.noalias() = Lambda_b_ * xdd_b_;
+    gamma_.noalias() += NsJbT * Fb_;
+  }
+  // τ_m = (Wᵀ B)⁺ Wᵀ Γ (minimum-norm, least squares when underactuated)
+  G_ = W.bottomRows(nj_).transpose();  // m × nj
+  g_cod_.setThreshold(1e-10);
+  g_cod_.compute(G_);
+  wt_gamma_.noalias() = W.transpose() * gamma_;
+  tau_m_ = g_cod_.solve(wt_gamma_);
+  // 5. q̈ and the constrained-space QP
+  qdd_ = qdd0_;
+  qdd_.noalias() += A_.rightCols(nj_) * tau_m_;
+  tau_c_.setZero(nj_);
+  lambda_.setZero(k3);
+  status_ = Status::kOk;
+  if (k_ > 0) {
+    if (contacts_changed_) {
+      qp_.reset();
+      contacts_changed_ = false;
+    }
+    r0_ = h_;
+    r0_.noalias() += M_ * qdd_;
+    r0_.tail(nj_) -= tau_m_;
+    if (qp_.solve_hard(k_, Jc_, normals_, r0_, tau_m_, tau_max_, opt_.qp, lambda_, tau_c_) != QpOutcome::kSolved) {
+      // relaxed: Uᵀ(M A B − B) τ_c − Uᵀ J_cᵀ λ = −Uᵀ r0
+      const auto U = proj_.U();
+      BMat<kMaxNv, kMaxNv> MAB = M_ * A_.rightCols(nj_);
+      MAB.bottomRows(nj_).diagonal().array() -= 1.0;
+      E_tau_.noalias() = U.transpose() * MAB;
+      E_lambda_.noalias() = -(U.transpose() * Jc_.transpose());
+      e_.noalias() = -(U.transpose() * r0_);
+      if (qp_.solve_relaxed(k_, r, E_tau_, E_lambda_, e_, G_, normals_, tau_m_, tau_max_, opt_.qp, lambda_, tau_c_) ==
+          QpOutcome::kSolved) {
+        status_ = Status::kQpRelaxed;
+        qdd_.noalias() += A_.rightCols(nj_) * tau_c_;
+      } else {
+        status_ = Status::kQpFailed;
+        tau_c_.setZero(nj_);
+        lambda_.setZero(k3);
+      }
+    }
+  }
+  (void)m;
+  // 6. τ = τ_m + τ_c*, saturated
+  tau_ = tau_m_ + tau_c_;
+  saturated_ = false;
+  for (int j = 0; j < nj_; ++j) {
+    if (!std::isfinite(tau_(j))) {
+      tau_(j) = 0.0;
+      saturated_ = true;
+    } else if (std::abs(tau_(j)) > tau_max_(j)) {
+      tau_(j) = std::copysign(tau_max_(j), tau_(j));
+      saturated_ = true;
+    }
+  }
+  // 7. eq. 12
+  update_force_estimates();
+  return status_;
+}
+
+void WholeBodyController::update_force_estimates() {
+  // F̂ = Λ_s (ẍ_s − ẍ_des,s) over the whole swing stack, ẍ_s by backward difference.
+  const double dt = opt_.control_period;
+  const double alpha = 1.0 - std::exp(-2.0 * M_PI * opt_.force_filter_hz * dt);
+  BVec<kMaxTaskDim> diff(ds_);
+  bool ready = ds_ > 0;
+  int row = 0;
+  for (auto& t : tasks_) {
+    if (!t.active || t.priority != 0) continue;
+    const Vec6 acc = t.has_prev ? Vec6((t.velocity - t.prev_velocity) / dt) : t.acc_des;
+    ready = ready && t.has_prev;
+    t.prev_velocity = t.velocity;
+    t.has_prev = true;
+    for (int a = 0; a < 6; ++a)
+      if (t.mask[static_cast<std::size_t>(a)]) diff(row++) = acc(a) - t.acc_des(a);
+  }
+  if (!ready) return;
+  const BVec<kMaxTaskDim> f = Lambda_s_ * diff;
+  row = 0;
+  for (auto& t : tasks_) {
+    if (!t.active || t.priority != 0) continue;
+    Vec6 full = Vec6::Zero();
+    for (int a = 0; a < 6; ++a)
+      if (t.mask[static_cast<std::size_t>(a)]) full(a) = f(row++);
+    t.force_estimate += alpha * (full - t.force_estimate);
+  }
+}
+
+BMat<kMaxTaskDim, kMaxNv> WholeBodyController::hierarchy_residual() const {
+  BMat<kMaxTaskDim, kMaxNv> R = Js_ * A_ * Ns_;
+  return R;
+}
+
+}  // namespace pronghorn

@@ -1,0 +1,223 @@
+// GoogleTest suite of the core: projector identities, dynamics closure,
+// decoupling, hierarchy and allocation-freedom of a tick. The URDF comes from
+// the environment variable PRONGHORN_URDF (the repaired ANYmal C file that
+// `python -m pronghorn.model` writes); `make test` sets it.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <new>
+#include <random>
+
+#include <Eigen/Geometry>
+
+#include "pronghorn/controller.hpp"
+
+// ---- heap allocation counter (global operator new) ----
+static std::atomic<long> g_allocations{0};
+static std::atomic<bool> g_counting{false};
+void* operator new(std::size_t n) {
+  if (g_counting.load()) ++g_allocations;
+  void* p = std::malloc(n ? n : 1);
+  if (!p) throw std::bad_alloc();
+  return p;
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void* operator new[](std::size_t n) {
+  if (g_counting.load()) ++g_allocations;
+  void* p = std::malloc(n ? n : 1);
+  if (!p) throw std::bad_alloc();
+  return p;
+}
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+using namespace pronghorn;
+
+namespace {
+
+std::shared_ptr<RobotModel> make_model() {
+  const char* urdf = std::getenv("PRONGHORN_URDF");
+  if (!urdf) throw std::runtime_error("set PRONGHORN_URDF to the repaired ANYmal C URDF");
+  std::vector<ContactPointSpec> pts;
+  for (const char* leg : {"LF", "LH", "RF", "RH"})
+    pts.push_back({leg, std::string(leg) + "_FOOT", Vec3(0, 0, 0.0225)});
+  pts.push_back({"prong_left", "base", Vec3(0.20, 0.09, -0.12)});
+  pts.push_back({"prong_right", "base", Vec3(0.20, -0.09, -0.12)});
+  return std::make_shared<RobotModel>(urdf, pts);
+}
+
+Eigen::VectorXd stand_q() {
+  Eigen::VectorXd q(19);
+  q << 0, 0, 0.55, 0, 0, 0, 1, -0.1, 0.7, -1.0, -0.1, -0.7, 1.0, 0.1, 0.7, -1.0, 0.1, -0.7, 1.0;
+  return q;
+}
+
+struct Fixture : ::testing::Test {
+  void SetUp() override {
+    model = make_model();
+    ctrl = std::make_unique<WholeBodyController>(model, ControllerOptions{});
+    std::string err;
+    base = ctrl->add_task("base", {true, true, true, true, true, true}, 1, &err);
+    ASSERT_GE(base, 0) << err;
+    q = stand_q();
+    std::mt19937 rng(3);
+    std::normal_distribution<double> n(0.0, 1.0);
+    v = Eigen::VectorXd::Zero(18);
+    for (int i = 0; i < 18; ++i) v(i) = 0.2 * n(rng);
+    // reference 2 cm away so the tasks do work
+    ASSERT_TRUE(ctrl->set_task_reference(base, Vec3(0.02, -0.01, 0.53), Mat3::Identity(), Vec6::Zero(), Vec6::Zero(),
+                                         &err));
+  }
+  std::shared_ptr<RobotModel> model;
+  std::unique_ptr<WholeBodyController> ctrl;
+  int base = -1;
+  Eigen::VectorXd q, v;
+};
+
+void expect_projector_identities(const WholeBodyController& c, const BMat<kMaxContactDim, kMaxNv>& Jc, int rank) {
+  const MatNv P = c.projector();
+  EXPECT_LT((P * P - P).norm(), 1e-10);
+  EXPECT_LT((P - P.transpose()).norm(), 1e-10);
+  EXPECT_LT((Jc * P).norm(), 1e-10);
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(P);
+  int rank_p = 0;
+  for (int i = 0; i < svd.singularValues().size(); ++i) rank_p += svd.singularValues()(i) > 1e-8 ? 1 : 0;
+  EXPECT_EQ(rank_p, 18 - rank);
+  EXPECT_EQ(c.contact_rank(), rank);
+}
+
+BMat<kMaxContactDim, kMaxNv> contact_jacobian(const RobotModel& m, const std::vector<std::string>& names,
+                                             const Eigen::VectorXd& q, const Eigen::VectorXd& v) {
+  auto d = m.make_data();
+  m.compute(q, v, *d);
+  BMat<kMaxContactDim, kMaxNv> Jc(3 * static_cast<int>(names.size()), 18);
+  BMat<6, kMaxNv> J(6, 18);
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    m.frame_jacobian(m.point_frame(m.point_index(names[i])), *d, J);
+    Jc.middleRows(3 * static_cast<int>(i), 3) = J.topRows(3);
+  }
+  return Jc;
+}
+
+}  // namespace
+
+TEST_F(Fixture, ProjectorIdentitiesForEveryContactSet) {
+  const std::vector<std::pair<std::vector<std::string>, int>> sets = {
+      {{"LF", "LH", "RF", "RH"}, 12},
+      {{"LH", "RF", "RH"}, 9},
+      {{"prong_left", "LH", "RH"}, 9},
+      {{"prong_left", "prong_right", "LH", "RH"}, 11},
+      {{}, 0},
+  };
+  for (const auto& [names, rank] : sets) {
+    std::string err;
+    ASSERT_TRUE(ctrl->set_contacts(names, &err)) << err;
+    ctrl->compute(q, v);
+    expect_projector_identities(*ctrl, contact_jacobian(*model, names, q, v), rank);
+  }
+}
+
+TEST_F(Fixture, OutputClosesTheFullDynamicsAndDecouples) {
+  for (const std::vector<std::string>& names :
+       {std::vector<std::string>{"LF", "LH", "RF", "RH"}, {"LH", "RF", "RH"}, {"prong_left", "prong_right", "LH", "RH"}}) {
+    std::string err;
+    ASSERT_TRUE(ctrl->set_contacts(names, &err)) << err;
+    const Status s = ctrl->compute(q, Eigen::VectorXd::Zero(18));
+    // On three legs the nominal CoM lies on the support diagonal: the hard QP may
+    // legitimately fail there, the relaxed one must not.
+    if (names.size() == 3) {
+      ASSERT_NE(s, Status::kQpFailed) << status_message(s);
+    } else {
+      ASSERT_EQ(s, Status::kOk) << status_message(s);
+    }
+    auto d = model->make_data();
+    model->compute(q, Eigen::VectorXd::Zero(18), *d);
+    const auto Jc = contact_jacobian(*model, names, q, Eigen::VectorXd::Zero(18));
+    Eigen::VectorXd Btau = Eigen::VectorXd::Zero(18);
+    Btau.tail(12) = ctrl->tau();
+    const Eigen::VectorXd residual =
+        model->mass_matrix(*d) * ctrl->qdd() + model->nonlinear_effects(*d) - Btau - Jc.transpose() * ctrl->lambda();
+    EXPECT_LT(residual.norm(), 1e-6) << "contacts " << names.size();
+    EXPECT_LT((Jc * ctrl->qdd()).norm(), 1e-6);  // v = 0: no drift
+    // P B τ_c = 0 (the hard QP's promise)
+    Eigen::VectorXd Btc = Eigen::VectorXd::Zero(18);
+    Btc.tail(12) = ctrl->tau_c();
+    if (s == Status::kOk) EXPECT_LT((ctrl->projector() * Btc).norm(), 1e-6);
+    // friction pyramid and torque limits
+    for (int c = 0; c < static_cast<int>(names.size()); ++c) {
+      const Vec3 f = ctrl->lambda().segment<3>(3 * c);
+      EXPECT_GE(f.z(), -1e-6);
+      EXPECT_LE(std::abs(f.x()), 0.6 / std::sqrt(2.0) * f.z() + 1e-6);
+      EXPECT_LE(std::abs(f.y()), 0.6 / std::sqrt(2.0) * f.z() + 1e-6);
+    }
+    EXPECT_LE(ctrl->tau().cwiseAbs().maxCoeff(), 80.0 + 1e-9);
+  }
+}
+
+TEST_F(Fixture, SwingTaskIsUnaffectedByTheBaseTask) {
+  std::string err;
+  // Lying on both prongs and the rear feet (the hard QP is feasible there), LF in the air in 3D.
+  ASSERT_TRUE(ctrl->set_contacts({"prong_left", "prong_right", "LH", "RH"}, &err));
+  const int foot = ctrl->add_task("LF", {true, true, true, false, false, false}, 0, &err);
+  ASSERT_GE(foot, 0) << err;
+  auto d = model->make_data();
+  model->compute(q, v, *d);
+  ASSERT_EQ(ctrl->compute(q, v), Status::kOk);
+  EXPECT_LT(ctrl->hierarchy_residual().norm(), 1e-8);
+  // change the base reference: the foot's commanded acceleration must not change
+  BMat<6, kMaxNv> Jf(6, 18);
+  model->frame_jacobian(model->frame_id("LF"), *d, Jf);
+  const Vec6 drift = model->frame_drift(model->frame_id("LF"), *d);
+  const Vec6 acc1 = Jf * ctrl->qdd() + drift;
+  ASSERT_TRUE(ctrl->set_task_reference(base, Vec3(-0.03, 0.04, 0.50), Eigen::AngleAxisd(0.1, Vec3::UnitX()).matrix(),
+                                       Vec6::Zero(), Vec6::Zero(), &err));
+  ASSERT_EQ(ctrl->compute(q, v), Status::kOk);
+  const Vec6 acc2 = Jf * ctrl->qdd() + drift;
+  EXPECT_LT((acc1.head<3>() - acc2.head<3>()).norm(), 1e-6);
+  EXPECT_GT((ctrl->qdd()).norm(), 1e-3);
+}
+
+TEST_F(Fixture, EmptyContactSetIsAFlightPhase) {
+  std::string err;
+  ASSERT_TRUE(ctrl->set_contacts({}, &err));
+  EXPECT_EQ(ctrl->compute(q, v), Status::kOk);
+  EXPECT_LT((ctrl->projector() - MatNv::Identity(18, 18)).norm(), 1e-12);
+  EXPECT_TRUE(ctrl->tau().allFinite());
+}
+
+TEST_F(Fixture, BadInputIsRejectedWithFiniteOutput) {
+  std::string err;
+  ASSERT_TRUE(ctrl->set_contacts({"LF", "LH", "RF", "RH"}, &err));
+  Eigen::VectorXd bad = q;
+  bad(4) = std::nan("");
+  EXPECT_EQ(ctrl->compute(bad, v), Status::kNonFinite);
+  EXPECT_TRUE(ctrl->tau().allFinite());
+  EXPECT_EQ(ctrl->compute(q.head(10), v), Status::kBadSize);
+  bad = q;
+  bad.segment<4>(3) << 0, 0, 0, 2;
+  EXPECT_EQ(ctrl->compute(bad, v), Status::kBadQuaternion);
+  EXPECT_FALSE(ctrl->set_contacts({"LF", "LF"}, &err));
+  EXPECT_FALSE(ctrl->set_contacts({"nose"}, &err));
+  EXPECT_FALSE(ctrl->set_mu(0.0, &err));
+  EXPECT_LT(ctrl->add_task("no_such_frame", {true, true, true, false, false, false}, 0, &err), 0);
+}
+
+TEST_F(Fixture, TickAllocatesNoHeapMemoryAfterWarmUp) {
+  std::string err;
+  const int foot = ctrl->add_task("LF_FOOT", {true, true, true, true, true, false}, 0, &err);
+  ASSERT_GE(foot, 0);
+  const std::vector<std::vector<std::string>> sets = {
+      {"LF", "LH", "RF", "RH"}, {"LH", "RF", "RH"}, {"prong_left", "prong_right", "LH", "RH"}};
+  for (const auto& names : sets) {
+    ASSERT_TRUE(ctrl->set_contacts(names, &err));
+    ctrl->set_task_active(foot, names.size() == 3, &err);
+    for (int i = 0; i < 3; ++i) ctrl->compute(q, v);  // warm-up
+    g_allocations = 0;
+    g_counting = true;
+    for (int i = 0; i < 50; ++i) ctrl->compute(q, v);
+    g_counting = false;
+    EXPECT_EQ(g_allocations.load(), 0) << "contacts " << names.size();
+  }
+}

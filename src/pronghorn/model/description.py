@@ -1,0 +1,230 @@
+"""Robot descriptions: URDF from example-robot-data, contact points, limits.
+
+One repaired URDF is the single source for both engines: the controller's
+Pinocchio model (in the C++ core) and the MuJoCo model (``mjcf.py``) are built
+from the same file, so their masses, inertias and kinematics agree.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import os
+import re
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["ContactPoint", "RobotDescription", "load_robot", "ROBOTS", "repair_inertias"]
+
+
+@dataclass(frozen=True)
+class ContactPoint:
+    """A point that may touch the environment.
+
+    Attributes:
+        name: Unique name (``"LF"``, ``"prong_left"`` ...); also the controller frame name.
+        parent_frame: URDF frame the point is rigidly attached to.
+        offset: Position of the point in ``parent_frame`` [m], shape (3,).
+        radius: Radius of the collision sphere in the simulator [m].
+        kind: ``"foot"`` or ``"prong"``.
+    """
+
+    name: str
+    parent_frame: str
+    offset: tuple[float, float, float]
+    radius: float
+    kind: str
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    """Everything the controller and the simulator need to know about one robot.
+
+    Attributes:
+        name: Registry name (``"anymal_c"``).
+        urdf_path: Path of the repaired URDF (shared by Pinocchio and MuJoCo).
+        joint_names: Actuated joints in Pinocchio order (n,).
+        feet: Foot contact points, in leg order LF, LH, RF, RH.
+        prongs: Body contact points under the torso.
+        shank_frames: Foot name → frame used for 6D foot/shank tasks.
+        q_stand: Nominal standing joint positions (n,), Pinocchio order.
+        effort_limit: Joint torque limits [N·m], (n,).
+        repairs: Human-readable list of the inertia repairs applied.
+    """
+
+    name: str
+    urdf_path: str
+    joint_names: tuple[str, ...]
+    feet: tuple[ContactPoint, ...]
+    prongs: tuple[ContactPoint, ...]
+    shank_frames: dict[str, str]
+    q_stand: np.ndarray
+    effort_limit: np.ndarray
+    position_limit: tuple[np.ndarray, np.ndarray]
+    velocity_limit: np.ndarray
+    repairs: tuple[str, ...] = field(default=())
+
+    @property
+    def contact_points(self) -> tuple[ContactPoint, ...]:
+        """All contact points, feet first."""
+        return self.feet + self.prongs
+
+    def contact(self, name: str) -> ContactPoint:
+        """Return the contact point called ``name`` or raise ``KeyError`` listing the valid names."""
+        for c in self.contact_points:
+            if c.name == name:
+                return c
+        valid = ", ".join(c.name for c in self.contact_points)
+        raise KeyError(f"unknown contact point '{name}' (valid: {valid})")
+
+
+def _erd_file(relative: str) -> Path:
+    """Locate a file shipped by the ``example-robot-data`` wheel."""
+    dist = importlib.metadata.distribution("example-robot-data")
+    path = Path(str(dist.locate_file(f"cmeel.prefix/share/example-robot-data/robots/{relative}")))
+    if not path.exists():
+        raise FileNotFoundError(f"example-robot-data does not ship {relative}")
+    return path
+
+
+_INERTIA_RE = re.compile(r"<inertia\s+([^/]*)/>")
+_LINK_RE = re.compile(r'(<link\s+name="([^"]+)"\s*>)(.*?)(</link>)', re.S)
+
+
+def _inertia_is_valid(inertia: np.ndarray) -> bool:
+    """Positive definite and satisfying the triangle inequality (what MuJoCo demands)."""
+    ev = np.linalg.eigvalsh(inertia)
+    return bool(ev[0] > 0.0 and ev[0] + ev[1] >= ev[2] * (1.0 - 1e-9))
+
+
+def repair_inertias(urdf: str) -> tuple[str, list[str]]:
+    """Replace physically invalid link inertias by an isotropic one with the same trace.
+
+    Links with zero mass are left alone (they are massless frames). The trace is kept
+    so the repaired body has the same mean rotational inertia as the file claimed.
+
+    Returns:
+        The repaired URDF text and one line per repaired link.
+    """
+    repairs: list[str] = []
+
+    def fix_link(m: re.Match[str]) -> str:
+        head, name, body, tail = m.groups()
+        mass_m = re.search(r'<mass\s+value="([^"]+)"', body)
+        im = _INERTIA_RE.search(body)
+        if mass_m is None or im is None or float(mass_m.group(1)) <= 0.0:
+            return m.group(0)
+        v = {k: float(x) for k, x in re.findall(r'(\w+)="([^"]+)"', im.group(1))}
+        inertia = np.array(
+            [
+                [v["ixx"], v["ixy"], v["ixz"]],
+                [v["ixy"], v["iyy"], v["iyz"]],
+                [v["ixz"], v["iyz"], v["izz"]],
+            ]
+        )
+        if _inertia_is_valid(inertia):
+            return m.group(0)
+        d = max(np.trace(inertia) / 3.0, 1e-6)
+        new = f'<inertia ixx="{d:.9g}" ixy="0" ixz="0" iyy="{d:.9g}" iyz="0" izz="{d:.9g}"/>'
+        repairs.append(f"link '{name}': invalid inertia replaced by diag({d:.3g})")
+        return head + body[: im.start()] + new + body[im.end() :] + tail
+
+    return _LINK_RE.sub(fix_link, urdf), repairs
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("PRONGHORN_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "pronghorn"
+    )
+    path = Path(base)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        path = Path(tempfile.gettempdir()) / "pronghorn"
+        path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+_WARNED: set[str] = set()
+
+
+def _repaired_urdf(relative: str) -> tuple[str, list[str]]:
+    """Write the repaired URDF once to the cache and return its path (content-addressed)."""
+    text = _erd_file(relative).read_text()
+    fixed, repairs = repair_inertias(text)
+    digest = hashlib.sha256(fixed.encode()).hexdigest()[:12]
+    out = _cache_dir() / f"{Path(relative).stem}-{digest}.urdf"
+    if not out.exists():
+        tmp = out.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(fixed)
+        tmp.replace(out)
+    if repairs and relative not in _WARNED:
+        _WARNED.add(relative)
+        print(
+            f"pronghorn: warning: repaired {len(repairs)} invalid inertia(s) in {relative} "
+            f"(same file feeds Pinocchio and MuJoCo): " + "; ".join(repairs),
+            file=sys.stderr,
+        )
+    return str(out), repairs
+
+
+def _joint_limits(urdf: str, names: tuple[str, ...]) -> tuple[np.ndarray, ...]:
+    eff, lo, hi, vel = [], [], [], []
+    for n in names:
+        m = re.search(rf'<joint\s+name="{n}".*?<limit\s+([^/]*)/>', urdf, re.S)
+        if m is None:
+            raise ValueError(f"joint {n} has no <limit> in the URDF")
+        a = {k: float(x) for k, x in re.findall(r'(\w+)="([^"]+)"', m.group(1))}
+        eff.append(a["effort"])
+        lo.append(a["lower"])
+        hi.append(a["upper"])
+        vel.append(a["velocity"])
+    return np.array(eff), np.array(lo), np.array(hi), np.array(vel)
+
+
+def _anymal_c() -> RobotDescription:
+    path, repairs = _repaired_urdf("anymal_c_simple_description/urdf/anymal.urdf")
+    legs = ("LF", "LH", "RF", "RH")  # Pinocchio orders joints alphabetically by leg
+    joints = tuple(f"{leg}_{j}" for leg in legs for j in ("HAA", "HFE", "KFE"))
+    # The foot sphere (r = 3 cm) sits 2.25 cm above the FOOT frame: its centre is the point.
+    feet = tuple(ContactPoint(leg, f"{leg}_FOOT", (0.0, 0.0, 0.0225), 0.03, "foot") for leg in legs)
+    # Prongs: two spheres under the front of the torso, 6 cm below the base box.
+    prongs = (
+        ContactPoint("prong_left", "base", (0.20, 0.09, -0.12), 0.03, "prong"),
+        ContactPoint("prong_right", "base", (0.20, -0.09, -0.12), 0.03, "prong"),
+    )
+    q_stand = np.array([-0.1, 0.7, -1.0, -0.1, -0.7, 1.0, 0.1, 0.7, -1.0, 0.1, -0.7, 1.0])
+    eff, lo, hi, vel = _joint_limits(Path(path).read_text(), joints)
+    return RobotDescription(
+        name="anymal_c",
+        urdf_path=path,
+        joint_names=joints,
+        feet=feet,
+        prongs=prongs,
+        shank_frames={leg: f"{leg}_FOOT" for leg in legs},
+        q_stand=q_stand,
+        effort_limit=eff,
+        position_limit=(lo, hi),
+        velocity_limit=vel,
+        repairs=tuple(repairs),
+    )
+
+
+ROBOTS = {"anymal_c": _anymal_c}
+
+
+def load_robot(name: str = "anymal_c") -> RobotDescription:
+    """Return the description of a registered robot.
+
+    Raises:
+        KeyError: unknown robot name (the message lists the registered ones).
+    """
+    try:
+        factory = ROBOTS[name]
+    except KeyError:
+        raise KeyError(f"unknown robot '{name}' (valid: {', '.join(sorted(ROBOTS))})") from None
+    return factory()
