@@ -100,8 +100,15 @@ def robot_spec(robot: RobotDescription, contact: SimContactSettings | None = Non
             ctrlrange=[-limit, limit],
             gainprm=[1.0] + [0.0] * 9,
         )
-    spec.add_sensor(name="imu_acc", type=mujoco.mjtSensor.mjSENS_ACCELEROMETER, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=_imu_site(spec))
-    spec.add_sensor(name="imu_gyro", type=mujoco.mjtSensor.mjSENS_GYRO, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu")
+    spec.add_sensor(
+        name="imu_acc",
+        type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+        objtype=mujoco.mjtObj.mjOBJ_SITE,
+        objname=_imu_site(spec),
+    )
+    spec.add_sensor(
+        name="imu_gyro", type=mujoco.mjtSensor.mjSENS_GYRO, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu"
+    )
     return spec
 
 

@@ -1,0 +1,47 @@
+"""Build the C++ core's model and controller from a robot description."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from pronghorn import _core
+from pronghorn.model.description import RobotDescription, load_robot
+
+__all__ = ["core_model", "make_controller"]
+
+
+@lru_cache(maxsize=8)
+def _core_model_cached(name: str, urdf_path: str) -> _core.RobotModel:
+    robot = load_robot(name)
+    points = [(c.name, c.parent_frame, tuple(c.offset)) for c in robot.contact_points]
+    return _core.RobotModel(urdf_path, points)
+
+
+def core_model(robot: RobotDescription) -> _core.RobotModel:
+    """The core's Pinocchio model with the robot's contact points as frames (cached, read-only)."""
+    return _core_model_cached(robot.name, robot.urdf_path)
+
+
+def make_controller(
+    robot: RobotDescription,
+    control_rate: float = 400.0,
+    *,
+    mode: str = "prioritized",
+    mu: float = 0.6,
+) -> _core.WholeBodyController:
+    """A whole-body controller for ``robot``.
+
+    Args:
+        robot: Robot description.
+        control_rate: Control frequency [Hz].
+        mode: ``"prioritized"`` (exact lower-priority base task, default) or
+            ``"paper"`` (eq. 10 as printed).
+        mu: Friction coefficient used by the contact QP.
+    """
+    if mode not in ("prioritized", "paper"):
+        raise ValueError(f"unknown controller mode '{mode}' (valid: prioritized, paper)")
+    if not (10.0 <= control_rate <= 10000.0):
+        raise ValueError("control rate must be in [10, 10000] Hz")
+    return _core.WholeBodyController(
+        core_model(robot), control_period=1.0 / control_rate, prioritized_base=(mode == "prioritized"), mu=mu
+    )

@@ -1,0 +1,185 @@
+"""MuJoCo world: the robot of ``model.mjcf`` plus a scene, in Pinocchio conventions.
+
+The simulator speaks MuJoCo internally and Pinocchio at its interface:
+``q = [p_WB, quat_WB (x y z w), q_j]`` and ``v = [R_WBᵀ v_W, ω_B, q̇_j]`` with
+joints in Pinocchio order. MuJoCo's free joint uses the world-frame linear
+velocity and the body-frame angular velocity, and quaternions (w x y z).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from pronghorn.model.description import RobotDescription
+from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE, SimContactSettings, robot_spec
+
+__all__ = ["Simulator", "SceneBuilder", "flat_ground"]
+
+SceneBuilder = Callable[[mujoco.MjSpec], None]
+
+
+def flat_ground(spec: mujoco.MjSpec, friction: float = 0.8) -> None:
+    """A flat floor at z = 0."""
+    spec.worldbody.add_geom(
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[20, 20, 0.1],
+        contype=WORLD_CONTYPE,
+        conaffinity=WORLD_CONAFFINITY,
+        friction=[friction, 0.005, 0.0001],
+        rgba=[0.6, 0.6, 0.65, 1],
+    )
+
+
+@dataclass
+class _Index:
+    qpos: np.ndarray  # MuJoCo qpos address of each Pinocchio joint
+    dof: np.ndarray  # MuJoCo dof address of each Pinocchio joint
+    act: np.ndarray  # MuJoCo actuator of each Pinocchio joint
+
+
+class Simulator:
+    """MuJoCo physics of one robot in one scene.
+
+    Args:
+        robot: Robot description (its repaired URDF is compiled).
+        scene: Callables that add world geometry to the spec.
+        contact: Physics settings (timestep, noslip, cone, friction).
+    """
+
+    def __init__(
+        self,
+        robot: RobotDescription,
+        scene: list[SceneBuilder] | None = None,
+        contact: SimContactSettings | None = None,
+    ) -> None:
+        self.robot = robot
+        self.contact = contact or SimContactSettings()
+        spec = robot_spec(robot, self.contact)
+        for build in scene or [flat_ground]:
+            build(spec)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        names = robot.joint_names
+        self._idx = _Index(
+            qpos=np.array([m.jnt_qposadr[m.joint(n).id] for n in names]),
+            dof=np.array([m.jnt_dofadr[m.joint(n).id] for n in names]),
+            act=np.array([m.actuator(n).id for n in names]),
+        )
+        self.base_body = m.body("base").id
+        self.contact_geoms = {c.name: m.geom(f"contact_{c.name}").id for c in robot.contact_points}
+        self.contact_sites = {c.name: m.site(f"site_{c.name}").id for c in robot.contact_points}
+        self._tau_limit = robot.effort_limit.copy()
+
+    # ---------------------------------------------------------------- state
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return float(self.data.time)
+
+    @property
+    def timestep(self) -> float:
+        """Physics step [s]."""
+        return float(self.model.opt.timestep)
+
+    def set_state(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
+        """Set the simulator state from Pinocchio-convention q (nq) and v (nv)."""
+        d = self.data
+        d.qpos[0:3] = q[0:3]
+        d.qpos[3:7] = [q[6], q[3], q[4], q[5]]
+        d.qpos[self._idx.qpos] = q[7:]
+        d.qvel[:] = 0.0
+        if v is not None:
+            R = self.base_rotation()
+            d.qvel[0:3] = R @ v[0:3]
+            d.qvel[3:6] = v[3:6]
+            d.qvel[self._idx.dof] = v[6:]
+        mujoco.mj_forward(self.model, d)
+
+    def base_rotation(self) -> np.ndarray:
+        """R_WB (3 × 3) from the current qpos."""
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, self.data.qpos[3:7])
+        return R.reshape(3, 3)
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """True state in Pinocchio conventions: (q, v)."""
+        d = self.data
+        q = np.empty(7 + len(self._idx.qpos))
+        q[0:3] = d.qpos[0:3]
+        w, x, y, z = d.qpos[3:7]
+        quat = np.array([x, y, z, w])
+        q[3:7] = quat / np.linalg.norm(quat)
+        q[7:] = d.qpos[self._idx.qpos]
+        v = np.empty(6 + len(self._idx.dof))
+        v[0:3] = self.base_rotation().T @ d.qvel[0:3]
+        v[3:6] = d.qvel[3:6]
+        v[6:] = d.qvel[self._idx.dof]
+        return q, v
+
+    # ---------------------------------------------------------------- actuation
+    def apply(self, tau: np.ndarray) -> None:
+        """Joint torques (Pinocchio order), saturated at the effort limits here too."""
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != self._tau_limit.shape or not np.all(np.isfinite(tau)):
+            raise ValueError(f"torque must be {self._tau_limit.shape[0]} finite values")
+        self.data.ctrl[self._idx.act] = np.clip(tau, -self._tau_limit, self._tau_limit)
+
+    def applied_torque(self) -> np.ndarray:
+        """Torques the actuators actually apply (Pinocchio order)."""
+        return self.data.actuator_force[self._idx.act].copy()
+
+    def push_base(self, force_W: np.ndarray) -> None:
+        """External force on the base's centre of mass (world axes) until changed."""
+        self.data.xfrc_applied[self.base_body, 0:3] = force_W
+
+    def step(self, n: int = 1) -> None:
+        """Advance physics by n steps."""
+        mujoco.mj_step(self.model, self.data, nstep=n)
+
+    # ---------------------------------------------------------------- measurements
+    def site_position(self, contact: str) -> np.ndarray:
+        """World position of a contact point's sphere centre."""
+        return self.data.site_xpos[self.contact_sites[contact]].copy()
+
+    def site_rotation(self, contact: str) -> np.ndarray:
+        """World orientation of the body carrying a contact point's site."""
+        return self.data.site_xmat[self.contact_sites[contact]].reshape(3, 3).copy()
+
+    def contact_force(self, contact: str) -> np.ndarray:
+        """Total force (world axes) the environment applies on a contact sphere [N]."""
+        gid = self.contact_geoms[contact]
+        total = np.zeros(3)
+        f6 = np.zeros(6)
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            if gid not in (c.geom1, c.geom2):
+                continue
+            mujoco.mj_contactForce(self.model, self.data, i, f6)
+            frame = c.frame.reshape(3, 3)  # rows: normal, tangent1, tangent2 (world)
+            f_W = frame.T @ f6[:3]  # force on geom2 by geom1... sign fixed below
+            total += f_W if c.geom2 == gid else -f_W
+        return total
+
+    def in_contact(self, contact: str) -> bool:
+        """Whether the contact sphere touches anything."""
+        gid = self.contact_geoms[contact]
+        return any(
+            gid in (self.data.contact[i].geom1, self.data.contact[i].geom2) for i in range(self.data.ncon)
+        )
+
+    def robot_touches_world_except(self, allowed: set[str]) -> list[str]:
+        """Names of robot geoms other than the allowed contact spheres touching the world."""
+        allowed_ids = {self.contact_geoms[a] for a in allowed}
+        out = []
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            for g in (c.geom1, c.geom2):
+                if self.model.geom_bodyid[g] != 0 and g not in allowed_ids:
+                    out.append(self.model.geom(g).name or f"geom{g}")
+        return out

@@ -1,0 +1,25 @@
+import numpy as np
+import pytest
+
+from pronghorn.control import core_model
+from pronghorn.model import load_robot
+
+
+@pytest.fixture(scope="session")
+def robot():
+    return load_robot("anymal_c")
+
+
+@pytest.fixture(scope="session")
+def model(robot):
+    return core_model(robot)
+
+
+def random_state(robot, rng, base_z=0.55):
+    q = np.zeros(19)
+    q[0:3] = [0.1, -0.2, base_z] + 0.05 * rng.standard_normal(3)
+    quat = rng.standard_normal(4)
+    q[3:7] = quat / np.linalg.norm(quat)
+    q[7:] = robot.q_stand + 0.3 * rng.standard_normal(12)
+    v = rng.standard_normal(18)
+    return q, v
