@@ -160,8 +160,8 @@ int WholeBodyController::add_task(const std::string& frame, const std::array<boo
     *error = "too many tasks";
     return -1;
   }
-  if (priority != 0 && priority != 1) {
-    *error = "priority must be 0 (swing level) or 1 (base level)";
+  if (priority < 0 || priority >= kMaxLevels) {
+    *error = "priority must be in 0..3 (0 = highest: swing feet; 1 = base; lower levels below)";
     return -1;
   }
   int fid = model_->frame_id(frame);
@@ -334,34 +334,39 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   tmp_.noalias() += M_ * Pdot_v_;
   qdd0_ = Pdot_v_;
   qdd0_.noalias() -= A_ * tmp_;
-  // 4. tasks and the swing > base hierarchy
+  // 4. tasks and the strict hierarchy (level 0 = swing feet > level 1 = base > ...)
   evaluate_tasks();
-  stack_level(0, Js_, xdd_s_, ds_);
-  stack_level(1, Jb_, xdd_b_, db_);
   gamma_.setZero(nv_);
   Ns_.setIdentity(nv_, nv_);
-  if (ds_ > 0) {
-    JsA_.noalias() = Js_ * A_;
-    Phi_.noalias() = JsA_ * Js_.transpose();
-    inv_s_.compute(Phi_, opt_.damping, Lambda_s_);
-    Fs_.noalias() = Lambda_s_ * xdd_s_;
-    gamma_.noalias() = Js_.transpose() * Fs_;
-    BMat<kMaxNv, kMaxTaskDim> JsT_Ls = Js_.transpose() * Lambda_s_;
-    Ns_.noalias() -= JsT_Ls * JsA_;
-  }
-  if (db_ > 0) {
+  ds_ = 0;
+  bool first = true;
+  for (int level = 0; level < kMaxLevels; ++level) {
+    int d = 0;
+    stack_level(level, Jb_, xdd_b_, d);
+    if (d == 0) continue;
     JbA_.noalias() = Jb_ * A_;
-    BMat<kMaxNv, kMaxTaskDim> NsJbT = Ns_ * Jb_.transpose();
-    if (opt_.prioritized_base && ds_ > 0) {
-      Phi_.noalias() = JbA_ * NsJbT;
+    BMat<kMaxNv, kMaxTaskDim> NJt = Ns_ * Jb_.transpose();
+    const bool prioritized = opt_.prioritized_base || first;
+    if (prioritized) {
+      Phi_.noalias() = JbA_ * NJt;  // J A N Jᵀ (symmetric up to round-off)
       Phi_ = 0.5 * (Phi_ + Phi_.transpose()).eval();
       xdd_b_.noalias() -= JbA_ * gamma_;
     } else {
-      Phi_.noalias() = JbA_ * Jb_.transpose();
+      Phi_.noalias() = JbA_ * Jb_.transpose();  // eq. 10 as printed: the task's own Λ
     }
     inv_b_.compute(Phi_, opt_.damping, Lambda_b_);
     Fb_.noalias() = Lambda_b_ * xdd_b_;
-    gamma_.noalias() += NsJbT * Fb_;
+    gamma_.noalias() += NJt * Fb_;
+    // N ← N − N Jᵀ Λ J A N  (dynamically consistent null space of all levels so far)
+    BMat<kMaxTaskDim, kMaxNv> LJAN = Lambda_b_ * (JbA_ * Ns_);
+    Ns_.noalias() -= NJt * LJAN;
+    if (first) {
+      Js_ = Jb_;
+      Lambda_s_ = Lambda_b_;
+      ds_ = d;
+      swing_level_ = level;
+      first = false;
+    }
   }
   // τ_m = (Wᵀ B)⁺ Wᵀ Γ (minimum-norm, least squares when underactuated)
   G_ = W.bottomRows(nj_).transpose();  // m × nj
@@ -428,7 +433,7 @@ void WholeBodyController::update_force_estimates() {
   bool ready = ds_ > 0;
   int row = 0;
   for (auto& t : tasks_) {
-    if (!t.active || t.priority != 0) continue;
+    if (!t.active || t.priority != swing_level_) continue;
     const Vec6 acc = t.has_prev ? Vec6((t.velocity - t.prev_velocity) / dt) : t.acc_des;
     ready = ready && t.has_prev;
     t.prev_velocity = t.velocity;
@@ -440,7 +445,7 @@ void WholeBodyController::update_force_estimates() {
   const BVec<kMaxTaskDim> f = Lambda_s_ * diff;
   row = 0;
   for (auto& t : tasks_) {
-    if (!t.active || t.priority != 0) continue;
+    if (!t.active || t.priority != swing_level_) continue;
     Vec6 full = Vec6::Zero();
     for (int a = 0; a < 6; ++a)
       if (t.mask[static_cast<std::size_t>(a)]) full(a) = f(row++);
@@ -449,7 +454,7 @@ void WholeBodyController::update_force_estimates() {
 }
 
 BMat<kMaxTaskDim, kMaxNv> WholeBodyController::hierarchy_residual() const {
-  BMat<kMaxTaskDim, kMaxNv> R = Js_ * A_ * Ns_;
+  BMat<kMaxTaskDim, kMaxNv> R = Js_ * A_ * Ns_;  // N of all levels is also in null(J_s A)
   return R;
 }
 

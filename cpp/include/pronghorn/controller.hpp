@@ -6,7 +6,8 @@
 //   2. P = W Wᵀ from a rank-revealing QR of J_cᵀ; Ṗ v = −J_c⁺ J̇_c v.
 //   3. M_c⁻¹ P = W (Wᵀ M W)⁻¹ Wᵀ =: A  (block-triangular inverse of M_c = P M + I − P).
 //      Bias acceleration with τ = 0: q̈₀ = −M_c⁻¹(P h − Ṗ v) = Ṗ v − A (h + M Ṗ v).
-//   4. Swing level s (stacked, strict priority): Λ_s = (J_s A J_sᵀ)⁻¹,
+//   4. Levels in strict priority (level 0 = swing feet, 1 = base, 2.. lower; the
+//      paper has two). Swing level s (stacked): Λ_s = (J_s A J_sᵀ)⁻¹,
 //      F_s = Λ_s (ẍ_des,s − J_s q̈₀ − J̇_s v) = h_c,s + Λ_s ẍ_des,s,
 //      N_s = I − J_sᵀ Λ_s J_s A.
 //      Base level b: "paper" mode uses eq. 10 as printed (Λ_b of the base
@@ -32,6 +33,9 @@
 
 namespace pronghorn {
 
+/// Number of strict priority levels.
+constexpr int kMaxLevels = 4;
+
 struct ControllerOptions {
   double control_period = 1.0 / 400.0;  ///< [s], for the eq. 12 acceleration estimate
   double rank_tol = 1e-8;               ///< relative tolerance of the contact-rank QR
@@ -45,7 +49,7 @@ struct ControllerOptions {
 /// [x y z roll pitch yaw] (world axes).
 struct Task {
   int frame = -1;
-  int priority = 1;  ///< 0: swing level (high), 1: base level (low)
+  int priority = 1;  ///< 0: swing level (highest), 1: base level, 2..3: lower levels
   std::array<bool, 6> mask{true, true, true, true, true, true};
   bool active = true;
   int dim = 6;
@@ -138,7 +142,7 @@ class WholeBodyController {
   BVec<kMaxTaskDim> xdd_s_, xdd_b_, Fs_, Fb_;
   MatTask Phi_, Lambda_s_, Lambda_b_;
   DampedInverse inv_s_, inv_b_;
-  int ds_ = 0, db_ = 0;
+  int ds_ = 0, swing_level_ = 0;
   BMat<kMaxNv, kMaxNv> G_;  // Wᵀ B (m × nj)
   Eigen::CompleteOrthogonalDecomposition<BMat<kMaxNv, kMaxNv>> g_cod_;
   VecNv wt_gamma_;

@@ -1,0 +1,518 @@
+"""Record a simulation run to MCAP with ROS 2 message types and read it back into NumPy.
+
+The file is a rosbag2-style MCAP (profile ``ros2``): each channel has a ``ros2msg``
+schema holding the full message definition and CDR-encoded messages, so Foxglove,
+``mcap`` + ``mcap_ros2`` and ``rosbags`` decode it without this module.
+
+Topics, one message of each per :meth:`McapRecorder.write` call (tick):
+
+* ``/joint_states`` ``sensor_msgs/msg/JointState``: joint ``name``, ``position``,
+  ``velocity`` and ``effort`` (the joint torques ``tau``).
+* ``/base/pose`` ``geometry_msgs/msg/PoseStamped``, frame ``world``: ``p_WB`` and the
+  base orientation quaternion.
+* ``/base/twist`` ``geometry_msgs/msg/TwistStamped``, frame ``base``: the base linear
+  and angular velocity in the base frame (``v[0:6]`` in Pinocchio's convention).
+* ``/contacts/<name>/commanded`` and ``/contacts/<name>/actual``
+  ``geometry_msgs/msg/WrenchStamped``, frame ``world``: contact force in world axes
+  (N), torque zero. Written only on ticks where the contact is in the mapping.
+* ``/tasks/<name>/error`` ``geometry_msgs/msg/TwistStamped``, frame ``world``: a task
+  error ``[x y z roll pitch yaw]`` (m, rad) carried in a twist, ``linear`` = position
+  error, ``angular`` = rotation error. Written only on ticks where the task is present.
+
+Log time, publish time and header stamps are all the simulation time ``t``.
+
+Crash safety: messages go into chunks, and a chunk is closed and the file flushed
+every ``flush_every_s`` of simulation time (and when a chunk grows past about 1 MiB).
+Chunks always end on a tick boundary, so a file whose writer never finished (the
+process was killed) still holds every complete tick up to the last flush;
+:func:`read_log` reads such a file sequentially and warns that it is truncated. Such a
+file has no footer or index: the seeking ``mcap.reader.make_reader`` and
+``rosbags`` refuse it, ``mcap recover`` (the mcap CLI) can re-index it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import warnings
+from collections.abc import Mapping, Sequence
+from functools import cache
+from types import TracebackType
+from typing import Any, BinaryIO
+
+import numpy as np
+from mcap.exceptions import EndOfFile, UnsupportedCompressionError
+from mcap.records import Channel, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+from rosbags.typesys import Stores, get_typestore
+
+__all__ = ["McapRecorder", "read_log"]
+
+TOPIC_JOINT_STATES = "/joint_states"
+TOPIC_BASE_POSE = "/base/pose"
+TOPIC_BASE_TWIST = "/base/twist"
+
+_JOINT_STATE = "sensor_msgs/msg/JointState"
+_POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+_TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
+_WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
+
+_METADATA_NAME = "pronghorn"
+_FORMAT_VERSION = "1"
+
+# A chunk is closed at the end of the tick that makes it larger than this.
+_CHUNK_BYTES = 1 << 20
+# Per-message record overhead inside a chunk (opcode, lengths, ids, times) plus its index entry.
+_MESSAGE_OVERHEAD = 9 + 2 + 4 + 8 + 8 + 16
+
+# Topic name tokens: a letter, then letters, digits or underscores; "/" separates tokens.
+_NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*")
+_CONTACT_TOPIC_RE = re.compile(r"/contacts/(.+)/(commanded|actual)")
+_TASK_TOPIC_RE = re.compile(r"/tasks/(.+)/error")
+
+# Offered QoS as rosbag2 (Humble) records it: reliable, volatile, keep last 10; zero
+# durations are the RMW defaults. Lets ``ros2 bag play`` pick a QoS for each topic.
+_OFFERED_QOS = (
+    "- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n"
+    "  deadline:\n    sec: 0\n    nsec: 0\n  lifespan:\n    sec: 0\n    nsec: 0\n"
+    "  liveliness: 1\n  liveliness_lease_duration:\n    sec: 0\n    nsec: 0\n"
+    "  avoid_ros_namespace_conventions: false"
+)
+
+
+@cache
+def _typestore() -> Any:
+    return get_typestore(Stores.ROS2_HUMBLE)
+
+
+def _check_names(kind: str, names: Sequence[str], topic_safe: bool) -> list[str]:
+    if isinstance(names, str):
+        raise ValueError(f"{kind} must be a sequence of names, not a string")
+    out = [str(n) for n in names]
+    if len(set(out)) != len(out):
+        raise ValueError(f"{kind} has duplicates: {out}")
+    for n in out:
+        if not n:
+            raise ValueError(f"{kind} has an empty name")
+        if topic_safe and _NAME_RE.fullmatch(n) is None:
+            raise ValueError(f"{kind} entry {n!r} is not a valid ROS topic name token")
+    return out
+
+
+def _vector(what: str, x: Any, size: int, finite: bool) -> np.ndarray:
+    try:
+        a = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a numeric array of shape ({size},)") from None
+    if a.shape != (size,):
+        raise ValueError(f"{what} must have shape ({size},), got {a.shape}")
+    if finite and not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} has non-finite entries at {np.flatnonzero(~np.isfinite(a)).tolist()}")
+    return a
+
+
+class McapRecorder:
+    """Write one simulation run to an MCAP file, one tick per :meth:`write`.
+
+    Usable as a context manager; :meth:`close` writes the summary and index.
+
+    Args:
+        path: Output file (overwritten).
+        joint_names: Actuated joints in Pinocchio order (``q[7:]``, ``v[6:]``, ``tau``).
+        contact_names: Contacts whose forces may be recorded (topic name tokens).
+        task_names: Tasks whose errors may be recorded (topic name tokens, "/" allowed).
+        flush_every_s: Simulation time between closing a chunk and flushing the file;
+            a killed process loses at most this much of the recording.
+
+    Raises:
+        ValueError: Duplicate, empty or non-topic-safe names, or a non-positive
+            ``flush_every_s``.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        joint_names: Sequence[str],
+        contact_names: Sequence[str],
+        task_names: Sequence[str],
+        flush_every_s: float = 1.0,
+    ) -> None:
+        self._joint_names = _check_names("joint_names", joint_names, topic_safe=False)
+        self._contact_names = _check_names("contact_names", contact_names, topic_safe=True)
+        self._task_names = _check_names("task_names", task_names, topic_safe=True)
+        flush_every_s = float(flush_every_s)
+        if not (math.isfinite(flush_every_s) and flush_every_s > 0.0):
+            raise ValueError(f"flush_every_s must be positive and finite, got {flush_every_s}")
+        self._flush_every_s = flush_every_s
+        nj = len(self._joint_names)
+        self._nq, self._nv, self._nj = 7 + nj, 6 + nj, nj
+
+        ts = _typestore()
+        self._ts = ts
+        t = ts.types
+        self._Header = t["std_msgs/msg/Header"]
+        self._Time = t["builtin_interfaces/msg/Time"]
+        self._JointState = t[_JOINT_STATE]
+        self._PoseStamped = t[_POSE_STAMPED]
+        self._Pose = t["geometry_msgs/msg/Pose"]
+        self._Point = t["geometry_msgs/msg/Point"]
+        self._Quaternion = t["geometry_msgs/msg/Quaternion"]
+        self._TwistStamped = t[_TWIST_STAMPED]
+        self._Twist = t["geometry_msgs/msg/Twist"]
+        self._Vector3 = t["geometry_msgs/msg/Vector3"]
+        self._WrenchStamped = t[_WRENCH_STAMPED]
+        self._Wrench = t["geometry_msgs/msg/Wrench"]
+
+        self._file: BinaryIO | None = open(path, "wb")  # closed in close()
+        try:
+            self._writer: Writer | None = self._make_writer(self._file)
+            self._writer.start(profile="ros2", library="pronghorn.record.mcap_log")
+            self._writer.add_metadata(
+                _METADATA_NAME,
+                {
+                    "format_version": _FORMAT_VERSION,
+                    "joint_names": json.dumps(self._joint_names),
+                    "contact_names": json.dumps(self._contact_names),
+                    "task_names": json.dumps(self._task_names),
+                },
+            )
+            schema_ids = {
+                name: self._writer.register_schema(
+                    name, "ros2msg", ts.generate_msgdef(name, ros_version=2)[0].encode()
+                )
+                for name in (_JOINT_STATE, _POSE_STAMPED, _TWIST_STAMPED, _WRENCH_STAMPED)
+            }
+
+            def channel(topic: str, msgtype: str) -> int:
+                assert self._writer is not None
+                return self._writer.register_channel(
+                    topic, "cdr", schema_ids[msgtype], {"offered_qos_profiles": _OFFERED_QOS}
+                )
+
+            self._ch_joints = channel(TOPIC_JOINT_STATES, _JOINT_STATE)
+            self._ch_pose = channel(TOPIC_BASE_POSE, _POSE_STAMPED)
+            self._ch_twist = channel(TOPIC_BASE_TWIST, _TWIST_STAMPED)
+            self._ch_cmd = {
+                n: channel(f"/contacts/{n}/commanded", _WRENCH_STAMPED) for n in self._contact_names
+            }
+            self._ch_sim = {n: channel(f"/contacts/{n}/actual", _WRENCH_STAMPED) for n in self._contact_names}
+            self._ch_task = {n: channel(f"/tasks/{n}/error", _TWIST_STAMPED) for n in self._task_names}
+        except BaseException:
+            self._file.close()
+            self._file = None
+            self._writer = None
+            raise
+
+        self._last_ns: int | None = None
+        self._last_flush_t = 0.0
+        self._chunk_bytes = 0
+        self._seq = 0
+
+    @staticmethod
+    def _make_writer(stream: BinaryIO) -> Writer:
+        # Chunks are closed by this class on tick boundaries, never by the writer itself.
+        for compression in (CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE):
+            try:
+                return Writer(stream, chunk_size=1 << 62, compression=compression)
+            except UnsupportedCompressionError:
+                continue
+        raise AssertionError("unreachable: CompressionType.NONE is always supported")
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` has been called."""
+        return self._writer is None
+
+    def write(
+        self,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        tau: np.ndarray,
+        contact_cmd: Mapping[str, np.ndarray],
+        contact_sim: Mapping[str, np.ndarray],
+        task_error: Mapping[str, np.ndarray],
+    ) -> None:
+        """Record one tick. Nothing is written if any argument is rejected.
+
+        Args:
+            t: Simulation time (s), non-negative and increasing by at least 1 ns per tick.
+            q: ``[p_WB (3), quat x y z w (4), joint positions]``, finite.
+            v: ``[base linear velocity (3), base angular velocity (3), joint velocities]``,
+                base velocities in the base frame, finite.
+            tau: Joint torques, finite.
+            contact_cmd: Commanded contact force in world axes (N) per contact; a contact
+                not in the mapping is not written on this tick.
+            contact_sim: Contact force measured in simulation, same convention.
+            task_error: ``[x y z roll pitch yaw]`` error (m, rad) per task; a task not in
+                the mapping is not written on this tick.
+
+        Raises:
+            ValueError: The recorder is closed, ``t`` is not increasing, an array has the
+                wrong size, ``q``/``v``/``tau`` is not finite, or a name is unknown.
+        """
+        if self._writer is None:
+            raise ValueError("write() on a closed McapRecorder")
+        t = float(t)
+        if not (math.isfinite(t) and t >= 0.0):
+            raise ValueError(f"t must be finite and non-negative, got {t}")
+        ns = round(t * 1e9)
+        if self._last_ns is not None and ns <= self._last_ns:
+            raise ValueError(f"t must increase by at least 1 ns per tick: {t} after {self._last_ns * 1e-9}")
+        q = _vector("q", q, self._nq, finite=True)
+        v = _vector("v", v, self._nv, finite=True)
+        tau = _vector("tau", tau, self._nj, finite=True)
+        # Contact forces and task errors may be non-finite (e.g. a failed solve); they are
+        # written as they are and read back as NaN, like a missing entry.
+        cmd = self._named(contact_cmd, self._ch_cmd, "contact_cmd", 3)
+        sim = self._named(contact_sim, self._ch_sim, "contact_sim", 3)
+        err = self._named(task_error, self._ch_task, "task_error", 6)
+
+        ts = self._ts
+        stamp = self._Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        world = self._Header(stamp=stamp, frame_id="world")
+        V3 = self._Vector3
+        msgs: list[tuple[int, Any, str]] = [
+            (
+                self._ch_joints,
+                self._JointState(
+                    header=self._Header(stamp=stamp, frame_id=""),
+                    name=self._joint_names,
+                    position=q[7:].copy(),
+                    velocity=v[6:].copy(),
+                    effort=tau.copy(),
+                ),
+                _JOINT_STATE,
+            ),
+            (
+                self._ch_pose,
+                self._PoseStamped(
+                    header=world,
+                    pose=self._Pose(
+                        position=self._Point(x=q[0], y=q[1], z=q[2]),
+                        orientation=self._Quaternion(x=q[3], y=q[4], z=q[5], w=q[6]),
+                    ),
+                ),
+                _POSE_STAMPED,
+            ),
+            (
+                self._ch_twist,
+                self._TwistStamped(
+                    header=self._Header(stamp=stamp, frame_id="base"),
+                    twist=self._Twist(linear=V3(x=v[0], y=v[1], z=v[2]), angular=V3(x=v[3], y=v[4], z=v[5])),
+                ),
+                _TWIST_STAMPED,
+            ),
+        ]
+        zero = V3(x=0.0, y=0.0, z=0.0)
+        for forces in (cmd, sim):
+            for ch, f in forces:
+                wrench = self._Wrench(force=V3(x=f[0], y=f[1], z=f[2]), torque=zero)
+                msgs.append((ch, self._WrenchStamped(header=world, wrench=wrench), _WRENCH_STAMPED))
+        for ch, e in err:
+            # Task error as a twist: linear = position error (m), angular = rotation error (rad).
+            twist = self._Twist(linear=V3(x=e[0], y=e[1], z=e[2]), angular=V3(x=e[3], y=e[4], z=e[5]))
+            msgs.append((ch, self._TwistStamped(header=world, twist=twist), _TWIST_STAMPED))
+
+        datas = [(ch, bytes(ts.serialize_cdr(msg, typ))) for ch, msg, typ in msgs]
+        for ch, data in datas:
+            self._writer.add_message(ch, log_time=ns, data=data, publish_time=ns, sequence=self._seq)
+            self._chunk_bytes += len(data) + _MESSAGE_OVERHEAD
+        self._seq += 1
+
+        if self._last_ns is None:
+            self._last_flush_t = t  # the flush clock starts at the first tick
+        self._last_ns = ns
+        if t - self._last_flush_t >= self._flush_every_s:
+            self._flush()
+            self._last_flush_t = t
+        elif self._chunk_bytes > _CHUNK_BYTES:
+            self._flush()
+
+    def _named(
+        self, values: Mapping[str, np.ndarray], channels: Mapping[str, int], what: str, size: int
+    ) -> list[tuple[int, list[float]]]:
+        out = []
+        for name, x in values.items():
+            ch = channels.get(name)
+            if ch is None:
+                raise ValueError(f"{what} has unknown name {name!r}; known: {list(channels)}")
+            out.append((ch, _vector(f"{what}[{name!r}]", x, size, finite=False).tolist()))
+        return out
+
+    def _flush(self) -> None:
+        assert self._writer is not None
+        self._writer.flush()  # closes the open chunk and flushes the file object
+        self._chunk_bytes = 0
+
+    def flush(self) -> None:
+        """Close the open chunk and flush the file now (done every ``flush_every_s``)."""
+        if self._writer is not None:
+            self._flush()
+
+    def close(self) -> None:
+        """Write the last chunk, summary and footer, and close the file. Idempotent."""
+        writer, file = self._writer, self._file
+        self._writer = None
+        self._file = None
+        if writer is None or file is None:
+            return
+        try:
+            writer.finish()
+        finally:
+            file.close()
+
+    def __enter__(self) -> McapRecorder:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def read_log(path: str | os.PathLike) -> dict:
+    """Read a recording made by :class:`McapRecorder` into NumPy arrays.
+
+    Ticks are the ``/joint_states`` messages; every other topic is aligned to them by
+    exact timestamp, with NaN where a topic has no message at a tick. A file whose
+    writer never finished (no footer) is read up to its last complete chunk, with a
+    :class:`RuntimeWarning`.
+
+    Args:
+        path: The ``.mcap`` file.
+
+    Returns:
+        A dict with ``"t"`` (N,) simulation time (s); ``"q"`` (N, 7 + nj),
+        ``"v"`` (N, 6 + nj) and ``"tau"`` (N, nj) in the conventions of
+        :meth:`McapRecorder.write`; ``"joint_names"`` (list); ``"contact_cmd"`` and
+        ``"contact_sim"``: {name: (N, 3)}; ``"task_error"``: {name: (N, 6)}.
+
+    Raises:
+        ValueError: The file is not a recording of this format.
+        mcap.exceptions.McapError: The file is not MCAP or is corrupt (not merely cut short).
+    """
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    by_topic: dict[str, list[tuple[int, bytes]]] = {}
+    meta: dict[str, str] = {}
+    complete = False
+    with open(path, "rb") as f:
+        try:
+            for rec in StreamReader(f, validate_crcs=True).records:
+                if isinstance(rec, Message):
+                    ch = channels.get(rec.channel_id)
+                    if ch is None:
+                        raise ValueError(f"{path}: message on unknown channel {rec.channel_id}")
+                    by_topic.setdefault(ch.topic, []).append((rec.log_time, rec.data))
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                    by_topic.setdefault(rec.topic, [])
+                elif isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Metadata) and rec.name == _METADATA_NAME:
+                    meta = dict(rec.metadata)
+                elif isinstance(rec, Footer):
+                    complete = True
+        except EndOfFile:
+            pass
+    if not complete:
+        n = len(by_topic.get(TOPIC_JOINT_STATES, []))
+        warnings.warn(
+            f"{os.fspath(path)}: MCAP has no footer (writer did not finish); read {n} ticks "
+            "up to the last complete chunk",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+
+    expected = {
+        TOPIC_JOINT_STATES: _JOINT_STATE,
+        TOPIC_BASE_POSE: _POSE_STAMPED,
+        TOPIC_BASE_TWIST: _TWIST_STAMPED,
+    }
+    topic_type: dict[str, str] = {}
+    for ch in channels.values():
+        schema = schemas.get(ch.schema_id)
+        topic_type[ch.topic] = schema.name if schema is not None else ""
+    for topic, typ in expected.items():
+        if topic in topic_type and topic_type[topic] != typ:
+            raise ValueError(f"{path}: {topic} has type {topic_type[topic]!r}, expected {typ!r}")
+
+    ts = _typestore()
+    joints = sorted(by_topic.get(TOPIC_JOINT_STATES, []), key=lambda m: m[0])
+    t_ns = np.array([m[0] for m in joints], dtype=np.int64)
+    if len(np.unique(t_ns)) != len(t_ns):
+        raise ValueError(f"{path}: /joint_states has repeated timestamps")
+    index = {int(s): i for i, s in enumerate(t_ns)}
+    n = len(t_ns)
+
+    if "joint_names" in meta:
+        joint_names = list(json.loads(meta["joint_names"]))
+    elif joints:
+        joint_names = list(ts.deserialize_cdr(joints[0][1], _JOINT_STATE).name)
+    else:
+        joint_names = []
+    nj = len(joint_names)
+
+    q = np.full((n, 7 + nj), np.nan)
+    v = np.full((n, 6 + nj), np.nan)
+    tau = np.full((n, nj), np.nan)
+    for i, (_, data) in enumerate(joints):
+        js = ts.deserialize_cdr(data, _JOINT_STATE)
+        if len(js.position) != nj or len(js.velocity) != nj or len(js.effort) != nj:
+            raise ValueError(f"{path}: /joint_states message {i} does not have {nj} joints")
+        q[i, 7:] = js.position
+        v[i, 6:] = js.velocity
+        tau[i] = js.effort
+
+    def aligned(topic: str, typ: str, width: int, extract: Any) -> np.ndarray:
+        out = np.full((n, width), np.nan)
+        for stamp, data in by_topic.get(topic, []):
+            i = index.get(stamp)
+            if i is not None:
+                out[i] = extract(ts.deserialize_cdr(data, typ))
+        return out
+
+    def pose(m: Any) -> list[float]:
+        p, o = m.pose.position, m.pose.orientation
+        return [p.x, p.y, p.z, o.x, o.y, o.z, o.w]
+
+    def twist(m: Any) -> list[float]:
+        lin, ang = m.twist.linear, m.twist.angular
+        return [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z]
+
+    def force(m: Any) -> list[float]:
+        f = m.wrench.force
+        return [f.x, f.y, f.z]
+
+    q[:, :7] = aligned(TOPIC_BASE_POSE, _POSE_STAMPED, 7, pose)
+    v[:, :6] = aligned(TOPIC_BASE_TWIST, _TWIST_STAMPED, 6, twist)
+
+    contact_names = list(json.loads(meta["contact_names"])) if "contact_names" in meta else []
+    task_names = list(json.loads(meta["task_names"])) if "task_names" in meta else []
+    for topic in by_topic:  # channels not named in the metadata (e.g. a foreign writer)
+        if (m := _CONTACT_TOPIC_RE.fullmatch(topic)) and m.group(1) not in contact_names:
+            contact_names.append(m.group(1))
+        elif (m := _TASK_TOPIC_RE.fullmatch(topic)) and m.group(1) not in task_names:
+            task_names.append(m.group(1))
+
+    return {
+        "t": t_ns.astype(np.float64) * 1e-9,
+        "q": q,
+        "v": v,
+        "tau": tau,
+        "joint_names": joint_names,
+        "contact_cmd": {
+            c: aligned(f"/contacts/{c}/commanded", _WRENCH_STAMPED, 3, force) for c in contact_names
+        },
+        "contact_sim": {
+            c: aligned(f"/contacts/{c}/actual", _WRENCH_STAMPED, 3, force) for c in contact_names
+        },
+        "task_error": {k: aligned(f"/tasks/{k}/error", _TWIST_STAMPED, 6, twist) for k in task_names},
+    }

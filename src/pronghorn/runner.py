@@ -1,0 +1,186 @@
+"""Closed-loop simulation runner: state source → scenario (plan) → controller → safety → MuJoCo."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pronghorn import _core
+from pronghorn.control import core_model, make_controller
+from pronghorn.model import load_robot
+from pronghorn.model.mjcf import SimContactSettings
+from pronghorn.scenarios import get_scenario
+from pronghorn.scenarios.base import Context, Params
+from pronghorn.scenarios.common import shared_defaults
+from pronghorn.sim.world import Simulator
+
+__all__ = ["RunConfig", "RunResult", "TrueStateSource", "run"]
+
+
+class TrueStateSource:
+    """State source that reads the simulator's true state.
+
+    The estimator of a later issue implements the same ``read()``.
+    """
+
+    def __init__(self, sim: Simulator):
+        self.sim = sim
+
+    def read(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q, v) in Pinocchio conventions."""
+        return self.sim.state()
+
+
+@dataclass
+class RunConfig:
+    """What ``pronghorn run`` was asked to do."""
+
+    scenario: str
+    robot: str = "anymal_c"
+    duration: float | None = None
+    control_rate: float = 400.0
+    overrides: list[tuple[str, str]] = field(default_factory=list)
+    seed: int = 0
+    record: str | None = None
+    progress: bool = False
+
+
+@dataclass
+class RunResult:
+    """Outcome of a run: the metrics document of SCENARIOS.md and the context for plots."""
+
+    document: dict[str, Any]
+    ctx: Context
+    scenario: Any = None
+
+
+def build_params(scenario, overrides: list[tuple[str, str]]) -> Params:
+    """Defaults of the scenario plus shared groups, with --set overrides applied."""
+    defaults = shared_defaults()
+    defaults.update(scenario.default_params())
+    params = Params(defaults)
+    for key, value in overrides:
+        params.set(key, value)
+    return params
+
+
+def run(cfg: RunConfig) -> RunResult:
+    """Run one scenario headless; raises ValueError on bad configuration."""
+    scenario = get_scenario(cfg.scenario)
+    params = build_params(scenario, cfg.overrides)
+    if not (10.0 <= cfg.control_rate <= 4000.0):
+        raise ValueError("--control-rate must be in [10, 4000] Hz")
+    robot = load_robot(cfg.robot)
+    np.random.seed(cfg.seed)
+    # physics step: a divisor of the control period, at most sim.timestep (≥ 1 kHz physics)
+    n_sub = max(1, int(np.ceil(1.0 / (cfg.control_rate * params["sim.timestep"]) - 1e-9)))
+    dt_sim = 1.0 / (cfg.control_rate * n_sub)
+    contact = SimContactSettings(
+        timestep=dt_sim, noslip_iterations=params["sim.noslip_iterations"], friction=params["sim.friction"]
+    )
+    sim = Simulator(robot, scenario.scene(params), contact)
+    ctrl = make_controller(
+        robot, cfg.control_rate, mode=params["controller.mode"], mu=params["controller.mu"]
+    )
+    kin = _core.Kinematics(core_model(robot))
+    ctx = Context(robot=robot, sim=sim, ctrl=ctrl, kin=kin, params=params, control_rate=cfg.control_rate)
+    q0, v0 = scenario.initial_state(ctx)
+    sim.set_state(q0, v0)
+    scenario.setup(ctx)
+    source = TrueStateSource(sim)
+    duration = cfg.duration if cfg.duration is not None else scenario.duration(params)
+    if not (0.0 < duration <= 3600.0):
+        raise ValueError("--duration must be in (0, 3600] s")
+    n_ticks = int(round(duration * cfg.control_rate))
+    recorder = _open_recorder(cfg, robot, ctx) if cfg.record else None
+    tick_us = np.empty(n_ticks)
+    statuses = {"OK": 0, "QP_RELAXED": 0, "QP_FAILED": 0}
+    fell = False
+    wall0 = time.perf_counter()
+    last_progress = wall0
+    done = 0
+    try:
+        for i in range(n_ticks):
+            t = sim.time
+            t0 = time.perf_counter()
+            q, v = source.read()
+            scenario.update(ctx, t, q, v)
+            status = ctrl.compute(q, v)
+            tau = ctrl.tau
+            tick_us[i] = (time.perf_counter() - t0) * 1e6
+            statuses[status.name] += 1
+            ctx.record("status", int(status.value))
+            ctx.record("tau", tau)
+            ctx.record("t", t)
+            sim.apply(tau)
+            sim.step(n_sub)
+            scenario.observe(ctx, sim.time)
+            if recorder is not None:
+                _record_tick(recorder, ctx, sim, q, v, tau)
+            done = i + 1
+            if _fallen(sim):
+                fell = True
+                break
+            if cfg.progress and time.perf_counter() - last_progress > 0.5:
+                last_progress = time.perf_counter()
+                rtf = sim.time / (last_progress - wall0)
+                print(f"\r  {cfg.scenario}: t = {sim.time:6.2f} / {duration:.2f} s, {rtf:5.1f}x real time", end="",
+                      file=sys.stderr, flush=True)
+    finally:
+        if recorder is not None:
+            recorder.close()
+        if cfg.progress:
+            print("\r" + " " * 70 + "\r", end="", file=sys.stderr, flush=True)
+    wall = time.perf_counter() - wall0
+    metrics, success = scenario.evaluate(ctx)
+    metrics["qp_failures"] = statuses["QP_FAILED"]
+    metrics["qp_relaxed"] = statuses["QP_RELAXED"]
+    torques = ctx.series("tau")
+    metrics["max_torque_ratio"] = float(np.max(np.abs(torques) / robot.effort_limit)) if len(torques) else 0.0
+    success = bool(success and not fell and done == n_ticks)
+    ticks = tick_us[:done]
+    doc = {
+        "scenario": cfg.scenario,
+        "robot": cfg.robot,
+        "success": success,
+        "fell": fell,
+        "sim_time_s": round(sim.time, 6),
+        "control_rate_hz": cfg.control_rate,
+        "seed": cfg.seed,
+        "params": params.as_dict(),
+        "timing": {
+            "tick_us_median": float(np.median(ticks)) if done else 0.0,
+            "tick_us_p99": float(np.percentile(ticks, 99)) if done else 0.0,
+            "real_time_factor": float(sim.time / wall) if wall > 0 else 0.0,
+        },
+        "metrics": metrics,
+    }
+    return RunResult(doc, ctx, scenario)
+
+
+def _fallen(sim: Simulator) -> bool:
+    R = sim.base_rotation()
+    return bool(sim.data.qpos[2] < 0.08 or R[2, 2] < 0.3)
+
+
+def _open_recorder(cfg: RunConfig, robot, ctx: Context):
+    from pronghorn.record.mcap_log import McapRecorder
+
+    return McapRecorder(
+        cfg.record,
+        joint_names=list(robot.joint_names),
+        contact_names=[c.name for c in robot.contact_points],
+        task_names=list(ctx.tasks),
+    )
+
+
+def _record_tick(recorder, ctx: Context, sim: Simulator, q, v, tau) -> None:
+    lam = ctx.ctrl.contact_forces
+    cmd = {name: lam[3 * i : 3 * i + 3] for i, name in enumerate(ctx.contacts)}
+    actual = {c.name: sim.contact_force(c.name) for c in ctx.robot.contact_points if sim.in_contact(c.name)}
+    errors = {name: ctx.ctrl.task_error(i) for name, i in ctx.tasks.items()}
+    recorder.write(sim.time, q, v, tau, cmd, actual, errors)

@@ -1,0 +1,26 @@
+"""Scenario registry: every scenario of SCENARIOS.md that exists today."""
+
+from __future__ import annotations
+
+from pronghorn.scenarios.base import Scenario
+
+
+def _registry() -> dict[str, type[Scenario]]:
+    from pronghorn.scenarios.circle import Circle
+    from pronghorn.scenarios.prong import Prong, Prong2
+    from pronghorn.scenarios.stand import Stand
+
+    return {s.name: s for s in (Stand, Circle, Prong, Prong2)}
+
+
+def scenario_names() -> list[str]:
+    """Registered scenario names."""
+    return sorted(_registry())
+
+
+def get_scenario(name: str) -> Scenario:
+    """A fresh scenario instance; ``ValueError`` listing the valid names if unknown."""
+    reg = _registry()
+    if name not in reg:
+        raise ValueError(f"unknown scenario '{name}' (valid: {', '.join(sorted(reg))})")
+    return reg[name]()

@@ -1,0 +1,211 @@
+"""``circle`` (paper §IV-A, Figs. 3–6): LF foot held in 5D while the base circles.
+
+Phases: (1) on four feet, the base moves over the support triangle of LH, RF, RH
+and lowers; (2) LF leaves the contact set and its shank pose (5D, yaw relaxed)
+lifts the foot; (3) the foot is held fixed in the world while the base tracks a
+circle in x–y at constant height (feedforward velocity and acceleration).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from pronghorn.scenarios.base import Context, Scenario, min_jerk
+from pronghorn.scenarios.common import (
+    ZERO6,
+    add_base_tasks,
+    add_task,
+    foot_gains,
+    frame_pose,
+    rot_error,
+    rpy,
+    set_base_ref,
+    set_ref,
+    standing_state,
+    xyz,
+)
+from pronghorn.scenarios.plotting import save_figure, time_series
+
+FOOT = "LF"
+STANCE = ["LH", "RF", "RH"]
+MASK_5D = [True, True, True, True, True, False]  # yaw relaxed
+
+
+class Circle(Scenario):
+    name = "circle"
+    description = "LF foot held in 5D (yaw relaxed) while the base tracks a circle in x-y"
+
+    def default_params(self):
+        return {
+            "circle": {
+                "radius": 0.05,
+                "period": 4.0,
+                "laps": 3,
+                "lower": 0.06,
+                "lift": 0.08,
+                "shift_s": 1.5,
+                "lift_s": 1.0,
+            }
+        }
+
+    def _times(self, p):
+        t_lift = p["circle.shift_s"]
+        t_circle = t_lift + p["circle.lift_s"] + 0.25
+        t_end = t_circle + p["circle.laps"] * p["circle.period"]
+        return t_lift, t_circle, t_end
+
+    def duration(self, params):
+        return self._times(params)[2] + 0.25
+
+    def initial_state(self, ctx: Context):
+        q, v = standing_state(ctx)
+        self.q0 = q
+        self.p_base0 = q[0:3].copy()
+        feet = {f.name: frame_pose(ctx, q, f.name)[0] for f in ctx.robot.feet}
+        centroid = np.mean([feet[n] for n in STANCE], axis=0)
+        p = ctx.params
+        # circle centre over the support-triangle centroid; the circle starts at angle 0
+        self.center = np.array([centroid[0] - p["circle.radius"], centroid[1], q[2] - p["circle.lower"]])
+        self.p_start = self.center + np.array([p["circle.radius"], 0.0, 0.0])
+        self.p_foot0, self.R_foot0 = frame_pose(ctx, q, FOOT)
+        return q, v
+
+    def setup(self, ctx: Context) -> None:
+        add_base_tasks(ctx)
+        add_task(ctx, "LF", FOOT, MASK_5D, 0, foot_gains(ctx))
+        ctx.ctrl.set_task_active(ctx.tasks["LF"], False)
+        ctx.set_contacts([f.name for f in ctx.robot.feet])
+        self.lifted = False
+        # the MuJoCo site frame differs from the controller's by a constant rotation
+        ctx.sim.set_state(self.q0)
+        self.C_site = self.R_foot0.T @ ctx.sim.site_rotation(FOOT)
+
+    def base_reference(self, t):
+        p = ctx_params = self._p
+        t_lift, t_circle, t_end = self._times(p)
+        s, ds, dds = min_jerk(t, 0.0, t_lift)
+        pos = self.p_base0 + s * (self.p_start - self.p_base0)
+        vel = ds * (self.p_start - self.p_base0)
+        acc = dds * (self.p_start - self.p_base0)
+        if t >= t_circle:
+            w = 2 * np.pi / ctx_params["circle.period"]
+            phi = w * (min(t, t_end) - t_circle)
+            r = ctx_params["circle.radius"]
+            pos = self.center + r * np.array([np.cos(phi), np.sin(phi), 0.0])
+            if t < t_end:
+                vel = r * w * np.array([-np.sin(phi), np.cos(phi), 0.0])
+                acc = -r * w * w * np.array([np.cos(phi), np.sin(phi), 0.0])
+            else:
+                vel = acc = np.zeros(3)
+        return pos, vel, acc
+
+    def foot_reference(self, t):
+        t_lift = self._p["circle.shift_s"]
+        s, ds, dds = min_jerk(t, t_lift, t_lift + self._p["circle.lift_s"])
+        up = np.array([0.0, 0.0, self._p["circle.lift"]])
+        return self.p_foot0 + s * up, ds * up, dds * up
+
+    def update(self, ctx: Context, t, q, v) -> None:
+        self._p = ctx.params
+        pos, vel, acc = self.base_reference(t)
+        set_base_ref(ctx, pos, np.eye(3), np.r_[vel, 0, 0, 0], np.r_[acc, 0, 0, 0])
+        if not self.lifted and t >= ctx.params["circle.shift_s"]:
+            self.lifted = True
+            # the foot is held at the pose it has when it leaves the ground
+            self.p_foot0, self.R_foot0 = frame_pose(ctx, q, FOOT)
+            ctx.set_contacts(STANCE)
+            ctx.ctrl.set_task_active(ctx.tasks["LF"], True)
+        if self.lifted:
+            fp, fv, fa = self.foot_reference(t)
+            set_ref(ctx, "LF", fp, self.R_foot0, np.r_[fv, 0, 0, 0], np.r_[fa, 0, 0, 0])
+        self._ref = (pos, self.foot_reference(t)[0])
+
+    def observe(self, ctx: Context, t) -> None:
+        sim = ctx.sim
+        base_ref, foot_ref = self._ref
+        ctx.record("time", t)
+        ctx.record("base_pos", sim.data.qpos[0:3].copy())
+        ctx.record("base_ref", base_ref)
+        ctx.record("foot_pos", sim.site_position(FOOT))
+        ctx.record("foot_ref", foot_ref)
+        R_foot = sim.site_rotation(FOOT) @ self.C_site.T
+        ctx.record("foot_rot_err", rot_error(R_foot, self.R_foot0))
+        ctx.record("stance_pos", np.array([sim.site_position(n) for n in STANCE]))
+
+    def evaluate(self, ctx: Context):
+        p = ctx.params
+        t_lift, t_circle, t_end = self._times(p)
+        t = ctx.series("time")
+        hold = (t >= t_circle) & (t <= t_end)
+        if not hold.any():
+            return {"completed": False}, False
+        foot_err = (ctx.series("foot_pos") - ctx.series("foot_ref"))[hold]
+        rot_err = ctx.series("foot_rot_err")[hold]
+        base_err = (ctx.series("base_pos") - ctx.series("base_ref"))[hold]
+        stance = ctx.series("stance_pos")
+        lifted = t >= t_lift
+        slip = np.linalg.norm((stance[lifted] - stance[lifted][0])[:, :, 0:2], axis=2).max()
+        pos_max = np.abs(foot_err).max(axis=0)
+        rot_max = np.abs(rot_err).max(axis=0)
+        base_rms = float(np.sqrt(np.mean(np.sum(base_err**2, axis=1))))
+        metrics = {
+            "foot_pos_err_max_m": xyz(pos_max),
+            "foot_rot_err_max_rad": rpy(rot_max),
+            "base_pos_err_rms_m": base_rms,
+            "base_pos_err_rms_axis_m": xyz(np.sqrt(np.mean(base_err**2, axis=0))),
+            "max_stance_slip_m": float(slip),
+            "laps": int(p["circle.laps"]),
+            "completed": bool(t[-1] >= t_end),
+        }
+        ok = (
+            metrics["completed"]
+            and (pos_max <= 0.005).all()
+            and rot_max[0] <= 0.02
+            and rot_max[1] <= 0.02
+            and rot_max[2] > max(rot_max[0], rot_max[1])
+            and base_rms <= 0.010
+        )
+        return metrics, bool(ok)
+
+    def plots(self, ctx: Context, out_dir: str):
+        p = ctx.params
+        _, t_circle, t_end = self._times(p)
+        t = ctx.series("time")
+        shade = (t_circle, t_end)
+        paths = []
+        fig = time_series(
+            t,
+            np.c_[ctx.series("base_pos"), ctx.series("foot_pos")],
+            ["base x", "base y", "base z", "foot x", "foot y", "foot z"],
+            "position [m]",
+            "circle: base and LF foot positions (Fig. 3)",
+            shade,
+        )
+        paths.append(os.path.join(out_dir, "circle_positions.png"))
+        save_figure(fig, paths[-1])
+        fig = time_series(
+            t,
+            (ctx.series("foot_pos") - ctx.series("foot_ref")) * 1000,
+            ["x", "y", "z"],
+            "error [mm]",
+            "circle: LF foot position error (Fig. 4)",
+            shade,
+        )
+        paths.append(os.path.join(out_dir, "circle_foot_position_error.png"))
+        save_figure(fig, paths[-1])
+        fig = time_series(
+            t,
+            ctx.series("foot_rot_err"),
+            ["roll", "pitch", "yaw (relaxed)"],
+            "error [rad]",
+            "circle: LF foot orientation error (Fig. 5)",
+            shade,
+        )
+        paths.append(os.path.join(out_dir, "circle_foot_orientation_error.png"))
+        save_figure(fig, paths[-1])
+        return paths
+
+
+_ = ZERO6

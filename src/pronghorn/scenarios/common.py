@@ -1,0 +1,122 @@
+"""Pieces shared by the scenarios: standing start, base task, gains, metrics helpers."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pronghorn.scenarios.base import Context, quat_xyzw, rot_log
+
+ZERO6 = np.zeros(6)
+
+# Acceleration-level impedance gains (ẍ_des = ẍ_d − kd ė − kp e), per axis [x y z roll pitch yaw].
+CONTROLLER_DEFAULTS: dict[str, Any] = {
+    "mu": 0.6,
+    "mode": "prioritized",
+    "base_kp": 100.0,
+    "base_kd": 20.0,
+    "base_rot_kp": 100.0,
+    "base_rot_kd": 20.0,
+    "foot_kp": 400.0,
+    "foot_kd": 40.0,
+}
+SIM_DEFAULTS: dict[str, Any] = {"friction": 0.8, "noslip_iterations": 10, "timestep": 0.0005}
+
+
+def shared_defaults() -> dict[str, dict[str, Any]]:
+    """The ``controller`` and ``sim`` parameter groups."""
+    return {"controller": dict(CONTROLLER_DEFAULTS), "sim": dict(SIM_DEFAULTS)}
+
+
+def standing_state(ctx: Context) -> tuple[np.ndarray, np.ndarray]:
+    """Nominal stance with the foot spheres resting on z = 0."""
+    robot = ctx.robot
+    q = np.zeros(19)
+    q[6] = 1.0
+    q[7:] = robot.q_stand
+    ctx.kin.compute(q, np.zeros(18))
+    z = [ctx.kin.frame_pose(f.name)[0][2] - f.radius for f in robot.feet]
+    q[2] = -float(np.mean(z))
+    return q, np.zeros(18)
+
+
+def base_gains(ctx: Context) -> tuple[np.ndarray, np.ndarray]:
+    """Base task gains from the controller parameter group."""
+    p = ctx.params
+    kp = np.array([p["controller.base_kp"]] * 3 + [p["controller.base_rot_kp"]] * 3)
+    kd = np.array([p["controller.base_kd"]] * 3 + [p["controller.base_rot_kd"]] * 3)
+    return kp, kd
+
+
+def foot_gains(ctx: Context) -> tuple[np.ndarray, np.ndarray]:
+    """Foot / shank task gains."""
+    p = ctx.params
+    return np.full(6, p["controller.foot_kp"]), np.full(6, p["controller.foot_kd"])
+
+
+def add_task(ctx: Context, name: str, frame: str, mask: list[bool], priority: int, gains) -> int:
+    """Create a task, register it under ``name`` and set its gains."""
+    i = ctx.ctrl.add_task(frame, mask, priority)
+    ctx.ctrl.set_task_gains(i, *gains)
+    ctx.tasks[name] = i
+    return i
+
+
+def set_ref(ctx: Context, name: str, p: np.ndarray, R: np.ndarray, v=ZERO6, a=ZERO6) -> None:
+    """Reference of a registered task."""
+    ctx.ctrl.set_task_reference(ctx.tasks[name], p, quat_xyzw(R), v, a)
+
+
+def frame_pose(ctx: Context, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
+    """Pose of a frame at configuration q (kinematics of the core)."""
+    ctx.kin.compute(q, np.zeros(18))
+    p, R = ctx.kin.frame_pose(frame)
+    return np.array(p), np.array(R)
+
+
+def rot_error(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
+    """World-axis rotation error log(R R_dᵀ) = [roll, pitch, yaw] components."""
+    return rot_log(R @ R_d.T)
+
+
+def xyz(v: np.ndarray) -> dict[str, float]:
+    """Vector → {x, y, z} dict of floats."""
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def rpy(v: np.ndarray) -> dict[str, float]:
+    """Vector → {roll, pitch, yaw} dict of floats."""
+    return {"roll": float(v[0]), "pitch": float(v[1]), "yaw": float(v[2])}
+
+
+def pyramid_violation(lam: np.ndarray, mu: float) -> float:
+    """Largest violation of the 4-edge inner pyramid by λ* (flat contacts, normal +z) [N]."""
+    if lam.size == 0:
+        return 0.0
+    f = lam.reshape(-1, 3)
+    ms = mu / np.sqrt(2.0)
+    viol = np.concatenate([-f[:, 2], np.abs(f[:, 0]) - ms * f[:, 2], np.abs(f[:, 1]) - ms * f[:, 2]])
+    return float(max(0.0, viol.max()))
+
+
+def add_base_tasks(ctx: Context) -> list[str]:
+    """Base task(s). ``paper`` mode: one 6D base task (eq. 10 as printed). ``prioritized``
+    mode: base position at level 1 and base orientation at level 2, so that when the
+    swing level leaves the base fewer than 6 DoF (a 5D foot on three legs leaves 4),
+    the position is tracked exactly and the orientation takes what is left.
+    """
+    kp, kd = base_gains(ctx)
+    if ctx.params["controller.mode"] == "paper":
+        add_task(ctx, "base", "base", [True] * 6, 1, (kp, kd))
+        return ["base"]
+    add_task(ctx, "base", "base", [True, True, True, False, False, False], 1, (kp, kd))
+    add_task(ctx, "base_rot", "base", [False, False, False, True, True, True], 2, (kp, kd))
+    return ["base", "base_rot"]
+
+
+def set_base_ref(ctx: Context, p: np.ndarray, R: np.ndarray, v=ZERO6, a=ZERO6) -> None:
+    """Reference of the base task(s)."""
+    set_ref(ctx, "base", p, R, v, a)
+    if "base_rot" in ctx.tasks:
+        set_ref(ctx, "base_rot", p, R, v, a)

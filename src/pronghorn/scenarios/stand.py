@@ -1,0 +1,72 @@
+"""``stand``: four feet, hold the nominal pose; optional lateral push on the base."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from pronghorn.scenarios.base import Context, Scenario
+from pronghorn.scenarios.common import add_task, base_gains, rot_error, set_ref, standing_state
+from pronghorn.scenarios.plotting import save_figure, time_series
+
+
+class Stand(Scenario):
+    name = "stand"
+    description = "four feet, hold the nominal pose; optional lateral push (stand.push_n, stand.push_s)"
+
+    def default_params(self):
+        return {"stand": {"push_n": 0.0, "push_s": 0.2, "push_at": 1.0, "recover_tol_m": 0.01, "recover_s": 2.0}}
+
+    def duration(self, params):
+        return params["stand.push_at"] + params["stand.push_s"] + params["stand.recover_s"] + 1.0
+
+    def initial_state(self, ctx: Context):
+        q, v = standing_state(ctx)
+        self.p_ref = q[0:3].copy()
+        self.R_ref = np.eye(3)
+        return q, v
+
+    def setup(self, ctx: Context) -> None:
+        add_task(ctx, "base", "base", [True] * 6, 1, base_gains(ctx))
+        ctx.set_contacts([f.name for f in ctx.robot.feet])
+        set_ref(ctx, "base", self.p_ref, self.R_ref)
+
+    def update(self, ctx: Context, t, q, v) -> None:
+        p = ctx.params
+        t0, t1 = p["stand.push_at"], p["stand.push_at"] + p["stand.push_s"]
+        ctx.sim.push_base(np.array([0.0, p["stand.push_n"], 0.0]) if t0 <= t < t1 else np.zeros(3))
+
+    def observe(self, ctx: Context, t) -> None:
+        d = ctx.sim.data
+        ctx.record("time", t)
+        ctx.record("base_pos", d.qpos[0:3].copy())
+        ctx.record("base_rot_err", rot_error(ctx.sim.base_rotation(), self.R_ref))
+
+    def evaluate(self, ctx: Context):
+        p = ctx.params
+        t = ctx.series("time")
+        err = ctx.series("base_pos") - self.p_ref
+        norm = np.linalg.norm(err, axis=1)
+        rot = np.linalg.norm(ctx.series("base_rot_err"), axis=1)
+        push_end = p["stand.push_at"] + p["stand.push_s"]
+        after = t >= push_end
+        outside = np.nonzero(after & (norm > p["stand.recover_tol_m"]))[0]
+        recovery = float(t[outside[-1]] - push_end) if len(outside) else 0.0
+        metrics = {
+            "base_pos_err_rms_m": float(np.sqrt(np.mean(norm**2))),
+            "base_pos_err_max_m": float(norm.max()),
+            "base_rot_err_rms_rad": float(np.sqrt(np.mean(rot**2))),
+            "recovery_time_s": recovery,
+            "final_base_pos_err_m": float(norm[-1]),
+        }
+        ok = recovery <= p["stand.recover_s"] and t[-1] >= push_end + p["stand.recover_s"]
+        return metrics, bool(ok)
+
+    def plots(self, ctx: Context, out_dir: str):
+        t = ctx.series("time")
+        err = ctx.series("base_pos") - self.p_ref
+        path = os.path.join(out_dir, "stand_base_error.png")
+        fig = time_series(t, err * 1000, ["x", "y", "z"], "base position error [mm]", "stand: base position error")
+        save_figure(fig, path)
+        return [path]

@@ -1,0 +1,195 @@
+import shutil
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+from pronghorn.record import McapRecorder, read_log
+
+JOINTS = [f"{leg}_{j}" for leg in ("LF", "RF", "LH", "RH") for j in ("HAA", "HFE", "KFE")]
+CONTACTS = ["LF_FOOT", "RF_FOOT", "LH_FOOT", "RH_FOOT"]
+TASKS = ["base", "arm/ee"]
+DT = 0.0025
+
+
+def synthetic(n=200, seed=0):
+    """Ticks of random data; contact i is missing on some ticks, a task on others."""
+    rng = np.random.default_rng(seed)
+    ticks = []
+    for k in range(n):
+        q = np.concatenate([rng.standard_normal(3), rng.standard_normal(4), rng.standard_normal(12)])
+        q[3:7] /= np.linalg.norm(q[3:7])
+        cmd = {c: rng.standard_normal(3) * 100 for i, c in enumerate(CONTACTS) if (k + i) % 5 != 0}
+        sim = {c: rng.standard_normal(3) * 100 for i, c in enumerate(CONTACTS) if (k + 2 * i) % 7 != 0}
+        err = {"base": rng.standard_normal(6)}
+        if k % 3:
+            err["arm/ee"] = rng.standard_normal(6)
+        ticks.append(
+            dict(
+                t=k * DT,
+                q=q,
+                v=rng.standard_normal(18),
+                tau=rng.standard_normal(12),
+                contact_cmd=cmd,
+                contact_sim=sim,
+                task_error=err,
+            )
+        )
+    return ticks
+
+
+def expected(ticks, key, name, width):
+    return np.array([tk[key][name] if name in tk[key] else np.full(width, np.nan) for tk in ticks])
+
+
+def check_equal(log, ticks):
+    n = len(ticks)
+    assert log["joint_names"] == JOINTS
+    np.testing.assert_allclose(log["t"], [tk["t"] for tk in ticks], rtol=0, atol=1e-12)
+    for key, width in (("q", 19), ("v", 18), ("tau", 12)):
+        assert log[key].shape == (n, width)
+        np.testing.assert_array_equal(log[key], [tk[key] for tk in ticks])
+    for key, names, width in (
+        ("contact_cmd", CONTACTS, 3),
+        ("contact_sim", CONTACTS, 3),
+        ("task_error", TASKS, 6),
+    ):
+        assert list(log[key]) == names
+        for name in names:
+            assert log[key][name].shape == (n, width)
+            # equal_nan: NaN exactly where the name was missing from the mapping
+            np.testing.assert_array_equal(log[key][name], expected(ticks, key, name, width))
+
+
+@pytest.fixture(scope="module")
+def ticks():
+    return synthetic()
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory, ticks):
+    path = tmp_path_factory.mktemp("mcap") / "run.mcap"
+    with McapRecorder(path, JOINTS, CONTACTS, TASKS) as rec:
+        for tk in ticks:
+            rec.write(**tk)
+    return path
+
+
+def test_round_trip(recording, ticks):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a finished file reads without the truncation warning
+        log = read_log(recording)
+    check_equal(log, ticks)
+    assert np.isnan(log["contact_cmd"]["LF_FOOT"][0]).all()  # (k + 0) % 5 == 0 at k = 0
+    assert not np.isnan(log["contact_cmd"]["RF_FOOT"][0]).any()
+
+
+def test_decode_with_mcap_ros2(recording, ticks):
+    with open(recording, "rb") as f:
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        msgs = list(reader.iter_decoded_messages(topics=["/joint_states"]))
+        assert len(msgs) == len(ticks)
+        schema, channel, message, js = msgs[10]
+        assert schema.encoding == "ros2msg" and schema.name == "sensor_msgs/msg/JointState"
+        assert channel.message_encoding == "cdr"
+        assert list(js.name) == JOINTS
+        np.testing.assert_array_equal(js.position, ticks[10]["q"][7:])
+        np.testing.assert_array_equal(js.effort, ticks[10]["tau"])
+        assert message.log_time == round(ticks[10]["t"] * 1e9)
+        assert js.header.stamp.sec * 10**9 + js.header.stamp.nanosec == message.log_time
+
+        f.seek(0)
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        (*_, pose), *_ = reader.iter_decoded_messages(topics=["/base/pose"])
+        assert pose.header.frame_id == "world"
+        o = pose.pose.orientation
+        np.testing.assert_array_equal([o.x, o.y, o.z, o.w], ticks[0]["q"][3:7])
+
+
+def test_decode_with_rosbags(recording, ticks):
+    # rosbags 0.11.9 reads a bare .mcap file (no rosbag2 directory / metadata.yaml needed),
+    # but only a finished one: it needs the footer and summary.
+    with AnyReader([Path(recording)]) as reader:
+        topics = reader.topics
+        assert topics["/joint_states"].msgtype == "sensor_msgs/msg/JointState"
+        assert topics["/joint_states"].msgcount == len(ticks)
+        assert topics["/contacts/LF_FOOT/commanded"].msgtype == "geometry_msgs/msg/WrenchStamped"
+        conns = [c for c in reader.connections if c.topic == "/contacts/RF_FOOT/actual"]
+        forces = []
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            assert msg.header.frame_id == "world"
+            forces.append([msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z])
+    want = [tk["contact_sim"]["RF_FOOT"] for tk in ticks if "RF_FOOT" in tk["contact_sim"]]
+    np.testing.assert_array_equal(forces, want)
+
+
+def test_crash_safety(tmp_path, ticks):
+    path, copy = tmp_path / "live.mcap", tmp_path / "killed.mcap"
+    flush_every_s = 0.1
+    rec = McapRecorder(path, JOINTS, CONTACTS, TASKS, flush_every_s=flush_every_s)
+    for tk in ticks[:150]:
+        rec.write(**tk)
+    # The flush clock starts at the first tick; the file is flushed after each tick with
+    # t - t_last_flush >= flush_every_s. The last such tick is the last one on disk for sure.
+    t_last, last_flushed_tick = ticks[0]["t"], -1
+    for k, tk in enumerate(ticks[:150]):
+        if tk["t"] - t_last >= flush_every_s:
+            t_last, last_flushed_tick = tk["t"], k
+    assert last_flushed_tick > 0
+    # kill -9: copy the bytes on disk while the writer is still open, never calling close()
+    shutil.copyfile(path, copy)
+    assert copy.stat().st_size > 0
+
+    with pytest.warns(RuntimeWarning, match="no footer"):
+        log = read_log(copy)
+    n = len(log["t"])
+    assert last_flushed_tick + 1 <= n <= 150
+    check_equal(log, ticks[:n])
+
+    # the stock seeking reader needs the footer: this is why read_log reads sequentially
+    with open(copy, "rb") as f, pytest.raises(Exception):  # noqa: B017 - any error will do
+        list(make_reader(f).iter_messages())
+    rec.close()
+    rec.close()  # idempotent
+    check_equal(read_log(path), ticks[:150])
+
+
+def test_bad_input(tmp_path, ticks):
+    good = ticks[0]
+    with McapRecorder(tmp_path / "bad.mcap", JOINTS, CONTACTS, TASKS) as rec:
+        bad_args = [
+            dict(q=good["q"][:18]),
+            dict(v=np.zeros(19)),
+            dict(tau=np.zeros((12, 1))),
+            dict(q=np.where(np.arange(19) == 8, np.nan, good["q"])),
+            dict(v=np.full(18, np.inf)),
+            dict(tau=np.array(["a"] * 12)),
+            dict(contact_cmd={"LF_FOOT": np.zeros(6)}),
+            dict(contact_sim={"NOSE": np.zeros(3)}),
+            dict(task_error={"base": np.zeros(3)}),
+            dict(t=float("nan")),
+            dict(t=-1.0),
+        ]
+        for bad in bad_args:
+            with pytest.raises(ValueError):
+                rec.write(**{**good, **bad})
+        rec.write(**good)
+        with pytest.raises(ValueError, match="increase"):
+            rec.write(**good)  # same t again
+    with pytest.raises(ValueError, match="closed"):
+        rec.write(**ticks[1])
+    # rejected ticks wrote nothing
+    check_equal(read_log(tmp_path / "bad.mcap"), ticks[:1])
+
+    with pytest.raises(ValueError):
+        McapRecorder(tmp_path / "x.mcap", JOINTS, ["bad name"], TASKS)
+    with pytest.raises(ValueError):
+        McapRecorder(tmp_path / "x.mcap", JOINTS + JOINTS[:1], CONTACTS, TASKS)
+    with pytest.raises(ValueError):
+        McapRecorder(tmp_path / "x.mcap", JOINTS, CONTACTS, TASKS, flush_every_s=0.0)
