@@ -43,8 +43,8 @@ std::shared_ptr<RobotModel> make_model() {
   std::vector<ContactPointSpec> pts;
   for (const char* leg : {"LF", "LH", "RF", "RH"})
     pts.push_back({leg, std::string(leg) + "_FOOT", Vec3(0, 0, 0.0225)});
-  pts.push_back({"prong_left", "base", Vec3(0.20, 0.09, -0.12)});
-  pts.push_back({"prong_right", "base", Vec3(0.20, -0.09, -0.12)});
+  pts.push_back({"prong_left", "base", Vec3(0.22, 0.09, -0.20)});
+  pts.push_back({"prong_right", "base", Vec3(0.22, -0.09, -0.20)});
   return std::make_shared<RobotModel>(urdf, pts);
 }
 

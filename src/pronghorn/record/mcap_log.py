@@ -32,10 +32,12 @@ file has no footer or index: the seeking ``mcap.reader.make_reader`` and
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
 import re
+import struct
 import warnings
 from collections.abc import Mapping, Sequence
 from functools import cache
@@ -44,8 +46,10 @@ from typing import Any, BinaryIO
 
 import numpy as np
 from mcap.exceptions import EndOfFile, UnsupportedCompressionError
-from mcap.records import Channel, Footer, Message, Metadata, Schema
+from mcap.opcode import Opcode
+from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
+from mcap.writer import MCAP0_MAGIC as _MAGIC
 from mcap.writer import CompressionType, Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -72,6 +76,7 @@ _MESSAGE_OVERHEAD = 9 + 2 + 4 + 8 + 8 + 16
 _NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*")
 _CONTACT_TOPIC_RE = re.compile(r"/contacts/(.+)/(commanded|actual)")
 _TASK_TOPIC_RE = re.compile(r"/tasks/(.+)/error")
+_RECORD_PREFIX = struct.Struct("<BQ")  # MCAP record: opcode, body length
 
 # Offered QoS as rosbag2 (Humble) records it: reliable, volatile, keep last 10; zero
 # durations are the RMW defaults. Lets ``ros2 bag play`` pick a QoS for each topic.
@@ -377,6 +382,27 @@ class McapRecorder:
         self.close()
 
 
+def _complete_records(data: bytes, name: str) -> tuple[int, bool]:
+    """Length of the prefix of ``data`` made of whole MCAP records, and whether it has a footer.
+
+    A writer killed mid-write leaves a partial record at the end, on which the mcap
+    stream reader fails in several ways; cutting it off first leaves only ``EndOfFile``.
+    """
+    if not data.startswith(_MAGIC):
+        if _MAGIC.startswith(data):  # killed before the header reached the disk
+            return 0, False
+        raise ValueError(f"{name}: not an MCAP file")
+    pos, size = len(_MAGIC), len(data)
+    while pos + 9 <= size:
+        opcode, length = _RECORD_PREFIX.unpack_from(data, pos)
+        if pos + 9 + length > size:
+            break
+        pos += 9 + length
+        if opcode == Opcode.FOOTER:
+            return pos, data[pos:] == _MAGIC
+    return pos, False
+
+
 def read_log(path: str | os.PathLike) -> dict:
     """Read a recording made by :class:`McapRecorder` into NumPy arrays.
 
@@ -395,17 +421,22 @@ def read_log(path: str | os.PathLike) -> dict:
         ``"contact_sim"``: {name: (N, 3)}; ``"task_error"``: {name: (N, 6)}.
 
     Raises:
-        ValueError: The file is not a recording of this format.
-        mcap.exceptions.McapError: The file is not MCAP or is corrupt (not merely cut short).
+        ValueError: The file is not MCAP or not a recording of this format.
+        mcap.exceptions.McapError: The file is corrupt (not merely cut short), e.g. a
+            chunk CRC mismatch.
     """
+    with open(path, "rb") as f:
+        data = f.read()
+    end, complete = _complete_records(data, os.fspath(path))
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     by_topic: dict[str, list[tuple[int, bytes]]] = {}
     meta: dict[str, str] = {}
-    complete = False
-    with open(path, "rb") as f:
+    stop = ""
+    if end > 0:
+        reader = StreamReader(io.BytesIO(data if complete else data[:end]), validate_crcs=True)
         try:
-            for rec in StreamReader(f, validate_crcs=True).records:
+            for rec in reader.records:
                 if isinstance(rec, Message):
                     ch = channels.get(rec.channel_id)
                     if ch is None:
@@ -418,15 +449,18 @@ def read_log(path: str | os.PathLike) -> dict:
                     schemas[rec.id] = rec
                 elif isinstance(rec, Metadata) and rec.name == _METADATA_NAME:
                     meta = dict(rec.metadata)
-                elif isinstance(rec, Footer):
-                    complete = True
         except EndOfFile:
-            pass
+            if complete:
+                raise
+        except Exception as e:  # an unfinished file ends where it stops parsing
+            if complete:
+                raise
+            stop = f", stopped at a damaged record ({type(e).__name__}: {e})"
+    del data
     if not complete:
-        n = len(by_topic.get(TOPIC_JOINT_STATES, []))
         warnings.warn(
-            f"{os.fspath(path)}: MCAP has no footer (writer did not finish); read {n} ticks "
-            "up to the last complete chunk",
+            f"{os.fspath(path)}: MCAP has no footer (writer did not finish); read "
+            f"{len(by_topic.get(TOPIC_JOINT_STATES, []))} ticks up to the last complete chunk{stop}",
             RuntimeWarning,
             stacklevel=2,
         )
