@@ -25,9 +25,9 @@ void raise_if(bool ok, const std::string& error) {
 
 template <int N>
 Eigen::Matrix<double, N, 1> fixed(const Eigen::Ref<const Eigen::VectorXd>& x, const char* what) {
-  if (x.size() != N) throw nb::value_error((std::string(what) + ": expected " + std::to_string(N) + " values, got " +
-                                            std::to_string(x.size()))
-                                               .c_str());
+  if (x.size() != N)
+    throw nb::value_error(
+        (std::string(what) + ": expected " + std::to_string(N) + " values, got " + std::to_string(x.size())).c_str());
   return x;
 }
 
@@ -48,8 +48,8 @@ std::array<bool, 6> mask_from(const std::vector<bool>& m) {
 void check_state(const RobotModel& m, const Eigen::Ref<const Eigen::VectorXd>& q,
                  const Eigen::Ref<const Eigen::VectorXd>& v) {
   if (q.size() != m.nq() || v.size() != m.nv())
-    throw nb::value_error(("q and v must have sizes " + std::to_string(m.nq()) + " and " + std::to_string(m.nv()))
-                              .c_str());
+    throw nb::value_error(
+        ("q and v must have sizes " + std::to_string(m.nq()) + " and " + std::to_string(m.nv())).c_str());
   if (!q.allFinite() || !v.allFinite()) throw nb::value_error("q or v contains NaN or Inf");
 }
 
@@ -86,14 +86,16 @@ NB_MODULE(_core, m) {
           [](RobotModel* self, const std::string& urdf,
              const std::vector<std::tuple<std::string, std::string, std::array<double, 3>>>& points) {
             std::vector<ContactPointSpec> specs;
-            for (const auto& [name, parent, off] : points) specs.push_back({name, parent, Vec3(off[0], off[1], off[2])});
+            for (const auto& [name, parent, off] : points)
+              specs.push_back({name, parent, Vec3(off[0], off[1], off[2])});
             try {
               new (self) RobotModel(urdf, specs);
             } catch (const std::exception& e) {
               throw nb::value_error(e.what());
             }
           },
-          "urdf_path"_a, "points"_a, "Load a URDF with a free-flyer root and add contact points (name, parent_frame, offset).")
+          "urdf_path"_a, "points"_a,
+          "Load a URDF with a free-flyer root and add contact points (name, parent_frame, offset).")
       .def_prop_ro("nq", &RobotModel::nq)
       .def_prop_ro("nv", &RobotModel::nv)
       .def_prop_ro("nj", &RobotModel::nj)
@@ -113,9 +115,7 @@ NB_MODULE(_core, m) {
   nb::class_<Evaluator>(m, "Kinematics", "Evaluate M, h, Jacobians, drifts and poses at a state (tests and tools).")
       .def(
           "__init__",
-          [](Evaluator* self, std::shared_ptr<RobotModel> model) {
-            new (self) Evaluator{model, model->make_data()};
-          },
+          [](Evaluator* self, std::shared_ptr<RobotModel> model) { new (self) Evaluator{model, model->make_data()}; },
           "model"_a)
       .def(
           "compute",
@@ -135,7 +135,8 @@ NB_MODULE(_core, m) {
           },
           "frame"_a, "6 × nv LOCAL_WORLD_ALIGNED Jacobian.")
       .def(
-          "frame_drift", [](Evaluator& e, const std::string& name) {
+          "frame_drift",
+          [](Evaluator& e, const std::string& name) {
             return Eigen::VectorXd(e.model->frame_drift(frame_or_raise(*e.model, name), *e.data));
           },
           "frame"_a, "J̇ v: classical linear and angular acceleration at zero q̈ (world axes).")
@@ -176,8 +177,8 @@ NB_MODULE(_core, m) {
               throw nb::value_error(err.c_str());
             }
           },
-          "model"_a, "control_period"_a = 1.0 / 400.0, "prioritized_base"_a = true, "mu"_a = 0.6,
-          "damping"_a = 1e-3, "f_min"_a = 0.0)
+          "model"_a, "control_period"_a = 1.0 / 400.0, "prioritized_base"_a = true, "mu"_a = 0.6, "damping"_a = 1e-3,
+          "f_min"_a = 0.0)
       .def(
           "set_contacts",
           [](WholeBodyController& c, const std::vector<std::string>& names) {
@@ -191,7 +192,8 @@ NB_MODULE(_core, m) {
             if (normals.rows() != c.num_contacts() || normals.cols() != 3)
               throw nb::value_error("contact normals must be k × 3 for the k active contacts");
             std::string err;
-            for (int i = 0; i < c.num_contacts(); ++i) raise_if(c.set_contact_normal(i, normals.row(i).transpose(), &err), err);
+            for (int i = 0; i < c.num_contacts(); ++i)
+              raise_if(c.set_contact_normal(i, normals.row(i).transpose(), &err), err);
           },
           "normals"_a)
       .def(
@@ -262,8 +264,9 @@ NB_MODULE(_core, m) {
       .def_prop_ro("tau", [](const WholeBodyController& c) { return Eigen::VectorXd(c.tau()); })
       .def_prop_ro("tau_m", [](const WholeBodyController& c) { return Eigen::VectorXd(c.tau_m()); })
       .def_prop_ro("tau_c", [](const WholeBodyController& c) { return Eigen::VectorXd(c.tau_c()); })
-      .def_prop_ro("contact_forces", [](const WholeBodyController& c) { return Eigen::VectorXd(c.lambda()); },
-                   "λ* (3k, world axes), the controller's contact-force estimate.")
+      .def_prop_ro(
+          "contact_forces", [](const WholeBodyController& c) { return Eigen::VectorXd(c.lambda()); },
+          "λ* (3k, world axes), the controller's contact-force estimate.")
       .def_prop_ro("qdd", [](const WholeBodyController& c) { return Eigen::VectorXd(c.qdd()); })
       .def_prop_ro("contact_rank", &WholeBodyController::contact_rank)
       .def_prop_ro("num_contacts", &WholeBodyController::num_contacts)

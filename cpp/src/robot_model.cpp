@@ -75,9 +75,7 @@ double RobotModel::total_mass() const {
   return mass;
 }
 
-std::shared_ptr<KinematicsData> RobotModel::make_data() const {
-  return std::make_shared<KinematicsData>(impl_->model);
-}
+std::shared_ptr<KinematicsData> RobotModel::make_data() const { return std::make_shared<KinematicsData>(impl_->model); }
 
 void RobotModel::compute(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v,
                          KinematicsData& d) const {
@@ -99,7 +97,7 @@ void RobotModel::frame_jacobian(int fid, KinematicsData& d, Eigen::Ref<BMat<6, k
 
 Vec6 RobotModel::frame_drift(int fid, const KinematicsData& d) const {
   const auto acc = pin::getFrameClassicalAcceleration(impl_->model, d.data, static_cast<pin::FrameIndex>(fid),
-                                                     pin::LOCAL_WORLD_ALIGNED);
+                                                      pin::LOCAL_WORLD_ALIGNED);
   Vec6 out;
   out << acc.linear(), acc.angular();
   return out;
@@ -112,8 +110,8 @@ void RobotModel::frame_pose(int fid, const KinematicsData& d, Vec3& p_W, Mat3& R
 }
 
 Vec6 RobotModel::frame_velocity(int fid, const KinematicsData& d) const {
-  const auto vel = pin::getFrameVelocity(impl_->model, d.data, static_cast<pin::FrameIndex>(fid),
-                                        pin::LOCAL_WORLD_ALIGNED);
+  const auto vel =
+      pin::getFrameVelocity(impl_->model, d.data, static_cast<pin::FrameIndex>(fid), pin::LOCAL_WORLD_ALIGNED);
   Vec6 out;
   out << vel.linear(), vel.angular();
   return out;

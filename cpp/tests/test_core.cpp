@@ -4,12 +4,11 @@
 // `python -m pronghorn.model` writes); `make test` sets it.
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <atomic>
 #include <cstdlib>
 #include <new>
 #include <random>
-
-#include <Eigen/Geometry>
 
 #include "pronghorn/controller.hpp"
 
@@ -41,8 +40,7 @@ std::shared_ptr<RobotModel> make_model() {
   const char* urdf = std::getenv("PRONGHORN_URDF");
   if (!urdf) throw std::runtime_error("set PRONGHORN_URDF to the repaired ANYmal C URDF");
   std::vector<ContactPointSpec> pts;
-  for (const char* leg : {"LF", "LH", "RF", "RH"})
-    pts.push_back({leg, std::string(leg) + "_FOOT", Vec3(0, 0, 0.0225)});
+  for (const char* leg : {"LF", "LH", "RF", "RH"}) pts.push_back({leg, std::string(leg) + "_FOOT", Vec3(0, 0, 0.0225)});
   pts.push_back({"prong_left", "base", Vec3(0.22, 0.09, -0.20)});
   pts.push_back({"prong_right", "base", Vec3(0.22, -0.09, -0.20)});
   return std::make_shared<RobotModel>(urdf, pts);
@@ -67,8 +65,8 @@ struct Fixture : ::testing::Test {
     v = Eigen::VectorXd::Zero(18);
     for (int i = 0; i < 18; ++i) v(i) = 0.2 * n(rng);
     // reference 2 cm away so the tasks do work
-    ASSERT_TRUE(ctrl->set_task_reference(base, Vec3(0.02, -0.01, 0.53), Mat3::Identity(), Vec6::Zero(), Vec6::Zero(),
-                                         &err));
+    ASSERT_TRUE(
+        ctrl->set_task_reference(base, Vec3(0.02, -0.01, 0.53), Mat3::Identity(), Vec6::Zero(), Vec6::Zero(), &err));
   }
   std::shared_ptr<RobotModel> model;
   std::unique_ptr<WholeBodyController> ctrl;
@@ -89,7 +87,7 @@ void expect_projector_identities(const WholeBodyController& c, const BMat<kMaxCo
 }
 
 BMat<kMaxContactDim, kMaxNv> contact_jacobian(const RobotModel& m, const std::vector<std::string>& names,
-                                             const Eigen::VectorXd& q, const Eigen::VectorXd& v) {
+                                              const Eigen::VectorXd& q, const Eigen::VectorXd& v) {
   auto d = m.make_data();
   m.compute(q, v, *d);
   BMat<kMaxContactDim, kMaxNv> Jc(3 * static_cast<int>(names.size()), 18);
@@ -120,8 +118,9 @@ TEST_F(Fixture, ProjectorIdentitiesForEveryContactSet) {
 }
 
 TEST_F(Fixture, OutputClosesTheFullDynamicsAndDecouples) {
-  for (const std::vector<std::string>& names :
-       {std::vector<std::string>{"LF", "LH", "RF", "RH"}, {"LH", "RF", "RH"}, {"prong_left", "prong_right", "LH", "RH"}}) {
+  for (const std::vector<std::string>& names : {std::vector<std::string>{"LF", "LH", "RF", "RH"},
+                                                {"LH", "RF", "RH"},
+                                                {"prong_left", "prong_right", "LH", "RH"}}) {
     std::string err;
     ASSERT_TRUE(ctrl->set_contacts(names, &err)) << err;
     const Status s = ctrl->compute(q, Eigen::VectorXd::Zero(18));

@@ -32,7 +32,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--metrics", metavar="FILE.json")
     r.add_argument("--record", metavar="FILE.mcap")
     r.add_argument("--plots", metavar="DIR")
-    r.add_argument("--viewer", action="store_true", help="replay the run in the MuJoCo viewer (needs a display)")
+    r.add_argument(
+        "--viewer", action="store_true", help="replay the run in the MuJoCo viewer (needs a display)"
+    )
     r.add_argument("--seed", type=int, default=0)
     pl = sub.add_parser("plot", help="redraw the figures from a recording")
     pl.add_argument("file")
@@ -89,11 +91,16 @@ def _cmd_run(args) -> int:
 
 
 def _print_summary(doc) -> None:
-    print(f"{doc['scenario']} ({doc['robot']}): {'SUCCESS' if doc['success'] else 'FAILED'}"
-          f"{'  (fell)' if doc['fell'] else ''}")
+    print(
+        f"{doc['scenario']} ({doc['robot']}): {'SUCCESS' if doc['success'] else 'FAILED'}"
+        f"{'  (fell)' if doc['fell'] else ''}"
+    )
     tm = doc["timing"]
-    print(f"  sim {doc['sim_time_s']:.2f} s at {doc['control_rate_hz']:.0f} Hz; tick median "
-          f"{tm['tick_us_median']:.0f} us, p99 {tm['tick_us_p99']:.0f} us; {tm['real_time_factor']:.1f}x real time")
+    print(
+        f"  sim {doc['sim_time_s']:.2f} s at {doc['control_rate_hz']:.0f} Hz; "
+        f"tick median {tm['tick_us_median']:.0f} us, p99 {tm['tick_us_p99']:.0f} us; "
+        f"{tm['real_time_factor']:.1f}x real time"
+    )
     for k, v in doc["metrics"].items():
         if isinstance(v, dict):
             v = ", ".join(f"{a}={b:.4g}" if isinstance(b, float) else f"{a}={b}" for a, b in v.items())

@@ -128,8 +128,12 @@ def run(cfg: RunConfig) -> RunResult:
             if cfg.progress and time.perf_counter() - last_progress > 0.5:
                 last_progress = time.perf_counter()
                 rtf = sim.time / (last_progress - wall0)
-                print(f"\r  {cfg.scenario}: t = {sim.time:6.2f} / {duration:.2f} s, {rtf:5.1f}x real time", end="",
-                      file=sys.stderr, flush=True)
+                print(
+                    f"\r  {cfg.scenario}: t = {sim.time:6.2f} / {duration:.2f} s, {rtf:5.1f}x real time",
+                    end="",
+                    file=sys.stderr,
+                    flush=True,
+                )
     finally:
         if recorder is not None:
             recorder.close()

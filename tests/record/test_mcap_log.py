@@ -4,7 +4,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mcap.reader import make_reader
+from mcap.exceptions import EndOfFile
+from mcap.reader import NonSeekingReader, make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
@@ -152,9 +153,16 @@ def test_crash_safety(tmp_path, ticks):
     assert last_flushed_tick + 1 <= n <= 150
     check_equal(log, ticks[:n])
 
-    # the stock seeking reader needs the footer: this is why read_log reads sequentially
-    with open(copy, "rb") as f, pytest.raises(Exception):  # noqa: B017 - any error will do
-        list(make_reader(f).iter_messages())
+    # An independent reader decodes the unfinished file too, read sequentially: the stock
+    # seeking make_reader(f).iter_messages() looks for the footer first and fails on it.
+    with open(copy, "rb") as f:
+        reader = NonSeekingReader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        positions = []
+        with pytest.raises(EndOfFile):
+            for _, _, _, js in reader.iter_decoded_messages(topics=["/joint_states"], log_time_order=False):
+                positions.append(js.position)
+    np.testing.assert_array_equal(positions, log["q"][:, 7:])
+
     rec.close()
     rec.close()  # idempotent
     check_equal(read_log(path), ticks[:150])
@@ -193,3 +201,23 @@ def test_bad_input(tmp_path, ticks):
         McapRecorder(tmp_path / "x.mcap", JOINTS + JOINTS[:1], CONTACTS, TASKS)
     with pytest.raises(ValueError):
         McapRecorder(tmp_path / "x.mcap", JOINTS, CONTACTS, TASKS, flush_every_s=0.0)
+
+
+def test_cut_anywhere(tmp_path, ticks):
+    """A file cut at any byte (a partial record at the end) reads as a prefix of the ticks."""
+    path = tmp_path / "full.mcap"
+    with McapRecorder(path, JOINTS, CONTACTS, TASKS, flush_every_s=0.05) as rec:
+        for tk in ticks:
+            rec.write(**tk)
+    data = path.read_bytes()
+    cut_path = tmp_path / "cut.mcap"
+    seen = set()
+    for cut in np.linspace(0, len(data) - 1, 60).astype(int):
+        cut_path.write_bytes(data[:cut])
+        with pytest.warns(RuntimeWarning, match="no footer"):
+            log = read_log(cut_path)
+        n = len(log["t"])
+        seen.add(n)
+        if n:
+            check_equal(log, ticks[:n])
+    assert len(seen) > 5 and max(seen) == len(ticks)  # the summary is after the last chunk

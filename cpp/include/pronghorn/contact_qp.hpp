@@ -55,19 +55,16 @@ class ContactQp {
 
   /// Hard QP. Jc: 3k × nv, normals: k × 3 (unit), r0: nv, tau_m: nj.
   /// On success writes lambda (3k) and tau_c (nj).
-  QpOutcome solve_hard(int k, const BMat<kMaxContactDim, kMaxNv>& Jc,
-                       const BMat<kMaxContacts, 3>& normals, const VecNv& r0,
-                       const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max,
-                       const Settings& s, BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c);
+  QpOutcome solve_hard(int k, const BMat<kMaxContactDim, kMaxNv>& Jc, const BMat<kMaxContacts, 3>& normals,
+                       const VecNv& r0, const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max, const Settings& s,
+                       BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c);
 
   /// Relaxed QP. E_tau = Uᵀ(M A B − B) (r × nj), E_lambda = −Uᵀ J_cᵀ (r × 3k),
   /// e = −Uᵀ r0 (r), G = Wᵀ B (m × nj).
-  QpOutcome solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_tau,
-                          const BMat<kMaxNv, kMaxContactDim>& E_lambda,
-                          const VecNv& e, const BMat<kMaxNv, kMaxNv>& G,
-                          const BMat<kMaxContacts, 3>& normals,
-                          const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max,
-                          const Settings& s, BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c);
+  QpOutcome solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_tau, const BMat<kMaxNv, kMaxContactDim>& E_lambda,
+                          const VecNv& e, const BMat<kMaxNv, kMaxNv>& G, const BMat<kMaxContacts, 3>& normals,
+                          const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max, const Settings& s,
+                          BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c);
 
   /// Iterations of the last solve.
   int last_iterations() const { return last_iter_; }

@@ -91,11 +91,11 @@ class WholeBodyController {
   Status compute(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v);
 
   // ---- outputs of the last tick ----
-  const BVec<kMaxNv>& tau() const { return tau_; }        ///< nj, saturated
-  const BVec<kMaxNv>& tau_m() const { return tau_m_; }    ///< nj
-  const BVec<kMaxNv>& tau_c() const { return tau_c_; }    ///< nj
+  const BVec<kMaxNv>& tau() const { return tau_; }                ///< nj, saturated
+  const BVec<kMaxNv>& tau_m() const { return tau_m_; }            ///< nj
+  const BVec<kMaxNv>& tau_c() const { return tau_c_; }            ///< nj
   const BVec<kMaxContactDim>& lambda() const { return lambda_; }  ///< 3k, world axes
-  const VecNv& qdd() const { return qdd_; }               ///< nv, commanded acceleration
+  const VecNv& qdd() const { return qdd_; }                       ///< nv, commanded acceleration
   int contact_rank() const { return proj_.rank(); }
   int num_contacts() const { return k_; }
   const std::vector<int>& contacts() const { return contacts_; }

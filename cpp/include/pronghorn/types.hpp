@@ -33,13 +33,13 @@ using Vec6 = Eigen::Matrix<double, 6, 1>;
 /// Result of a controller tick. Anything but kOk or kQpRelaxed means the
 /// output torque is a fallback that the safety layer must look at.
 enum class Status : std::int32_t {
-  kOk = 0,            ///< hard QP solved
-  kQpRelaxed = 1,     ///< hard QP failed; relaxed QP (P B tau_c = 0 softened) solved
-  kQpFailed = 2,      ///< both QPs failed; tau = saturated tau_m, lambda = 0
-  kBadSize = 3,       ///< input of the wrong size
-  kNonFinite = 4,     ///< NaN or Inf in an input
-  kBadQuaternion = 5, ///< base quaternion far from unit norm
-  kNotReady = 6,      ///< compute() called before any task was set up
+  kOk = 0,             ///< hard QP solved
+  kQpRelaxed = 1,      ///< hard QP failed; relaxed QP (P B tau_c = 0 softened) solved
+  kQpFailed = 2,       ///< both QPs failed; tau = saturated tau_m, lambda = 0
+  kBadSize = 3,        ///< input of the wrong size
+  kNonFinite = 4,      ///< NaN or Inf in an input
+  kBadQuaternion = 5,  ///< base quaternion far from unit norm
+  kNotReady = 6,       ///< compute() called before any task was set up
 };
 
 /// One-line human-readable reason for a status.

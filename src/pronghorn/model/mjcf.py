@@ -91,7 +91,7 @@ def robot_spec(robot: RobotDescription, contact: SimContactSettings | None = Non
     for g in list(spec.geoms):
         if g.type == mujoco.mjtGeom.mjGEOM_SPHERE and not g.name.startswith("contact_"):
             spec.delete(g)
-    for name, limit in zip(robot.joint_names, robot.effort_limit):
+    for name, limit in zip(robot.joint_names, robot.effort_limit, strict=True):
         spec.add_actuator(
             name=name,
             target=name,

@@ -403,6 +403,16 @@ def _complete_records(data: bytes, name: str) -> tuple[int, bool]:
     return pos, False
 
 
+def _names_from_metadata(meta: Mapping[str, str], key: str) -> list[str] | None:
+    try:
+        names = json.loads(meta[key])
+    except (KeyError, ValueError):
+        return None
+    if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+        return None
+    return names
+
+
 def read_log(path: str | os.PathLike) -> dict:
     """Read a recording made by :class:`McapRecorder` into NumPy arrays.
 
@@ -486,12 +496,9 @@ def read_log(path: str | os.PathLike) -> dict:
     index = {int(s): i for i, s in enumerate(t_ns)}
     n = len(t_ns)
 
-    if "joint_names" in meta:
-        joint_names = list(json.loads(meta["joint_names"]))
-    elif joints:
-        joint_names = list(ts.deserialize_cdr(joints[0][1], _JOINT_STATE).name)
-    else:
-        joint_names = []
+    joint_names = _names_from_metadata(meta, "joint_names")
+    if joint_names is None:
+        joint_names = list(ts.deserialize_cdr(joints[0][1], _JOINT_STATE).name) if joints else []
     nj = len(joint_names)
 
     q = np.full((n, 7 + nj), np.nan)
@@ -528,8 +535,8 @@ def read_log(path: str | os.PathLike) -> dict:
     q[:, :7] = aligned(TOPIC_BASE_POSE, _POSE_STAMPED, 7, pose)
     v[:, :6] = aligned(TOPIC_BASE_TWIST, _TWIST_STAMPED, 6, twist)
 
-    contact_names = list(json.loads(meta["contact_names"])) if "contact_names" in meta else []
-    task_names = list(json.loads(meta["task_names"])) if "task_names" in meta else []
+    contact_names = _names_from_metadata(meta, "contact_names") or []
+    task_names = _names_from_metadata(meta, "task_names") or []
     for topic in by_topic:  # channels not named in the metadata (e.g. a foreign writer)
         if (m := _CONTACT_TOPIC_RE.fullmatch(topic)) and m.group(1) not in contact_names:
             contact_names.append(m.group(1))

@@ -41,7 +41,11 @@ def _leg_ik(model, data, q, foot_frame: str, target: np.ndarray, joints: slice) 
     sl = slice(7 + joints.start, 7 + joints.stop)
     start = q[sl].copy()
     sign = np.sign(start[2]) or -1.0  # keep the knee direction of the nominal stance
-    for guess in (start, np.array([start[0], -sign * 1.0, sign * 2.0]), np.array([start[0], -sign * 0.3, sign * 1.2])):
+    for guess in (
+        start,
+        np.array([start[0], -sign * 1.0, sign * 2.0]),
+        np.array([start[0], -sign * 0.3, sign * 1.2]),
+    ):
         q[sl] = guess
         for _ in range(300):
             pin.framesForwardKinematics(model, data, q)
@@ -86,8 +90,13 @@ class _ProneBase(Scenario):
             parent = model.getFrameId(c.parent_frame)
             f = model.frames[parent]
             model.addFrame(
-                pin.Frame(c.name, f.parentJoint, parent, f.placement * pin.SE3(np.eye(3), np.array(c.offset)),
-                          pin.FrameType.OP_FRAME)
+                pin.Frame(
+                    c.name,
+                    f.parentJoint,
+                    parent,
+                    f.placement * pin.SE3(np.eye(3), np.array(c.offset)),
+                    pin.FrameType.OP_FRAME,
+                )
             )
         data = model.createData()
         R = rot_exp(np.array([p[f"{g}.roll"], 0, 0])) @ rot_exp(np.array([0, p[f"{g}.pitch"], 0]))
@@ -147,8 +156,14 @@ class _ProneBase(Scenario):
             # lower the torso on four feet until the prong touches (from the simulation)
             s, ds, dds = min_jerk(t, 0.0, p[f"{g}.lower_s"])
             drop = np.array([0.0, 0.0, -(p[f"{g}.clearance"] + 0.01)])
-            set_ref(ctx, "base", self.p_base0 + s * drop, self.R0, np.r_[ds * drop, 0, 0, 0],
-                    np.r_[dds * drop, 0, 0, 0])
+            set_ref(
+                ctx,
+                "base",
+                self.p_base0 + s * drop,
+                self.R0,
+                np.r_[ds * drop, 0, 0, 0],
+                np.r_[dds * drop, 0, 0, 0],
+            )
             if all(ctx.sim.in_contact(n) for n in self.prongs) or t >= p[f"{g}.lower_s"]:
                 self._go_prone(ctx, t, q)
         if self.prone:
@@ -268,20 +283,36 @@ class _ProneBase(Scenario):
             return []
         paths = [os.path.join(out_dir, f"{self.name}_orientation_error.png")]
         save_figure(
-            time_series(t, ctx.series("rot_err"), ["roll", "pitch", "yaw"], "error [rad]",
-                        f"{self.name}: torso orientation error about the prong (Fig. 7)", self._times(ctx.params)),
+            time_series(
+                t,
+                ctx.series("rot_err"),
+                ["roll", "pitch", "yaw"],
+                "error [rad]",
+                f"{self.name}: torso orientation error about the prong (Fig. 7)",
+                self._times(ctx.params),
+            ),
             paths[-1],
         )
         paths.append(os.path.join(out_dir, f"{self.name}_fore_feet_error.png"))
         save_figure(
-            time_series(t, np.linalg.norm(ctx.series("fore_err"), axis=2) * 1000, FORE, "error [mm]",
-                        f"{self.name}: fore feet position error"),
+            time_series(
+                t,
+                np.linalg.norm(ctx.series("fore_err"), axis=2) * 1000,
+                FORE,
+                "error [mm]",
+                f"{self.name}: fore feet position error",
+            ),
             paths[-1],
         )
         paths.append(os.path.join(out_dir, f"{self.name}_normal_forces.png"))
         save_figure(
-            time_series(t, ctx.series("lambda_z"), self.prongs + REAR, "λ*_z [N]",
-                        f"{self.name}: commanded normal forces"),
+            time_series(
+                t,
+                ctx.series("lambda_z"),
+                self.prongs + REAR,
+                "λ*_z [N]",
+                f"{self.name}: commanded normal forces",
+            ),
             paths[-1],
         )
         return paths
@@ -289,7 +320,9 @@ class _ProneBase(Scenario):
 
 class Prong(_ProneBase):
     name = "prong"
-    description = "torso on one prong + rear feet; fore feet held in the air; roll, pitch, yaw about the prong"
+    description = (
+        "torso on one prong + rear feet; fore feet held in the air; roll, pitch, yaw about the prong"
+    )
     prongs = ["prong_left"]
     group = "prong"
     expected_rank = 9
@@ -304,7 +337,9 @@ class Prong(_ProneBase):
 
 class Prong2(_ProneBase):
     name = "prong2"
-    description = "torso on both prongs + rear feet (rank 11); pitches about the prong axis while the fore feet move"
+    description = (
+        "torso on both prongs + rear feet (rank 11); pitches about the prong axis while the fore feet move"
+    )
     prongs = ["prong_left", "prong_right"]
     group = "prong2"
     expected_rank = 11

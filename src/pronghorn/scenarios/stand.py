@@ -16,7 +16,9 @@ class Stand(Scenario):
     description = "four feet, hold the nominal pose; optional lateral push (stand.push_n, stand.push_s)"
 
     def default_params(self):
-        return {"stand": {"push_n": 0.0, "push_s": 0.2, "push_at": 1.0, "recover_tol_m": 0.01, "recover_s": 2.0}}
+        return {
+            "stand": {"push_n": 0.0, "push_s": 0.2, "push_at": 1.0, "recover_tol_m": 0.01, "recover_s": 2.0}
+        }
 
     def duration(self, params):
         return params["stand.push_at"] + params["stand.push_s"] + params["stand.recover_s"] + 1.0
@@ -67,6 +69,8 @@ class Stand(Scenario):
         t = ctx.series("time")
         err = ctx.series("base_pos") - self.p_ref
         path = os.path.join(out_dir, "stand_base_error.png")
-        fig = time_series(t, err * 1000, ["x", "y", "z"], "base position error [mm]", "stand: base position error")
+        fig = time_series(
+            t, err * 1000, ["x", "y", "z"], "base position error [mm]", "stand: base position error"
+        )
         save_figure(fig, path)
         return [path]

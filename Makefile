@@ -1,0 +1,50 @@
+# The two commands a user needs: `make demo` (main job) and `make test` (all tests).
+PYTHON ?= python3.11
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PIP    := $(VENV)/bin/pip
+STAMP  := $(VENV)/.deps-stamp
+OUT    ?= out
+
+.PHONY: demo test build lint format cpp-test py-test bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q $$($(PY) -c "import tomllib; print(' '.join(tomllib.load(open('pyproject.toml','rb'))['build-system']['requires']))")
+	$(PIP) install -q $$($(PY) -c "import tomllib; d=tomllib.load(open('pyproject.toml','rb'))['project']; print(' '.join(d['dependencies'] + d['optional-dependencies']['dev']))")
+	touch $(STAMP)
+
+# Editable install; the C++ build (incremental, in build/py) includes the GoogleTest binary.
+build: $(STAMP)
+	$(PIP) install -q --no-build-isolation --no-deps -Cbuild-dir=build/py \
+	  -Ccmake.define.PRONGHORN_BUILD_TESTS=ON -e .
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests bench
+	$(VENV)/bin/ruff format --check src tests bench
+	$(VENV)/bin/clang-format --dry-run --Werror cpp/include/pronghorn/*.hpp cpp/src/*.cpp cpp/bindings/*.cpp cpp/tests/*.cpp
+
+format: $(STAMP)
+	$(VENV)/bin/ruff check --fix src tests bench
+	$(VENV)/bin/ruff format src tests bench
+	$(VENV)/bin/clang-format -i cpp/include/pronghorn/*.hpp cpp/src/*.cpp cpp/bindings/*.cpp cpp/tests/*.cpp
+
+cpp-test: build
+	PRONGHORN_URDF=$$($(PY) -m pronghorn.model 2>/dev/null) build/py/pronghorn_tests
+
+py-test: build
+	$(PY) -m pytest
+
+test: lint cpp-test py-test
+
+demo: build
+	$(VENV)/bin/pronghorn run circle --plots $(OUT)/circle --metrics $(OUT)/circle.json --record $(OUT)/circle.mcap
+	-$(VENV)/bin/pronghorn run prong --plots $(OUT)/prong --metrics $(OUT)/prong.json
+	@echo "plots and metrics in $(OUT)/"
+
+bench: build
+	$(VENV)/bin/pronghorn bench controller --json $(OUT)/bench.json
+
+clean:
+	rm -rf build $(OUT)
