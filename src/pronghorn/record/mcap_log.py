@@ -78,7 +78,7 @@ _CONTACT_TOPIC_RE = re.compile(r"/contacts/(.+)/(commanded|actual)")
 _TASK_TOPIC_RE = re.compile(r"/tasks/(.+)/error")
 _RECORD_PREFIX = struct.Struct("<BQ")  # MCAP record: opcode, body length
 
-# Offered QoS as rosbag2 (Humble) records it: reliable, volatile, keep last 10; zero
+# Offered QoS in the YAML form rosbag2 (Humble) writes: reliable, volatile, keep last 10; zero
 # durations are the RMW defaults. Lets ``ros2 bag play`` pick a QoS for each topic.
 _OFFERED_QOS = (
     "- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n"

@@ -104,8 +104,9 @@ def add_base_tasks(ctx: Context) -> list[str]:
     """Base task(s) for the controller mode.
 
     ``paper`` mode: one 6D base task (eq. 10 as printed). ``prioritized`` mode: base
-    position at level 1 and base orientation at level 2, so that when the swing level leaves the base fewer than 6 DoF (a 5D foot on three legs leaves 4),
-    the position is tracked exactly and the orientation takes what is left.
+    position at level 1 and base orientation at level 2, so that when the swing
+    level leaves the base fewer than 6 DoF (a 5D foot on three legs leaves 4), the
+    position is tracked exactly and the orientation takes what is left.
     """
     kp, kd = base_gains(ctx)
     if ctx.params["controller.mode"] == "paper":

@@ -347,6 +347,7 @@ class Prong2(_ProneBase):
     def default_params(self):
         d = super().default_params()
         d["prong2"]["feet_motion"] = 0.02
+        d["prong2"]["fore_reach"] = 0.30
         d["prong2"]["cycles"] = 2
         return d
 

@@ -1,0 +1,71 @@
+"""Every registered scenario starts, steps and stays finite; the paper's evaluations meet their targets."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pronghorn.runner import RunConfig, run
+from pronghorn.scenarios import scenario_names
+
+
+@pytest.mark.parametrize("name", scenario_names())
+def test_every_scenario_starts_and_stays_finite(name):
+    result = run(RunConfig(name, duration=0.1))
+    assert np.all(np.isfinite(result.ctx.series("tau")))
+    assert result.document["timing"]["tick_us_median"] > 0
+
+
+def test_stand_recovers_from_a_100n_push():
+    doc = run(RunConfig("stand", overrides=[("stand.push_n", "100"), ("stand.push_s", "0.2")])).document
+    assert doc["success"] and not doc["fell"]
+    assert doc["metrics"]["recovery_time_s"] <= 2.0
+
+
+def test_circle_shortened_meets_the_paper_targets():
+    doc = run(RunConfig("circle", overrides=[("circle.laps", "1")])).document
+    m = doc["metrics"]
+    assert doc["success"], m
+    assert max(m["foot_pos_err_max_m"].values()) <= 0.005
+    assert m["foot_rot_err_max_rad"]["roll"] <= 0.02 and m["foot_rot_err_max_rad"]["pitch"] <= 0.02
+    assert m["foot_rot_err_max_rad"]["yaw"] > max(
+        m["foot_rot_err_max_rad"]["roll"], m["foot_rot_err_max_rad"]["pitch"]
+    )
+    assert m["base_pos_err_rms_m"] <= 0.010
+    assert m["qp_failures"] == 0
+
+
+def test_circle_at_1khz():
+    doc = run(RunConfig("circle", control_rate=1000.0, overrides=[("circle.laps", "1")])).document
+    assert doc["success"], doc["metrics"]
+
+
+@pytest.mark.xfail(strict=True, reason="prone start pose puts leg geometry into the ground (issue 2, open)")
+@pytest.mark.parametrize("name", ["prong", "prong2"])
+def test_prone_scenarios_meet_targets(name):
+    assert run(RunConfig(name)).document["success"]
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "pronghorn.cli", *args], capture_output=True, text=True)
+
+
+def test_cli_bad_usage_exits_2_with_one_line():
+    p = _cli("run", "nope")
+    assert p.returncode == 2 and "unknown scenario 'nope'" in p.stderr and "Traceback" not in p.stderr
+    p = _cli("run", "stand", "--set", "stand.bogus=1")
+    assert p.returncode == 2 and "valid:" in p.stderr and "stand.push_n" in p.stderr
+    p = _cli("run", "stand", "--set", "stand.push_n=abc")
+    assert p.returncode == 2 and "bad value" in p.stderr
+
+
+def test_cli_metrics_file_contract(tmp_path):
+    out = tmp_path / "m.json"
+    p = _cli("run", "stand", "--duration", "3.5", "--metrics", str(out))
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(out.read_text())
+    for key in ("scenario", "robot", "success", "fell", "sim_time_s", "control_rate_hz", "timing", "metrics"):
+        assert key in doc
+    assert set(doc["timing"]) >= {"tick_us_median", "tick_us_p99", "real_time_factor"}
