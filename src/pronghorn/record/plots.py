@@ -39,6 +39,7 @@ def plot_recording(path: str, out_dir: str) -> list[str]:
             continue
         series = np.c_[cmd[:, 2], actual[:, 2] if actual is not None else np.full(len(t), np.nan)]
         out = os.path.join(out_dir, f"contact_{name}_normal_force.png")
-        save_figure(time_series(t, series, ["commanded λ*_z", "simulated"], "force [N]", f"contact {name}"), out)
+        fig = time_series(t, series, ["commanded λ*_z", "simulated"], "force [N]", f"contact {name}")
+        save_figure(fig, out)
         paths.append(out)
     return paths
