@@ -60,6 +60,9 @@ def _cmd_run(args) -> int:
     if args.viewer and not os.environ.get("DISPLAY"):
         print("pronghorn: error: --viewer needs a display (DISPLAY is not set)", file=sys.stderr)
         return 2
+    for path in (args.metrics, args.record):
+        if path:
+            os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     cfg = RunConfig(
         scenario=args.scenario,
         robot=args.robot,
