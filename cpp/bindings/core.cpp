@@ -84,10 +84,10 @@ NB_MODULE(_core, m) {
       .def(
           "__init__",
           [](RobotModel* self, const std::string& urdf,
-             const std::vector<std::tuple<std::string, std::string, std::array<double, 3>>>& points) {
+             const std::vector<std::tuple<std::string, std::string, std::array<double, 3>, double>>& points) {
             std::vector<ContactPointSpec> specs;
-            for (const auto& [name, parent, off] : points)
-              specs.push_back({name, parent, Vec3(off[0], off[1], off[2])});
+            for (const auto& [name, parent, off, radius] : points)
+              specs.push_back({name, parent, Vec3(off[0], off[1], off[2]), radius});
             try {
               new (self) RobotModel(urdf, specs);
             } catch (const std::exception& e) {
@@ -95,7 +95,7 @@ NB_MODULE(_core, m) {
             }
           },
           "urdf_path"_a, "points"_a,
-          "Load a URDF with a free-flyer root and add contact points (name, parent_frame, offset).")
+          "Load a URDF with a free-flyer root and add contact spheres (name, parent_frame, centre offset, radius).")
       .def_prop_ro("nq", &RobotModel::nq)
       .def_prop_ro("nv", &RobotModel::nv)
       .def_prop_ro("nj", &RobotModel::nj)

@@ -41,6 +41,8 @@ RobotModel::RobotModel(const std::string& urdf_path, const std::vector<ContactPo
     const auto fid = m.addFrame(pin::Frame(p.name, parent.parentJoint, parent_id, placement, pin::OP_FRAME));
     point_names_.push_back(p.name);
     point_frames_.push_back(static_cast<int>(fid));
+    if (!(p.radius >= 0.0)) throw std::runtime_error("contact radius must be >= 0: " + p.name);
+    point_radii_.push_back(p.radius);
   }
 }
 

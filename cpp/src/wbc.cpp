@@ -1,6 +1,7 @@
 // Projection, impedance and the whole-body controller tick (Eigen only; the
 // Pinocchio and proxsuite code lives in their own translation units).
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 
 #include "pronghorn/controller.hpp"
@@ -74,7 +75,7 @@ Vec3 log3(const Mat3& R) {
   return aa.angle() * aa.axis();
 }
 
-bool DampedInverse::compute(const MatTask& Phi, double damping, MatTask& Lambda) {
+bool DampedInverse::compute(const MatTask& Phi, double damping, double scale, MatTask& Lambda) {
   const int d = static_cast<int>(Phi.rows());
   Lambda.resize(d, d);
   if (d == 0) return false;
@@ -82,7 +83,7 @@ bool DampedInverse::compute(const MatTask& Phi, double damping, MatTask& Lambda)
   if (llt_.info() == Eigen::Success) {
     const auto diag = llt_.matrixLLT().diagonal();
     const double lo = diag.minCoeff(), hi = diag.maxCoeff();
-    if (lo * lo > damping * hi * hi) {
+    if (lo * lo > damping * hi * hi && lo * lo > damping * scale) {
       Lambda.setIdentity(d, d);
       llt_.solveInPlace(Lambda);
       return false;
@@ -90,7 +91,9 @@ bool DampedInverse::compute(const MatTask& Phi, double damping, MatTask& Lambda)
   }
   eig_.compute(Phi);
   const auto& ev = eig_.eigenvalues();
-  const double rho = damping * std::max(ev.maxCoeff(), 1e-12);
+  // ρ is relative to the task's own (unprojected) mobility, so a level whose directions are all
+  // taken by higher levels (Φ ≈ 0 up to round-off) gets no force instead of 1/round-off.
+  const double rho = damping * std::max({ev.maxCoeff(), scale, 1e-12});
   work_ = eig_.eigenvectors();
   for (int i = 0; i < d; ++i) {
     const double s = std::max(ev(i), 0.0);
@@ -318,11 +321,21 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   const int k3 = 3 * k_;
   Jc_.resize(k3, nv_);
   dJc_v_.resize(k3);
+  // Rolling sphere contacts: the material point touching the ground is c = o − r n, so
+  // v_c = v_o + r n × ω and, with n constant, a_c = a_o + r n × ω̇. r = 0 is a point contact.
   for (int c = 0; c < k_; ++c) {
-    const int fid = model_->point_frame(contacts_[static_cast<std::size_t>(c)]);
+    const int point = contacts_[static_cast<std::size_t>(c)];
+    const int fid = model_->point_frame(point);
+    const double r = model_->point_radius(point);
     model_->frame_jacobian(fid, *kin_, J_task_[0]);  // scratch
+    const Vec6 drift = model_->frame_drift(fid, *kin_);
+    Mat3 rn = Mat3::Zero();
+    const Vec3 n = normals_.row(c).transpose();
+    rn << 0, -n.z(), n.y(), n.z(), 0, -n.x(), -n.y(), n.x(), 0;
+    rn *= r;
     Jc_.middleRows(3 * c, 3) = J_task_[0].topRows(3);
-    dJc_v_.segment(3 * c, 3) = model_->frame_drift(fid, *kin_).head<3>();
+    Jc_.middleRows(3 * c, 3).noalias() += rn * J_task_[0].bottomRows(3);
+    dJc_v_.segment(3 * c, 3) = drift.head<3>() + rn * drift.tail<3>();
   }
   // 2. projector and Ṗ v = −J_c⁺ J̇_c v
   proj_.compute(Jc_, nv_, opt_.rank_tol);
@@ -361,7 +374,8 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     } else {
       Phi_.noalias() = JbA_ * Jb_.transpose();  // eq. 10 as printed: the task's own Λ
     }
-    inv_b_.compute(Phi_, opt_.damping, Lambda_b_);
+    const double scale = (JbA_.cwiseProduct(Jb_)).sum() / d;  // trace(J A Jᵀ)/d
+    inv_b_.compute(Phi_, opt_.damping, scale, Lambda_b_);
     Fb_.noalias() = Lambda_b_ * xdd_b_;
     gamma_.noalias() += NJt * Fb_;
     // N ← N − N Jᵀ Λ J A N  (dynamically consistent null space of all levels so far)

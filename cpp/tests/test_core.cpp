@@ -41,8 +41,8 @@ std::shared_ptr<RobotModel> make_model() {
   if (!urdf) throw std::runtime_error("set PRONGHORN_URDF to the repaired ANYmal C URDF");
   std::vector<ContactPointSpec> pts;
   for (const char* leg : {"LF", "LH", "RF", "RH"}) pts.push_back({leg, std::string(leg) + "_FOOT", Vec3(0, 0, 0.0225)});
-  pts.push_back({"prong_left", "base", Vec3(0.22, 0.09, -0.20)});
-  pts.push_back({"prong_right", "base", Vec3(0.22, -0.09, -0.20)});
+  pts.push_back({"prong_left", "base", Vec3(0.22, 0.09, -0.26), 0.02});
+  pts.push_back({"prong_right", "base", Vec3(0.22, -0.09, -0.26), 0.02});
   return std::make_shared<RobotModel>(urdf, pts);
 }
 
@@ -93,8 +93,12 @@ BMat<kMaxContactDim, kMaxNv> contact_jacobian(const RobotModel& m, const std::ve
   BMat<kMaxContactDim, kMaxNv> Jc(3 * static_cast<int>(names.size()), 18);
   BMat<6, kMaxNv> J(6, 18);
   for (std::size_t i = 0; i < names.size(); ++i) {
-    m.frame_jacobian(m.point_frame(m.point_index(names[i])), *d, J);
-    Jc.middleRows(3 * static_cast<int>(i), 3) = J.topRows(3);
+    const int point = m.point_index(names[i]);
+    m.frame_jacobian(m.point_frame(point), *d, J);
+    // material point at the bottom of the sphere (flat ground): v_c = v_o + ω × (0, 0, −r)
+    const Vec3 down(0, 0, -m.point_radius(point));
+    for (int j = 0; j < 18; ++j)
+      Jc.block<3, 1>(3 * static_cast<int>(i), j) = J.block<3, 1>(0, j) + J.block<3, 1>(3, j).cross(down);
   }
   return Jc;
 }

@@ -11,15 +11,26 @@ __all__ = ["core_model", "make_controller"]
 
 
 @lru_cache(maxsize=8)
-def _core_model_cached(name: str, urdf_path: str) -> _core.RobotModel:
+def _core_model_cached(name: str, urdf_path: str, rolling: bool) -> _core.RobotModel:
     robot = load_robot(name)
-    points = [(c.name, c.parent_frame, tuple(c.offset)) for c in robot.contact_points]
+    points = [
+        (c.name, c.parent_frame, tuple(c.offset), c.radius if rolling else 0.0) for c in robot.contact_points
+    ]
     return _core.RobotModel(urdf_path, points)
 
 
-def core_model(robot: RobotDescription) -> _core.RobotModel:
-    """The core's Pinocchio model with the robot's contact points as frames (cached, read-only)."""
-    return _core_model_cached(robot.name, robot.urdf_path)
+def core_model(robot: RobotDescription, rolling: bool = False) -> _core.RobotModel:
+    """The core's Pinocchio model with the robot's contact points as frames (cached, read-only).
+
+    Args:
+        robot: Robot description.
+        rolling: Model each contact as a sphere rolling on the ground (the constrained point
+            is the bottom of the sphere, v = v_centre + r n × ω) instead of a point fixed at
+            the sphere's centre. Off by default: measured on ``prong`` (README), the rolling
+            model lets the rear feet wander 13 cm over 10 s because nothing anchors the
+            legs' configuration, against 5.5 mm with fixed centres.
+    """
+    return _core_model_cached(robot.name, robot.urdf_path, rolling)
 
 
 def make_controller(
@@ -28,6 +39,7 @@ def make_controller(
     *,
     mode: str = "prioritized",
     mu: float = 0.6,
+    rolling: bool = False,
 ) -> _core.WholeBodyController:
     """A whole-body controller for ``robot``.
 
@@ -37,11 +49,15 @@ def make_controller(
         mode: ``"prioritized"`` (exact lower-priority base task, default) or
             ``"paper"`` (eq. 10 as printed).
         mu: Friction coefficient used by the contact QP.
+        rolling: Rolling-sphere contact model (see ``core_model``).
     """
     if mode not in ("prioritized", "paper"):
         raise ValueError(f"unknown controller mode '{mode}' (valid: prioritized, paper)")
     if not (10.0 <= control_rate <= 10000.0):
         raise ValueError("control rate must be in [10, 10000] Hz")
     return _core.WholeBodyController(
-        core_model(robot), control_period=1.0 / control_rate, prioritized_base=(mode == "prioritized"), mu=mu
+        core_model(robot, rolling),
+        control_period=1.0 / control_rate,
+        prioritized_base=(mode == "prioritized"),
+        mu=mu,
     )

@@ -84,7 +84,11 @@ def run(cfg: RunConfig) -> RunResult:
     )
     sim = Simulator(robot, scenario.scene(params), contact)
     ctrl = make_controller(
-        robot, cfg.control_rate, mode=params["controller.mode"], mu=params["controller.mu"]
+        robot,
+        cfg.control_rate,
+        mode=params["controller.mode"],
+        mu=params["controller.mu"],
+        rolling=params["controller.rolling_contacts"],
     )
     kin = _core.Kinematics(core_model(robot))
     ctx = Context(robot=robot, sim=sim, ctrl=ctrl, kin=kin, params=params, control_rate=cfg.control_rate)

@@ -42,10 +42,26 @@ def test_circle_at_1khz():
     assert doc["success"], doc["metrics"]
 
 
-@pytest.mark.xfail(strict=True, reason="prone start pose puts leg geometry into the ground (issue 2, open)")
-@pytest.mark.parametrize("name", ["prong", "prong2"])
-def test_prone_scenarios_meet_targets(name):
-    assert run(RunConfig(name)).document["success"]
+def test_prong_rank9_rotations_about_one_prong():
+    doc = run(RunConfig("prong")).document
+    m = doc["metrics"]
+    assert doc["success"], m
+    assert m["contact_rank"] == 9
+    assert max(m["base_rot_err_rms_rad"].values()) <= 0.02
+    assert m["fore_feet_pos_err_max_m"] <= 0.010 and m["prong_slip_max_m"] <= 0.005
+    assert m["qp_failures"] == 0 and m["pyramid_violation_max_n"] <= 1e-6
+    assert min(m["base_rot_excursion_rad"].values()) >= 0.1
+
+
+def test_prong2_rank11_pitch_about_the_prong_axis():
+    doc = run(RunConfig("prong2", overrides=[("prong2.cycles", "1")])).document
+    m = doc["metrics"]
+    assert doc["success"], m
+    assert m["contact_rank"] == 11
+    assert max(m["base_rot_err_rms_rad"].values()) <= 0.02
+    assert m["fore_feet_pos_err_max_m"] <= 0.010 and m["prong_slip_max_m"] <= 0.005
+    assert m["qp_failures"] == 0
+    assert m["base_rot_excursion_rad"]["pitch"] >= 0.1
 
 
 def _cli(*args):

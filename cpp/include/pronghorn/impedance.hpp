@@ -25,12 +25,14 @@ Vec3 log3(const Mat3& R);
 
 /// Inverse of a symmetric PSD operational-space matrix Φ = J M_c⁻¹ P Jᵀ.
 /// Uses a Cholesky factor when Φ is well conditioned, else an eigen
-/// decomposition with damped inverse eigenvalues σ/(σ² + ρ²), ρ = damping·σ_max,
-/// so a singular leg or a redundant task never produces unbounded forces.
+/// decomposition with damped inverse eigenvalues σ/(σ² + ρ²), ρ = damping·max(σ_max, scale),
+/// so a singular leg or a redundant task never produces unbounded forces. `scale` is the
+/// task's own mobility (trace(J M_c⁻¹ P Jᵀ)/d): a task that higher levels leave no room
+/// for has Φ ≈ 0 up to round-off and gets (almost) no force.
 class DampedInverse {
  public:
   /// Returns true when the damped branch was used (Φ near singular).
-  bool compute(const MatTask& Phi, double damping, MatTask& Lambda);
+  bool compute(const MatTask& Phi, double damping, double scale, MatTask& Lambda);
 
  private:
   Eigen::LLT<MatTask> llt_;

@@ -20,7 +20,8 @@ namespace pronghorn {
 struct ContactPointSpec {
   std::string name;          ///< unique name, becomes a frame of the model
   std::string parent_frame;  ///< URDF frame it is attached to
-  Vec3 offset;               ///< position in parent_frame [m]
+  Vec3 offset;               ///< position in parent_frame [m]: the centre of the contact sphere
+  double radius = 0.0;       ///< sphere radius [m]; 0 for a point contact
 };
 
 struct KinematicsData;  // opaque: wraps pinocchio::Data
@@ -45,6 +46,7 @@ class RobotModel {
   int frame_id(const std::string& name) const;
   const std::string& point_name(int i) const { return point_names_[i]; }
   int point_frame(int i) const { return point_frames_[i]; }
+  double point_radius(int i) const { return point_radii_[i]; }
   std::vector<std::string> joint_names() const;
   Eigen::VectorXd effort_limit() const;
   Eigen::VectorXd lower_position_limit() const;
@@ -77,6 +79,7 @@ class RobotModel {
   std::unique_ptr<Impl> impl_;
   std::vector<std::string> point_names_;
   std::vector<int> point_frames_;
+  std::vector<double> point_radii_;
 };
 
 }  // namespace pronghorn

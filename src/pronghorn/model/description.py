@@ -193,10 +193,10 @@ def _anymal_c() -> RobotDescription:
     # The foot sphere (r = 3 cm) sits 2.25 cm above the FOOT frame: its centre is the point.
     feet = tuple(ContactPoint(leg, f"{leg}_FOOT", (0.0, 0.0, 0.0225), 0.03, "foot") for leg in legs)
     # Prongs: two short struts under the front of the torso, ending in 2 cm spheres
-    # whose bottoms are 13 cm below the base box (room for the folded legs when prone).
+    # whose bottoms are 19 cm below the base box (room for the folded legs when prone).
     prongs = (
-        ContactPoint("prong_left", "base", (0.22, 0.09, -0.20), 0.02, "prong"),
-        ContactPoint("prong_right", "base", (0.22, -0.09, -0.20), 0.02, "prong"),
+        ContactPoint("prong_left", "base", (0.22, 0.09, -0.26), 0.02, "prong"),
+        ContactPoint("prong_right", "base", (0.22, -0.09, -0.26), 0.02, "prong"),
     )
     q_stand = np.array([-0.1, 0.7, -1.0, -0.1, -0.7, 1.0, 0.1, 0.7, -1.0, 0.1, -0.7, 1.0])
     eff, lo, hi, vel = _joint_limits(Path(path).read_text(), joints)

@@ -14,6 +14,7 @@ ZERO6 = np.zeros(6)
 CONTROLLER_DEFAULTS: dict[str, Any] = {
     "mu": 0.6,
     "mode": "prioritized",
+    "rolling_contacts": False,
     "base_kp": 100.0,
     "base_kd": 20.0,
     "base_rot_kp": 100.0,

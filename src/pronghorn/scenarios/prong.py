@@ -1,22 +1,26 @@
 """``prong`` and ``prong2`` (paper §IV-B, Fig. 7): body-ground contact.
 
-The robot starts crouched on its four feet with the torso pitched nose-down
-(and, for ``prong``, rolled so that only the left prong can reach the ground),
-lowers the torso until the prong touches (detected in the simulation), then
-switches the contact set to prong(s) + rear feet and lifts the fore feet, which
-are held (``prong``) or moved (``prong2``) in the air while the torso rotates
-about the prong contact. The base task is orientation-only: on a prong, the
-base position is tied to its orientation by the contact.
+The robot starts lying on its prong(s) and rear feet, torso pitched nose-down
+(and, for ``prong``, rolled so that only the left prong reaches the ground), its
+fore feet in the air. The start posture is searched so that no other collision
+geometry touches the ground and no leg is near a singularity (a foot close to
+ANYmal's HAA axis, which runs along x, leaves a direction no task controls).
+The torso then rotates about the prong contact while the fore feet are held
+(``prong``: roll, pitch, yaw) or moved (``prong2``: pitch about the prong axis).
+The base task is orientation-only: on a prong the base position is tied to its
+orientation by the contact. Lowering onto the prongs from a stand is the prone
+mode of a later issue.
 """
 
 from __future__ import annotations
 
 import os
 
+import mujoco
 import numpy as np
 import pinocchio as pin
 
-from pronghorn.scenarios.base import Context, Scenario, min_jerk, rot_exp
+from pronghorn.scenarios.base import Context, Scenario, rot_exp
 from pronghorn.scenarios.common import (
     add_task,
     base_gains,
@@ -32,30 +36,74 @@ REAR = ["LH", "RH"]
 FORE = ["LF", "RF"]
 
 
-def _leg_ik(model, data, q, foot_frame: str, target: np.ndarray, joints: slice) -> None:
-    """Damped Newton on one leg's three joints so that the foot point reaches ``target``.
-
-    Tries a few knee-bent starting guesses (bounded steps keep each on its knee branch).
-    """
+def _leg_ik(model, data, q, foot_frame: str, target: np.ndarray, joints: slice, guess: np.ndarray) -> bool:
+    """Damped Newton on one leg's three joints from ``guess``; True when the foot point reaches ``target``."""
     fid = model.getFrameId(foot_frame)
     sl = slice(7 + joints.start, 7 + joints.stop)
-    start = q[sl].copy()
-    sign = np.sign(start[2]) or -1.0  # keep the knee direction of the nominal stance
-    for guess in (
-        start,
-        np.array([start[0], -sign * 1.0, sign * 2.0]),
-        np.array([start[0], -sign * 0.3, sign * 1.2]),
-    ):
-        q[sl] = guess
-        for _ in range(300):
-            pin.framesForwardKinematics(model, data, q)
-            err = data.oMf[fid].translation - target
-            if np.linalg.norm(err) < 1e-9:
+    q[sl] = guess
+    for _ in range(150):
+        pin.framesForwardKinematics(model, data, q)
+        err = data.oMf[fid].translation - target
+        if np.linalg.norm(err) < 1e-7:
+            return True
+        J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3, 6:][:, joints]
+        dq = -np.linalg.solve(J.T @ J + 1e-6 * np.eye(3), J.T @ err)
+        q[sl] += dq * min(1.0, 0.3 / max(np.abs(dq).max(), 1e-12))
+        # stay inside the joint limits (MuJoCo enforces the URDF's, e.g. HAA ∈ [−0.72, 0.49])
+        q[sl] = np.clip(q[sl], model.lowerPositionLimit[sl] + 0.02, model.upperPositionLimit[sl] - 0.02)
+    return False
+
+
+def _leg_conditioning(model, data, q, foot_frame: str, joints: slice) -> float:
+    """Smallest singular value [m/rad] of the foot's 3 × 3 leg Jacobian (0 at a singularity)."""
+    fid = model.getFrameId(foot_frame)
+    J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3, 6:][:, joints]
+    return float(np.linalg.svd(J, compute_uv=False)[-1])
+
+
+def _leg_clearance(sim, q: np.ndarray, leg: str, skip_foot: bool) -> float:
+    """Smallest distance [m] between the leg's collision geoms and the world (MuJoCo)."""
+    sim.set_state(q)
+    m, d = sim.model, sim.data
+    bodies = {m.body(f"{leg}_{b}").id for b in ("HIP", "THIGH", "SHANK")}
+    world = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
+    foot = sim.contact_geoms[leg]
+    best = 1.0
+    fromto = np.zeros(6)
+    for g in range(m.ngeom):
+        if m.geom_bodyid[g] not in bodies or (skip_foot and g == foot):
+            continue
+        for w in world:
+            best = min(best, mujoco.mj_geomDistance(m, d, g, w, 1.0, fromto))
+    return best
+
+
+def _place_leg(model, data, sim, q, i: int, leg: str, targets, min_clearance: float, grounded: bool) -> None:
+    """First IK solution over targets × guesses that clears the ground and avoids singularities.
+
+    The smallest singular value of the leg Jacobian must be ≥ 0.12 m/rad: a foot near its
+    HAA axis would leave a direction that no task controls well.
+    """
+    joints = slice(3 * i, 3 * i + 3)
+    nominal = q[7 + 3 * i : 10 + 3 * i].copy()
+    grid = [
+        np.array([a, h, k])
+        for a in np.linspace(-1.2, 1.2, 7)
+        for h in np.linspace(-2.5, 2.5, 6)
+        for k in np.linspace(-2.5, 2.5, 6)
+    ]
+    grid.sort(key=lambda g: float(np.abs(g - nominal).sum()))  # prefer the nominal branch
+    for target in targets:
+        for guess in grid[:60]:
+            trial = q.copy()
+            if not _leg_ik(model, data, trial, leg, target, joints, guess):
+                continue
+            if _leg_conditioning(model, data, trial, leg, joints) < 0.12:
+                continue
+            if _leg_clearance(sim, trial, leg, skip_foot=grounded) >= min_clearance:
+                q[:] = trial
                 return
-            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3, 6:][:, joints]
-            dq = -np.linalg.solve(J.T @ J + 1e-6 * np.eye(3), J.T @ err)
-            q[sl] += dq * min(1.0, 0.1 / max(np.abs(dq).max(), 1e-12))
-    raise ValueError(f"prone pose: {foot_frame} cannot reach {target.round(3)}")
+    raise ValueError(f"prone pose: no collision-free, well-conditioned posture found for {leg}")
 
 
 class _ProneBase(Scenario):
@@ -69,19 +117,21 @@ class _ProneBase(Scenario):
             self.group: {
                 "pitch": 0.15,
                 "roll": -0.25 if len(self.prongs) == 1 else 0.0,
-                "amplitude": 0.1,
+                "amplitude": 0.11,
                 "period": 3.0,
-                "clearance": 0.01,
-                "lower_s": 0.6,
-                "lift": 0.05,
-                "lift_s": 0.5,
-                "fore_reach": 0.35,
+                "settle_s": 0.5,
+                "fore_reach": 0.2,
+                "fore_spread": 0.2,
+                "fore_drop": 0.05,
+                "fore_clearance": 0.06,
+                "rear_dx": 0.1,
                 "feet_motion": 0.0,
             }
         }
 
     # -- geometry of the start
     def initial_state(self, ctx: Context):
+        """Lying on the prong(s) and rear feet, fore feet in the air, every other geom clear."""
         p = ctx.params
         g = self.group
         robot = ctx.robot
@@ -89,32 +139,42 @@ class _ProneBase(Scenario):
         for c in robot.contact_points:
             parent = model.getFrameId(c.parent_frame)
             f = model.frames[parent]
-            model.addFrame(
-                pin.Frame(
-                    c.name,
-                    f.parentJoint,
-                    parent,
-                    f.placement * pin.SE3(np.eye(3), np.array(c.offset)),
-                    pin.FrameType.OP_FRAME,
-                )
-            )
+            placement = f.placement * pin.SE3(np.eye(3), np.array(c.offset))
+            model.addFrame(pin.Frame(c.name, f.parentJoint, parent, placement, pin.FrameType.OP_FRAME))
         data = model.createData()
         R = rot_exp(np.array([p[f"{g}.roll"], 0, 0])) @ rot_exp(np.array([0, p[f"{g}.pitch"], 0]))
         q = np.zeros(19)
         q[3:7] = pin.Quaternion(R).coeffs()
         q[7:] = robot.q_stand
         pin.framesForwardKinematics(model, data, q)
-        lowest = min(self._prong_names(), key=lambda n: data.oMf[model.getFrameId(n)].translation[2])
-        prong = robot.contact(lowest)
-        z_prong = data.oMf[model.getFrameId(lowest)].translation[2]
-        q[2] = prong.radius + p[f"{g}.clearance"] - z_prong
+        z = {n: data.oMf[model.getFrameId(n)].translation[2] for n in self.prongs}
+        lowest = min(z, key=z.get)
+        q[2] = robot.contact(lowest).radius - z[lowest]
         pin.framesForwardKinematics(model, data, q)
         for i, f in enumerate(robot.feet):
             hip = data.oMf[model.getFrameId(f"{f.name}_HAA", pin.FrameType.JOINT)].translation
-            side = 1.0 if f.name[0] == "L" else -1.0
-            x = hip[0] + (p[f"{g}.fore_reach"] if f.name in FORE else -0.05)
-            target = np.array([x, hip[1] + side * 0.145, f.radius])  # the leg's lateral offset
-            _leg_ik(model, data, q, f.name, target, slice(3 * i, 3 * i + 3))
+            lateral = hip[1] + (0.145 if f.name[0] == "L" else -0.145)
+            if f.name in FORE:
+                # fore feet out to the side and below the hip: a leg pointing forward keeps its
+                # foot close to the HAA axis (ANYmal's HAA runs along x), i.e. near-singular
+                side = 1.0 if f.name[0] == "L" else -1.0
+                targets = [
+                    np.array([hip[0] + dx, hip[1] + side * dy, hip[2] - p[f"{g}.fore_drop"]])
+                    for dy in (
+                        p[f"{g}.fore_spread"],
+                        p[f"{g}.fore_spread"] + 0.05,
+                        p[f"{g}.fore_spread"] - 0.05,
+                    )
+                    for dx in (p[f"{g}.fore_reach"], p[f"{g}.fore_reach"] + 0.1, p[f"{g}.fore_reach"] - 0.1)
+                ]
+                _place_leg(
+                    model, data, ctx.sim, q, i, f.name, targets, p[f"{g}.fore_clearance"], grounded=False
+                )
+            else:
+                d0 = p[f"{g}.rear_dx"]
+                offsets = (d0, d0 - 0.05, d0 + 0.05, d0 - 0.1, d0 - 0.15)
+                targets = [np.array([hip[0] + dx, lateral, f.radius]) for dx in offsets]
+                _place_leg(model, data, ctx.sim, q, i, f.name, targets, 0.015, grounded=True)
         self.R0 = R
         return q, np.zeros(18)
 
@@ -122,8 +182,7 @@ class _ProneBase(Scenario):
         return self.prongs
 
     def _times(self, p):
-        g = self.group
-        t_rot = p[f"{g}.lower_s"] + p[f"{g}.lift_s"] + 0.3
+        t_rot = p[f"{self.group}.settle_s"]
         return t_rot, t_rot + self.rotation_time(p)
 
     def rotation_time(self, p) -> float:
@@ -135,59 +194,34 @@ class _ProneBase(Scenario):
     # -- control
     def setup(self, ctx: Context) -> None:
         kp, kd = base_gains(ctx)
-        add_task(ctx, "base", "base", [True] * 6, 1, (kp, kd))
+        # on a prong the base position is tied to its orientation: control the orientation only
+        add_task(ctx, "base", "base", [False, False, False, True, True, True], 1, (kp, kd))
         for f in FORE:
             add_task(ctx, f, f, [True, True, True, False, False, False], 0, foot_gains(ctx))
-            ctx.ctrl.set_task_active(ctx.tasks[f], False)
-        ctx.set_contacts([f.name for f in ctx.robot.feet])
-        q, _ = ctx.sim.state()
-        ctx.kin.compute(q, np.zeros(18))
-        self.p_base0 = np.array(ctx.kin.frame_pose("base")[0])
-        self.prone = False
-        self.t_prone = None
-        self.rank_samples: list[int] = []
-        self.violations: list[float] = []
-        self.R_ref = self.R0
-
-    def update(self, ctx: Context, t, q, v) -> None:
-        p = ctx.params
-        g = self.group
-        if not self.prone:
-            # lower the torso on four feet until the prong touches (from the simulation)
-            s, ds, dds = min_jerk(t, 0.0, p[f"{g}.lower_s"])
-            drop = np.array([0.0, 0.0, -(p[f"{g}.clearance"] + 0.01)])
-            set_ref(
-                ctx,
-                "base",
-                self.p_base0 + s * drop,
-                self.R0,
-                np.r_[ds * drop, 0, 0, 0],
-                np.r_[dds * drop, 0, 0, 0],
+            # lowest level: hold the knee, so a leg whose foot lies near its HAA axis (a direction
+            # no other task sees) does not swing about it
+            add_task(
+                ctx, f"{f}_knee", f"{f}_SHANK", [True, True, True, False, False, False], 2, base_gains(ctx)
             )
-            if all(ctx.sim.in_contact(n) for n in self.prongs) or t >= p[f"{g}.lower_s"]:
-                self._go_prone(ctx, t, q)
-        if self.prone:
-            self._prone_refs(ctx, t)
-            self.rank_samples.append(ctx.ctrl.contact_rank)
-
-    def _go_prone(self, ctx: Context, t, q) -> None:
-        self.prone = True
-        self.t_prone = t
         ctx.set_contacts(self.prongs + REAR)
-        ctx.ctrl.set_task_mask(ctx.tasks["base"], [False, False, False, True, True, True])
+        q, _ = ctx.sim.state()
         ctx.kin.compute(q, np.zeros(18))
         self.R_ref = np.array(ctx.kin.frame_pose("base")[1])
         self.fore0 = {f: np.array(ctx.kin.frame_pose(f)[0]) for f in FORE}
-        self.prong0 = {n: ctx.sim.site_position(n) for n in self.prongs + REAR}
         for f in FORE:
-            ctx.ctrl.set_task_active(ctx.tasks[f], True)
+            set_ref(ctx, f"{f}_knee", np.array(ctx.kin.frame_pose(f"{f}_SHANK")[0]), np.eye(3))
+        self.contact0 = {n: ctx.sim.site_position(n) for n in self.prongs + REAR}
+        self.rank_samples: list[int] = []
+        self.violations: list[float] = []
+
+    def update(self, ctx: Context, t, q, v) -> None:
+        self._prone_refs(ctx, t)
+        self.rank_samples.append(ctx.ctrl.contact_rank)
 
     def foot_reference(self, t, f):
         p = self._p
         g = self.group
-        s, ds, dds = min_jerk(t, self.t_prone, self.t_prone + p[f"{g}.lift_s"])
-        up = np.array([0.0, 0.0, p[f"{g}.lift"]])
-        pos, vel, acc = self.fore0[f] + s * up, ds * up, dds * up
+        pos, vel, acc = self.fore0[f].copy(), np.zeros(3), np.zeros(3)
         t_rot, t_end = self._times(p)
         a = p[f"{g}.feet_motion"]
         if a > 0 and t_rot <= t <= t_end:
@@ -212,7 +246,7 @@ class _ProneBase(Scenario):
             set_ref(ctx, f, pos, np.eye(3), np.r_[vel, 0, 0, 0], np.r_[acc, 0, 0, 0])
 
     def _rotation(self, t, axes_W: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One sine period about each axis in turn (world axes), amplitude from params."""
+        """One smooth swing each way about each axis in turn (world axes), amplitude from params."""
         p = self._p
         g = self.group
         t_rot, _ = self._times(p)
@@ -222,33 +256,36 @@ class _ProneBase(Scenario):
             return self.R_ref, np.zeros(3), np.zeros(3)
         w = 2 * np.pi / T
         tau = t - t_rot - k * T
-        s, ds, dds = a * np.sin(w * tau), a * w * np.cos(w * tau), -a * w * w * np.sin(w * tau)
+        # f(x) = sin x − ½ sin 2x: one swing each way, zero velocity at both ends, peak |f| = 1.299
+        x, c = w * tau, a / 1.299038105676658
+        s = c * (np.sin(x) - 0.5 * np.sin(2 * x))
+        ds = c * w * (np.cos(x) - np.cos(2 * x))
+        dds = c * w * w * (-np.sin(x) + 2 * np.sin(2 * x))
         axis = axes_W[k]
         return rot_exp(s * axis) @ self.R_ref, ds * axis, dds * axis
 
     # -- measurements
     def observe(self, ctx: Context, t) -> None:
-        if not self.prone:
-            return
         sim = ctx.sim
         t_rot, t_end = self._times(ctx.params)
         ctx.record("time", t)
         ctx.record("rot_err", rot_error(sim.base_rotation(), self._R_d))
+        ctx.record("rot_exc", rot_error(sim.base_rotation(), self.R_ref))
         ctx.record("fore_err", np.array([sim.site_position(f) - self.foot_reference(t, f)[0] for f in FORE]))
-        ctx.record("slip", np.array([sim.site_position(n) - self.prong0[n] for n in self.prongs + REAR]))
+        ctx.record("slip", np.array([sim.site_position(n) - self.contact0[n] for n in self.prongs + REAR]))
         ctx.record("others", len(sim.robot_touches_world_except(set(self.prongs + REAR))))
         ctx.record("lambda_z", ctx.ctrl.contact_forces.reshape(-1, 3)[:, 2].copy())
         self.violations.append(pyramid_violation(ctx.ctrl.contact_forces, ctx.ctrl.mu))
 
     def evaluate(self, ctx: Context):
         p = ctx.params
-        if not self.prone:
-            return {"prone": False}, False
         t_rot, t_end = self._times(p)
         t = ctx.series("time")
         win = (t >= t_rot) & (t <= t_end)
+        if not win.any():
+            return {"completed": False}, False
         rot = ctx.series("rot_err")[win]
-        fore = np.linalg.norm(ctx.series("fore_err"), axis=2)[t >= self.t_prone + p[f"{self.group}.lift_s"]]
+        fore = np.linalg.norm(ctx.series("fore_err"), axis=2)
         slip = np.linalg.norm(ctx.series("slip")[:, :, 0:2], axis=2)
         ranks = np.bincount(self.rank_samples)
         rms = np.sqrt(np.mean(rot**2, axis=0))
@@ -256,12 +293,12 @@ class _ProneBase(Scenario):
             "contact_rank": int(np.argmax(ranks)),
             "base_rot_err_rms_rad": rpy(rms),
             "base_rot_err_max_rad": rpy(np.abs(rot).max(axis=0)),
+            "base_rot_excursion_rad": rpy(np.abs(ctx.series("rot_exc")[win]).max(axis=0)),
             "fore_feet_pos_err_max_m": float(fore.max()),
             "prong_slip_max_m": float(slip[:, : len(self.prongs)].max()),
             "rear_feet_slip_max_m": float(slip[:, len(self.prongs) :].max()),
             "pyramid_violation_max_n": float(max(self.violations)),
             "other_body_contacts": int(ctx.series("others").sum()),
-            "prone_at_s": float(self.t_prone),
             "completed": bool(t[-1] >= t_end),
         }
         ok = (
@@ -271,6 +308,7 @@ class _ProneBase(Scenario):
             and metrics["fore_feet_pos_err_max_m"] <= 0.010
             and metrics["prong_slip_max_m"] <= 0.005
             and metrics["pyramid_violation_max_n"] <= 1e-6
+            and all(metrics["base_rot_excursion_rad"][a] >= 0.1 for a in self.rotated_axes)
         )
         return metrics, bool(ok)
 
@@ -326,6 +364,7 @@ class Prong(_ProneBase):
     prongs = ["prong_left"]
     group = "prong"
     expected_rank = 9
+    rotated_axes = ("roll", "pitch", "yaw")
 
     def rotation_time(self, p) -> float:
         return 3 * p["prong.period"]
@@ -343,11 +382,11 @@ class Prong2(_ProneBase):
     prongs = ["prong_left", "prong_right"]
     group = "prong2"
     expected_rank = 11
+    rotated_axes = ("pitch",)
 
     def default_params(self):
         d = super().default_params()
         d["prong2"]["feet_motion"] = 0.02
-        d["prong2"]["fore_reach"] = 0.30
         d["prong2"]["cycles"] = 2
         return d
 
