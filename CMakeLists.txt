@@ -8,6 +8,8 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 option(PRONGHORN_BUILD_TESTS "Build the GoogleTest suite of the core" OFF)
+# -march=native changes Eigen's alignment and crashes against the PyPI Pinocchio binaries
+# (measured: segfault on the first tick); keep it off unless Pinocchio is built the same way.
 option(PRONGHORN_NATIVE "Compile with -march=native" OFF)
 
 find_package(Python 3.11 COMPONENTS Interpreter Development.Module REQUIRED)

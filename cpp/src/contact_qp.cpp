@@ -18,7 +18,15 @@ struct QpProblemBuffers {
         b(Eigen::VectorXd::Zero(n_eq)),
         C(Eigen::MatrixXd::Zero(n_in, n)),
         l(Eigen::VectorXd::Zero(n_in)),
-        u(Eigen::VectorXd::Zero(n_in)) {
+        u(Eigen::VectorXd::Zero(n_in)),
+        llt_H(n),
+        ldlt_S(n_eq),
+        HiAt(n, n_eq),
+        S(n_eq, n_eq),
+        x(n),
+        nu(n_eq),
+        Cx(n_in),
+        rhs(n_eq) {
     qp.settings.eps_abs = 1e-7;
     qp.settings.eps_rel = 0.0;
     qp.settings.verbose = false;
@@ -32,6 +40,35 @@ struct QpProblemBuffers {
   Eigen::MatrixXd C;
   Eigen::VectorXd l, u;
   bool initialized = false;
+  // equality-constrained minimiser (the QP's optimum whenever no inequality is active)
+  Eigen::LLT<Eigen::MatrixXd> llt_H;
+  Eigen::LDLT<Eigen::MatrixXd> ldlt_S;
+  Eigen::MatrixXd HiAt, S;
+  Eigen::VectorXd x, nu, Cx, rhs;
+
+  /// x = argmin ½xᵀHx + gᵀx s.t. A x = b; true when it also satisfies l ≤ C x ≤ u (then it
+  /// is the QP's solution: the inequalities are inactive). Skips proxsuite in the common case.
+  bool try_equality_only() {
+    llt_H.compute(H);
+    if (llt_H.info() != Eigen::Success) return false;
+    HiAt = llt_H.solve(A.transpose());  // H⁻¹ Aᵀ
+    S.noalias() = A * HiAt;
+    ldlt_S.compute(S);
+    if (ldlt_S.info() != Eigen::Success) return false;
+    x = llt_H.solve(g);  // H⁻¹ g
+    rhs = b;
+    rhs.noalias() += A * x;
+    nu = ldlt_S.solve(rhs);
+    x = -x;
+    x.noalias() += HiAt * nu;  // x = H⁻¹ (Aᵀν − g)
+    rhs = b;
+    rhs.noalias() -= A * x;
+    if (!x.allFinite() || rhs.cwiseAbs().maxCoeff() > 1e-8 * (1.0 + b.cwiseAbs().maxCoeff())) return false;
+    Cx.noalias() = C * x;
+    for (Eigen::Index i = 0; i < Cx.size(); ++i)
+      if (Cx(i) < l(i) - 1e-9 || Cx(i) > u(i) + 1e-9) return false;
+    return true;
+  }
 
   bool solve(const ContactQp::Settings& s, int& iterations) {
     qp.settings.eps_abs = s.eps_abs;
@@ -113,8 +150,13 @@ QpOutcome ContactQp::solve_hard(int k, const BMat<kMaxContactDim, kMaxNv>& Jc, c
   p.C.block(t0, 0, nj_, n) = -Jcj.transpose();
   p.l.segment(t0, nj_) = -tau_max - tau_m - r0j;
   p.u.segment(t0, nj_) = tau_max - tau_m - r0j;
-  if (!p.solve(s, last_iter_)) return QpOutcome::kFailed;
-  lambda = p.qp.results.x;
+  if (p.try_equality_only()) {
+    last_iter_ = 0;
+    lambda = p.x;
+  } else {
+    if (!p.solve(s, last_iter_)) return QpOutcome::kFailed;
+    lambda = p.qp.results.x;
+  }
   tau_c = r0j;
   tau_c.noalias() -= Jcj.transpose() * lambda;
   return QpOutcome::kSolved;

@@ -36,35 +36,63 @@ void ContactProjection::compute(const BMat<kMaxContactDim, kMaxNv>& Jc, int nv, 
   workspace_.resize(nv);
   if (k3_ == 0) {
     rank_ = 0;
-    Q_.setIdentity(nv, nv);
+    W_.setIdentity(nv, nv);
     return;
   }
   JcT_ = Jc.transpose();
-  qr_.setThreshold(rank_tol);
-  qr_.compute(JcT_);
-  rank_ = static_cast<int>(qr_.rank());
-  Q_.setIdentity(nv, nv);
-  qr_.householderQ().evalTo(Q_, workspace_);
-  // (R_r R_rᵀ) for the pseudo-inverse, R_r = first r rows of R (r × 3k).
-  const auto R = qr_.matrixR().topRows(rank_).template triangularView<Eigen::Upper>();
-  RRt_.resize(rank_, rank_);
-  BMat<kMaxContactDim, kMaxContactDim> Rr = R;
-  RRt_.noalias() = Rr * Rr.transpose();
+  hqr_.compute(JcT_);
+  const auto d = hqr_.matrixQR().diagonal().cwiseAbs();
+  pivoted_ = d.minCoeff() <= std::sqrt(rank_tol) * d.maxCoeff();
+  if (pivoted_) {  // possibly rank-deficient (e.g. two prongs + two feet): rank-revealing QR
+    cpqr_.setThreshold(rank_tol);
+    cpqr_.compute(JcT_);
+    rank_ = static_cast<int>(cpqr_.rank());
+    Rr_ = cpqr_.matrixR().topRows(rank_).template triangularView<Eigen::Upper>();
+    RRt_.noalias() = Rr_ * Rr_.transpose();
+  } else {
+    rank_ = k3_;
+  }
+  // W = Q [0; I_m]: only the last m columns of Q are formed
+  const int m = nv - rank_;
+  W_.setZero(nv, m);
+  W_.bottomRows(m).setIdentity();
+  apply_Q(W_);
+}
+
+template <typename Dst>
+void ContactProjection::apply_Q(Dst& dst) {
+  if (pivoted_)
+    cpqr_.householderQ().applyThisOnTheLeft(dst, workspace_);
+  else
+    hqr_.householderQ().applyThisOnTheLeft(dst, workspace_);
+}
+
+void ContactProjection::U(BMat<kMaxNv, kMaxContactDim>& out) {
+  out.setZero(nv_, rank_);
+  out.topRows(rank_).setIdentity();
+  if (k3_ > 0) apply_Q(out);
 }
 
 void ContactProjection::pinv_solve(const BVec<kMaxContactDim>& b, VecNv& out) {
   out.setZero(nv_);
   if (k3_ == 0 || rank_ == 0) return;
-  z_ = qr_.colsPermutation().transpose() * b;
-  BMat<kMaxContactDim, kMaxContactDim> Rr = qr_.matrixR().topRows(rank_).template triangularView<Eigen::Upper>();
-  y_.noalias() = Rr * z_;
-  RRt_.llt().solveInPlace(y_);
-  out.noalias() = U() * y_;
+  vec_.setZero(nv_);
+  if (pivoted_) {  // J_c⁺ = U (R_r R_rᵀ)⁻¹ R_r Πᵀ
+    z_ = cpqr_.colsPermutation().transpose() * b;
+    y_.noalias() = Rr_ * z_;
+    RRt_.llt().solveInPlace(y_);
+  } else {  // full row rank: J_c⁺ = Q₁ R⁻ᵀ
+    y_ = b;
+    hqr_.matrixQR().topRows(k3_).template triangularView<Eigen::Upper>().transpose().solveInPlace(y_);
+  }
+  vec_.head(rank_) = y_;
+  apply_Q(vec_);
+  out = vec_;
 }
 
 MatNv ContactProjection::projector() const {
   MatNv P;
-  P.noalias() = W() * W().transpose();
+  P.noalias() = W_ * W_.transpose();
   return P;
 }
 
@@ -343,7 +371,7 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   proj_.pinv_solve(dJc_v_, Pdot_v_);
   Pdot_v_ = -Pdot_v_;
   // 3. A = M_c⁻¹ P = W (Wᵀ M W)⁻¹ Wᵀ via Y = L⁻¹ Wᵀ, A = Yᵀ Y
-  const auto W = proj_.W();
+  const auto& W = proj_.W();
   Y_.noalias() = M_ * W;  // nv × m
   WtMW_.noalias() = W.transpose() * Y_;
   wtmw_llt_.compute(WtMW_);
@@ -360,15 +388,21 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   Ns_.setIdentity(nv_, nv_);
   ds_ = 0;
   bool first = true;
-  for (int level = 0; level < kMaxLevels; ++level) {
+  int last_level = -1;
+  for (const auto& t : tasks_)
+    if (t.active) last_level = std::max(last_level, t.priority);
+  for (int level = 0; level <= last_level; ++level) {
     int d = 0;
     stack_level(level, Jb_, xdd_b_, d);
     if (d == 0) continue;
     JbA_.noalias() = Jb_ * A_;
-    BMat<kMaxNv, kMaxTaskDim> NJt = Ns_ * Jb_.transpose();
+    if (first)
+      NJt_ = Jb_.transpose();  // N = I above the first level
+    else
+      NJt_.noalias() = Ns_ * Jb_.transpose();
     const bool prioritized = opt_.prioritized_base || first;
     if (prioritized) {
-      Phi_.noalias() = JbA_ * NJt;  // J A N Jᵀ (symmetric up to round-off)
+      Phi_.noalias() = JbA_ * NJt_;  // J A N Jᵀ (symmetric up to round-off)
       Phi_ = 0.5 * (Phi_ + Phi_.transpose()).eval();
       xdd_b_.noalias() -= JbA_ * gamma_;
     } else {
@@ -377,10 +411,17 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     const double scale = (JbA_.cwiseProduct(Jb_)).sum() / d;  // trace(J A Jᵀ)/d
     inv_b_.compute(Phi_, opt_.damping, scale, Lambda_b_);
     Fb_.noalias() = Lambda_b_ * xdd_b_;
-    gamma_.noalias() += NJt * Fb_;
-    // N ← N − N Jᵀ Λ J A N  (dynamically consistent null space of all levels so far)
-    BMat<kMaxTaskDim, kMaxNv> LJAN = Lambda_b_ * (JbA_ * Ns_);
-    Ns_.noalias() -= NJt * LJAN;
+    gamma_.noalias() += NJt_ * Fb_;
+    if (level < last_level) {
+      // N ← N − N Jᵀ Λ J A N  (dynamically consistent null space of all levels so far)
+      if (first) {
+        LJAN_.noalias() = Lambda_b_ * JbA_;
+      } else {
+        JAN_.noalias() = JbA_ * Ns_;
+        LJAN_.noalias() = Lambda_b_ * JAN_;
+      }
+      Ns_.noalias() -= NJt_ * LJAN_;
+    }
     if (first) {
       Js_ = Jb_;
       Lambda_s_ = Lambda_b_;
@@ -391,10 +432,23 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   }
   // τ_m = (Wᵀ B)⁺ Wᵀ Γ (minimum-norm, least squares when underactuated)
   G_ = W.bottomRows(nj_).transpose();  // m × nj
-  g_cod_.setThreshold(1e-10);
-  g_cod_.compute(G_);
   wt_gamma_.noalias() = W.transpose() * gamma_;
-  tau_m_ = g_cod_.solve(wt_gamma_);
+  bool done = false;
+  if (G_.rows() <= nj_) {  // fully actuated constrained space: τ_m = Gᵀ (G Gᵀ)⁻¹ Wᵀ Γ
+    GGt_.noalias() = G_ * G_.transpose();
+    ggt_llt_.compute(GGt_);
+    const auto dl = ggt_llt_.matrixLLT().diagonal();
+    if (ggt_llt_.info() == Eigen::Success && dl.minCoeff() > 1e-6 * dl.maxCoeff()) {
+      tmp_ = ggt_llt_.solve(wt_gamma_);
+      tau_m_.noalias() = G_.transpose() * tmp_;
+      done = true;
+    }
+  }
+  if (!done) {  // underactuated or rank-deficient: minimum-norm least squares
+    g_cod_.setThreshold(1e-10);
+    g_cod_.compute(G_);
+    tau_m_ = g_cod_.solve(wt_gamma_);
+  }
   // 5. q̈ and the constrained-space QP
   qdd_ = qdd0_;
   qdd_.noalias() += A_.rightCols(nj_) * tau_m_;
@@ -411,7 +465,8 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     r0_.tail(nj_) -= tau_m_;
     if (qp_.solve_hard(k_, Jc_, normals_, r0_, tau_m_, tau_max_, opt_.qp, lambda_, tau_c_) != QpOutcome::kSolved) {
       // relaxed: Uᵀ(M A B − B) τ_c − Uᵀ J_cᵀ λ = −Uᵀ r0
-      const auto U = proj_.U();
+      proj_.U(U_);
+      const auto& U = U_;
       BMat<kMaxNv, kMaxNv> MAB = M_ * A_.rightCols(nj_);
       MAB.bottomRows(nj_).diagonal().array() -= 1.0;
       E_tau_.noalias() = U.transpose() * MAB;
@@ -475,7 +530,11 @@ void WholeBodyController::update_force_estimates() {
 }
 
 BMat<kMaxTaskDim, kMaxNv> WholeBodyController::hierarchy_residual() const {
-  BMat<kMaxTaskDim, kMaxNv> R = Js_ * A_ * Ns_;  // N of all levels is also in null(J_s A)
+  // J_s M_c⁻¹ P N_s with N_s = I − J_sᵀ Λ_s J_s M_c⁻¹ P (zero when Λ_s is the exact inverse)
+  const BMat<kMaxTaskDim, kMaxNv> JsA = Js_ * A_;
+  MatNv N = MatNv::Identity(nv_, nv_);
+  N.noalias() -= Js_.transpose() * (Lambda_s_ * JsA);
+  BMat<kMaxTaskDim, kMaxNv> R = JsA * N;
   return R;
 }
 

@@ -138,18 +138,21 @@ class WholeBodyController {
   Eigen::LLT<BMat<kMaxNv, kMaxNv>> wtmw_llt_;
   std::vector<BMat<6, kMaxNv>> J_task_;
   std::vector<Vec6> drift_task_;
-  BMat<kMaxTaskDim, kMaxNv> Js_, Jb_, JsA_, JbA_;
+  BMat<kMaxTaskDim, kMaxNv> Js_, Jb_, JsA_, JbA_, JAN_, LJAN_;
+  BMat<kMaxNv, kMaxTaskDim> NJt_;
   BVec<kMaxTaskDim> xdd_s_, xdd_b_, Fs_, Fb_;
   MatTask Phi_, Lambda_s_, Lambda_b_;
   DampedInverse inv_s_, inv_b_;
   int ds_ = 0, swing_level_ = 0;
   BMat<kMaxNv, kMaxNv> G_;  // Wᵀ B (m × nj)
   Eigen::CompleteOrthogonalDecomposition<BMat<kMaxNv, kMaxNv>> g_cod_;
+  BMat<kMaxNv, kMaxNv> GGt_;
+  Eigen::LLT<BMat<kMaxNv, kMaxNv>> ggt_llt_;
   VecNv wt_gamma_;
   BVec<kMaxNv> tau_m_, tau_c_, tau_;
   BVec<kMaxContactDim> lambda_;
   BMat<kMaxNv, kMaxNv> E_tau_;
-  BMat<kMaxNv, kMaxContactDim> E_lambda_;
+  BMat<kMaxNv, kMaxContactDim> E_lambda_, U_;
   VecNv e_;
   ContactQp qp_;
   Status status_ = Status::kNotReady;

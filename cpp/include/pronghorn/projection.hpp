@@ -18,28 +18,34 @@ namespace pronghorn {
 
 class ContactProjection {
  public:
-  /// Factor J_c (3k × nv, LOCAL_WORLD_ALIGNED). k = 0 is valid: P = I.
+  /// Factor J_c (3k × nv, LOCAL_WORLD_ALIGNED). k = 0 is valid: P = I. A plain Householder
+  /// QR is used while J_c has full row rank; column pivoting (rank-revealing) otherwise.
   void compute(const BMat<kMaxContactDim, kMaxNv>& Jc, int nv, double rank_tol);
 
   int rank() const { return rank_; }
   int nv() const { return nv_; }
-  /// Q = [U W] (nv × nv).
-  const MatNv& Q() const { return Q_; }
-  auto U() const { return Q_.leftCols(rank_); }
-  auto W() const { return Q_.rightCols(nv_ - rank_); }
+  /// W (nv × (nv − r)): orthonormal basis of null(J_c); P = W Wᵀ.
+  const MatNv& W() const { return W_; }
+  /// U (nv × r): orthonormal basis of range(J_cᵀ); I − P = U Uᵀ (formed on demand).
+  void U(BMat<kMaxNv, kMaxContactDim>& out);
   /// out = J_c⁺ b (minimum-norm least squares), b of size 3k.
   void pinv_solve(const BVec<kMaxContactDim>& b, VecNv& out);
   /// Dense P (nv × nv), for tests and diagnostics.
   MatNv projector() const;
 
  private:
+  template <typename Dst>
+  void apply_Q(Dst& dst);
+
   int nv_ = 0, k3_ = 0, rank_ = 0;
+  bool pivoted_ = false;
   BMat<kMaxNv, kMaxContactDim> JcT_;
-  Eigen::ColPivHouseholderQR<BMat<kMaxNv, kMaxContactDim>> qr_;
-  MatNv Q_;
-  BVec<kMaxNv> workspace_;
+  Eigen::HouseholderQR<BMat<kMaxNv, kMaxContactDim>> hqr_;
+  Eigen::ColPivHouseholderQR<BMat<kMaxNv, kMaxContactDim>> cpqr_;
+  MatNv W_;
+  BVec<kMaxNv> workspace_, vec_;
   BVec<kMaxContactDim> z_, y_;
-  BMat<kMaxContactDim, kMaxContactDim> RRt_;
+  BMat<kMaxContactDim, kMaxContactDim> Rr_, RRt_;
 };
 
 }  // namespace pronghorn
