@@ -50,10 +50,59 @@ def _scenario_case(name: str, seconds: float):
     return ctrl, q, v
 
 
-def _tsid_case(robot, contacts):  # pragma: no cover - only where tsid is built
-    import tsid  # noqa: F401
+# TSID twins of cases (a) and (b): same robot, state, contact set and task set.
+TSID_CASES = {
+    "a_4feet_base": (["LF", "LH", "RF", "RH"], []),  # the stand scenario's set
+    "b_3feet_swing_base": (["LH", "RF", "RH"], [("LF_FOOT", [1, 1, 1, 1, 1, 0])]),
+}
 
-    raise NotImplementedError("TSID comparison: see bench/README.md")
+
+def _tsid_case(robot, contacts: list[str], swing: list, q: np.ndarray, v: np.ndarray):
+    """TSID's tick (computeProblemData + solve + getActuatorForces) on the same problem.
+
+    Contacts are TSID ContactPoints on the feet (μ 0.6, normal +z); the base is a TaskSE3Equality
+    (6D) and each swing foot a masked TaskSE3Equality at a higher weight, as in TSID's examples.
+    All TSID objects stay referenced from the returned closure (TSID aborts otherwise).
+    """
+    import pinocchio as pin
+    import tsid
+
+    wrapper = tsid.RobotWrapper(robot.urdf_path, [], pin.JointModelFreeFlyer(), False)
+    form = tsid.InverseDynamicsFormulationAccForce("tsid", wrapper, False)
+    form.computeProblemData(0.0, q, v)
+    data = form.data()
+    keep = [wrapper, form]
+    for name in contacts:
+        c = tsid.ContactPoint(
+            f"contact_{name}", wrapper, f"{name}_FOOT", np.array([0, 0, 1.0]), 0.6, 0.0, 1e3
+        )
+        c.setKp(100.0 * np.ones(3))
+        c.setKd(20.0 * np.ones(3))
+        c.useLocalFrame(False)
+        c.setReference(wrapper.framePosition(data, wrapper.model().getFrameId(f"{name}_FOOT")))
+        form.addRigidContact(c, 1e-5)
+        keep.append(c)
+    tasks = [("base", [1] * 6, 1.0, 100.0, 20.0)] + [(f, m, 10.0, 400.0, 40.0) for f, m in swing]
+    for frame, mask, weight, kp, kd in tasks:
+        task = tsid.TaskSE3Equality(f"task_{frame}", wrapper, frame)
+        task.setKp(kp * np.ones(6))
+        task.setKd(kd * np.ones(6))
+        task.setMask(np.array(mask, dtype=float))
+        form.addMotionTask(task, weight, 1, 0.0)
+        pose = wrapper.framePosition(data, wrapper.model().getFrameId(frame))
+        traj = tsid.TrajectorySE3Constant(f"traj_{frame}", pose)
+        task.setReference(traj.computeNext())
+        keep += [task, traj]
+    solver = tsid.SolverHQuadProgFast("qp")
+    solver.resize(form.nVar, form.nEq, form.nIn)
+    keep.append(solver)
+
+    def tick():
+        problem = form.computeProblemData(0.0, q, v)
+        sol = solver.solve(problem)
+        return form.getActuatorForces(sol), keep
+
+    return tick
 
 
 def bench_controller(json_path: str | None = None, ticks: int = 3000) -> int:
@@ -69,12 +118,20 @@ def bench_controller(json_path: str | None = None, ticks: int = 3000) -> int:
         rows[name] = _time(lambda c=ctrl, q=q, v=v: c.compute(q, v), ticks)
         statuses[name] = ctrl.compute(q, v).name
     tsid_note = "tsid not importable: TSID columns skipped (bench/README.md says how to build it)"
+    tsid_rows = {}
     try:
+        import importlib.metadata
+
         import tsid  # noqa: F401
 
-        tsid_note = "tsid importable but the comparison harness is not written yet"
+        tsid_note = f"TSID {importlib.metadata.version('tsid')} measured in the same run"
     except ImportError:
-        pass
+        tsid = None
+    if tsid is not None:
+        for name, (contacts, swing) in TSID_CASES.items():
+            scenario, seconds = CASES[name]
+            _, q, v = _scenario_case(scenario, seconds)
+            tsid_rows[name] = _time(_tsid_case(robot, contacts, swing, q, v), ticks)
     f_med = float(np.median(floor))
     table = {}
     print(f"machine: {platform.processor() or platform.machine()}, {ticks} ticks per case, median / p99 [us]")
@@ -85,6 +142,13 @@ def bench_controller(json_path: str | None = None, ticks: int = 3000) -> int:
         if name in statuses:
             table[name]["status"] = statuses[name]
         print(f"{name:28s} {med:8.1f} {p99:8.1f} {med / f_med:8.2f}  {statuses.get(name, '')}")
+    for name, t in tsid_rows.items():
+        med, p99 = float(np.median(t)), float(np.percentile(t, 99))
+        ratio = med / table[name]["median_us"]
+        table[name].update({"tsid_median_us": med, "tsid_p99_us": p99, "speedup_vs_tsid": ratio})
+        print(
+            f"{'tsid ' + name:28s} {med:8.1f} {p99:8.1f} {med / f_med:8.2f}  pronghorn is {ratio:.1f}x faster"
+        )
     print(tsid_note)
     if json_path:
         with open(json_path, "w") as f:
