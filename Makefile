@@ -40,7 +40,7 @@ test: lint cpp-test py-test
 
 demo: build
 	$(VENV)/bin/pronghorn run circle --plots $(OUT)/circle --metrics $(OUT)/circle.json --record $(OUT)/circle.mcap
-	-$(VENV)/bin/pronghorn run prong --plots $(OUT)/prong --metrics $(OUT)/prong.json
+	$(VENV)/bin/pronghorn run prong --plots $(OUT)/prong --metrics $(OUT)/prong.json
 	@echo "plots and metrics in $(OUT)/"
 
 bench: build

@@ -319,14 +319,26 @@ class _ProneBase(Scenario):
         t = ctx.series("time")
         if len(t) == 0:
             return []
-        paths = [os.path.join(out_dir, f"{self.name}_orientation_error.png")]
+        paths = [os.path.join(out_dir, f"{self.name}_orientation.png")]
+        save_figure(
+            time_series(
+                t,
+                ctx.series("rot_exc"),
+                ["roll", "pitch", "yaw"],
+                "rotation from the start [rad]",
+                f"{self.name}: torso rotation about the prong (Fig. 7)",
+                self._times(ctx.params),
+            ),
+            paths[-1],
+        )
+        paths.append(os.path.join(out_dir, f"{self.name}_orientation_error.png"))
         save_figure(
             time_series(
                 t,
                 ctx.series("rot_err"),
                 ["roll", "pitch", "yaw"],
                 "error [rad]",
-                f"{self.name}: torso orientation error about the prong (Fig. 7)",
+                f"{self.name}: torso orientation error",
                 self._times(ctx.params),
             ),
             paths[-1],
