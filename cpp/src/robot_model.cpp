@@ -84,11 +84,12 @@ void RobotModel::compute(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen
   const auto& m = impl_->model;
   pin::crba(m, d.data, q);
   d.data.M.triangularView<Eigen::StrictlyLower>() = d.data.M.transpose().triangularView<Eigen::StrictlyLower>();
-  pin::nonLinearEffects(m, d.data, q, v);
-  // Last: placements, velocities and zero-acceleration accelerations used by the drifts.
-  pin::forwardKinematics(m, d.data, q, v, d.zero_a);
-  pin::computeJointJacobians(m, d.data);
-  pin::updateFramePlacements(m, d.data);
+  pin::nonLinearEffects(m, d.data, q, v);    // h; leaves the joint velocities and a_gf (a with −g)
+  pin::computeJointJacobians(m, d.data, q);  // placements oMi and the joint Jacobians
+  // Zero-q̈ accelerations without gravity, for the drifts J̇ v: a = a_gf + ⁱX_W g, since
+  // a_gf[0] = −g is carried down the tree by the same transforms. Saves a kinematics pass.
+  for (pin::JointIndex i = 1; i < static_cast<pin::JointIndex>(m.njoints); ++i)
+    d.data.a[i] = d.data.a_gf[i] + d.data.oMi[i].actInv(m.gravity);
 }
 
 void RobotModel::frame_jacobian(int fid, KinematicsData& d, Eigen::Ref<BMat<6, kMaxNv>> J) const {
@@ -106,7 +107,8 @@ Vec6 RobotModel::frame_drift(int fid, const KinematicsData& d) const {
 }
 
 void RobotModel::frame_pose(int fid, const KinematicsData& d, Vec3& p_W, Mat3& R_W) const {
-  const auto& oMf = d.data.oMf[static_cast<std::size_t>(fid)];
+  const auto& frame = impl_->model.frames[static_cast<std::size_t>(fid)];
+  const pin::SE3 oMf = d.data.oMi[frame.parentJoint] * frame.placement;
   p_W = oMf.translation();
   R_W = oMf.rotation();
 }

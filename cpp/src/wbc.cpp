@@ -33,13 +33,59 @@ const char* status_message(Status s) {
 void ContactProjection::compute(const BMat<kMaxContactDim, kMaxNv>& Jc, int nv, double rank_tol) {
   nv_ = nv;
   k3_ = static_cast<int>(Jc.rows());
+  rank_tol_ = rank_tol;
   workspace_.resize(nv);
+  structured_ = qr_done_ = false;
   if (k3_ == 0) {
     rank_ = 0;
     W_.setIdentity(nv, nv);
     return;
   }
   JcT_ = Jc.transpose();
+  if (structured_basis(Jc)) {
+    structured_ = true;
+    rank_ = k3_;
+    JJt_.noalias() = Jc * JcT_;
+    jjt_llt_.compute(JJt_);
+    return;
+  }
+  qr_basis(rank_tol);
+}
+
+bool ContactProjection::structured_basis(const BMat<kMaxContactDim, kMaxNv>& Jc) {
+  const int k = k3_ / 3, nj = nv_ - 6;
+  int leg_cols[kMaxContacts][3];
+  bool used[kMaxNv] = {false};
+  for (int c = 0; c < k; ++c) {
+    int n = 0;
+    for (int j = 0; j < nj; ++j) {
+      if (Jc.block<3, 1>(3 * c, 6 + j).isZero(0.0)) continue;
+      if (n == 3 || used[j]) return false;  // more than 3 joints, or shared with another contact
+      leg_cols[c][n++] = j;
+      used[j] = true;
+    }
+    if (n != 3) return false;  // e.g. a prong: no joint of its own
+  }
+  const int m = nv_ - k3_;
+  W_.setZero(nv_, m);
+  W_.topLeftCorner<6, 6>().setIdentity();
+  for (int c = 0; c < k; ++c) {
+    Mat3 Jcc;
+    for (int a = 0; a < 3; ++a) Jcc.col(a) = Jc.block<3, 1>(3 * c, 6 + leg_cols[c][a]);
+    const double scale = Jcc.cwiseAbs().maxCoeff();
+    if (!(std::abs(Jcc.determinant()) > 1e-6 * scale * scale * scale)) return false;  // near-singular leg
+    const Eigen::Matrix<double, 3, 6> rows = -Jcc.inverse() * Jc.block<3, 6>(3 * c, 0);
+    for (int a = 0; a < 3; ++a) W_.block<1, 6>(6 + leg_cols[c][a], 0) = rows.row(a);
+  }
+  int col = 6;
+  for (int j = 0; j < nj; ++j)
+    if (!used[j]) W_(6 + j, col++) = 1.0;
+  return true;
+}
+
+void ContactProjection::qr_basis(double rank_tol) {
+  qr_done_ = true;
+  structured_ = false;
   hqr_.compute(JcT_);
   const auto d = hqr_.matrixQR().diagonal().cwiseAbs();
   pivoted_ = d.minCoeff() <= std::sqrt(rank_tol) * d.maxCoeff();
@@ -53,10 +99,14 @@ void ContactProjection::compute(const BMat<kMaxContactDim, kMaxNv>& Jc, int nv, 
     rank_ = k3_;
   }
   // W = Q [0; I_m]: only the last m columns of Q are formed
-  const int m = nv - rank_;
-  W_.setZero(nv, m);
+  const int m = nv_ - rank_;
+  W_.setZero(nv_, m);
   W_.bottomRows(m).setIdentity();
   apply_Q(W_);
+}
+
+void ContactProjection::orthonormalize() {
+  if (structured_) qr_basis(rank_tol_);
 }
 
 template <typename Dst>
@@ -68,6 +118,7 @@ void ContactProjection::apply_Q(Dst& dst) {
 }
 
 void ContactProjection::U(BMat<kMaxNv, kMaxContactDim>& out) {
+  if (k3_ > 0 && !qr_done_) qr_basis(rank_tol_);
   out.setZero(nv_, rank_);
   out.topRows(rank_).setIdentity();
   if (k3_ > 0) apply_Q(out);
@@ -76,6 +127,11 @@ void ContactProjection::U(BMat<kMaxNv, kMaxContactDim>& out) {
 void ContactProjection::pinv_solve(const BVec<kMaxContactDim>& b, VecNv& out) {
   out.setZero(nv_);
   if (k3_ == 0 || rank_ == 0) return;
+  if (structured_) {  // full row rank: J_c⁺ b = J_cᵀ (J_c J_cᵀ)⁻¹ b
+    y_ = jjt_llt_.solve(b);
+    out.noalias() = JcT_ * y_;
+    return;
+  }
   vec_.setZero(nv_);
   if (pivoted_) {  // J_c⁺ = U (R_r R_rᵀ)⁻¹ R_r Πᵀ
     z_ = cpqr_.colsPermutation().transpose() * b;
@@ -92,7 +148,12 @@ void ContactProjection::pinv_solve(const BVec<kMaxContactDim>& b, VecNv& out) {
 
 MatNv ContactProjection::projector() const {
   MatNv P;
-  P.noalias() = W_ * W_.transpose();
+  if (structured_) {  // P = N (Nᵀ N)⁻¹ Nᵀ
+    const MatNv NtN = W_.transpose() * W_;
+    P.noalias() = W_ * NtN.llt().solve(W_.transpose());
+  } else {
+    P.noalias() = W_ * W_.transpose();
+  }
   return P;
 }
 
@@ -465,6 +526,8 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     r0_.tail(nj_) -= tau_m_;
     if (qp_.solve_hard(k_, Jc_, normals_, r0_, tau_m_, tau_max_, opt_.qp, lambda_, tau_c_) != QpOutcome::kSolved) {
       // relaxed: Uᵀ(M A B − B) τ_c − Uᵀ J_cᵀ λ = −Uᵀ r0
+      proj_.orthonormalize();  // the relaxed cost ‖Wᵀ B τ_c‖ = ‖P B τ_c‖ needs an orthonormal W
+      G_ = proj_.W().bottomRows(nj_).transpose();
       proj_.U(U_);
       const auto& U = U_;
       BMat<kMaxNv, kMaxNv> MAB = M_ * A_.rightCols(nj_);

@@ -8,6 +8,13 @@
 // (two prongs + two feet: rank 11 of 12, §IV-B) need no special case. The same
 // factorisation gives the pseudo-inverse: with J_cᵀ Π = Q R and R_r the first r
 // rows of R, J_c⁺ = U (R_r R_rᵀ)⁻¹ R_r Πᵀ.
+//
+// Fast path (legged structure): when every contact moves with exactly three joints of its
+// own (a foot on its leg) and each 3 × 3 leg block J_cc is well conditioned, a null-space
+// basis is written down directly: for the base directions, joint rows −J_cc⁻¹ J_c,base; for
+// every joint outside the contact legs, a unit column. It is not orthonormal, which
+// M_c⁻¹P = N (Nᵀ M N)⁻¹ Nᵀ and (PB)⁺P = (NᵀB)⁺Nᵀ do not need; `orthonormalize()` switches
+// to the QR basis where orthonormality matters (the relaxed QP, P itself).
 #pragma once
 
 #include <Eigen/QR>
@@ -24,8 +31,11 @@ class ContactProjection {
 
   int rank() const { return rank_; }
   int nv() const { return nv_; }
-  /// W (nv × (nv − r)): orthonormal basis of null(J_c); P = W Wᵀ.
+  /// W (nv × (nv − r)): basis of null(J_c) (orthonormal unless the fast path was taken).
   const MatNv& W() const { return W_; }
+  bool orthonormal() const { return !structured_; }
+  /// Replace a structured basis by the orthonormal one of the QR (P = W Wᵀ afterwards).
+  void orthonormalize();
   /// U (nv × r): orthonormal basis of range(J_cᵀ); I − P = U Uᵀ (formed on demand).
   void U(BMat<kMaxNv, kMaxContactDim>& out);
   /// out = J_c⁺ b (minimum-norm least squares), b of size 3k.
@@ -36,9 +46,14 @@ class ContactProjection {
  private:
   template <typename Dst>
   void apply_Q(Dst& dst);
+  bool structured_basis(const BMat<kMaxContactDim, kMaxNv>& Jc);
+  void qr_basis(double rank_tol);
 
   int nv_ = 0, k3_ = 0, rank_ = 0;
-  bool pivoted_ = false;
+  bool pivoted_ = false, structured_ = false, qr_done_ = false;
+  double rank_tol_ = 1e-8;
+  Eigen::LLT<BMat<kMaxContactDim, kMaxContactDim>> jjt_llt_;
+  BMat<kMaxContactDim, kMaxContactDim> JJt_;
   BMat<kMaxNv, kMaxContactDim> JcT_;
   Eigen::HouseholderQR<BMat<kMaxNv, kMaxContactDim>> hqr_;
   Eigen::ColPivHouseholderQR<BMat<kMaxNv, kMaxContactDim>> cpqr_;
