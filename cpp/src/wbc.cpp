@@ -178,6 +178,18 @@ bool DampedInverse::compute(const MatTask& Phi, double damping, double scale, Ma
       return false;
     }
   }
+  if (d == 3) {  // closed-form eigen decomposition (the common 3D point/orientation task)
+    eig3_.computeDirect(Phi.topLeftCorner<3, 3>());
+    const Eigen::Vector3d& ev3 = eig3_.eigenvalues();
+    const double rho = damping * std::max({ev3.maxCoeff(), scale, 1e-12});
+    Eigen::Matrix3d V = eig3_.eigenvectors();
+    for (int i = 0; i < 3; ++i) {
+      const double s = std::max(ev3(i), 0.0);
+      V.col(i) *= s / (s * s + rho * rho);
+    }
+    Lambda = V * eig3_.eigenvectors().transpose();
+    return true;
+  }
   eig_.compute(Phi);
   const auto& ev = eig_.eigenvalues();
   // ρ is relative to the task's own (unprojected) mobility, so a level whose directions are all
@@ -443,10 +455,14 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   tmp_.noalias() += M_ * Pdot_v_;
   qdd0_ = Pdot_v_;
   qdd0_.noalias() -= A_ * tmp_;
-  // 4. tasks and the strict hierarchy (level 0 = swing feet > level 1 = base > ...)
+  // 4. tasks and the strict hierarchy (level 0 = swing feet > level 1 = base > ...).
+  // The recursion runs on Ā_k = M_c⁻¹ P N_k (symmetric): level k sees Φ_k = J_k Ā_k J_kᵀ,
+  // its force F_k acts through N_k J_kᵀ and adds the acceleration y += Ā_k J_kᵀ F_k, and
+  // Ā_{k+1} = Ā_k − (Ā_k J_kᵀ) Λ_k (Ā_k J_kᵀ)ᵀ. Γ = Σ N_k J_kᵀ F_k is never formed: the
+  // constraint-free law only needs Wᵀ Γ = Wᵀ M y (because Wᵀ M A = Wᵀ).
   evaluate_tasks();
-  gamma_.setZero(nv_);
-  Ns_.setIdentity(nv_, nv_);
+  y_.setZero(nv_);
+  Abar_ = A_;
   ds_ = 0;
   bool first = true;
   int last_level = -1;
@@ -456,32 +472,22 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     int d = 0;
     stack_level(level, Jb_, xdd_b_, d);
     if (d == 0) continue;
-    JbA_.noalias() = Jb_ * A_;
-    if (first)
-      NJt_ = Jb_.transpose();  // N = I above the first level
-    else
-      NJt_.noalias() = Ns_ * Jb_.transpose();
-    const bool prioritized = opt_.prioritized_base || first;
-    if (prioritized) {
-      Phi_.noalias() = JbA_ * NJt_;  // J A N Jᵀ (symmetric up to round-off)
+    X_.noalias() = Abar_ * Jb_.transpose();       // Ā Jᵀ (nv × d)
+    YJt_.noalias() = Y_ * Jb_.transpose();        // L⁻¹ Wᵀ Jᵀ: J A Jᵀ = (Y Jᵀ)ᵀ (Y Jᵀ)
+    const double scale = YJt_.squaredNorm() / d;  // the task's own mobility trace(J A Jᵀ)/d
+    if (opt_.prioritized_base || first) {
+      Phi_.noalias() = Jb_ * X_;  // J Ā Jᵀ (symmetric up to round-off)
       Phi_ = 0.5 * (Phi_ + Phi_.transpose()).eval();
-      xdd_b_.noalias() -= JbA_ * gamma_;
+      xdd_b_.noalias() -= Jb_ * y_;
     } else {
-      Phi_.noalias() = JbA_ * Jb_.transpose();  // eq. 10 as printed: the task's own Λ
+      Phi_.noalias() = YJt_.transpose() * YJt_;  // eq. 10 as printed: the task's own Λ
     }
-    const double scale = (JbA_.cwiseProduct(Jb_)).sum() / d;  // trace(J A Jᵀ)/d
     inv_b_.compute(Phi_, opt_.damping, scale, Lambda_b_);
     Fb_.noalias() = Lambda_b_ * xdd_b_;
-    gamma_.noalias() += NJt_ * Fb_;
+    y_.noalias() += X_ * Fb_;
     if (level < last_level) {
-      // N ← N − N Jᵀ Λ J A N  (dynamically consistent null space of all levels so far)
-      if (first) {
-        LJAN_.noalias() = Lambda_b_ * JbA_;
-      } else {
-        JAN_.noalias() = JbA_ * Ns_;
-        LJAN_.noalias() = Lambda_b_ * JAN_;
-      }
-      Ns_.noalias() -= NJt_ * LJAN_;
+      XL_.noalias() = X_ * Lambda_b_;
+      Abar_.noalias() -= XL_ * X_.transpose();
     }
     if (first) {
       Js_ = Jb_;
@@ -493,7 +499,8 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   }
   // τ_m = (Wᵀ B)⁺ Wᵀ Γ (minimum-norm, least squares when underactuated)
   G_ = W.bottomRows(nj_).transpose();  // m × nj
-  wt_gamma_.noalias() = W.transpose() * gamma_;
+  tmp_.noalias() = M_ * y_;
+  wt_gamma_.noalias() = W.transpose() * tmp_;  // Wᵀ Γ = Wᵀ M y
   bool done = false;
   if (G_.rows() <= nj_) {  // fully actuated constrained space: τ_m = Gᵀ (G Gᵀ)⁻¹ Wᵀ Γ
     GGt_.noalias() = G_ * G_.transpose();

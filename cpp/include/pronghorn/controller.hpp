@@ -3,18 +3,19 @@
 //
 // Tick (all workspace preallocated, no heap allocation after warm-up):
 //   1. M, h, J_c, J̇_c v, task Jacobians and drifts (RobotModel, Pinocchio).
-//   2. P = W Wᵀ from a rank-revealing QR of J_cᵀ; Ṗ v = −J_c⁺ J̇_c v.
+//   2. null(J_c) basis W (structured for feet, else QR of J_cᵀ), P = W (WᵀW)⁻¹ Wᵀ;
+//      Ṗ v = −J_c⁺ J̇_c v.
 //   3. M_c⁻¹ P = W (Wᵀ M W)⁻¹ Wᵀ =: A  (block-triangular inverse of M_c = P M + I − P).
 //      Bias acceleration with τ = 0: q̈₀ = −M_c⁻¹(P h − Ṗ v) = Ṗ v − A (h + M Ṗ v).
-//   4. Levels in strict priority (level 0 = swing feet, 1 = base, 2.. lower; the
-//      paper has two). Swing level s (stacked): Λ_s = (J_s A J_sᵀ)⁻¹,
-//      F_s = Λ_s (ẍ_des,s − J_s q̈₀ − J̇_s v) = h_c,s + Λ_s ẍ_des,s,
-//      N_s = I − J_sᵀ Λ_s J_s A.
-//      Base level b: "paper" mode uses eq. 10 as printed (Λ_b of the base
-//      alone); "prioritized" mode uses Λ_b|s = (J_b A N_s J_bᵀ)⁻¹ and
-//      F_b = Λ_b|s (ẍ_des,b − J_b A J_sᵀ F_s − J_b q̈₀ − J̇_b v), which removes
-//      the base's steady error under a swing task.
-//      Γ = J_sᵀ F_s + N_s J_bᵀ F_b;  τ_m = (P B)⁺ P Γ = (Wᵀ B)⁺ Wᵀ Γ   (eq. 9).
+//   4. Levels in strict priority (level 0 = swing feet, 1 = base, 2.. lower; the paper
+//      has two), run on Ā_k = A N_k: Φ_k = J_k Ā_k J_kᵀ, Λ_k = Φ_k⁻¹ (damped),
+//      F_k = Λ_k (ẍ_des,k − J_k (q̈₀ + y) − J̇_k v) with y the acceleration of the levels
+//      above ("prioritized"; for level 0 this is eq. 10 with h_c = −Λ(J q̈₀ + J̇ v)), or
+//      with the task's own Λ and no y ("paper" mode, eq. 10 as printed for the base);
+//      y += Ā_k J_kᵀ F_k; Ā_{k+1} = Ā_k − Ā_k J_kᵀ Λ_k J_k Ā_k. With two levels this is
+//      Γ = J_sᵀ F_s + N_s J_bᵀ F_b, N_s = I − J_sᵀ Λ_s J_s A, and in prioritized mode
+//      Λ_b|s = (J_b A N_s J_bᵀ)⁻¹ (exact lower-priority base task).
+//      τ_m = (P B)⁺ P Γ = (Wᵀ B)⁺ Wᵀ Γ with Wᵀ Γ = Wᵀ M y   (eq. 9).
 //   5. q̈ = A B τ_m + q̈₀; constrained-space QP for λ, τ_c (eqs. 6–7, ContactQp).
 //   6. τ = τ_m + τ_c* (eq. 8), saturated at the effort limits; λ*.
 //   7. Eq. 12 force estimate at the swing level: F̂ = Λ_s (ẍ_s − ẍ_des,s), ẍ_s
@@ -132,17 +133,20 @@ class WholeBodyController {
   BMat<kMaxContactDim, kMaxNv> Jc_;
   BVec<kMaxContactDim> dJc_v_;
   ContactProjection proj_;
-  MatNv M_, A_, Ns_, Y_;
-  VecNv h_, Pdot_v_, qdd0_, qdd_, gamma_, r0_, tmp_;
+  MatNv M_, A_, Y_;
+  VecNv h_, Pdot_v_, qdd0_, qdd_, r0_, tmp_;
   BMat<kMaxNv, kMaxNv> WtMW_;
   Eigen::LLT<BMat<kMaxNv, kMaxNv>> wtmw_llt_;
   std::vector<BMat<6, kMaxNv>> J_task_;
   std::vector<Vec6> drift_task_;
-  BMat<kMaxTaskDim, kMaxNv> Js_, Jb_, JsA_, JbA_, JAN_, LJAN_;
-  BMat<kMaxNv, kMaxTaskDim> NJt_;
-  BVec<kMaxTaskDim> xdd_s_, xdd_b_, Fs_, Fb_;
+  BMat<kMaxTaskDim, kMaxNv> Js_, Jb_;
+  BMat<kMaxNv, kMaxTaskDim> X_, XL_;
+  BMat<kMaxNv, kMaxTaskDim> YJt_;
+  MatNv Abar_;
+  VecNv y_;
+  BVec<kMaxTaskDim> xdd_b_, Fb_;
   MatTask Phi_, Lambda_s_, Lambda_b_;
-  DampedInverse inv_s_, inv_b_;
+  DampedInverse inv_b_;
   int ds_ = 0, swing_level_ = 0;
   BMat<kMaxNv, kMaxNv> G_;  // Wᵀ B (m × nj)
   Eigen::CompleteOrthogonalDecomposition<BMat<kMaxNv, kMaxNv>> g_cod_;

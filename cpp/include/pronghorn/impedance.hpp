@@ -37,6 +37,7 @@ class DampedInverse {
  private:
   Eigen::LLT<MatTask> llt_;
   Eigen::SelfAdjointEigenSolver<MatTask> eig_;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig3_;
   MatTask work_;
 };
 
