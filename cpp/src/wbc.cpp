@@ -45,8 +45,6 @@ void ContactProjection::compute(const BMat<kMaxContactDim, kMaxNv>& Jc, int nv, 
   if (structured_basis(Jc)) {
     structured_ = true;
     rank_ = k3_;
-    JJt_.noalias() = Jc * JcT_;
-    jjt_llt_.compute(JJt_);
     return;
   }
   qr_basis(rank_tol);
@@ -54,7 +52,7 @@ void ContactProjection::compute(const BMat<kMaxContactDim, kMaxNv>& Jc, int nv, 
 
 bool ContactProjection::structured_basis(const BMat<kMaxContactDim, kMaxNv>& Jc) {
   const int k = k3_ / 3, nj = nv_ - 6;
-  int leg_cols[kMaxContacts][3];
+  auto& leg_cols = leg_cols_;
   bool used[kMaxNv] = {false};
   for (int c = 0; c < k; ++c) {
     int n = 0;
@@ -74,7 +72,8 @@ bool ContactProjection::structured_basis(const BMat<kMaxContactDim, kMaxNv>& Jc)
     for (int a = 0; a < 3; ++a) Jcc.col(a) = Jc.block<3, 1>(3 * c, 6 + leg_cols[c][a]);
     const double scale = Jcc.cwiseAbs().maxCoeff();
     if (!(std::abs(Jcc.determinant()) > 1e-6 * scale * scale * scale)) return false;  // near-singular leg
-    const Eigen::Matrix<double, 3, 6> rows = -Jcc.inverse() * Jc.block<3, 6>(3 * c, 0);
+    inv3_[c] = Jcc.inverse();
+    const Eigen::Matrix<double, 3, 6> rows = -inv3_[c] * Jc.block<3, 6>(3 * c, 0);
     for (int a = 0; a < 3; ++a) W_.block<1, 6>(6 + leg_cols[c][a], 0) = rows.row(a);
   }
   int col = 6;
@@ -124,11 +123,24 @@ void ContactProjection::U(BMat<kMaxNv, kMaxContactDim>& out) {
   if (k3_ > 0) apply_Q(out);
 }
 
+void ContactProjection::particular_solve(const BVec<kMaxContactDim>& b, VecNv& out) {
+  if (!structured_) {
+    pinv_solve(b, out);
+    return;
+  }
+  out.setZero(nv_);  // base still, each contact leg: J_cc x_c = b_c
+  for (int c = 0; c < k3_ / 3; ++c) {
+    const Vec3 x = inv3_[c] * b.segment<3>(3 * c);
+    for (int a = 0; a < 3; ++a) out(6 + leg_cols_[c][a]) = x(a);
+  }
+}
+
 void ContactProjection::pinv_solve(const BVec<kMaxContactDim>& b, VecNv& out) {
   out.setZero(nv_);
   if (k3_ == 0 || rank_ == 0) return;
   if (structured_) {  // full row rank: J_c⁺ b = J_cᵀ (J_c J_cᵀ)⁻¹ b
-    y_ = jjt_llt_.solve(b);
+    JJt_.noalias() = JcT_.transpose() * JcT_;
+    y_ = JJt_.llt().solve(b);
     out.noalias() = JcT_ * y_;
     return;
   }
@@ -438,10 +450,12 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     Jc_.middleRows(3 * c, 3).noalias() += rn * J_task_[0].bottomRows(3);
     dJc_v_.segment(3 * c, 3) = drift.head<3>() + rn * drift.tail<3>();
   }
-  // 2. projector and Ṗ v = −J_c⁺ J̇_c v
+  // 2. null-space basis and a particular solution s of J_c s = −J̇_c v. The paper's
+  // Ṗ v = −J_c⁺ J̇_c v is one; any other gives the same q̈₀ below (they differ by a W c,
+  // which s − A M s removes), so the structured path uses the leg blocks instead.
   proj_.compute(Jc_, nv_, opt_.rank_tol);
   const int r = proj_.rank(), m = nv_ - r;
-  proj_.pinv_solve(dJc_v_, Pdot_v_);
+  proj_.particular_solve(dJc_v_, Pdot_v_);
   Pdot_v_ = -Pdot_v_;
   // 3. A = M_c⁻¹ P = W (Wᵀ M W)⁻¹ Wᵀ via Y = L⁻¹ Wᵀ, A = Yᵀ Y
   const auto& W = proj_.W();
@@ -450,11 +464,12 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   wtmw_llt_.compute(WtMW_);
   Y_ = W.transpose();
   wtmw_llt_.matrixL().solveInPlace(Y_);
-  A_.noalias() = Y_.transpose() * Y_;
+  // A = Yᵀ Y is never formed on the real-time path: only products with it are needed.
   tmp_ = h_;
   tmp_.noalias() += M_ * Pdot_v_;
+  ym_.noalias() = Y_ * tmp_;
   qdd0_ = Pdot_v_;
-  qdd0_.noalias() -= A_ * tmp_;
+  qdd0_.noalias() -= Y_.transpose() * ym_;
   // 4. tasks and the strict hierarchy (level 0 = swing feet > level 1 = base > ...).
   // The recursion runs on Ā_k = M_c⁻¹ P N_k (symmetric): level k sees Φ_k = J_k Ā_k J_kᵀ,
   // its force F_k acts through N_k J_kᵀ and adds the acceleration y += Ā_k J_kᵀ F_k, and
@@ -462,9 +477,8 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   // constraint-free law only needs Wᵀ Γ = Wᵀ M y (because Wᵀ M A = Wᵀ).
   evaluate_tasks();
   y_.setZero(nv_);
-  Abar_ = A_;
   ds_ = 0;
-  bool first = true;
+  int n_done = 0;
   int last_level = -1;
   for (const auto& t : tasks_)
     if (t.active) last_level = std::max(last_level, t.priority);
@@ -472,11 +486,18 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     int d = 0;
     stack_level(level, Jb_, xdd_b_, d);
     if (d == 0) continue;
-    X_.noalias() = Abar_ * Jb_.transpose();       // Ā Jᵀ (nv × d)
+    const bool first = n_done == 0;
     YJt_.noalias() = Y_ * Jb_.transpose();        // L⁻¹ Wᵀ Jᵀ: J A Jᵀ = (Y Jᵀ)ᵀ (Y Jᵀ)
     const double scale = YJt_.squaredNorm() / d;  // the task's own mobility trace(J A Jᵀ)/d
+    // X = Ā_k Jᵀ = A Jᵀ − Σ_{i<k} X_i Λ_i X_iᵀ Jᵀ
+    auto& X = Xs_[static_cast<std::size_t>(n_done)];
+    X.noalias() = Y_.transpose() * YJt_;
+    for (int i = 0; i < n_done; ++i) {
+      XtJt_.noalias() = Xs_[static_cast<std::size_t>(i)].transpose() * Jb_.transpose();
+      X.noalias() -= XLs_[static_cast<std::size_t>(i)] * XtJt_;
+    }
     if (opt_.prioritized_base || first) {
-      Phi_.noalias() = Jb_ * X_;  // J Ā Jᵀ (symmetric up to round-off)
+      Phi_.noalias() = Jb_ * X;  // J Ā Jᵀ (symmetric up to round-off)
       Phi_ = 0.5 * (Phi_ + Phi_.transpose()).eval();
       xdd_b_.noalias() -= Jb_ * y_;
     } else {
@@ -484,18 +505,15 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     }
     inv_b_.compute(Phi_, opt_.damping, scale, Lambda_b_);
     Fb_.noalias() = Lambda_b_ * xdd_b_;
-    y_.noalias() += X_ * Fb_;
-    if (level < last_level) {
-      XL_.noalias() = X_ * Lambda_b_;
-      Abar_.noalias() -= XL_ * X_.transpose();
-    }
+    y_.noalias() += X * Fb_;
+    if (level < last_level) XLs_[static_cast<std::size_t>(n_done)].noalias() = X * Lambda_b_;
     if (first) {
       Js_ = Jb_;
       Lambda_s_ = Lambda_b_;
       ds_ = d;
       swing_level_ = level;
-      first = false;
     }
+    ++n_done;
   }
   // τ_m = (Wᵀ B)⁺ Wᵀ Γ (minimum-norm, least squares when underactuated)
   G_ = W.bottomRows(nj_).transpose();  // m × nj
@@ -519,7 +537,8 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   }
   // 5. q̈ and the constrained-space QP
   qdd_ = qdd0_;
-  qdd_.noalias() += A_.rightCols(nj_) * tau_m_;
+  ym_.noalias() = Y_.rightCols(nj_) * tau_m_;  // A B τ_m = Yᵀ (Y B τ_m)
+  qdd_.noalias() += Y_.transpose() * ym_;
   tau_c_.setZero(nj_);
   lambda_.setZero(k3);
   status_ = Status::kOk;
@@ -537,6 +556,7 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
       G_ = proj_.W().bottomRows(nj_).transpose();
       proj_.U(U_);
       const auto& U = U_;
+      A_.noalias() = Y_.transpose() * Y_;  // formed only on this rare path
       BMat<kMaxNv, kMaxNv> MAB = M_ * A_.rightCols(nj_);
       MAB.bottomRows(nj_).diagonal().array() -= 1.0;
       E_tau_.noalias() = U.transpose() * MAB;
@@ -601,11 +621,18 @@ void WholeBodyController::update_force_estimates() {
 
 BMat<kMaxTaskDim, kMaxNv> WholeBodyController::hierarchy_residual() const {
   // J_s M_c⁻¹ P N_s with N_s = I − J_sᵀ Λ_s J_s M_c⁻¹ P (zero when Λ_s is the exact inverse)
-  const BMat<kMaxTaskDim, kMaxNv> JsA = Js_ * A_;
+  const MatNv A = constrained_inverse_inertia();
+  const BMat<kMaxTaskDim, kMaxNv> JsA = Js_ * A;
   MatNv N = MatNv::Identity(nv_, nv_);
   N.noalias() -= Js_.transpose() * (Lambda_s_ * JsA);
   BMat<kMaxTaskDim, kMaxNv> R = JsA * N;
   return R;
+}
+
+MatNv WholeBodyController::constrained_inverse_inertia() const {
+  MatNv A;
+  A.noalias() = Y_.transpose() * Y_;
+  return A;
 }
 
 }  // namespace pronghorn

@@ -109,7 +109,8 @@ class WholeBodyController {
   MatNv projector() const { return proj_.projector(); }
   /// J_s M_c⁻¹ P N_s of the last tick (hierarchy test; zero when the swing task is well conditioned).
   BMat<kMaxTaskDim, kMaxNv> hierarchy_residual() const;
-  const MatNv& constrained_inverse_inertia() const { return A_; }
+  /// M_c⁻¹ P = W (Wᵀ M W)⁻¹ Wᵀ of the last tick (formed on demand; tests and tools).
+  MatNv constrained_inverse_inertia() const;
 
  private:
   bool check_index(int i, std::string* error) const;
@@ -140,10 +141,10 @@ class WholeBodyController {
   std::vector<BMat<6, kMaxNv>> J_task_;
   std::vector<Vec6> drift_task_;
   BMat<kMaxTaskDim, kMaxNv> Js_, Jb_;
-  BMat<kMaxNv, kMaxTaskDim> X_, XL_;
+  std::array<BMat<kMaxNv, kMaxTaskDim>, kMaxLevels> Xs_, XLs_;
   BMat<kMaxNv, kMaxTaskDim> YJt_;
-  MatNv Abar_;
-  VecNv y_;
+  BMat<kMaxTaskDim, kMaxTaskDim> XtJt_;
+  VecNv y_, ym_;
   BVec<kMaxTaskDim> xdd_b_, Fb_;
   MatTask Phi_, Lambda_s_, Lambda_b_;
   DampedInverse inv_b_;

@@ -40,6 +40,9 @@ class ContactProjection {
   void U(BMat<kMaxNv, kMaxContactDim>& out);
   /// out = J_c⁺ b (minimum-norm least squares), b of size 3k.
   void pinv_solve(const BVec<kMaxContactDim>& b, VecNv& out);
+  /// Some x with J_c x = b: J_c⁺ b, or on the structured path the leg-block solution
+  /// (base still, each contact leg x_c = J_cc⁻¹ b_c), which is cheaper.
+  void particular_solve(const BVec<kMaxContactDim>& b, VecNv& out);
   /// Dense P (nv × nv), for tests and diagnostics.
   MatNv projector() const;
 
@@ -52,8 +55,9 @@ class ContactProjection {
   int nv_ = 0, k3_ = 0, rank_ = 0;
   bool pivoted_ = false, structured_ = false, qr_done_ = false;
   double rank_tol_ = 1e-8;
-  Eigen::LLT<BMat<kMaxContactDim, kMaxContactDim>> jjt_llt_;
   BMat<kMaxContactDim, kMaxContactDim> JJt_;
+  int leg_cols_[kMaxContacts][3] = {};
+  Mat3 inv3_[kMaxContacts];
   BMat<kMaxNv, kMaxContactDim> JcT_;
   Eigen::HouseholderQR<BMat<kMaxNv, kMaxContactDim>> hqr_;
   Eigen::ColPivHouseholderQR<BMat<kMaxNv, kMaxContactDim>> cpqr_;
