@@ -25,9 +25,12 @@ __all__ = ["bench_controller"]
 # case → (scenario, seconds to run before sampling the state): the controller is timed on the
 # scenario's own state, contact set and tasks, so every case is a feasible, representative tick.
 CASES = {
-    "a_4feet_base": ("stand", 0.5),
-    "b_3feet_swing_base": ("circle", 3.0),
-    "c_2prongs_2feet_2tasks": ("prong2", 1.0),
+    "a_4feet_base": ("stand", 0.5, []),
+    # the circle's own task set: 5D foot > base position > base orientation. A single 6D
+    # base task (controller.base_split=false, TSID's twin) measured slower, 15.0 vs 14.1 us:
+    # its Λ_b|s is rank-deficient (4 of 6) and takes the eigen-decomposition branch
+    "b_3feet_swing_base": ("circle", 3.0, []),
+    "c_2prongs_2feet_2tasks": ("prong2", 1.0, []),
 }
 
 
@@ -42,9 +45,9 @@ def _time(fn, ticks: int) -> np.ndarray:
     return out
 
 
-def _scenario_case(name: str, seconds: float):
+def _scenario_case(name: str, seconds: float, overrides=()):
     """The scenario's controller and the simulated state after ``seconds``."""
-    result = run(RunConfig(name, duration=seconds))
+    result = run(RunConfig(name, duration=seconds, overrides=list(overrides)))
     ctrl = result.ctx.ctrl
     q, v = result.ctx.sim.state()
     return ctrl, q, v
@@ -113,8 +116,8 @@ def bench_controller(json_path: str | None = None, ticks: int = 3000) -> int:
     kin = _core.Kinematics(core_model(robot))
     ctrl, q, v = _scenario_case("stand", 0.5)
     rows["floor_pinocchio_dynamics"] = floor = _time(lambda: kin.compute(q, v), ticks)
-    for name, (scenario, seconds) in CASES.items():
-        ctrl, q, v = _scenario_case(scenario, seconds)
+    for name, (scenario, seconds, overrides) in CASES.items():
+        ctrl, q, v = _scenario_case(scenario, seconds, overrides)
         rows[name] = _time(lambda c=ctrl, q=q, v=v: c.compute(q, v), ticks)
         statuses[name] = ctrl.compute(q, v).name
     tsid_note = "tsid not importable: TSID columns skipped (bench/README.md says how to build it)"
@@ -129,8 +132,8 @@ def bench_controller(json_path: str | None = None, ticks: int = 3000) -> int:
         tsid = None
     if tsid is not None:
         for name, (contacts, swing) in TSID_CASES.items():
-            scenario, seconds = CASES[name]
-            _, q, v = _scenario_case(scenario, seconds)
+            scenario, seconds, overrides = CASES[name]
+            _, q, v = _scenario_case(scenario, seconds, overrides)
             tsid_rows[name] = _time(_tsid_case(robot, contacts, swing, q, v), ticks)
     f_med = float(np.median(floor))
     table = {}

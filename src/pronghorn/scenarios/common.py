@@ -15,6 +15,7 @@ CONTROLLER_DEFAULTS: dict[str, Any] = {
     "mu": 0.6,
     "mode": "prioritized",
     "rolling_contacts": False,
+    "base_split": True,
     "base_kp": 100.0,
     "base_kd": 20.0,
     "base_rot_kp": 100.0,
@@ -104,13 +105,14 @@ def pyramid_violation(lam: np.ndarray, mu: float) -> float:
 def add_base_tasks(ctx: Context) -> list[str]:
     """Base task(s) for the controller mode.
 
-    ``paper`` mode: one 6D base task (eq. 10 as printed). ``prioritized`` mode: base
+    ``paper`` mode or ``controller.base_split=false``: one 6D base task (in ``paper`` mode
+    with eq. 10 as printed). Otherwise (``prioritized``, the default): base
     position at level 1 and base orientation at level 2, so that when the swing
     level leaves the base fewer than 6 DoF (a 5D foot on three legs leaves 4), the
     position is tracked exactly and the orientation takes what is left.
     """
     kp, kd = base_gains(ctx)
-    if ctx.params["controller.mode"] == "paper":
+    if ctx.params["controller.mode"] == "paper" or not ctx.params["controller.base_split"]:
         add_task(ctx, "base", "base", [True] * 6, 1, (kp, kd))
         return ["base"]
     add_task(ctx, "base", "base", [True, True, True, False, False, False], 1, (kp, kd))
