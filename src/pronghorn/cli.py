@@ -72,6 +72,7 @@ def _cmd_run(args) -> int:
         seed=args.seed,
         record=args.record,
         progress=sys.stderr.isatty(),
+        keep_trajectory=args.viewer,
     )
     try:
         result = run(cfg)
@@ -113,9 +114,23 @@ def _print_summary(doc) -> None:
 
 
 def _replay(result) -> None:
+    """Replay the recorded run in MuJoCo's viewer at real time (closes when the window does)."""
+    import time
+
+    import mujoco
     import mujoco.viewer
 
-    mujoco.viewer.launch(result.ctx.sim.model, result.ctx.sim.data)
+    sim = result.ctx.sim
+    frames = result.ctx.series("qpos")
+    period = 1.0 / result.document["control_rate_hz"]
+    with mujoco.viewer.launch_passive(sim.model, sim.data) as viewer:
+        for qpos in frames:
+            if not viewer.is_running():
+                return
+            sim.data.qpos[:] = qpos
+            mujoco.mj_forward(sim.model, sim.data)
+            viewer.sync()
+            time.sleep(period)
 
 
 def _cmd_plot(args) -> int:

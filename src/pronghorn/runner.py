@@ -47,6 +47,7 @@ class RunConfig:
     seed: int = 0
     record: str | None = None
     progress: bool = False
+    keep_trajectory: bool = False  # keep MuJoCo qpos per tick (for --viewer replays)
 
 
 @dataclass
@@ -123,6 +124,8 @@ def run(cfg: RunConfig) -> RunResult:
             sim.apply(tau)
             sim.step(n_sub)
             scenario.observe(ctx, sim.time)
+            if cfg.keep_trajectory:
+                ctx.record("qpos", sim.data.qpos.copy())
             if recorder is not None:
                 _record_tick(recorder, ctx, sim, q, v, tau)
             done = i + 1
