@@ -77,7 +77,8 @@ NB_MODULE(_core, m) {
       .value("BAD_SIZE", Status::kBadSize)
       .value("NON_FINITE", Status::kNonFinite)
       .value("BAD_QUATERNION", Status::kBadQuaternion)
-      .value("NOT_READY", Status::kNotReady);
+      .value("NOT_READY", Status::kNotReady)
+      .value("TASK_OVERFLOW", Status::kTaskOverflow);
   m.def("status_message", [](Status s) { return std::string(status_message(s)); });
 
   nb::class_<RobotModel>(m, "RobotModel")
@@ -256,7 +257,7 @@ NB_MODULE(_core, m) {
              const Eigen::Ref<const Eigen::VectorXd>& v) {
             const Status s = c.compute(q, v);
             if (s == Status::kBadSize || s == Status::kNonFinite || s == Status::kBadQuaternion ||
-                s == Status::kNotReady)
+                s == Status::kNotReady || s == Status::kTaskOverflow)
               throw nb::value_error(status_message(s));
             return s;
           },

@@ -401,23 +401,38 @@ void WholeBodyController::evaluate_tasks() {
 
 // Stacks the active tasks of one priority level: J (d × nv) and the task-space
 // acceleration still to be produced, ẍ_des − J q̈₀ − J̇ v.
-void WholeBodyController::stack_level(int priority, BMat<kMaxTaskDim, kMaxNv>& J, BVec<kMaxTaskDim>& xdd, int& dim) {
-  dim = 0;
-  for (const auto& t : tasks_)
-    if (t.active && t.priority == priority) dim += t.dim;
-  J.resize(dim, nv_);
-  xdd.resize(dim);
+// Stacks the active tasks level by level: J (D × nv) and the task-space acceleration still
+// to be produced, ẍ_des − J q̈₀ − J̇ v; level_off_/level_dim_ give each level's rows.
+bool WholeBodyController::stack_tasks() {
+  n_levels_ = 0;
   int row = 0;
-  for (std::size_t i = 0; i < tasks_.size(); ++i) {
-    const auto& t = tasks_[i];
-    if (!t.active || t.priority != priority) continue;
-    for (int a = 0; a < 6; ++a) {
-      if (!t.mask[static_cast<std::size_t>(a)]) continue;
-      J.row(row) = J_task_[i].row(a);
-      xdd(row) = t.acc_des(a) - J_task_[i].row(a).dot(qdd0_) - drift_task_[i](a);
-      ++row;
-    }
+  for (int level = 0; level < kMaxLevels; ++level) {
+    int dim = 0;
+    for (const auto& t : tasks_)
+      if (t.active && t.priority == level) dim += t.dim;
+    if (dim == 0) continue;
+    if (dim > kMaxTaskDim) return false;
+    level_off_[n_levels_] = row;
+    level_dim_[n_levels_] = dim;
+    level_id_[n_levels_] = level;
+    ++n_levels_;
+    row += dim;
   }
+  Jall_.resize(row, nv_);
+  xdd_all_.resize(row);
+  row = 0;
+  for (int l = 0; l < n_levels_; ++l)
+    for (std::size_t i = 0; i < tasks_.size(); ++i) {
+      const auto& t = tasks_[i];
+      if (!t.active || t.priority != level_id_[l]) continue;
+      for (int a = 0; a < 6; ++a) {
+        if (!t.mask[static_cast<std::size_t>(a)]) continue;
+        Jall_.row(row) = J_task_[i].row(a);
+        xdd_all_(row) = t.acc_des(a) - J_task_[i].row(a).dot(qdd0_) - drift_task_[i](a);
+        ++row;
+      }
+    }
+  return true;
 }
 
 Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
@@ -476,45 +491,65 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   // Ā_{k+1} = Ā_k − (Ā_k J_kᵀ) Λ_k (Ā_k J_kᵀ)ᵀ. Γ = Σ N_k J_kᵀ F_k is never formed: the
   // constraint-free law only needs Wᵀ Γ = Wᵀ M y (because Wᵀ M A = Wᵀ).
   evaluate_tasks();
-  y_.setZero(nv_);
+  if (!stack_tasks()) {
+    status_ = Status::kTaskOverflow;
+    tau_.setZero(nj_);
+    return status_;
+  }
+  // Everything below happens in task space. With G = J A Jᵀ (D × D) = (Y Jᵀ)ᵀ (Y Jᵀ),
+  // level k's Ā_k J_kᵀ = A Jᵀ C_k with C_k = E_k − Σ_{i<k} C_i Λ_i (C_iᵀ G E_k) (E_k selects
+  // its rows), so Φ_k = E_kᵀ G C_k and the acceleration of all forces is y = A Jᵀ c,
+  // c = Σ C_k F_k: one product with Y for the Gram matrix and two matrix-vector products
+  // for y, instead of nv × nv work per level.
+  const int D = static_cast<int>(Jall_.rows());
+  YJt_.noalias() = Y_ * Jall_.transpose();  // m × D
+  Gram_.noalias() = YJt_.transpose() * YJt_;
+  c_.setZero(D);
   ds_ = 0;
-  int n_done = 0;
-  int last_level = -1;
-  for (const auto& t : tasks_)
-    if (t.active) last_level = std::max(last_level, t.priority);
-  for (int level = 0; level <= last_level; ++level) {
-    int d = 0;
-    stack_level(level, Jb_, xdd_b_, d);
-    if (d == 0) continue;
-    const bool first = n_done == 0;
-    YJt_.noalias() = Y_ * Jb_.transpose();        // L⁻¹ Wᵀ Jᵀ: J A Jᵀ = (Y Jᵀ)ᵀ (Y Jᵀ)
-    const double scale = YJt_.squaredNorm() / d;  // the task's own mobility trace(J A Jᵀ)/d
-    // X = Ā_k Jᵀ = A Jᵀ − Σ_{i<k} X_i Λ_i X_iᵀ Jᵀ
-    auto& X = Xs_[static_cast<std::size_t>(n_done)];
-    X.noalias() = Y_.transpose() * YJt_;
-    for (int i = 0; i < n_done; ++i) {
-      XtJt_.noalias() = Xs_[static_cast<std::size_t>(i)].transpose() * Jb_.transpose();
-      X.noalias() -= XLs_[static_cast<std::size_t>(i)] * XtJt_;
-    }
-    if (opt_.prioritized_base || first) {
-      Phi_.noalias() = Jb_ * X;  // J Ā Jᵀ (symmetric up to round-off)
-      Phi_ = 0.5 * (Phi_ + Phi_.transpose()).eval();
-      xdd_b_.noalias() -= Jb_ * y_;
+  for (int l = 0; l < n_levels_; ++l) {
+    const int o = level_off_[l], d = level_dim_[l];
+    auto& C = Cs_[static_cast<std::size_t>(l)];
+    const double scale = Gram_.block(o, o, d, d).trace() / d;  // the task's own mobility
+    xdd_b_ = xdd_all_.segment(o, d);
+    if (l == 0) {  // C_0 = E_0: Φ_0 = G_00, and c = E_0 F_0
+      Phi_ = Gram_.block(o, o, d, d);
+      inv_b_.compute(Phi_, opt_.damping, scale, Lambda_b_);
+      Fb_.noalias() = Lambda_b_ * xdd_b_;
+      c_.segment(o, d) = Fb_;
+      if (n_levels_ > 1) {
+        C.setZero(D, d);
+        C.middleRows(o, d).setIdentity();
+        CLs_[0].setZero(D, d);
+        CLs_[0].middleRows(o, d) = Lambda_b_;
+      }
     } else {
-      Phi_.noalias() = YJt_.transpose() * YJt_;  // eq. 10 as printed: the task's own Λ
+      C.setZero(D, d);
+      C.middleRows(o, d).setIdentity();
+      for (int i = 0; i < l; ++i) {
+        CtG_.noalias() = Cs_[static_cast<std::size_t>(i)].transpose() * Gram_.middleCols(o, d);
+        C.noalias() -= CLs_[static_cast<std::size_t>(i)] * CtG_;
+      }
+      if (opt_.prioritized_base) {
+        Phi_.noalias() = Gram_.middleRows(o, d) * C;  // J_k Ā_k J_kᵀ
+        Phi_ = 0.5 * (Phi_ + Phi_.transpose()).eval();
+        xdd_b_.noalias() -= Gram_.middleRows(o, d) * c_;  // J_k y of the levels above
+      } else {
+        Phi_ = Gram_.block(o, o, d, d);  // eq. 10 as printed: the task's own Λ
+      }
+      inv_b_.compute(Phi_, opt_.damping, scale, Lambda_b_);
+      Fb_.noalias() = Lambda_b_ * xdd_b_;
+      c_.noalias() += C * Fb_;
+      if (l + 1 < n_levels_) CLs_[static_cast<std::size_t>(l)].noalias() = C * Lambda_b_;
     }
-    inv_b_.compute(Phi_, opt_.damping, scale, Lambda_b_);
-    Fb_.noalias() = Lambda_b_ * xdd_b_;
-    y_.noalias() += X * Fb_;
-    if (level < last_level) XLs_[static_cast<std::size_t>(n_done)].noalias() = X * Lambda_b_;
-    if (first) {
-      Js_ = Jb_;
+    if (l == 0) {
+      Js_ = Jall_.middleRows(o, d);
       Lambda_s_ = Lambda_b_;
       ds_ = d;
-      swing_level_ = level;
+      swing_level_ = level_id_[0];
     }
-    ++n_done;
   }
+  ym_.noalias() = YJt_ * c_;
+  y_.noalias() = Y_.transpose() * ym_;  // y = A Jᵀ c
   // τ_m = (Wᵀ B)⁺ Wᵀ Γ (minimum-norm, least squares when underactuated)
   G_ = W.bottomRows(nj_).transpose();  // m × nj
   tmp_.noalias() = M_ * y_;

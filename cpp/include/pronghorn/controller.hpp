@@ -116,7 +116,7 @@ class WholeBodyController {
   bool check_index(int i, std::string* error) const;
   Status check_inputs(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v) const;
   void evaluate_tasks();
-  void stack_level(int priority, BMat<kMaxTaskDim, kMaxNv>& J, BVec<kMaxTaskDim>& xdd_free, int& dim);
+  bool stack_tasks();
   void update_force_estimates();
 
   std::shared_ptr<const RobotModel> model_;
@@ -140,10 +140,15 @@ class WholeBodyController {
   Eigen::LLT<BMat<kMaxNv, kMaxNv>> wtmw_llt_;
   std::vector<BMat<6, kMaxNv>> J_task_;
   std::vector<Vec6> drift_task_;
-  BMat<kMaxTaskDim, kMaxNv> Js_, Jb_;
-  std::array<BMat<kMaxNv, kMaxTaskDim>, kMaxLevels> Xs_, XLs_;
-  BMat<kMaxNv, kMaxTaskDim> YJt_;
-  BMat<kMaxTaskDim, kMaxTaskDim> XtJt_;
+  BMat<kMaxTaskDim, kMaxNv> Js_;
+  BMat<kMaxStackDim, kMaxNv> Jall_;
+  BVec<kMaxStackDim> xdd_all_, c_;
+  BMat<kMaxNv, kMaxStackDim> YJt_;
+  BMat<kMaxStackDim, kMaxStackDim> Gram_;
+  std::array<BMat<kMaxStackDim, kMaxTaskDim>, kMaxLevels> Cs_, CLs_;
+  BMat<kMaxTaskDim, kMaxTaskDim> CtG_;
+  int n_levels_ = 0;
+  std::array<int, kMaxLevels> level_off_{}, level_dim_{}, level_id_{};
   VecNv y_, ym_;
   BVec<kMaxTaskDim> xdd_b_, Fb_;
   MatTask Phi_, Lambda_s_, Lambda_b_;

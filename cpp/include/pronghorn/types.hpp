@@ -16,6 +16,8 @@ constexpr int kMaxContacts = 8;
 constexpr int kMaxTaskDim = 24;
 /// Largest number of tasks.
 constexpr int kMaxTasks = 8;
+/// Largest number of task rows over all levels (kMaxTasks tasks of 6 axes).
+constexpr int kMaxStackDim = 6 * kMaxTasks;
 constexpr int kMaxContactDim = 3 * kMaxContacts;
 
 /// Dynamic-size matrix with compile-time maximum sizes: storage is inline.
@@ -40,6 +42,7 @@ enum class Status : std::int32_t {
   kNonFinite = 4,      ///< NaN or Inf in an input
   kBadQuaternion = 5,  ///< base quaternion far from unit norm
   kNotReady = 6,       ///< compute() called before any task was set up
+  kTaskOverflow = 7,   ///< more than kMaxTaskDim task rows in one priority level
 };
 
 /// One-line human-readable reason for a status.
