@@ -24,6 +24,8 @@ const char* status_message(Status s) {
       return "base quaternion is not unit norm (|norm - 1| > 1e-3)";
     case Status::kNotReady:
       return "controller has no task";
+    case Status::kTaskOverflow:
+      return "more than 24 task rows in one priority level";
   }
   return "unknown status";
 }

@@ -94,3 +94,12 @@ def test_infeasible_friction_is_reported_not_hidden(ctrl, robot):
     status = ctrl.compute(q, v)
     assert status.name in ("QP_RELAXED", "QP_FAILED")
     assert np.all(np.abs(ctrl.tau) <= robot.effort_limit + 1e-9)
+
+
+def test_too_many_rows_in_one_level_is_reported(ctrl, robot):
+    for frame in ("LF_FOOT", "LH_FOOT", "RF_FOOT", "RH_FOOT"):
+        ctrl.add_task(frame, [True] * 6, 1)  # with the 6D base: 30 rows at level 1
+    q, v = _state(robot)
+    with pytest.raises(ValueError, match="more than 24 task rows"):
+        ctrl.compute(q, v)
+    assert np.all(np.isfinite(ctrl.tau))
