@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from pronghorn.record.mcap_log import read_log
-from pronghorn.scenarios.plotting import save_figure, time_series
+from pronghorn.scenarios.plotting import plot_series
 
 __all__ = ["plot_recording"]
 
@@ -18,28 +16,30 @@ def plot_recording(path: str, out_dir: str) -> list[str]:
     t = log["t"]
     if len(t) == 0:
         raise ValueError(f"{path} holds no ticks")
-    paths = []
-    out = os.path.join(out_dir, "base_position.png")
-    save_figure(time_series(t, log["q"][:, 0:3], ["x", "y", "z"], "position [m]", "base position"), out)
-    paths.append(out)
-    for name, err in log["task_error"].items():
-        out = os.path.join(out_dir, f"task_{name}_error.png")
-        fig = time_series(
-            t,
-            np.c_[err[:, 0:3] * 1000, err[:, 3:6] * 1000],
-            ["x [mm]", "y [mm]", "z [mm]", "roll [mrad]", "pitch [mrad]", "yaw [mrad]"],
-            "error",
-            f"task {name}: error",
+    paths = [
+        plot_series(
+            out_dir, "base_position", t, log["q"][:, 0:3], ["x", "y", "z"], "position [m]", "base position"
         )
-        save_figure(fig, out)
-        paths.append(out)
+    ]
+    labels = ["x [mm]", "y [mm]", "z [mm]", "roll [mrad]", "pitch [mrad]", "yaw [mrad]"]
+    for name, err in log["task_error"].items():
+        paths.append(
+            plot_series(out_dir, f"task_{name}_error", t, err * 1000, labels, "error", f"task {name}: error")
+        )
     for name, cmd in log["contact_cmd"].items():
         actual = log["contact_sim"].get(name)
         if np.all(np.isnan(cmd)) and (actual is None or np.all(np.isnan(actual))):
             continue
         series = np.c_[cmd[:, 2], actual[:, 2] if actual is not None else np.full(len(t), np.nan)]
-        out = os.path.join(out_dir, f"contact_{name}_normal_force.png")
-        fig = time_series(t, series, ["commanded λ*_z", "simulated"], "force [N]", f"contact {name}")
-        save_figure(fig, out)
-        paths.append(out)
+        paths.append(
+            plot_series(
+                out_dir,
+                f"contact_{name}_normal_force",
+                t,
+                series,
+                ["commanded λ*_z", "simulated"],
+                "force [N]",
+                f"contact {name}",
+            )
+        )
     return paths

@@ -8,13 +8,10 @@ circle in x–y at constant height (feedforward velocity and acceleration).
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from pronghorn.scenarios.base import Context, Scenario, min_jerk
 from pronghorn.scenarios.common import (
-    ZERO6,
     add_base_tasks,
     add_task,
     foot_gains,
@@ -26,7 +23,7 @@ from pronghorn.scenarios.common import (
     standing_state,
     xyz,
 )
-from pronghorn.scenarios.plotting import save_figure, time_series
+from pronghorn.scenarios.plotting import plot_series
 
 FOOT = "LF"
 STANCE = ["LH", "RF", "RH"]
@@ -170,42 +167,39 @@ class Circle(Scenario):
         return metrics, bool(ok)
 
     def plots(self, ctx: Context, out_dir: str):
-        p = ctx.params
-        _, t_circle, t_end = self._times(p)
-        t = ctx.series("time")
-        shade = (t_circle, t_end)
-        paths = []
-        fig = time_series(
-            t,
-            np.c_[ctx.series("base_pos"), ctx.series("foot_pos")],
-            ["base x", "base y", "base z", "foot x", "foot y", "foot z"],
-            "position [m]",
-            "circle: base and LF foot positions (Fig. 3)",
-            shade,
-        )
-        paths.append(os.path.join(out_dir, "circle_positions.png"))
-        save_figure(fig, paths[-1])
-        fig = time_series(
-            t,
-            (ctx.series("foot_pos") - ctx.series("foot_ref")) * 1000,
-            ["x", "y", "z"],
-            "error [mm]",
-            "circle: LF foot position error (Fig. 4)",
-            shade,
-        )
-        paths.append(os.path.join(out_dir, "circle_foot_position_error.png"))
-        save_figure(fig, paths[-1])
-        fig = time_series(
-            t,
-            ctx.series("foot_rot_err"),
-            ["roll", "pitch", "yaw (relaxed)"],
-            "error [rad]",
-            "circle: LF foot orientation error (Fig. 5)",
-            shade,
-        )
-        paths.append(os.path.join(out_dir, "circle_foot_orientation_error.png"))
-        save_figure(fig, paths[-1])
-        return paths
-
-
-_ = ZERO6
+        _, t_circle, t_end = self._times(ctx.params)
+        t, shade = ctx.series("time"), (t_circle, t_end)
+        positions = np.c_[ctx.series("base_pos"), ctx.series("foot_pos")]
+        foot_err_mm = (ctx.series("foot_pos") - ctx.series("foot_ref")) * 1000
+        return [
+            plot_series(
+                out_dir,
+                "circle_positions",
+                t,
+                positions,
+                ["base x", "base y", "base z", "foot x", "foot y", "foot z"],
+                "position [m]",
+                "circle: base and LF foot positions (Fig. 3)",
+                shade,
+            ),
+            plot_series(
+                out_dir,
+                "circle_foot_position_error",
+                t,
+                foot_err_mm,
+                ["x", "y", "z"],
+                "error [mm]",
+                "circle: LF foot position error (Fig. 4)",
+                shade,
+            ),
+            plot_series(
+                out_dir,
+                "circle_foot_orientation_error",
+                t,
+                ctx.series("foot_rot_err"),
+                ["roll", "pitch", "yaw (relaxed)"],
+                "error [rad]",
+                "circle: LF foot orientation error (Fig. 5)",
+                shade,
+            ),
+        ]

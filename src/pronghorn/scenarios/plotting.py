@@ -33,3 +33,10 @@ def save_figure(fig, path: str) -> None:
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_series(out_dir: str, name: str, t, y, labels, ylabel: str, title: str, shade=None) -> str:
+    """One time-series figure written to ``out_dir/name.png``; returns its path."""
+    path = os.path.join(out_dir, f"{name}.png")
+    save_figure(time_series(t, y, labels, ylabel, title, shade), path)
+    return path

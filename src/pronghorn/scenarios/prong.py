@@ -14,8 +14,6 @@ mode of a later issue.
 
 from __future__ import annotations
 
-import os
-
 import mujoco
 import numpy as np
 import pinocchio as pin
@@ -30,7 +28,7 @@ from pronghorn.scenarios.common import (
     rpy,
     set_ref,
 )
-from pronghorn.scenarios.plotting import save_figure, time_series
+from pronghorn.scenarios.plotting import plot_series
 
 REAR = ["LH", "RH"]
 FORE = ["LF", "RF"]
@@ -319,53 +317,49 @@ class _ProneBase(Scenario):
         t = ctx.series("time")
         if len(t) == 0:
             return []
-        paths = [os.path.join(out_dir, f"{self.name}_orientation.png")]
-        save_figure(
-            time_series(
+        n, shade = self.name, self._times(ctx.params)
+        fore_err_mm = np.linalg.norm(ctx.series("fore_err"), axis=2) * 1000
+        rpy_labels = ["roll", "pitch", "yaw"]
+        return [
+            plot_series(
+                out_dir,
+                f"{n}_orientation",
                 t,
                 ctx.series("rot_exc"),
-                ["roll", "pitch", "yaw"],
+                rpy_labels,
                 "rotation from the start [rad]",
-                f"{self.name}: torso rotation about the prong (Fig. 7)",
-                self._times(ctx.params),
+                f"{n}: torso rotation about the prong (Fig. 7)",
+                shade,
             ),
-            paths[-1],
-        )
-        paths.append(os.path.join(out_dir, f"{self.name}_orientation_error.png"))
-        save_figure(
-            time_series(
+            plot_series(
+                out_dir,
+                f"{n}_orientation_error",
                 t,
                 ctx.series("rot_err"),
-                ["roll", "pitch", "yaw"],
+                rpy_labels,
                 "error [rad]",
-                f"{self.name}: torso orientation error",
-                self._times(ctx.params),
+                f"{n}: torso orientation error",
+                shade,
             ),
-            paths[-1],
-        )
-        paths.append(os.path.join(out_dir, f"{self.name}_fore_feet_error.png"))
-        save_figure(
-            time_series(
+            plot_series(
+                out_dir,
+                f"{n}_fore_feet_error",
                 t,
-                np.linalg.norm(ctx.series("fore_err"), axis=2) * 1000,
+                fore_err_mm,
                 FORE,
                 "error [mm]",
-                f"{self.name}: fore feet position error",
+                f"{n}: fore feet position error",
             ),
-            paths[-1],
-        )
-        paths.append(os.path.join(out_dir, f"{self.name}_normal_forces.png"))
-        save_figure(
-            time_series(
+            plot_series(
+                out_dir,
+                f"{n}_normal_forces",
                 t,
                 ctx.series("lambda_z"),
                 self.prongs + REAR,
                 "λ*_z [N]",
-                f"{self.name}: commanded normal forces",
+                f"{n}: commanded normal forces",
             ),
-            paths[-1],
-        )
-        return paths
+        ]
 
 
 class Prong(_ProneBase):

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from pronghorn.scenarios.base import Context, Scenario
 from pronghorn.scenarios.common import add_task, base_gains, rot_error, set_ref, standing_state
-from pronghorn.scenarios.plotting import save_figure, time_series
+from pronghorn.scenarios.plotting import plot_series
 
 
 class Stand(Scenario):
@@ -66,11 +64,15 @@ class Stand(Scenario):
         return metrics, bool(ok)
 
     def plots(self, ctx: Context, out_dir: str):
-        t = ctx.series("time")
-        err = ctx.series("base_pos") - self.p_ref
-        path = os.path.join(out_dir, "stand_base_error.png")
-        fig = time_series(
-            t, err * 1000, ["x", "y", "z"], "base position error [mm]", "stand: base position error"
-        )
-        save_figure(fig, path)
-        return [path]
+        err_mm = (ctx.series("base_pos") - self.p_ref) * 1000
+        return [
+            plot_series(
+                out_dir,
+                "stand_base_error",
+                ctx.series("time"),
+                err_mm,
+                ["x", "y", "z"],
+                "base position error [mm]",
+                "stand: base position error",
+            )
+        ]
