@@ -130,9 +130,63 @@ void ContactQp::reset() {
   for (auto& p : relaxed_) p->initialized = false;
 }
 
+bool ContactQp::structured_equality(int k, const BMat<kMaxContactDim, kMaxNv>& Jc, const BMat<kMaxContacts, 3>& normals,
+                                    const VecNv& r0, const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max,
+                                    const Settings& s, const int (*leg_cols)[3], BVec<kMaxContactDim>& lambda,
+                                    BVec<kMaxNv>& tau_c) {
+  using Mat36 = Eigen::Matrix<double, 3, 6>;
+  Mat3 Hinv[kMaxContacts];
+  Mat3 Jcc[kMaxContacts];
+  Mat36 HiAt[kMaxContacts];  // H_c⁻¹ (J_c,b)  — the c-th block of H⁻¹ Aᵀ
+  Vec3 Hig[kMaxContacts];    // H_c⁻¹ g_c
+  Eigen::Matrix<double, 6, 6> S = Eigen::Matrix<double, 6, 6>::Zero();
+  Vec6 rhs = r0.head<6>();
+  for (int c = 0; c < k; ++c) {
+    Vec3 r0c;
+    for (int a = 0; a < 3; ++a) {
+      Jcc[c].col(a) = Jc.block<3, 1>(3 * c, 6 + leg_cols[c][a]);
+      r0c(a) = r0(6 + leg_cols[c][a]);
+    }
+    Mat3 H = Jcc[c] * Jcc[c].transpose();
+    H.diagonal().array() += s.eps_lambda;
+    Hinv[c] = H.inverse();
+    const Mat36 Jb = Jc.block<3, 6>(3 * c, 0);
+    HiAt[c] = Hinv[c] * Jb;
+    S.noalias() += Jb.transpose() * HiAt[c];
+    Hig[c] = Hinv[c] * (-(Jcc[c] * r0c));  // g_c = −J_cc r0_c
+    rhs.noalias() += Jb.transpose() * Hig[c];
+  }
+  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(S);
+  if (ldlt.info() != Eigen::Success) return false;
+  const Vec6 nu = ldlt.solve(rhs);
+  Vec6 residual = r0.head<6>();
+  const double mu_s = s.mu / std::sqrt(2.0);
+  lambda.resize(3 * k);
+  tau_c = r0.tail(nj_);
+  for (int c = 0; c < k; ++c) {
+    const Vec3 f = HiAt[c] * nu - Hig[c];  // x_c = H_c⁻¹ (A_cᵀ ν − g_c)
+    lambda.segment<3>(3 * c) = f;
+    residual.noalias() -= Jc.block<3, 6>(3 * c, 0).transpose() * f;
+    const Vec3 tc = Jcc[c].transpose() * f;
+    for (int a = 0; a < 3; ++a) tau_c(leg_cols[c][a]) -= tc(a);
+    Vec3 t1, t2;
+    const Vec3 n = normals.row(c).transpose();
+    contact_tangents(n, t1, t2);
+    const double fn = n.dot(f);
+    if (!(fn >= s.f_min && std::abs(t1.dot(f)) <= mu_s * fn && std::abs(t2.dot(f)) <= mu_s * fn)) return false;
+  }
+  if (!(residual.cwiseAbs().maxCoeff() <= 1e-8 * (1.0 + r0.head<6>().cwiseAbs().maxCoeff()))) return false;
+  return ((tau_m + tau_c).cwiseAbs() - tau_max).maxCoeff() <= 0.0;
+}
+
 QpOutcome ContactQp::solve_hard(int k, const BMat<kMaxContactDim, kMaxNv>& Jc, const BMat<kMaxContacts, 3>& normals,
                                 const VecNv& r0, const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max,
-                                const Settings& s, BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c) {
+                                const Settings& s, BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c,
+                                const int (*leg_cols)[3]) {
+  if (leg_cols != nullptr && structured_equality(k, Jc, normals, r0, tau_m, tau_max, s, leg_cols, lambda, tau_c)) {
+    last_iter_ = 0;
+    return QpOutcome::kSolved;
+  }
   auto& p = *hard_[static_cast<std::size_t>(k - 1)];
   const int n = 3 * k;
   const auto Jcj = Jc.rightCols(nj_);  // 3k × nj

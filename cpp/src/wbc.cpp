@@ -587,7 +587,8 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     r0_ = h_;
     r0_.noalias() += M_ * qdd_;
     r0_.tail(nj_) -= tau_m_;
-    if (qp_.solve_hard(k_, Jc_, normals_, r0_, tau_m_, tau_max_, opt_.qp, lambda_, tau_c_) != QpOutcome::kSolved) {
+    if (qp_.solve_hard(k_, Jc_, normals_, r0_, tau_m_, tau_max_, opt_.qp, lambda_, tau_c_, proj_.leg_columns()) !=
+        QpOutcome::kSolved) {
       // relaxed: Uᵀ(M A B − B) τ_c − Uᵀ J_cᵀ λ = −Uᵀ r0
       proj_.orthonormalize();  // the relaxed cost ‖Wᵀ B τ_c‖ = ‖P B τ_c‖ needs an orthonormal W
       G_ = proj_.W().bottomRows(nj_).transpose();

@@ -55,9 +55,12 @@ class ContactQp {
 
   /// Hard QP. Jc: 3k × nv, normals: k × 3 (unit), r0: nv, tau_m: nj.
   /// On success writes lambda (3k) and tau_c (nj).
+  /// `leg_cols` (optional): each contact's own three joints (feet on separate legs). Then
+  /// J_c,j J_c,jᵀ is block-diagonal and the equality-constrained minimiser is computed with
+  /// 3 × 3 blocks; when it satisfies every inequality it is the solution, else the dense path runs.
   QpOutcome solve_hard(int k, const BMat<kMaxContactDim, kMaxNv>& Jc, const BMat<kMaxContacts, 3>& normals,
                        const VecNv& r0, const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max, const Settings& s,
-                       BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c);
+                       BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c, const int (*leg_cols)[3] = nullptr);
 
   /// Relaxed QP. E_tau = Uᵀ(M A B − B) (r × nj), E_lambda = −Uᵀ J_cᵀ (r × 3k),
   /// e = −Uᵀ r0 (r), G = Wᵀ B (m × nj).
@@ -70,6 +73,10 @@ class ContactQp {
   int last_iterations() const { return last_iter_; }
 
  private:
+  bool structured_equality(int k, const BMat<kMaxContactDim, kMaxNv>& Jc, const BMat<kMaxContacts, 3>& normals,
+                           const VecNv& r0, const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max, const Settings& s,
+                           const int (*leg_cols)[3], BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c);
+
   int nj_;
   std::vector<std::unique_ptr<QpProblemBuffers>> hard_, relaxed_;
   int last_iter_ = 0;

@@ -34,6 +34,8 @@ class ContactProjection {
   /// W (nv × (nv − r)): basis of null(J_c) (orthonormal unless the fast path was taken).
   const MatNv& W() const { return W_; }
   bool orthonormal() const { return !structured_; }
+  /// Structured path only: the three joint indices (0-based, joints only) of contact c's leg.
+  const int (*leg_columns() const)[3] { return structured_ ? leg_cols_ : nullptr; }
   /// Replace a structured basis by the orthonormal one of the QR (P = W Wᵀ afterwards).
   void orthonormalize();
   /// U (nv × r): orthonormal basis of range(J_cᵀ); I − P = U Uᵀ (formed on demand).
