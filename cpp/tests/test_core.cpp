@@ -224,3 +224,29 @@ TEST_F(Fixture, TickAllocatesNoHeapMemoryAfterWarmUp) {
     EXPECT_EQ(g_allocations.load(), 0) << "contacts " << names.size();
   }
 }
+
+TEST_F(Fixture, StructuredQpEqualsTheDenseQp) {
+  // Same problem through the block-diagonal path (feet on separate legs) and the dense one.
+  const std::vector<std::string> names = {"LF", "LH", "RF", "RH"};
+  const auto Jc = contact_jacobian(*model, names, q, v);
+  BVec<kMaxContactDim> lambda0(12);
+  lambda0 << 2, -1, 120, -3, 2, 140, 1, 3, 130, -2, -2, 125;
+  VecNv r0 = VecNv::Zero(18);
+  r0.head(6) = Jc.leftCols(6).transpose() * lambda0;
+  r0.tail(12) << 3, -8, 12, -2, 9, -11, 4, -7, 13, -1, 8, -12;
+  BMat<kMaxContacts, 3> normals(4, 3);
+  normals.setZero();
+  normals.col(2).setOnes();
+  const BVec<kMaxNv> tau_m = BVec<kMaxNv>::Zero(12), tau_max = BVec<kMaxNv>::Constant(12, 80.0);
+  int legs[kMaxContacts][3];
+  for (int c = 0; c < 4; ++c)
+    for (int a = 0; a < 3; ++a) legs[c][a] = 3 * (model->point_index(names[c])) + a;  // LF, LH, RF, RH order
+  ContactQp qp(12, 6);
+  ContactQp::Settings s;
+  BVec<kMaxContactDim> l_dense, l_struct;
+  BVec<kMaxNv> t_dense, t_struct;
+  ASSERT_EQ(qp.solve_hard(4, Jc, normals, r0, tau_m, tau_max, s, l_dense, t_dense), QpOutcome::kSolved);
+  ASSERT_TRUE(qp.structured_equality(4, Jc, normals, r0, tau_m, tau_max, s, legs, l_struct, t_struct));
+  EXPECT_LT((l_dense - l_struct).norm(), 1e-6 * l_dense.norm());
+  EXPECT_LT((t_dense - t_struct).norm(), 1e-6 * (1.0 + t_dense.norm()));
+}

@@ -69,14 +69,16 @@ class ContactQp {
                           const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max, const Settings& s,
                           BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c);
 
-  /// Iterations of the last solve.
-  int last_iterations() const { return last_iter_; }
-
- private:
+  /// The block-diagonal equality-constrained minimiser (feet on separate legs); true when it
+  /// satisfies the pyramids and the torque limits, i.e. when it is the hard QP's solution.
   bool structured_equality(int k, const BMat<kMaxContactDim, kMaxNv>& Jc, const BMat<kMaxContacts, 3>& normals,
                            const VecNv& r0, const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max, const Settings& s,
                            const int (*leg_cols)[3], BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c);
 
+  /// Iterations of the last solve.
+  int last_iterations() const { return last_iter_; }
+
+ private:
   int nj_;
   std::vector<std::unique_ptr<QpProblemBuffers>> hard_, relaxed_;
   int last_iter_ = 0;
