@@ -79,9 +79,39 @@ bool ContactProjection::structured_basis(const BMat<kMaxContactDim, kMaxNv>& Jc)
     for (int a = 0; a < 3; ++a) W_.block<1, 6>(6 + leg_cols[c][a], 0) = rows.row(a);
   }
   int col = 6;
+  n_free_ = 0;
   for (int j = 0; j < nj; ++j)
-    if (!used[j]) W_(6 + j, col++) = 1.0;
+    if (!used[j]) {
+      W_(6 + j, col++) = 1.0;
+      free_cols_[n_free_++] = j;
+    }
   return true;
+}
+
+void ContactProjection::congruence(const MatNv& M, MatNv& MW, BMat<kMaxNv, kMaxNv>& WtMW) const {
+  if (!structured_) {
+    MW.noalias() = M * W_;
+    WtMW.noalias() = W_.transpose() * MW;
+    return;
+  }
+  // W = [I₆ 0; B_c (leg rows) 0; 0 E_free]: base columns M₀ + Σ M_c B_c, free columns copied.
+  const int m = nv_ - rank_, k = k3_ / 3;
+  MW.resize(nv_, m);
+  MW.leftCols<6>() = M.leftCols<6>();
+  for (int c = 0; c < k; ++c)
+    for (int a = 0; a < 3; ++a) {
+      const int j = 6 + leg_cols_[c][a];
+      MW.leftCols<6>().noalias() += M.col(j) * W_.block<1, 6>(j, 0);
+    }
+  for (int f = 0; f < n_free_; ++f) MW.col(6 + f) = M.col(6 + free_cols_[f]);
+  WtMW.resize(m, m);
+  WtMW.topRows<6>() = MW.topRows<6>();
+  for (int c = 0; c < k; ++c)
+    for (int a = 0; a < 3; ++a) {
+      const int j = 6 + leg_cols_[c][a];
+      WtMW.topRows<6>().noalias() += W_.block<1, 6>(j, 0).transpose() * MW.row(j);
+    }
+  for (int f = 0; f < n_free_; ++f) WtMW.row(6 + f) = MW.row(6 + free_cols_[f]);
 }
 
 void ContactProjection::qr_basis(double rank_tol) {
@@ -476,8 +506,7 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   Pdot_v_ = -Pdot_v_;
   // 3. A = M_c⁻¹ P = W (Wᵀ M W)⁻¹ Wᵀ via Y = L⁻¹ Wᵀ, A = Yᵀ Y
   const auto& W = proj_.W();
-  Y_.noalias() = M_ * W;  // nv × m
-  WtMW_.noalias() = W.transpose() * Y_;
+  proj_.congruence(M_, Y_, WtMW_);  // Y = M W (nv × m), Wᵀ M W
   wtmw_llt_.compute(WtMW_);
   Y_ = W.transpose();
   wtmw_llt_.matrixL().solveInPlace(Y_);

@@ -34,6 +34,8 @@ class ContactProjection {
   /// W (nv × (nv − r)): basis of null(J_c) (orthonormal unless the fast path was taken).
   const MatNv& W() const { return W_; }
   bool orthonormal() const { return !structured_; }
+  /// MW = M W (nv × m) and WᵀMW (m × m), using the sparsity of a structured W.
+  void congruence(const MatNv& M, MatNv& MW, BMat<kMaxNv, kMaxNv>& WtMW) const;
   /// Structured path only: the three joint indices (0-based, joints only) of contact c's leg.
   const int (*leg_columns() const)[3] { return structured_ ? leg_cols_ : nullptr; }
   /// Replace a structured basis by the orthonormal one of the QR (P = W Wᵀ afterwards).
@@ -59,6 +61,8 @@ class ContactProjection {
   double rank_tol_ = 1e-8;
   BMat<kMaxContactDim, kMaxContactDim> JJt_;
   int leg_cols_[kMaxContacts][3] = {};
+  int free_cols_[kMaxNv] = {};  // joints outside the contact legs (structured path)
+  int n_free_ = 0;
   Mat3 inv3_[kMaxContacts];
   BMat<kMaxNv, kMaxContactDim> JcT_;
   Eigen::HouseholderQR<BMat<kMaxNv, kMaxContactDim>> hqr_;
