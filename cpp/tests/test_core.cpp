@@ -250,3 +250,20 @@ TEST_F(Fixture, StructuredQpEqualsTheDenseQp) {
   EXPECT_LT((l_dense - l_struct).norm(), 1e-6 * l_dense.norm());
   EXPECT_LT((t_dense - t_struct).norm(), 1e-6 * (1.0 + t_dense.norm()));
 }
+
+TEST_F(Fixture, PseudoInverseAndParticularSolution) {
+  // J_c⁺ b solves J_c x = b with x in range(J_cᵀ) (P x = 0); particular_solve solves J_c x = b.
+  for (const std::vector<std::string>& names :
+       {std::vector<std::string>{"LF", "LH", "RF", "RH"}, {"prong_left", "prong_right", "LH", "RH"}}) {
+    const auto Jc = contact_jacobian(*model, names, q, v);
+    ContactProjection proj;
+    proj.compute(Jc, 18, 1e-8);
+    BVec<kMaxContactDim> b = Jc * Eigen::VectorXd::LinSpaced(18, -1.0, 1.0);  // consistent right-hand side
+    VecNv x, s;
+    proj.pinv_solve(b, x);
+    proj.particular_solve(b, s);
+    EXPECT_LT((Jc * x - b).norm(), 1e-9);
+    EXPECT_LT((Jc * s - b).norm(), 1e-9);
+    EXPECT_LT((proj.projector() * x).norm(), 1e-9);
+  }
+}
