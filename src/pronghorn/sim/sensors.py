@@ -78,7 +78,11 @@ class SensorSuite:
         self.acc_bias = self.acc_bias + n.acc_bias_walk * np.sqrt(dt) * rng.standard_normal(3)
         self.gyro_bias = self.gyro_bias + n.gyro_bias_walk * np.sqrt(dt) * rng.standard_normal(3)
         d = sim.data
-        acc = d.sensordata[self._acc_adr : self._acc_adr + 3] + self.acc_bias + n.acc_noise * rng.standard_normal(3)
+        acc = (
+            d.sensordata[self._acc_adr : self._acc_adr + 3]
+            + self.acc_bias
+            + n.acc_noise * rng.standard_normal(3)
+        )
         gyro = (
             d.sensordata[self._gyro_adr : self._gyro_adr + 3]
             + self.gyro_bias
