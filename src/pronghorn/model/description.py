@@ -52,6 +52,7 @@ class RobotDescription:
         prongs: Body contact points under the torso.
         shank_frames: Foot name → frame used for 6D foot/shank tasks.
         q_stand: Nominal standing joint positions (n,), Pinocchio order.
+        imu_offset: IMU position in the base frame [m]; the simulated IMU is aligned with the base.
         effort_limit: Joint torque limits [N·m], (n,).
         repairs: Human-readable list of the inertia repairs applied.
     """
@@ -66,6 +67,7 @@ class RobotDescription:
     effort_limit: np.ndarray
     position_limit: tuple[np.ndarray, np.ndarray]
     velocity_limit: np.ndarray
+    imu_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     repairs: tuple[str, ...] = field(default=())
 
     @property
@@ -211,6 +213,7 @@ def _anymal_c() -> RobotDescription:
         effort_limit=eff,
         position_limit=(lo, hi),
         velocity_limit=vel,
+        imu_offset=(0.2488, 0.00835, 0.04628),  # the URDF's imu_link origin
         repairs=tuple(repairs),
     )
 

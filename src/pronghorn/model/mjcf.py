@@ -104,7 +104,7 @@ def robot_spec(robot: RobotDescription, contact: SimContactSettings | None = Non
         name="imu_acc",
         type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
         objtype=mujoco.mjtObj.mjOBJ_SITE,
-        objname=_imu_site(spec),
+        objname=_imu_site(spec, robot),
     )
     spec.add_sensor(
         name="imu_gyro", type=mujoco.mjtSensor.mjSENS_GYRO, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu"
@@ -112,8 +112,8 @@ def robot_spec(robot: RobotDescription, contact: SimContactSettings | None = Non
     return spec
 
 
-def _imu_site(spec: mujoco.MjSpec) -> str:
-    spec.body("base").add_site(name="imu", pos=[0.2488, 0.00835, 0.04628], size=[0.01, 0, 0])
+def _imu_site(spec: mujoco.MjSpec, robot: RobotDescription) -> str:
+    spec.body("base").add_site(name="imu", pos=list(robot.imu_offset), size=[0.01, 0, 0])
     return "imu"
 
 

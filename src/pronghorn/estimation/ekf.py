@@ -1,0 +1,424 @@
+"""Error-state EKF fusing leg kinematics and an IMU (Bloesch et al., RSS 2013).
+
+Reference: M. Bloesch, M. Hutter, M. Hoepflinger, S. Leutenegger, C. Gehring, C. D. Remy,
+R. Siegwart, "State Estimation for Legged Robots - Consistent Fusion of Leg Kinematics and
+IMU", Robotics: Science and Systems, 2013.
+
+Conventions:
+
+* The filter is formulated at the IMU, as in the paper: the translational states ``p`` and
+  ``v`` are the position and world-frame velocity of the IMU point. The IMU frame is
+  aligned with the base frame and sits at ``RobotDescription.imu_offset`` in it, so the base
+  origin is ``p - R r`` and its velocity ``v - R (ω × r)``. The public properties
+  ``p_W`` / ``v_W`` and ``state()`` return the *base origin*; ``covariance`` is that of the
+  internal (IMU-point) error state.
+* Orientation error is *global* (world frame): ``R = exp([δφ]×) R̂``. With this choice the
+  yaw error is the world-z component of ``δφ``, the unobservable direction of the paper.
+* Error state (27): ``δp (0:3), δv (3:6), δφ (6:9), δp_1..4 (9:21), δb_a (21:24),
+  δb_w (24:27)``; true = estimate + error for every vector state.
+
+Linearisation (continuous time, ``f̂ = acc - b̂_a``, ``ω̂ = gyro - b̂_w``)::
+
+    δṗ   = δv
+    δv̇   = -[R̂ f̂]× δφ - R̂ δb_a - R̂ n_a
+    δφ̇   = -R̂ δb_w - R̂ n_w
+    δṗ_i = n_p,i                     (large for feet not in contact)
+    δḃ_a = n_ba,  δḃ_w = n_bw
+
+discretised as ``Φ = exp(A dt)`` (truncated after the cubic term, which is exact in the
+nilpotent chain p ← v ← φ ← b_w) and ``Q_d = ½ (Φ Q_c Φᵀ + Q_c) dt``. The kinematic
+measurement of stance foot i is the foot position relative to the IMU in IMU axes,
+``s_i = FK_i(q_j) - r``, predicted by ``h_i = R̂ᵀ (p̂_i - p̂)`` with Jacobian
+``∂h/∂δp = -R̂ᵀ``, ``∂h/∂δφ = R̂ᵀ [p̂_i - p̂]×``, ``∂h/∂δp_i = R̂ᵀ``, and noise
+``σ_kin² I + J_i Σ_enc J_iᵀ``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pronghorn import _core
+from pronghorn.control import core_model
+
+__all__ = ["EkfParams", "LeggedEkf"]
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+N_FEET = 4
+N_ERR = 27
+_P, _V, _PHI, _FEET, _BA, _BW = (
+    slice(0, 3),
+    slice(3, 6),
+    slice(6, 9),
+    slice(9, 21),
+    slice(21, 24),
+    slice(24, 27),
+)
+
+
+@dataclass(frozen=True)
+class EkfParams:
+    """Noise model of the filter.
+
+    Continuous-time densities: a white noise of standard deviation σ per sample at rate
+    ``f`` has the density ``σ / √f``. The defaults match ``pronghorn.sim.sensors.SensorNoise``
+    sampled at 400 Hz (0.05 m/s² → 0.0025 m/s²/√Hz; 0.005 rad/s → 2.5e-4 rad/s/√Hz).
+
+    Attributes:
+        acc_noise: Accelerometer white-noise density [m/s²/√Hz].
+        gyro_noise: Gyroscope white-noise density [rad/s/√Hz].
+        acc_bias_walk: Accelerometer bias random walk [m/s²/√s].
+        gyro_bias_walk: Gyroscope bias random walk [rad/s/√s].
+        foot_noise_contact: Foot position random walk while in contact (slip, rolling) [m/√s].
+        foot_noise_swing: Foot position random walk while not in contact [m/√s].
+        kinematics_noise: Standard deviation of the leg-kinematics model error [m].
+        encoder_noise: Standard deviation of a joint encoder reading [rad].
+        init_pos_std: Initial standard deviation of base position and velocity after ``reset``
+            [m, m/s].
+        init_rot_std: Initial standard deviation of the orientation after ``reset`` [rad].
+        init_foot_std: Initial standard deviation of the foot positions (relative to FK) [m].
+        init_acc_bias_std: Initial standard deviation of the accelerometer bias [m/s²].
+        init_gyro_bias_std: Initial standard deviation of the gyroscope bias [rad/s].
+        imu_offset: IMU position in the base frame [m]; ``None`` takes the robot description's
+            (which the simulator's ``imu`` site also uses).
+    """
+
+    acc_noise: float = 0.0025
+    gyro_noise: float = 2.5e-4
+    acc_bias_walk: float = 0.001
+    gyro_bias_walk: float = 1e-4
+    foot_noise_contact: float = 0.002
+    foot_noise_swing: float = 10.0
+    kinematics_noise: float = 0.001
+    encoder_noise: float = 0.0005
+    init_pos_std: float = 0.001
+    init_rot_std: float = 0.001
+    init_foot_std: float = 0.001
+    init_acc_bias_std: float = 0.1
+    init_gyro_bias_std: float = 0.005
+    imu_offset: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        for name, value in self.__dict__.items():
+            if value is None:
+                continue
+            values = np.atleast_1d(np.asarray(value, dtype=float))
+            if not np.all(np.isfinite(values)):
+                raise ValueError(f"EKF parameter {name} must be finite, got {value}")
+            if name == "imu_offset":
+                if values.shape != (3,):
+                    raise ValueError(f"EKF parameter imu_offset must have 3 values, got {value}")
+            elif values[0] <= 0.0:
+                raise ValueError(f"EKF parameter {name} must be > 0, got {value}")
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def _exp_so3(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix exp([w]×) (Rodrigues)."""
+    theta = float(np.linalg.norm(w))
+    K = _skew(w)
+    if theta < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + np.sin(theta) / theta * K + (1.0 - np.cos(theta)) / theta**2 * K @ K
+
+
+def _orthonormalize(R: np.ndarray) -> np.ndarray:
+    U, _, Vt = np.linalg.svd(R)
+    return U @ Vt
+
+
+def _quat_to_matrix(quat: np.ndarray) -> np.ndarray:
+    x, y, z, w = quat / np.linalg.norm(quat)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _matrix_to_quat(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) with w >= 0 of a rotation matrix (Shepperd's method)."""
+    tr = np.trace(R)
+    if tr > max(R[0, 0], R[1, 1], R[2, 2]):
+        s = 2.0 * np.sqrt(1.0 + tr)
+        q = np.array([(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s])
+    elif R[0, 0] >= R[1, 1] and R[0, 0] >= R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = np.array([0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s])
+    elif R[1, 1] >= R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = np.array([(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s])
+    else:
+        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = np.array([(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s])
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0.0 else q
+
+
+def _vector(value, n: int, what: str) -> np.ndarray:
+    """``value`` as a finite float vector of length n, or ValueError."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be {n} numbers") from None
+    if arr.shape != (n,):
+        raise ValueError(f"{what} must have shape ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} contains NaN or Inf")
+    return arr.copy()
+
+
+class LeggedEkf:
+    """Bloesch et al. (2013) EKF: IMU prediction, stance-leg kinematics update.
+
+    Args:
+        robot: Robot description (``feet`` in leg order, ``joint_names``).
+        kin: The core's kinematics of the robot; built from ``core_model(robot)`` if omitted.
+            The filter calls ``compute`` on it, so do not share it with code that expects
+            its last computed state to survive.
+        params: Noise model; defaults to ``EkfParams()``.
+
+    Call ``reset`` with a known initial state before the first ``step``.
+    """
+
+    def __init__(self, robot, kin=None, params: EkfParams | None = None) -> None:
+        self.robot = robot
+        self.params = params or EkfParams()
+        self.kin = kin if kin is not None else _core.Kinematics(core_model(robot))
+        self._feet = [f.name for f in robot.feet]
+        if len(self._feet) != N_FEET:
+            raise ValueError(f"the EKF needs {N_FEET} feet, the robot has {len(self._feet)}")
+        self._nj = len(robot.joint_names)
+        offset = self.params.imu_offset if self.params.imu_offset is not None else robot.imu_offset
+        self._r = np.asarray(offset, dtype=float)
+        self._initialized = False
+        self._p = np.zeros(3)
+        self._v = np.zeros(3)
+        self._R = np.eye(3)
+        self._feet_W = np.zeros((N_FEET, 3))
+        self._ba = np.zeros(3)
+        self._bw = np.zeros(3)
+        self._P = np.eye(N_ERR)
+        self._q_j = np.zeros(self._nj)
+        self._qd_j = np.zeros(self._nj)
+        self._omega = np.zeros(3)  # bias-corrected angular velocity of the last step (base frame)
+
+    # ------------------------------------------------------------------ kinematics
+    def _leg_kinematics(self, q_j: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """Foot positions in the base frame (4 × 3) and ∂/∂q_j (3 × nj each)."""
+        q = np.zeros(7 + self._nj)
+        q[6] = 1.0
+        q[7:] = q_j
+        self.kin.compute(q, np.zeros(6 + self._nj))
+        pos = np.empty((N_FEET, 3))
+        jac = []
+        for i, name in enumerate(self._feet):
+            pos[i] = np.asarray(self.kin.frame_pose(name)[0])
+            jac.append(np.asarray(self.kin.frame_jacobian(name))[0:3, 6:])
+        return pos, jac
+
+    # ------------------------------------------------------------------ API
+    def reset(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Initialise from a known state (Pinocchio conventions); feet are placed by FK.
+
+        Args:
+            q: ``[p_WB, quat_WB (x y z w), q_j]``.
+            v: ``[v_B (base frame), ω_B, q̇_j]``.
+
+        Raises:
+            ValueError: If q or v has the wrong size or is not finite (the filter is unchanged).
+        """
+        q = _vector(q, 7 + self._nj, "q")
+        v = _vector(v, 6 + self._nj, "v")
+        if np.linalg.norm(q[3:7]) < 1e-9:
+            raise ValueError("q has a zero quaternion")
+        R = _quat_to_matrix(q[3:7])
+        s, _ = self._leg_kinematics(q[7:])
+        pp = self.params
+        self._R = R
+        self._omega = v[3:6].copy()
+        self._p = q[0:3] + R @ self._r
+        self._v = R @ (v[0:3] + np.cross(v[3:6], self._r))
+        self._feet_W = q[0:3] + s @ R.T
+        self._ba = np.zeros(3)
+        self._bw = np.zeros(3)
+        diag = np.concatenate(
+            [
+                np.full(3, pp.init_pos_std**2),
+                np.full(3, pp.init_pos_std**2),
+                np.full(3, pp.init_rot_std**2),
+                np.full(12, pp.init_foot_std**2),
+                np.full(3, pp.init_acc_bias_std**2),
+                np.full(3, pp.init_gyro_bias_std**2),
+            ]
+        )
+        self._P = np.diag(diag)
+        self._q_j = q[7:].copy()
+        self._qd_j = v[6:].copy()
+        self._initialized = True
+
+    def step(self, reading, contacts: Sequence[bool], dt: float) -> None:
+        """One prediction with the IMU sample, then one update with the stance legs.
+
+        Args:
+            reading: A ``SensorReading`` (``acc``, ``gyro``, ``q_j``, ``qd_j``).
+            contacts: Contact flag of each foot, in ``robot.feet`` order.
+            dt: Time since the previous step [s].
+
+        Raises:
+            ValueError: On NaN/Inf or wrongly sized inputs, a non-positive dt, or before
+                ``reset``; the filter state is left unchanged.
+        """
+        if not self._initialized:
+            raise ValueError("call reset() before step()")
+        acc = _vector(getattr(reading, "acc", None), 3, "acc")
+        gyro = _vector(getattr(reading, "gyro", None), 3, "gyro")
+        q_j = _vector(getattr(reading, "q_j", None), self._nj, "q_j")
+        qd_j = _vector(getattr(reading, "qd_j", None), self._nj, "qd_j")
+        if isinstance(contacts, (str, bytes)) or len(contacts) != N_FEET:
+            raise ValueError(f"contacts must have {N_FEET} flags, one per foot")
+        stance = [bool(c) for c in contacts]
+        try:
+            dt = float(dt)
+        except (TypeError, ValueError):
+            raise ValueError("dt must be a number") from None
+        if not (np.isfinite(dt) and 0.0 < dt <= 1.0):
+            raise ValueError(f"dt must be in (0, 1] s, got {dt}")
+
+        p, v, R, feet, ba, bw, P = self._predict(acc, gyro, stance, dt)
+        p, v, R, feet, ba, bw, P = self._update(q_j, stance, p, v, R, feet, ba, bw, P)
+        if not (np.all(np.isfinite(P)) and np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+            raise ValueError("the filter diverged on this input (non-finite state)")
+        # commit
+        self._p, self._v, self._R, self._feet_W, self._ba, self._bw, self._P = p, v, R, feet, ba, bw, P
+        self._omega = gyro - bw
+        self._q_j = q_j
+        self._qd_j = qd_j
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Estimated (q, v) in Pinocchio conventions.
+
+        Returns:
+            ``q = [p_WB, quat_WB (x y z w), q_j]`` and ``v = [v_B, ω_B, q̇_j]`` with the base
+            velocity in the base frame, ω the bias-corrected gyro and the joints taken from
+            the last encoder reading.
+        """
+        q = np.concatenate([self.p_W, _matrix_to_quat(self._R), self._q_j])
+        v = np.concatenate([self._R.T @ self.v_W, self._omega, self._qd_j])
+        return q, v
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def p_W(self) -> np.ndarray:
+        """Base origin position in the world [m]."""
+        return self._p - self._R @ self._r
+
+    @property
+    def v_W(self) -> np.ndarray:
+        """Base origin velocity in world axes [m/s]."""
+        return self._v - self._R @ np.cross(self._omega, self._r)
+
+    @property
+    def R_WB(self) -> np.ndarray:
+        """Base orientation (3 × 3)."""
+        return self._R.copy()
+
+    @property
+    def feet_W(self) -> np.ndarray:
+        """Estimated foot contact points in the world (4 × 3) [m]."""
+        return self._feet_W.copy()
+
+    @property
+    def bias_acc(self) -> np.ndarray:
+        """Accelerometer bias estimate [m/s²]."""
+        return self._ba.copy()
+
+    @property
+    def bias_gyro(self) -> np.ndarray:
+        """Gyroscope bias estimate [rad/s]."""
+        return self._bw.copy()
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Error-state covariance (27 × 27, IMU-point translation; see the module docstring)."""
+        return self._P.copy()
+
+    # ------------------------------------------------------------------ filter
+    def _predict(self, acc, gyro, stance, dt):
+        pp = self.params
+        R = self._R
+        f = acc - self._ba
+        w = gyro - self._bw
+        a_W = R @ f + GRAVITY
+        p = self._p + dt * self._v + 0.5 * dt * dt * a_W
+        v = self._v + dt * a_W
+        R_new = _orthonormalize(R @ _exp_so3(dt * w))
+
+        A = np.zeros((N_ERR, N_ERR))
+        A[_P, _V] = np.eye(3)
+        A[_V, _PHI] = -_skew(R @ f)
+        A[_V, _BA] = -R
+        A[_PHI, _BW] = -R
+        Ad = A * dt
+        Ad2 = Ad @ Ad
+        Phi = np.eye(N_ERR) + Ad + 0.5 * Ad2 + Ad2 @ Ad / 6.0
+
+        qc = np.zeros(N_ERR)
+        qc[_V] = pp.acc_noise**2
+        qc[_PHI] = pp.gyro_noise**2
+        for i, c in enumerate(stance):
+            sigma = pp.foot_noise_contact if c else pp.foot_noise_swing
+            qc[9 + 3 * i : 12 + 3 * i] = sigma**2
+        qc[_BA] = pp.acc_bias_walk**2
+        qc[_BW] = pp.gyro_bias_walk**2
+        # R Σ Rᵀ = Σ for the isotropic IMU noises, so Q_c is diagonal in world axes.
+        Qc = np.diag(qc)
+        Qd = 0.5 * (Phi @ Qc @ Phi.T + Qc) * dt
+        P = Phi @ self._P @ Phi.T + Qd
+        return p, v, R_new, self._feet_W.copy(), self._ba.copy(), self._bw.copy(), 0.5 * (P + P.T)
+
+    def _update(self, q_j, stance, p, v, R, feet, ba, bw, P):
+        idx = [i for i, c in enumerate(stance) if c]
+        if not idx:
+            return p, v, R, feet, ba, bw, P
+        pp = self.params
+        s, jac = self._leg_kinematics(q_j)
+        m = 3 * len(idx)
+        y = np.empty(m)
+        H = np.zeros((m, N_ERR))
+        Rn = np.zeros((m, m))
+        Rt = R.T
+        enc = pp.encoder_noise**2
+        for k, i in enumerate(idx):
+            rows = slice(3 * k, 3 * k + 3)
+            d = feet[i] - p
+            y[rows] = (s[i] - self._r) - Rt @ d
+            H[rows, _P] = -Rt
+            H[rows, _PHI] = Rt @ _skew(d)
+            H[rows, 9 + 3 * i : 12 + 3 * i] = Rt
+            Rn[rows, rows] = pp.kinematics_noise**2 * np.eye(3) + enc * jac[i] @ jac[i].T
+        PHt = P @ H.T
+        S = H @ PHt + Rn
+        K = np.linalg.solve(S, PHt.T).T
+        dx = K @ y
+        IKH = np.eye(N_ERR) - K @ H
+        P = IKH @ P @ IKH.T + K @ Rn @ K.T
+        # inject the error; covariance reset for the global orientation error
+        dphi = dx[_PHI]
+        p = p + dx[_P]
+        v = v + dx[_V]
+        R = _orthonormalize(_exp_so3(dphi) @ R)
+        feet = feet + dx[_FEET].reshape(N_FEET, 3)
+        ba = ba + dx[_BA]
+        bw = bw + dx[_BW]
+        G = np.eye(N_ERR)
+        G[_PHI, _PHI] = np.eye(3) + 0.5 * _skew(dphi)  # δφ⁺ ≈ (I + ½[dφ]×) δφ - dφ
+        P = G @ P @ G.T
+        return p, v, R, feet, ba, bw, 0.5 * (P + P.T)

@@ -1,0 +1,65 @@
+"""Terrain plane from recent stance footholds (the paper's "inclined terrain information").
+
+A least-squares plane through the last footholds of each foot: the normal is the
+singular vector of the centred points with the smallest singular value, oriented
+up. Fewer than three footholds, or footholds (nearly) on a line, keep the previous
+estimate: a plane through a line is not determined.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from pronghorn.planning.footstep import TerrainPlane
+
+__all__ = ["TerrainEstimator"]
+
+
+class TerrainEstimator:
+    """Plane fit over the last ``history`` touchdowns of every foot.
+
+    Args:
+        history: Footholds kept per foot.
+        min_spread: Smallest second singular value of the centred footholds [m] for the
+            fit to be trusted (collinear footholds are rejected).
+    """
+
+    def __init__(self, history: int = 2, min_spread: float = 0.05) -> None:
+        if history < 1:
+            raise ValueError("history must be >= 1")
+        self._points: dict[str, deque] = {}
+        self._history = history
+        self._min_spread = min_spread
+        self.plane = TerrainPlane()
+
+    def add_foothold(self, foot: str, p_W) -> TerrainPlane:
+        """Record a touchdown position and refit; returns the current plane."""
+        p = np.asarray(p_W, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError("foothold must be 3 finite values")
+        self._points.setdefault(foot, deque(maxlen=self._history)).append(p)
+        self._fit()
+        return self.plane
+
+    def _fit(self) -> None:
+        pts = np.array([p for d in self._points.values() for p in d])
+        if len(pts) < 3:
+            return
+        centred = pts - pts.mean(axis=0)
+        _, sv, vt = np.linalg.svd(centred, full_matrices=False)
+        if sv[1] < self._min_spread:
+            return
+        n = vt[-1]
+        if n[2] < 0:
+            n = -n
+        if n[2] < 0.2:  # steeper than ~78°: not ground the robot walks on
+            return
+        self.plane = TerrainPlane(tuple(n), float(n @ pts.mean(axis=0)))
+
+    @property
+    def slope_rad(self) -> float:
+        """Inclination of the current plane."""
+        n = np.asarray(self.plane.normal)
+        return float(np.arccos(np.clip(n[2] / np.linalg.norm(n), -1.0, 1.0)))
