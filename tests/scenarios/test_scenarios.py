@@ -85,3 +85,11 @@ def test_cli_metrics_file_contract(tmp_path):
     for key in ("scenario", "robot", "success", "fell", "sim_time_s", "control_rate_hz", "timing", "metrics"):
         assert key in doc
     assert set(doc["timing"]) >= {"tick_us_median", "tick_us_p99", "real_time_factor"}
+
+
+def test_walk_shortened_covers_the_distance_without_falling():
+    doc = run(RunConfig("walk", overrides=[("walk.distance", "0.5")])).document
+    m = doc["metrics"]
+    assert doc["success"] and not doc["fell"], m
+    assert m["distance_m"] >= 0.45
+    assert m["qp_failures"] == 0

@@ -9,8 +9,9 @@ def _registry() -> dict[str, type[Scenario]]:
     from pronghorn.scenarios.circle import Circle
     from pronghorn.scenarios.prong import Prong, Prong2
     from pronghorn.scenarios.stand import Stand
+    from pronghorn.scenarios.walk import Walk
 
-    return {s.name: s for s in (Stand, Circle, Prong, Prong2)}
+    return {s.name: s for s in (Stand, Circle, Prong, Prong2, Walk)}
 
 
 def scenario_names() -> list[str]:
