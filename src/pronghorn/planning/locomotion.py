@@ -178,12 +178,15 @@ def _cross2(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _closest_in_triangle(p: np.ndarray, tri: np.ndarray, margin: float) -> np.ndarray:
-    """Closest point to p inside triangle ``tri`` (3 × 2) shrunk toward its centroid by ``margin``."""
-    c = tri.mean(axis=0)
-    # shrink: move each edge inward by margin (scale about the centroid by the in-radius ratio)
+    """Closest point to p inside triangle ``tri`` (3 × 2) with every edge moved inward by ``margin``."""
+    # shrink: every edge moves inward by the margin when the triangle is scaled about its
+    # incentre by (r − margin)/r, r the in-radius (the incentre is r away from all edges)
+    side = np.array(
+        [np.linalg.norm(tri[(k + 1) % 3] - tri[(k + 2) % 3]) for k in range(3)]
+    )  # opposite vertex k
+    c = (side[:, None] * tri).sum(axis=0) / side.sum()
     area = 0.5 * abs(_cross2(tri[1] - tri[0], tri[2] - tri[0]))
-    perimeter = sum(np.linalg.norm(tri[(k + 1) % 3] - tri[k]) for k in range(3))
-    r_in = 2 * area / perimeter
+    r_in = 2 * area / side.sum()
     scale = max(r_in - margin, 0.0) / r_in
     t = c + scale * (tri - c)
 
