@@ -22,7 +22,9 @@ Linearisation (continuous time, ``f̂ = acc - b̂_a``, ``ω̂ = gyro - b̂_w``):
     δṗ   = δv
     δv̇   = -[R̂ f̂]× δφ - R̂ δb_a - R̂ n_a
     δφ̇   = -R̂ δb_w - R̂ n_w
-    δṗ_i = n_p,i                     (large for feet not in contact)
+    δṗ_i = n_p,i                     (large for feet not in contact; the estimate of a
+                                      stance foot centre moves with its rolling velocity
+                                      ω × r n, a known input, when ``rolling_feet``)
     δḃ_a = n_ba,  δḃ_w = n_bw
 
 discretised as ``Φ = exp(A dt)`` (truncated after the cubic term, which is exact in the
@@ -81,6 +83,8 @@ class EkfParams:
         init_foot_std: Initial standard deviation of the foot positions (relative to FK) [m].
         init_acc_bias_std: Initial standard deviation of the accelerometer bias [m/s²].
         init_gyro_bias_std: Initial standard deviation of the gyroscope bias [rad/s].
+        rolling_feet: Propagate stance foot centres as spheres rolling on flat ground
+            (v = ω_shank × r n) instead of holding them fixed.
         imu_offset: IMU position in the base frame [m]; ``None`` takes the robot description's
             (which the simulator's ``imu`` site also uses).
     """
@@ -99,10 +103,11 @@ class EkfParams:
     init_acc_bias_std: float = 0.1
     init_gyro_bias_std: float = 0.005
     imu_offset: tuple[float, float, float] | None = None
+    rolling_feet: bool = True
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
-            if value is None:
+            if value is None or isinstance(value, bool):
                 continue
             values = np.atleast_1d(np.asarray(value, dtype=float))
             if not np.all(np.isfinite(values)):
@@ -193,6 +198,7 @@ class LeggedEkf:
         self.params = params or EkfParams()
         self.kin = kin if kin is not None else _core.Kinematics(core_model(robot))
         self._feet = [f.name for f in robot.feet]
+        self._radii = np.array([f.radius for f in robot.feet])
         if len(self._feet) != N_FEET:
             raise ValueError(f"the EKF needs {N_FEET} feet, the robot has {len(self._feet)}")
         self._nj = len(robot.joint_names)
@@ -293,6 +299,8 @@ class LeggedEkf:
             raise ValueError(f"dt must be in (0, 1] s, got {dt}")
 
         p, v, R, feet, ba, bw, P = self._predict(acc, gyro, stance, dt)
+        if self.params.rolling_feet:
+            feet = feet + dt * self._rolling_velocity(q_j, qd_j, gyro - self._bw, stance)
         p, v, R, feet, ba, bw, P = self._update(q_j, stance, p, v, R, feet, ba, bw, P)
         if not (np.all(np.isfinite(P)) and np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
             raise ValueError("the filter diverged on this input (non-finite state)")
@@ -351,6 +359,25 @@ class LeggedEkf:
         return self._P.copy()
 
     # ------------------------------------------------------------------ filter
+    def _rolling_velocity(self, q_j, qd_j, omega_B, stance) -> np.ndarray:
+        """Velocity of each stance foot's sphere centre when it rolls on flat ground (4 × 3).
+
+        A sphere of radius r rolling without slipping has v_centre = ω × (r n): the centre
+        of a foot pivoting under its leg moves by r Δθ per step. Feet out of contact: 0.
+        """
+        q = np.zeros(7 + self._nj)
+        q[6] = 1.0
+        q[7:] = q_j
+        self.kin.compute(q, np.zeros(6 + self._nj))
+        out = np.zeros((N_FEET, 3))
+        up = np.array([0.0, 0.0, 1.0])
+        for i, name in enumerate(self._feet):
+            if not stance[i]:
+                continue
+            w_B = omega_B + np.asarray(self.kin.frame_jacobian(name))[3:6, 6:] @ qd_j
+            out[i] = np.cross(self._R @ w_B, self._radii[i] * up)
+        return out
+
     def _predict(self, acc, gyro, stance, dt):
         pp = self.params
         R = self._R
