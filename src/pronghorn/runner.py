@@ -96,7 +96,7 @@ def run(cfg: RunConfig) -> RunResult:
     q0, v0 = scenario.initial_state(ctx)
     sim.set_state(q0, v0)
     scenario.setup(ctx)
-    source = TrueStateSource(sim)
+    source = scenario.state_source(ctx) or TrueStateSource(sim)
     duration = cfg.duration if cfg.duration is not None else scenario.duration(params)
     if not (0.0 < duration <= 3600.0):
         raise ValueError("--duration must be in (0, 3600] s")

@@ -124,6 +124,14 @@ class Scenario:
     def setup(self, ctx: Context) -> None:
         """Create tasks and the first contact set."""
 
+    def state_source(self, ctx: Context):
+        """What the controller reads each tick (``None``: the simulator's true state).
+
+        Otherwise an object with ``read() -> (q, v)``, e.g. the state estimator fed by
+        simulated sensors.
+        """
+        return None
+
     def update(self, ctx: Context, t: float, q: np.ndarray, v: np.ndarray) -> None:
         """Set references (and contact changes) for the tick at time t."""
 

@@ -1,9 +1,9 @@
 """``walk``: static walk on flat ground at a commanded velocity (issue 3, in progress).
 
-The locomotion planner drives the controller from the gait schedule; the legged EKF
-runs alongside on the simulated IMU and encoders and its error is measured. For now
-the controller and planner still read the true state (the estimator is not yet in the
-loop), which the metrics say.
+The locomotion planner drives the controller from the gait schedule. The legged EKF,
+fed by the simulated IMU and encoders, is the state source of the controller and the
+planner (``walk.estimator_in_loop``, default true); the true state is used only for
+the metrics.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ class Walk(Scenario):
                 "duty": 0.9,
                 "step_height": 0.06,
                 "start_s": 1.0,
+                "estimator_in_loop": True,
             }
         }
 
@@ -56,6 +57,11 @@ class Walk(Scenario):
         self.ekf = LeggedEkf(ctx.robot)
         self.ekf.reset(*ctx.sim.state())
         self.walk_end = p["walk.start_s"] + p["walk.distance"] / p["walk.speed"]
+        self._dt = 1.0 / ctx.control_rate
+
+    def state_source(self, ctx: Context):
+        """The EKF on simulated IMU and encoders, when ``walk.estimator_in_loop``."""
+        return _EstimatedState(self, ctx) if ctx.params["walk.estimator_in_loop"] else None
 
     def update(self, ctx: Context, t, q, v) -> None:
         p = ctx.params
@@ -67,8 +73,8 @@ class Walk(Scenario):
 
     def observe(self, ctx: Context, t) -> None:
         sim = ctx.sim
-        reading = self.sensors.read()
-        self.ekf.step(reading, [self.planner.stance[leg] for leg in LEGS], 1.0 / ctx.control_rate)
+        if not ctx.params["walk.estimator_in_loop"]:
+            self.estimate()
         q, v = sim.state()
         ctx.record("time", t)
         ctx.record("base_pos", q[0:3].copy())
@@ -106,10 +112,16 @@ class Walk(Scenario):
             "est_pos_drift_m": float(np.linalg.norm(est_err[-1])),
             "est_rot_err_max_rad": float(np.abs(rot[:, 0:2]).max()),
             "est_yaw_drift_rad": float(abs(rot[-1, 2])),
-            "estimator_in_loop": False,
+            "estimator_in_loop": bool(p["walk.estimator_in_loop"]),
         }
         ok = metrics["distance_m"] >= p["walk.distance"] - 0.05
         return metrics, bool(ok)
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        """One EKF step on fresh sensor readings; returns the estimated (q, v)."""
+        reading = self.sensors.read()
+        self.ekf.step(reading, [self.planner.stance[leg] for leg in LEGS], self._dt)
+        return self.ekf.state()
 
     def plots(self, ctx: Context, out_dir: str):
         t = ctx.series("time")
@@ -133,3 +145,13 @@ class Walk(Scenario):
                 "walk: EKF base position error",
             ),
         ]
+
+
+class _EstimatedState:
+    """State source: the walk's EKF, stepped once per control tick."""
+
+    def __init__(self, scenario: Walk, ctx: Context) -> None:
+        self.scenario = scenario
+
+    def read(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.scenario.estimate()
