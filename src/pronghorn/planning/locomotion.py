@@ -84,6 +84,48 @@ class LocomotionPlanner:
         """Change gait at the next all-feet-down instant."""
         self.sched.request(gait)
 
+    def set(self, **changes) -> None:
+        """The runtime-parameter interface (console, missions): one call, validated, atomic.
+
+        Keys: ``mu`` (controller friction coefficient, applied now), ``gait`` (``stand``,
+        ``static_walk``, ``trot``; at the next all-feet-down instant), ``velocity``
+        ((v_x, v_y, ω_z), clamped to the gait's limits), ``step_height`` (from the next swing),
+        ``base_height``. An unknown key or a bad value raises ValueError and changes nothing.
+        """
+        valid = {"mu", "gait", "velocity", "step_height", "base_height"}
+        unknown = set(changes) - valid
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {sorted(unknown)} (valid: {', '.join(sorted(valid))})")
+        # validate everything first, then apply
+        mu = changes.get("mu")
+        if mu is not None and not (np.isfinite(mu) and 0.0 < mu <= 10.0):
+            raise ValueError(f"mu must be in (0, 10], got {mu}")
+        gait = None
+        if "gait" in changes or "step_height" in changes:
+            base = self.sched.pending or self.sched.gait
+            name = changes.get("gait", base.name)
+            if name not in GAITS:
+                raise ValueError(f"unknown gait '{name}' (valid: {', '.join(GAITS)})")
+            gait = GAITS[name]() if name != base.name else base
+            if "step_height" in changes:
+                gait = Gait(gait.name, gait.period, gait.duty, gait.offsets, float(changes["step_height"]))
+        velocity = None
+        if "velocity" in changes:
+            velocity = np.asarray(changes["velocity"], dtype=float)
+            if velocity.shape != (3,) or not np.all(np.isfinite(velocity)):
+                raise ValueError("velocity must be three finite values (v_x, v_y, ω_z)")
+        height = changes.get("base_height")
+        if height is not None and not (np.isfinite(height) and 0.25 <= height <= 0.65):
+            raise ValueError(f"base_height must be in [0.25, 0.65] m, got {height}")
+        if mu is not None:
+            self.ctrl.mu = float(mu)
+        if gait is not None:
+            self.sched.request(gait)
+        if velocity is not None:
+            self.set_command(*velocity)
+        if height is not None:
+            self.params.base_height = float(height)
+
     # ---------------------------------------------------------------- tick
     def _yaw_R(self) -> np.ndarray:
         c, s = np.cos(self.yaw), np.sin(self.yaw)
