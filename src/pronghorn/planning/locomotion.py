@@ -149,6 +149,10 @@ class LocomotionPlanner:
             ph = phases[leg]
             if self.stance[leg] and not ph.stance:  # lift-off
                 p0 = np.array(self.kin.frame_pose(leg)[0])
+                # the terrain learns from footholds at lift-off, after a whole stance on the
+                # ground (at a scheduled touchdown a late foot may still be above it, and a
+                # tilted estimate then tilts the base and the next landings: it grew to 2° at a trot)
+                self.terrain.add_foothold(leg, p0 - np.array([0.0, 0.0, self.robot.contact(leg).radius]))
                 nominal = base_W + Ryaw @ self.nominal_B[leg]
                 nominal[2] = self.terrain.plane.height(nominal[0], nominal[1])
                 cmd_W = np.array([v_cmd_W[0], v_cmd_W[1], self.cmd[2]])
@@ -171,8 +175,6 @@ class LocomotionPlanner:
                 self.stance[leg] = True
                 self.ctrl.set_task_active(self.tasks[leg], False)
                 self.anchor[leg] = np.array(self.kin.frame_pose(leg)[0])
-                foot = self.anchor[leg] - np.array([0.0, 0.0, self.robot.contact(leg).radius])
-                self.terrain.add_foothold(leg, foot)
                 self.swing.pop(leg, None)
                 changed = True
             if not self.stance[leg]:
