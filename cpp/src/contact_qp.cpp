@@ -119,7 +119,8 @@ void contact_tangents(const Vec3& n, Vec3& t1, Vec3& t2) {
 ContactQp::ContactQp(int nj, int max_contacts) : nj_(nj) {
   for (int k = 1; k <= max_contacts; ++k) {
     hard_.push_back(std::make_unique<QpProblemBuffers>(3 * k, 6, 5 * k + nj));
-    relaxed_.push_back(std::make_unique<QpProblemBuffers>(nj + 3 * k, 3 * k, 5 * k + nj));
+    // relaxed: [τ_c; λ; σ] with one friction slack σ_c ≥ 0 per contact, so it is always feasible
+    relaxed_.push_back(std::make_unique<QpProblemBuffers>(nj + 4 * k, 3 * k, 6 * k + nj));
   }
 }
 
@@ -222,12 +223,13 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
                                    const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max, const Settings& s,
                                    BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c) {
   auto& p = *relaxed_[static_cast<std::size_t>(k - 1)];
-  const int n3 = 3 * k;
-  // cost ½‖τ_c‖² + ½w‖Wᵀ B τ_c‖² + ½ε‖λ‖²
+  const int n3 = 3 * k, s0 = nj_ + n3;  // slack columns s0 .. s0 + k
+  // cost ½‖τ_c‖² + ½w‖Wᵀ B τ_c‖² + ½ε‖λ‖² + ½w_σ‖σ‖²
   p.H.setZero();
   p.H.topLeftCorner(nj_, nj_).setIdentity();
   p.H.topLeftCorner(nj_, nj_).noalias() += s.relax_weight * (G.transpose() * G);
-  p.H.bottomRightCorner(n3, n3).diagonal().setConstant(s.eps_lambda);
+  p.H.block(nj_, nj_, n3, n3).diagonal().setConstant(s.eps_lambda);
+  p.H.bottomRightCorner(k, k).diagonal().setConstant(s.slack_weight);
   p.g.setZero();
   // constrained-space rows (padded with 0 = 0 up to 3k rows)
   p.A.setZero();
@@ -236,14 +238,24 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
   p.A.block(0, nj_, r, n3) = E_lambda;
   p.b.head(r) = e;
   p.C.setZero();
-  for (int c = 0; c < k; ++c) friction_rows(p, c, 5 * c, nj_ + 3 * c, normals.row(c).transpose(), s.mu, 0.0);
+  for (int c = 0; c < k; ++c) {
+    friction_rows(p, c, 5 * c, nj_ + 3 * c, normals.row(c).transpose(), s.mu, 0.0);
+    p.C(5 * c, s0 + c) = 1.0;                                   // nᵀλ + σ ≥ 0
+    for (int f = 1; f < 5; ++f) p.C(5 * c + f, s0 + c) = -1.0;  // (±t − μ' n)ᵀλ − σ ≤ 0
+  }
   const int t0 = 5 * k;
   p.C.block(t0, 0, nj_, nj_).setIdentity();
   p.l.segment(t0, nj_) = -tau_max - tau_m;
   p.u.segment(t0, nj_) = tau_max - tau_m;
+  const int s_rows = t0 + nj_;
+  for (int c = 0; c < k; ++c) {  // σ ≥ 0
+    p.C(s_rows + c, s0 + c) = 1.0;
+    p.l(s_rows + c) = 0.0;
+    p.u(s_rows + c) = kInf;
+  }
   if (!p.solve(s, last_iter_)) return QpOutcome::kFailed;
   tau_c = p.qp.results.x.head(nj_);
-  lambda = p.qp.results.x.tail(n3);
+  lambda = p.qp.results.x.segment(nj_, n3);
   return QpOutcome::kSolved;
 }
 

@@ -17,8 +17,10 @@
 // When it fails (infeasible or iteration cap), a relaxed problem is solved:
 // variables [τ_c; λ], q̈ = q̈_m + M_c⁻¹ P B τ_c, the constrained-space rows
 // Uᵀ(M q̈ + h − B τ − J_cᵀλ) = 0 kept, P B τ_c = 0 moved into the cost with a
-// large weight, friction (f_min = 0) and torque limits kept hard: tracking
-// yields to physics instead of the robot pulling on the ground.
+// large weight, torque limits kept hard, and the pyramids (f_min = 0) softened by one slack
+// per contact with a much larger weight: tracking yields to physics first, and the
+// problem is always feasible, so a relaxed solution exists on every tick (the status
+// says QP_RELAXED and the safety layer decides).
 #pragma once
 
 #include <memory>
@@ -49,6 +51,7 @@ class ContactQp {
     double f_min = 0.0;
     double eps_lambda = 1e-6;
     double relax_weight = 1e4;
+    double slack_weight = 1e6;  ///< relaxed QP: weight of the friction slack
     double eps_abs = 1e-7;
     int max_iter = 200;
   };
