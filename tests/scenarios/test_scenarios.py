@@ -95,12 +95,12 @@ def test_walk_shortened_covers_the_distance_without_falling():
     assert m["qp_failures"] == 0
 
 
-def test_trot_shortened_and_turn_in_place_on_the_true_state():
-    # The full trot target (5 m at 0.5 m/s with the EKF in the loop) is not met yet; this
-    # pins what works: 2 m at 0.5 m/s, stop, 90° turn in place.
-    overrides = [("trot.distance", "2.0"), ("trot.estimator_in_loop", "false")]
-    doc = run(RunConfig("trot", overrides=overrides)).document
+def test_trot_5m_and_turn_in_place_on_the_true_state():
+    # The trot target with the EKF in the loop is not met yet; this pins what works:
+    # 5 m at 0.5 m/s, stop, 90° turn in place, on the simulator's true state.
+    doc = run(RunConfig("trot", overrides=[("trot.estimator_in_loop", "false")])).document
     m = doc["metrics"]
     assert doc["success"] and not doc["fell"], m
     assert abs(m["yaw_err_rad"]) <= np.deg2rad(5.0)
-    assert m["distance_m"] >= 1.95
+    assert m["distance_m"] >= 4.95
+    assert m["qp_failures"] == 0
