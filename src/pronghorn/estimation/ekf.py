@@ -217,18 +217,24 @@ class LeggedEkf:
         self._omega = np.zeros(3)  # bias-corrected angular velocity of the last step (base frame)
 
     # ------------------------------------------------------------------ kinematics
-    def _leg_kinematics(self, q_j: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-        """Foot positions in the base frame (4 × 3) and ∂/∂q_j (3 × nj each)."""
+    def _leg_kinematics(self, q_j: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+        """Foot positions in the base frame and the rows of their Jacobians (one evaluation).
+
+        Returns the positions (4 × 3) and the linear and angular Jacobian rows with respect
+        to q_j (3 × nj each).
+        """
         q = np.zeros(7 + self._nj)
         q[6] = 1.0
         q[7:] = q_j
         self.kin.compute(q, np.zeros(6 + self._nj))
         pos = np.empty((N_FEET, 3))
-        jac = []
+        lin, ang = [], []
         for i, name in enumerate(self._feet):
             pos[i] = np.asarray(self.kin.frame_pose(name)[0])
-            jac.append(np.asarray(self.kin.frame_jacobian(name))[0:3, 6:])
-        return pos, jac
+            J = np.asarray(self.kin.frame_jacobian(name))
+            lin.append(J[0:3, 6:])
+            ang.append(J[3:6, 6:])
+        return pos, lin, ang
 
     # ------------------------------------------------------------------ API
     def reset(self, q: np.ndarray, v: np.ndarray) -> None:
@@ -246,7 +252,7 @@ class LeggedEkf:
         if np.linalg.norm(q[3:7]) < 1e-9:
             raise ValueError("q has a zero quaternion")
         R = _quat_to_matrix(q[3:7])
-        s, _ = self._leg_kinematics(q[7:])
+        s, _, _ = self._leg_kinematics(q[7:])
         pp = self.params
         self._R = R
         self._omega = v[3:6].copy()
@@ -298,10 +304,11 @@ class LeggedEkf:
         if not (np.isfinite(dt) and 0.0 < dt <= 1.0):
             raise ValueError(f"dt must be in (0, 1] s, got {dt}")
 
+        s, jac_lin, jac_ang = self._leg_kinematics(q_j)
         p, v, R, feet, ba, bw, P = self._predict(acc, gyro, stance, dt)
         if self.params.rolling_feet:
-            feet = feet + dt * self._rolling_velocity(q_j, qd_j, gyro - self._bw, stance)
-        p, v, R, feet, ba, bw, P = self._update(q_j, stance, p, v, R, feet, ba, bw, P)
+            feet = feet + dt * self._rolling_velocity(jac_ang, qd_j, gyro - self._bw, stance)
+        p, v, R, feet, ba, bw, P = self._update(s, jac_lin, stance, p, v, R, feet, ba, bw, P)
         if not (np.all(np.isfinite(P)) and np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
             raise ValueError("the filter diverged on this input (non-finite state)")
         # commit
@@ -359,22 +366,18 @@ class LeggedEkf:
         return self._P.copy()
 
     # ------------------------------------------------------------------ filter
-    def _rolling_velocity(self, q_j, qd_j, omega_B, stance) -> np.ndarray:
+    def _rolling_velocity(self, jac_ang, qd_j, omega_B, stance) -> np.ndarray:
         """Velocity of each stance foot's sphere centre when it rolls on flat ground (4 × 3).
 
         A sphere of radius r rolling without slipping has v_centre = ω × (r n): the centre
         of a foot pivoting under its leg moves by r Δθ per step. Feet out of contact: 0.
         """
-        q = np.zeros(7 + self._nj)
-        q[6] = 1.0
-        q[7:] = q_j
-        self.kin.compute(q, np.zeros(6 + self._nj))
         out = np.zeros((N_FEET, 3))
         up = np.array([0.0, 0.0, 1.0])
-        for i, name in enumerate(self._feet):
+        for i in range(N_FEET):
             if not stance[i]:
                 continue
-            w_B = omega_B + np.asarray(self.kin.frame_jacobian(name))[3:6, 6:] @ qd_j
+            w_B = omega_B + jac_ang[i] @ qd_j
             out[i] = np.cross(self._R @ w_B, self._radii[i] * up)
         return out
 
@@ -411,12 +414,11 @@ class LeggedEkf:
         P = Phi @ self._P @ Phi.T + Qd
         return p, v, R_new, self._feet_W.copy(), self._ba.copy(), self._bw.copy(), 0.5 * (P + P.T)
 
-    def _update(self, q_j, stance, p, v, R, feet, ba, bw, P):
+    def _update(self, s, jac, stance, p, v, R, feet, ba, bw, P):
         idx = [i for i, c in enumerate(stance) if c]
         if not idx:
             return p, v, R, feet, ba, bw, P
         pp = self.params
-        s, jac = self._leg_kinematics(q_j)
         m = 3 * len(idx)
         y = np.empty(m)
         H = np.zeros((m, N_ERR))

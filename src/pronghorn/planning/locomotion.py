@@ -58,7 +58,9 @@ class LocomotionPlanner:
         self.nominal_B = {leg: self._yaw_R().T @ (self.anchor[leg] - self.base_p) for leg in LEGS}
         for leg in LEGS:  # footholds are the ground points under the sphere centres
             self.terrain.add_foothold(leg, self.anchor[leg] - np.array([0.0, 0.0, robot.contact(leg).radius]))
-        self.ref_xy = self.base_p[:2].copy()
+        self.ref_xy = self.base_p[:2].copy()  # filtered base reference, its velocity, the commanded path
+        self.ref_vel = np.zeros(2)
+        self.path_xy = self.ref_xy.copy()
         self.stance = dict.fromkeys(LEGS, True)
         self.swing: dict[str, tuple[np.ndarray, np.ndarray, float]] = {}
         self.tasks = {}
@@ -191,14 +193,14 @@ class LocomotionPlanner:
         # The commanded path moves a "nominal" point; in a static walk the base target is the
         # point of the next support triangle, shrunk by the margin, closest to it; a critically
         # damped second-order filter makes the reference smooth (velocity and acceleration).
-        self.path_xy = getattr(self, "path_xy", self.ref_xy.copy()) + v_cmd_W[:2] * dt
+        self.path_xy = self.path_xy + v_cmd_W[:2] * dt
         target = self.path_xy
         if self.sched.gait.name == "static_walk":
             nxt = min(LEGS, key=lambda leg: 0.0 if not self.stance[leg] else phases[leg].time_to_liftoff)
             tri = np.array([self.anchor[leg][:2] for leg in LEGS if leg != nxt])
             target = _closest_in_triangle(target, tri, self.params.margin)
         w = self.params.shift_omega
-        vel = getattr(self, "ref_vel", np.zeros(2))
+        vel = self.ref_vel
         acc = w * w * (target - self.ref_xy) + 2 * w * (v_cmd_W[:2] - vel)
         vel = vel + acc * dt
         self.ref_xy = self.ref_xy + vel * dt

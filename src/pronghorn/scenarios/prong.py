@@ -176,9 +176,6 @@ class _ProneBase(Scenario):
         self.R0 = R
         return q, np.zeros(18)
 
-    def _prong_names(self) -> list[str]:
-        return self.prongs
-
     def _times(self, p):
         t_rot = p[f"{self.group}.settle_s"]
         return t_rot, t_rot + self.rotation_time(p)
