@@ -12,6 +12,7 @@
 #include <Eigen/Geometry>
 
 #include "pronghorn/controller.hpp"
+#include "pronghorn/ekf.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -64,6 +65,35 @@ struct Evaluator {
   std::shared_ptr<const RobotModel> model;
   std::shared_ptr<KinematicsData> data;
 };
+
+/// Contact flags: a sequence of 4 truthy values (bool, numpy bool, 0/1).
+std::array<bool, LeggedEkf::kFeet> contact_flags(nb::handle contacts) {
+  constexpr int n = LeggedEkf::kFeet;
+  const char* msg = "contacts must have 4 flags, one per foot";
+  PyObject* o = contacts.ptr();
+  if (PyUnicode_Check(o) || PyBytes_Check(o)) throw nb::value_error(msg);
+  const Py_ssize_t len = PyObject_Length(o);
+  if (len != n) {
+    if (len < 0) PyErr_Clear();
+    throw nb::value_error(msg);
+  }
+  std::array<bool, n> out{};
+  for (int i = 0; i < n; ++i) {
+    PyObject* item = PySequence_GetItem(o, i);
+    const int truth = item ? PyObject_IsTrue(item) : -1;
+    Py_XDECREF(item);
+    if (truth < 0) {
+      PyErr_Clear();
+      throw nb::value_error(msg);
+    }
+    out[static_cast<std::size_t>(i)] = truth == 1;
+  }
+  return out;
+}
+
+void raise_if(EkfStatus s, const LeggedEkf& f) {
+  if (s != EkfStatus::kOk) throw nb::value_error(f.error());
+}
 
 }  // namespace
 
@@ -155,7 +185,72 @@ NB_MODULE(_core, m) {
           [](Evaluator& e, const std::string& name) {
             return Eigen::VectorXd(e.model->frame_velocity(frame_or_raise(*e.model, name), *e.data));
           },
-          "frame"_a);
+          "frame"_a)
+      .def_prop_ro(
+          "model", [](const Evaluator& e) { return std::const_pointer_cast<RobotModel>(e.model); },
+          "The RobotModel it evaluates.");
+
+  nb::class_<EkfParams>(m, "EkfParams", "Noise model of LeggedEkf (see pronghorn.estimation.EkfParams).")
+      .def(nb::init<>())
+      .def_rw("acc_noise", &EkfParams::acc_noise)
+      .def_rw("gyro_noise", &EkfParams::gyro_noise)
+      .def_rw("acc_bias_walk", &EkfParams::acc_bias_walk)
+      .def_rw("gyro_bias_walk", &EkfParams::gyro_bias_walk)
+      .def_rw("foot_noise_contact", &EkfParams::foot_noise_contact)
+      .def_rw("foot_noise_swing", &EkfParams::foot_noise_swing)
+      .def_rw("kinematics_noise", &EkfParams::kinematics_noise)
+      .def_rw("encoder_noise", &EkfParams::encoder_noise)
+      .def_rw("init_pos_std", &EkfParams::init_pos_std)
+      .def_rw("init_rot_std", &EkfParams::init_rot_std)
+      .def_rw("init_foot_std", &EkfParams::init_foot_std)
+      .def_rw("init_acc_bias_std", &EkfParams::init_acc_bias_std)
+      .def_rw("init_gyro_bias_std", &EkfParams::init_gyro_bias_std)
+      .def_rw("rolling_feet", &EkfParams::rolling_feet)
+      .def_prop_rw(
+          "imu_offset", [](const EkfParams& p) { return Vec3(p.imu_offset); },
+          [](EkfParams& p, const Eigen::Ref<const Eigen::VectorXd>& r) { p.imu_offset = fixed<3>(r, "imu_offset"); },
+          "IMU position in the base frame [m].")
+      .def("validate", [](const EkfParams& p) { return p.validate(); }, "Empty string if valid, else the reason.");
+
+  using Vec = const Eigen::Ref<const Eigen::VectorXd>&;
+  nb::class_<LeggedEkf>(m, "LeggedEkf",
+                        "Bloesch et al. (2013) leg-kinematics + IMU error-state EKF (pronghorn.estimation.ekf).")
+      .def(
+          "__init__",
+          [](LeggedEkf* self, std::shared_ptr<RobotModel> model, const std::array<std::string, 4>& foot_frames,
+             const std::array<double, 4>& foot_radii,
+             const EkfParams& params) { new (self) LeggedEkf(model, foot_frames, foot_radii, params); },
+          "model"_a, "foot_frames"_a, "foot_radii"_a, "params"_a = EkfParams{},
+          "Foot frames (sphere centres, leg order) and their radii; raises ValueError on bad parameters.")
+      .def(
+          "reset", [](LeggedEkf& f, Vec q, Vec v) { raise_if(f.reset(q, v), f); }, "q"_a, "v"_a,
+          "Initialise from (q, v) in Pinocchio conventions; feet by forward kinematics.")
+      .def(
+          "step",
+          [](LeggedEkf& f, Vec acc, Vec gyro, Vec q_j, Vec qd_j, nb::handle contacts, double dt) {
+            raise_if(f.step(acc, gyro, q_j, qd_j, contact_flags(contacts), dt), f);
+          },
+          "acc"_a, "gyro"_a, "q_j"_a, "qd_j"_a, "contacts"_a, "dt"_a,
+          "IMU prediction + stance-leg update; ValueError on bad input or divergence (state unchanged).")
+      .def(
+          "state",
+          [](const LeggedEkf& f) {
+            Eigen::VectorXd q(f.nq()), v(f.nv());
+            f.state(q, v);
+            return std::make_tuple(q, v);
+          },
+          "(q, v): [p_WB, quat_WB (x y z w), q_j], [v_B, omega_B, qd_j].")
+      .def_prop_ro("initialized", &LeggedEkf::initialized)
+      .def_prop_ro("nj", &LeggedEkf::nj)
+      .def_prop_ro("p_W", [](const LeggedEkf& f) { return Vec3(f.p_W()); })
+      .def_prop_ro("v_W", [](const LeggedEkf& f) { return Vec3(f.v_W()); })
+      .def_prop_ro("R_WB", [](const LeggedEkf& f) { return Mat3(f.R_WB()); })
+      .def_prop_ro("feet_W", [](const LeggedEkf& f) { return LeggedEkf::FeetMat(f.feet_W()); })
+      .def_prop_ro("bias_acc", [](const LeggedEkf& f) { return Vec3(f.bias_acc()); })
+      .def_prop_ro("bias_gyro", [](const LeggedEkf& f) { return Vec3(f.bias_gyro()); })
+      .def_prop_ro("omega_B", [](const LeggedEkf& f) { return Vec3(f.omega_B()); })
+      .def_prop_ro("covariance", [](const LeggedEkf& f) { return LeggedEkf::MatErr(f.covariance()); })
+      .def_prop_ro("params", [](const LeggedEkf& f) { return f.params(); });
 
   nb::class_<WholeBodyController>(m, "WholeBodyController")
       .def(
@@ -197,6 +292,15 @@ NB_MODULE(_core, m) {
               raise_if(c.set_contact_normal(i, normals.row(i).transpose(), &err), err);
           },
           "normals"_a)
+      .def(
+          "set_max_normal_force",
+          [](WholeBodyController& c, int index, double f_max) {
+            std::string err;
+            raise_if(c.set_max_normal_force(index, f_max, &err), err);
+          },
+          "index"_a, "f_max"_a,
+          "Upper bound of the normal force of the index-th active contact [N] (inf: none; "
+          "set_contacts resets all bounds).")
       .def(
           "add_task",
           [](WholeBodyController& c, const std::string& frame, const std::vector<bool>& mask, int priority) {

@@ -93,13 +93,14 @@ namespace {
 constexpr double kInf = 1e20;
 
 // Friction rows of contact c (5 rows from row0, columns from col0), l ≤ C x ≤ u.
-void friction_rows(QpProblemBuffers& p, int c, int row0, int col0, const Vec3& n, double mu, double f_min) {
+void friction_rows(QpProblemBuffers& p, int c, int row0, int col0, const Vec3& n, double mu, double f_min,
+                   double f_max = kInf) {
   Vec3 t1, t2;
   contact_tangents(n, t1, t2);
   const double mu_s = mu / std::sqrt(2.0);
   p.C.block<1, 3>(row0, col0) = n.transpose();
   p.l(row0) = f_min;
-  p.u(row0) = kInf;
+  p.u(row0) = std::max(f_max, f_min);
   const Vec3 faces[4] = {t1 - mu_s * n, -t1 - mu_s * n, t2 - mu_s * n, -t2 - mu_s * n};
   for (int f = 0; f < 4; ++f) {
     p.C.block<1, 3>(row0 + 1 + f, col0) = faces[f].transpose();
@@ -174,7 +175,9 @@ bool ContactQp::structured_equality(int k, const BMat<kMaxContactDim, kMaxNv>& J
     const Vec3 n = normals.row(c).transpose();
     contact_tangents(n, t1, t2);
     const double fn = n.dot(f);
-    if (!(fn >= s.f_min && std::abs(t1.dot(f)) <= mu_s * fn && std::abs(t2.dot(f)) <= mu_s * fn)) return false;
+    if (!(fn >= s.f_min && fn <= s.f_max[static_cast<std::size_t>(c)] && std::abs(t1.dot(f)) <= mu_s * fn &&
+          std::abs(t2.dot(f)) <= mu_s * fn))
+      return false;
   }
   if (!(residual.cwiseAbs().maxCoeff() <= 1e-8 * (1.0 + r0.head<6>().cwiseAbs().maxCoeff()))) return false;
   return ((tau_m + tau_c).cwiseAbs() - tau_max).maxCoeff() <= 0.0;
@@ -199,7 +202,8 @@ QpOutcome ContactQp::solve_hard(int k, const BMat<kMaxContactDim, kMaxNv>& Jc, c
   // base rows: J_c,bᵀ λ = r0_b
   p.A = Jc.leftCols(6).transpose();
   p.b = r0.head(6);
-  for (int c = 0; c < k; ++c) friction_rows(p, c, 5 * c, 3 * c, normals.row(c).transpose(), s.mu, s.f_min);
+  for (int c = 0; c < k; ++c)
+    friction_rows(p, c, 5 * c, 3 * c, normals.row(c).transpose(), s.mu, s.f_min, s.f_max[static_cast<std::size_t>(c)]);
   // torque limits: −τmax − τ_m − r0_j ≤ −J_c,jᵀ λ ≤ τmax − τ_m − r0_j
   const int t0 = 5 * k;
   p.C.block(t0, 0, nj_, n) = -Jcj.transpose();

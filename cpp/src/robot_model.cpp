@@ -92,6 +92,10 @@ void RobotModel::compute(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen
     d.data.a[i] = d.data.a_gf[i] + d.data.oMi[i].actInv(m.gravity);
 }
 
+void RobotModel::compute_kinematics(const Eigen::Ref<const Eigen::VectorXd>& q, KinematicsData& d) const {
+  pin::computeJointJacobians(impl_->model, d.data, q);  // forward kinematics (oMi) and the joint Jacobians
+}
+
 void RobotModel::frame_jacobian(int fid, KinematicsData& d, Eigen::Ref<BMat<6, kMaxNv>> J) const {
   d.J6.setZero();
   pin::getFrameJacobian(impl_->model, d.data, static_cast<pin::FrameIndex>(fid), pin::LOCAL_WORLD_ALIGNED, d.J6);

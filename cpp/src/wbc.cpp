@@ -293,6 +293,20 @@ bool WholeBodyController::set_contacts(const std::vector<std::string>& names, st
   k_ = static_cast<int>(idx.size());
   normals_.resize(k_, 3);
   for (int i = 0; i < k_; ++i) normals_.row(i) = Vec3::UnitZ().transpose();
+  opt_.qp.f_max.fill(1e20);
+  return true;
+}
+
+bool WholeBodyController::set_max_normal_force(int i, double f_max, std::string* error) {
+  if (i < 0 || i >= k_) {
+    *error = "contact index out of range";
+    return false;
+  }
+  if (std::isnan(f_max) || f_max < 0.0) {
+    *error = "maximum normal force must be >= 0 (inf for none)";
+    return false;
+  }
+  opt_.qp.f_max[static_cast<std::size_t>(i)] = std::min(f_max, 1e20);
   return true;
 }
 

@@ -1,16 +1,20 @@
 // GoogleTest suite of the core: projector identities, dynamics closure,
-// decoupling, hierarchy and allocation-freedom of a tick. The URDF comes from
+// decoupling, hierarchy and allocation-freedom of a tick; the EKF at rest,
+// its input checks and allocation-freedom. The URDF comes from
 // the environment variable PRONGHORN_URDF (the repaired ANYmal C file that
 // `python -m pronghorn.model` writes); `make test` sets it.
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <atomic>
 #include <cstdlib>
+#include <limits>
 #include <new>
 #include <random>
 
 #include "pronghorn/controller.hpp"
+#include "pronghorn/ekf.hpp"
 
 // ---- heap allocation counter (global operator new) ----
 static std::atomic<long> g_allocations{0};
@@ -266,4 +270,120 @@ TEST_F(Fixture, PseudoInverseAndParticularSolution) {
     EXPECT_LT((Jc * s - b).norm(), 1e-9);
     EXPECT_LT((proj.projector() * x).norm(), 1e-9);
   }
+}
+
+// ---------------------------------------------------------------- EKF
+
+namespace {
+
+struct EkfFixture : ::testing::Test {
+  void SetUp() override {
+    model = make_model();
+    ekf = std::make_unique<LeggedEkf>(model, std::array<std::string, 4>{"LF", "LH", "RF", "RH"},
+                                      std::array<double, 4>{0.03, 0.03, 0.03, 0.03}, params());
+    q = stand_q();
+    q.segment<4>(3) << 0.0, 0.0, std::sin(0.2), std::cos(0.2);  // yawed by 0.4 rad
+    v = Eigen::VectorXd::Zero(18);
+    ASSERT_EQ(ekf->reset(q, v), EkfStatus::kOk);
+    R0 = Eigen::Quaterniond(q(6), q(3), q(4), q(5)).toRotationMatrix();
+    acc = R0.transpose() * Vec3(0.0, 0.0, 9.81);  // specific force of a robot at rest
+    gyro.setZero();
+    q_j = q.tail(12);
+    qd_j = Eigen::VectorXd::Zero(12);
+  }
+  static EkfParams params() {
+    EkfParams p;
+    p.imu_offset = Vec3(0.2488, 0.00835, 0.04628);
+    return p;
+  }
+  std::shared_ptr<RobotModel> model;
+  std::unique_ptr<LeggedEkf> ekf;
+  Eigen::VectorXd q, v, q_j, qd_j;
+  Mat3 R0;
+  Eigen::VectorXd acc = Eigen::VectorXd::Zero(3), gyro = Eigen::VectorXd::Zero(3);
+};
+
+}  // namespace
+
+TEST_F(EkfFixture, PerfectReadingsOfAStandingRobotKeepTheEstimate) {
+  for (const std::array<bool, 4>& stance :
+       {std::array<bool, 4>{true, true, true, true}, {true, false, false, true}, {false, false, false, false}}) {
+    ASSERT_EQ(ekf->reset(q, v), EkfStatus::kOk);
+    const LeggedEkf::FeetMat feet0 = ekf->feet_W();
+    for (int k = 0; k < 2000; ++k) ASSERT_EQ(ekf->step(acc, gyro, q_j, qd_j, stance, 0.0025), EkfStatus::kOk);
+    Eigen::VectorXd qe(19), ve(18);
+    ekf->state(qe, ve);
+    EXPECT_LT((qe.head<3>() - q.head<3>()).norm(), 1e-9);
+    EXPECT_NEAR(std::abs(qe.segment<4>(3).dot(q.segment<4>(3))), 1.0, 1e-12);
+    EXPECT_LT((ekf->R_WB() - R0).norm(), 1e-9);
+    EXPECT_LT(ve.norm(), 1e-9);
+    EXPECT_LT(ekf->bias_acc().norm(), 1e-9);
+    EXPECT_LT(ekf->bias_gyro().norm(), 1e-9);
+    EXPECT_LT((ekf->feet_W() - feet0).norm(), 1e-9);
+    const LeggedEkf::MatErr P = ekf->covariance();
+    EXPECT_EQ((P - P.transpose()).norm(), 0.0);
+    EXPECT_GT(Eigen::SelfAdjointEigenSolver<LeggedEkf::MatErr>(P).eigenvalues().minCoeff(), 0.0);
+    for (int i = 0; i < 4; ++i) {  // stance feet stay known, swing feet become unknown
+      const double var = P.block<3, 3>(9 + 3 * i, 9 + 3 * i).trace() / 3.0;
+      if (stance[i]) {
+        EXPECT_LT(var, 1e-4);
+      } else {
+        EXPECT_GT(var, 1.0);
+      }
+    }
+  }
+}
+
+TEST_F(EkfFixture, BadInputIsRejectedAndLeavesTheStateUnchanged) {
+  const std::array<bool, 4> all{true, true, true, true};
+  ASSERT_EQ(ekf->step(acc, gyro, q_j, qd_j, all, 0.0025), EkfStatus::kOk);
+  const LeggedEkf::MatErr P1 = ekf->covariance();
+  const Vec3 p1 = ekf->p_W();
+  const LeggedEkf::FeetMat f1 = ekf->feet_W();
+  Eigen::VectorXd nan_acc = acc;
+  nan_acc(1) = std::numeric_limits<double>::quiet_NaN();
+  Eigen::VectorXd inf_qd = qd_j;
+  inf_qd(4) = std::numeric_limits<double>::infinity();
+  const Eigen::VectorXd huge_acc = Vec3(1e200, 0.0, 0.0);  // finite, but overflows the covariance
+  EXPECT_EQ(ekf->step(nan_acc, gyro, q_j, qd_j, all, 0.0025), EkfStatus::kNonFinite);
+  EXPECT_EQ(ekf->step(acc, gyro, q_j, inf_qd, all, 0.0025), EkfStatus::kNonFinite);
+  EXPECT_EQ(ekf->step(acc.head(2), gyro, q_j, qd_j, all, 0.0025), EkfStatus::kBadSize);
+  EXPECT_EQ(ekf->step(acc, gyro, q_j.head(11), qd_j, all, 0.0025), EkfStatus::kBadSize);
+  EXPECT_EQ(ekf->step(acc, gyro, q_j, qd_j, all, 0.0), EkfStatus::kBadTimeStep);
+  EXPECT_EQ(ekf->step(acc, gyro, q_j, qd_j, all, 1.5), EkfStatus::kBadTimeStep);
+  EXPECT_EQ(ekf->step(acc, gyro, q_j, qd_j, all, std::numeric_limits<double>::quiet_NaN()), EkfStatus::kBadTimeStep);
+  EXPECT_EQ(ekf->step(huge_acc, gyro, q_j, qd_j, all, 0.0025), EkfStatus::kDiverged);
+  EXPECT_STREQ(ekf->error(), "the filter diverged on this input (non-finite state)");
+  Eigen::VectorXd bad_q = q;
+  bad_q.segment<4>(3).setZero();
+  EXPECT_EQ(ekf->reset(bad_q, v), EkfStatus::kBadQuaternion);
+  EXPECT_EQ(ekf->reset(q, v.head(17)), EkfStatus::kBadSize);
+  EXPECT_EQ(ekf->covariance(), P1);
+  EXPECT_EQ(ekf->p_W(), p1);
+  EXPECT_EQ(ekf->feet_W(), f1);
+  LeggedEkf fresh(model, {"LF", "LH", "RF", "RH"}, {0.03, 0.03, 0.03, 0.03});
+  EXPECT_EQ(fresh.step(acc, gyro, q_j, qd_j, all, 0.0025), EkfStatus::kNotReset);
+  EkfParams bad = params();
+  bad.gyro_noise = -1.0;
+  EXPECT_THROW(LeggedEkf(model, {"LF", "LH", "RF", "RH"}, {0.03, 0.03, 0.03, 0.03}, bad), std::invalid_argument);
+  EXPECT_THROW(LeggedEkf(model, {"LF", "LH", "RF", "nose"}, {0.03, 0.03, 0.03, 0.03}), std::invalid_argument);
+}
+
+TEST_F(EkfFixture, StepAllocatesNoHeapMemoryAfterWarmUp) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n(0.0, 1.0);
+  const std::array<std::array<bool, 4>, 4> sets = {
+      {{true, true, true, true}, {true, false, false, true}, {false, true, true, true}, {false, false, false, false}}};
+  for (int i = 0; i < 3; ++i) ekf->step(acc, gyro, q_j, qd_j, sets[0], 0.0025);  // warm-up
+  g_allocations = 0;
+  g_counting = true;
+  for (int k = 0; k < 200; ++k) {
+    for (int i = 0; i < 3; ++i) gyro(i) = 0.01 * n(rng);
+    ekf->step(acc, gyro, q_j, qd_j, sets[static_cast<std::size_t>(k / 10) % 4], 0.0025);
+  }
+  Eigen::VectorXd qe(19), ve(18);
+  ekf->state(qe, ve);
+  g_counting = false;
+  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_TRUE(qe.allFinite());
 }

@@ -1,10 +1,13 @@
-"""``pronghorn bench controller``: per-tick cost of the core called from Python.
+"""``pronghorn bench controller | ekf``: per-tick cost of the core called from Python.
 
 Cases: (a) 4 feet + base (``stand``), (b) 3 feet + a swing foot (5D) + base
 (``circle``), (c) 2 prongs + 2 rear feet + 2 fore-feet tasks (``prong2``), each on
 its scenario's own simulated state and task set; the floor is Pinocchio's dynamics
 alone (crba + nonlinear effects + kinematics with drifts + Jacobians) through the
 same binding. TSID's tick is measured in the same run when ``tsid`` is importable.
+
+``ekf``: one ``LeggedEkf.step`` (C++ core through the Python wrapper) per stance set, on
+the readings of a standing robot, against the NumPy ``ReferenceEkf`` of the same maths.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from pronghorn.control import core_model
 from pronghorn.model import load_robot
 from pronghorn.runner import RunConfig, run
 
-__all__ = ["bench_controller"]
+__all__ = ["bench_controller", "bench_ekf"]
 
 # case → (scenario, seconds to run before sampling the state): the controller is timed on the
 # scenario's own state, contact set and tasks, so every case is a feasible, representative tick.
@@ -156,4 +159,56 @@ def bench_controller(json_path: str | None = None, ticks: int = 3000) -> int:
     if json_path:
         with open(json_path, "w") as f:
             json.dump({"cases": table, "tsid": tsid_note, "ticks": ticks}, f, indent=2)
+    return 0
+
+
+# stance set → flags in leg order LF, LH, RF, RH
+EKF_CASES = {
+    "4_stance": [True, True, True, True],
+    "3_stance_1_swing": [False, True, True, True],
+    "2_stance_trot": [True, False, False, True],
+    "0_stance_flight": [False, False, False, False],
+}
+
+
+def bench_ekf(json_path: str | None = None, ticks: int = 3000) -> int:
+    """Print the EKF step table (C++ wrapper vs NumPy reference); JSON when asked."""
+    from pronghorn.estimation import LeggedEkf
+    from pronghorn.estimation.ekf_reference import ReferenceEkf
+    from pronghorn.sim.sensors import SensorReading
+
+    robot = load_robot()
+    q = np.zeros(19)
+    q[2] = 0.55
+    q[6] = 1.0
+    q[7:] = robot.q_stand
+    v = np.zeros(18)
+    reading = SensorReading(
+        t=0.0,
+        acc=np.array([0.0, 0.0, 9.81]),
+        gyro=np.zeros(3),
+        q_j=np.array(robot.q_stand, dtype=float),
+        qd_j=np.zeros(12),
+        tau_j=np.zeros(12),
+    )
+    dt = 0.0025
+    table = {}
+    print(f"machine: {platform.processor() or platform.machine()}, EKF step, median / p99 [us]")
+    print(f"{'case':20s} {'core':>8s} {'p99':>8s} {'numpy':>8s} {'speedup':>8s}")
+    for name, contacts in EKF_CASES.items():
+        core, ref = LeggedEkf(robot), ReferenceEkf(robot)
+        core.reset(q, v)
+        ref.reset(q, v)
+        t_core = _time(lambda e=core, c=contacts: e.step(reading, c, dt), ticks)
+        t_ref = _time(lambda e=ref, c=contacts: e.step(reading, c, dt), max(100, ticks // 10))
+        med, p99, ref_med = (
+            float(np.median(t_core)),
+            float(np.percentile(t_core, 99)),
+            float(np.median(t_ref)),
+        )
+        table[name] = {"median_us": med, "p99_us": p99, "numpy_median_us": ref_med, "speedup": ref_med / med}
+        print(f"{name:20s} {med:8.1f} {p99:8.1f} {ref_med:8.1f} {ref_med / med:7.1f}x")
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump({"ekf": table, "ticks": ticks}, f, indent=2)
     return 0

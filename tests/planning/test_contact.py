@@ -54,3 +54,37 @@ def test_bad_input():
         d.update("LF", True, 0.0, float("nan"), 0.0)
     with pytest.raises(ValueError):
         ContactDetector(["LF"], DetectorParams(force_on=5, force_off=10))
+
+
+def test_foot_arriving_at_the_expected_ground_is_down_at_the_schedule():
+    d = _detector()
+    d.update("LF", False, 0.5, 0.0, 0.5, clearance=0.06)
+    assert d.update("LF", True, 0.0, 15.0, 0.05, clearance=0.004) == ContactState.STANCE
+
+
+def test_foot_at_the_expected_ground_without_force_is_late():
+    # the terrain estimate can be above the real ground: no force, no touchdown
+    d = _detector()
+    d.update("LF", False, 0.5, 0.0, 0.5, clearance=0.06)
+    assert d.update("LF", True, 0.0, 2.0, 0.05, clearance=0.004) == ContactState.LATE
+
+
+def test_foot_above_the_expected_ground_is_late():
+    d = _detector()
+    d.update("LF", False, 0.5, 0.0, 0.5, clearance=0.06)
+    assert d.update("LF", True, 0.0, 5.0, 0.05, clearance=0.05) == ContactState.LATE
+
+
+def test_late_foot_is_put_down_after_the_timeout():
+    d = ContactDetector(["LF"], DetectorParams(max_late_ticks=3))
+    d.update("LF", False, 0.5, 0.0, 0.5)
+    assert d.update("LF", True, 0.0, 0.0, 0.0, clearance=0.1) == ContactState.LATE
+    assert d.update("LF", True, 0.0, 0.0, 0.0, clearance=0.1) == ContactState.LATE
+    assert d.update("LF", True, 0.0, 0.0, 0.0, clearance=0.1) == ContactState.LATE
+    assert d.update("LF", True, 0.0, 0.0, 0.0, clearance=0.1) == ContactState.STANCE
+
+
+def test_non_finite_clearance_is_rejected():
+    d = _detector()
+    with pytest.raises(ValueError):
+        d.update("LF", True, 0.0, 0.0, 0.0, clearance=float("nan"))

@@ -23,6 +23,7 @@
 // says QP_RELAXED and the safety layer decides).
 #pragma once
 
+#include <array>
 #include <memory>
 #include <vector>
 
@@ -47,11 +48,20 @@ class ContactQp {
   void reset();
 
   struct Settings {
+    static std::array<double, kMaxContacts> filled(double value) {
+      std::array<double, kMaxContacts> a{};
+      a.fill(value);
+      return a;
+    }
     double mu = 0.6;
     double f_min = 0.0;
     double eps_lambda = 1e-6;
     double relax_weight = 1e4;
     double slack_weight = 1e6;  ///< relaxed QP: weight of the friction slack
+    /// Upper bound of each active contact's normal force [N] (hard QP only; the relaxed QP
+    /// ignores it). The locomotion planner ramps it to load a foot gradually after touchdown
+    /// and to unload it before lift-off, so the forces do not jump when the contact set changes.
+    std::array<double, kMaxContacts> f_max = filled(1e20);
     double eps_abs = 1e-7;
     int max_iter = 200;
   };

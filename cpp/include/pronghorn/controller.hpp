@@ -78,6 +78,9 @@ class WholeBodyController {
   bool set_contacts(const std::vector<std::string>& names, std::string* error);
   /// Contact normal (world, unit) of the i-th active contact.
   bool set_contact_normal(int i, const Vec3& n, std::string* error);
+  /// Upper bound of the normal force of the i-th active contact [N] (≥ 0; +inf lifts it).
+  /// ``set_contacts`` resets every bound to +inf (and every normal to +z).
+  bool set_max_normal_force(int i, double f_max, std::string* error);
   /// Adds a task on a frame or contact point; returns its index or -1.
   int add_task(const std::string& frame, const std::array<bool, 6>& mask, int priority, std::string* error);
   bool set_task_active(int i, bool active, std::string* error);

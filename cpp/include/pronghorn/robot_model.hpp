@@ -60,6 +60,10 @@ class RobotModel {
   void compute(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v,
                KinematicsData& d) const;
 
+  /// Kinematics only: joint placements and joint Jacobians at q (what frame_pose and
+  /// frame_jacobian need); mass matrix, h, velocities and drifts are not updated.
+  void compute_kinematics(const Eigen::Ref<const Eigen::VectorXd>& q, KinematicsData& d) const;
+
   /// 6 × nv LOCAL_WORLD_ALIGNED Jacobian of frame `fid` into J (must be 6 × nv).
   void frame_jacobian(int fid, KinematicsData& d, Eigen::Ref<BMat<6, kMaxNv>> J) const;
   /// Classical acceleration of the frame origin and angular acceleration with

@@ -8,6 +8,7 @@ estimate: a plane through a line is not determined.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -30,6 +31,7 @@ class TerrainEstimator:
         if history < 1:
             raise ValueError("history must be >= 1")
         self._points: dict[str, deque] = {}
+        self._recent: deque = deque(maxlen=16)  # the latest footholds of all feet
         self._history = history
         self._min_spread = min_spread
         self.plane = TerrainPlane()
@@ -40,6 +42,7 @@ class TerrainEstimator:
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValueError("foothold must be 3 finite values")
         self._points.setdefault(foot, deque(maxlen=self._history)).append(p)
+        self._recent.append(p)
         self._fit()
         return self.plane
 
@@ -57,6 +60,35 @@ class TerrainEstimator:
         if n[2] < 0.2:  # steeper than ~78°: not ground the robot walks on
             return
         self.plane = TerrainPlane(tuple(n), float(n @ pts.mean(axis=0)))
+
+    def local_normal(self, p_W, radius: float = 0.2, min_spread: float = 0.05) -> np.ndarray | None:
+        """Surface normal near a foothold from the recent footholds of all feet around it.
+
+        Feet of one side step in line, so the footholds near a point determine the slope
+        along that line only: z is regressed on the coordinate along their principal
+        direction, and the slope across comes from the plane. The front feet have stepped
+        where the hind feet land, so at the foot of a ramp this sees the ramp before the
+        four-feet plane does. ``None`` when fewer than 3 footholds lie within ``radius`` or
+        they spread less than ``min_spread`` [m].
+        """
+        p = np.asarray(p_W, dtype=float)
+        pts = [q for q in self._recent if math.hypot(q[0] - p[0], q[1] - p[1]) <= radius]
+        if len(pts) < 3:
+            return None
+        pts = np.array(pts)
+        xy = pts[:, :2] - pts[:, :2].mean(axis=0)
+        w, vecs = np.linalg.eigh(xy.T @ xy)
+        if math.sqrt(w[-1] / len(pts)) * 2.0 < min_spread:
+            return None
+        u = vecs[:, -1]
+        n = np.asarray(self.plane.normal, dtype=float)
+        g = np.array([-n[0] / n[2], -n[1] / n[2]])  # the plane's height gradient
+        s = xy @ u
+        z = pts[:, 2] - pts[:, :2] @ g
+        b = float(s @ (z - z.mean()) / (s @ s))  # slope along u beyond the plane's
+        g = g + b * u
+        out = np.array([-g[0], -g[1], 1.0])
+        return out / np.linalg.norm(out)
 
     @property
     def slope_rad(self) -> float:

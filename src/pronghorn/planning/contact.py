@@ -3,7 +3,11 @@
 A swinging foot is declared down early when, in the second half of its swing, the
 estimated normal force exceeds ``force_on`` while its speed is small (the ground came
 sooner than planned: stop swinging). A foot the schedule puts down is declared down
-only once that evidence appears; until then it is ``late`` and keeps reaching down.
+only once that evidence appears — or, at the scheduled instant, when it is within
+``clearance_tol`` of the estimated terrain, slow, and feels at least ``force_off`` (it
+arrived where the ground is expected); until then it is ``late`` and keeps reaching
+down, until a force says it found the ground or it has waited ``max_late_ticks`` (then
+it is put down anyway, so the gait cannot stall on a foot hanging over a hole).
 A stance foot whose force stays below ``force_off`` for ``off_ticks`` is reported as
 lost (slipped off an edge), so the planner can react.
 """
@@ -31,11 +35,13 @@ class ContactState(Enum):
 class DetectorParams:
     """Thresholds (hysteresis: force_on > force_off)."""
 
-    force_on: float = 40.0  # N
+    force_on: float = 30.0  # N
     force_off: float = 10.0  # N
     speed_max: float = 0.3  # m/s, a landing foot has nearly stopped
     early_phase: float = 0.5  # earliest swing phase for an early touchdown
     off_ticks: int = 5
+    clearance_tol: float = 0.015  # m, at the scheduled touchdown
+    max_late_ticks: int = 200
 
 
 class ContactDetector:
@@ -47,9 +53,17 @@ class ContactDetector:
             raise ValueError("contact thresholds need force_on > force_off >= 0")
         self.state = dict.fromkeys(feet, ContactState.STANCE)
         self._low = dict.fromkeys(feet, 0)
+        self._late = dict.fromkeys(feet, 0)
+        self.max_late_ticks = self.params.max_late_ticks  # the planner sets it per gait
 
     def update(
-        self, foot: str, scheduled_stance: bool, swing_phase: float, force_n: float, speed: float
+        self,
+        foot: str,
+        scheduled_stance: bool,
+        swing_phase: float,
+        force_n: float,
+        speed: float,
+        clearance: float | None = None,
     ) -> ContactState:
         """Advance one foot by one tick and return its state.
 
@@ -59,13 +73,24 @@ class ContactDetector:
             swing_phase: Progress of the swing in [0, 1] (ignored in stance).
             force_n: Estimated normal contact force [N].
             speed: Estimated foot speed [m/s].
+            clearance: Estimated height of the foot above the terrain estimate [m]
+                (``None``: force evidence only).
         """
         if foot not in self.state:
             raise KeyError(f"unknown foot '{foot}' (valid: {', '.join(self.state)})")
         if not (np.isfinite(force_n) and np.isfinite(speed) and np.isfinite(swing_phase)):
             raise ValueError("contact detector inputs must be finite")
+        if clearance is not None and not np.isfinite(clearance):
+            raise ValueError("contact detector inputs must be finite")
         p = self.params
-        touching = force_n >= p.force_on and speed <= p.speed_max
+        slow = speed <= p.speed_max
+        touching = force_n >= p.force_on and slow
+        # arrival at the expected ground counts only with some force: the terrain estimate
+        # can be above the ground (a plane through feet on a ramp and before it is above the
+        # ramp's foot), and a foot declared down in the air drops and slides (measured)
+        arrived = (
+            clearance is not None and abs(clearance) <= p.clearance_tol and slow and force_n >= p.force_off
+        )
         s = self.state[foot]
         if s in (ContactState.STANCE, ContactState.LOST):
             if not scheduled_stance:
@@ -81,9 +106,11 @@ class ContactDetector:
             if touching and swing_phase >= p.early_phase:
                 s = ContactState.STANCE  # early touchdown
             elif scheduled_stance:
-                s = ContactState.STANCE if touching else ContactState.LATE
+                s = ContactState.STANCE if touching or arrived else ContactState.LATE
+                self._late[foot] = 0
         elif s == ContactState.LATE:
-            if touching:
+            self._late[foot] += 1
+            if touching or self._late[foot] >= self.max_late_ticks:
                 s = ContactState.STANCE
         if s == ContactState.STANCE and self.state[foot] != ContactState.STANCE:
             self._low[foot] = 0

@@ -153,7 +153,7 @@ class GaitScheduler:
 
 
 def swing_profile(
-    p0: np.ndarray, p1: np.ndarray, height: float, s: float, duration: float
+    p0: np.ndarray, p1: np.ndarray, height: float, s: float, duration: float, horizontal_end: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Swing foot position, velocity and acceleration at phase s ∈ [0, 1].
 
@@ -167,19 +167,37 @@ def swing_profile(
         height: Apex height above the p0–p1 line [m].
         s: Swing phase in [0, 1] (clamped).
         duration: Swing duration [s] (for the time derivatives).
+        horizontal_end: Phase at which the horizontal travel is complete (1: with the vertical).
     """
     if duration <= 0:
         raise ValueError("swing duration must be > 0")
+    if not 0.0 < horizontal_end <= 1.0:
+        raise ValueError("horizontal_end must be in (0, 1]")
     s = min(max(s, 0.0), 1.0)
-    m = 10 * s**3 - 15 * s**4 + 6 * s**5
-    dm = 30 * s**2 - 60 * s**3 + 30 * s**4
-    ddm = 60 * s - 180 * s**2 + 120 * s**3
+    m, dm, ddm = _min_jerk(s)
+    # horizontal travel ends at s = horizontal_end: the foot comes down vertically, so an
+    # early contact (a step, a ramp) does not land it while it still moves sideways
+    h = min(s / horizontal_end, 1.0)
+    mh, dmh, ddmh = _min_jerk(h)
+    dmh, ddmh = dmh / horizontal_end, ddmh / horizontal_end**2
     b = 64 * s**3 * (1 - s) ** 3
     db = 64 * (3 * s**2 * (1 - s) ** 3 - 3 * s**3 * (1 - s) ** 2)
     ddb = 64 * (6 * s * (1 - s) ** 3 - 18 * s**2 * (1 - s) ** 2 + 6 * s**3 * (1 - s))
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
+    d = p1 - p0
+    w = np.array([mh, mh, m])
+    dw = np.array([dmh, dmh, dm])
+    ddw = np.array([ddmh, ddmh, ddm])
     up = np.array([0.0, 0.0, height])
-    pos = p0 + m * (p1 - p0) + b * up
-    vel = (dm * (p1 - p0) + db * up) / duration
-    acc = (ddm * (p1 - p0) + ddb * up) / duration**2
+    pos = p0 + w * d + b * up
+    vel = (dw * d + db * up) / duration
+    acc = (ddw * d + ddb * up) / duration**2
     return pos, vel, acc
+
+
+def _min_jerk(s: float) -> tuple[float, float, float]:
+    return (
+        10 * s**3 - 15 * s**4 + 6 * s**5,
+        30 * s**2 - 60 * s**3 + 30 * s**4,
+        60 * s - 180 * s**2 + 120 * s**3,
+    )

@@ -12,11 +12,13 @@ Each control tick it hands the whole-body controller its contact set and task re
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from pronghorn.estimation.terrain import TerrainEstimator
+from pronghorn.planning.contact import ContactDetector, ContactState, DetectorParams
 from pronghorn.planning.footstep import VelocityLimits, clamp_command, raibert_foothold
 from pronghorn.planning.gait import GAITS, Gait, GaitScheduler, swing_profile
 from pronghorn.scenarios.base import quat_xyzw, rot_exp
@@ -36,18 +38,35 @@ class LocomotionParams:
     margin: float = 0.04  # CoM margin inside the support triangle [m]
     foot_kp: float = 400.0
     foot_kd: float = 40.0
+    load_ramp_max: float = 0.15  # longest loading/unloading ramp of a foot [s]
+    reach_speed: float = 0.15  # a late foot keeps reaching down at this speed [m/s]
+    reach_depth: float = 0.08  # ... by at most this much below its planned foothold [m]
+    late_wait_s: float = 0.5  # longest wait for a late foot in a static walk [s]
+    late_wait_trot_s: float = 0.01  # ... in a trot [s]
+    horizontal_end: float = 0.85  # swing phase at which the foot is over its foothold
+    touchdown_depth: float = 0.005  # the swing aims this far below the expected ground [m]
+    step_normal_min: float = 0.05  # shortest step that measures the slope under a foot [m]
 
 
 class LocomotionPlanner:
     """Drives ``ctrl`` (a core WholeBodyController) from a gait and a velocity command."""
 
-    def __init__(self, robot, ctrl, kin, q0: np.ndarray, gait: Gait | None = None) -> None:
+    def __init__(
+        self,
+        robot,
+        ctrl,
+        kin,
+        q0: np.ndarray,
+        gait: Gait | None = None,
+        detector: DetectorParams | None = None,
+    ) -> None:
         self.robot, self.ctrl, self.kin = robot, ctrl, kin
         self.params = LocomotionParams()
         self.sched = GaitScheduler(gait or GAITS["stand"]())
-        self.terrain = TerrainEstimator()
+        self.terrain = TerrainEstimator(history=1)  # the latest foothold of each foot
         self.cmd = np.zeros(3)
         self.cmd_clamped = False
+        self._last_raw = None
         self.limits = VelocityLimits(vx=0.2, vy=0.1, wz=0.3)
         kin.compute(q0, np.zeros(18))
         self.base_p = np.array(kin.frame_pose("base")[0])
@@ -63,6 +82,18 @@ class LocomotionPlanner:
         self.path_xy = self.ref_xy.copy()
         self.stance = dict.fromkeys(LEGS, True)
         self.swing: dict[str, tuple[np.ndarray, np.ndarray, float]] = {}
+        self.detector = ContactDetector(list(LEGS), detector)
+        self.clock = 0.0  # schedule time; stops while a foot is late
+        self.waiting = False
+        self._sched_stance = dict.fromkeys(LEGS, True)
+        self.t_down = dict.fromkeys(LEGS, -math.inf)
+        self._late_time = dict.fromkeys(LEGS, 0.0)
+        self._radius = {leg: robot.contact(leg).radius for leg in LEGS}
+        self._normal = np.array([0.0, 0.0, 1.0])
+        self.foot_normal = {leg: self._normal.copy() for leg in LEGS}
+        self._tilt_for = None
+        self._tilt_R = np.eye(3)
+        self.weight = float(np.asarray(kin.mass_matrix())[0, 0]) * 9.81
         self.tasks = {}
         kp, kd = np.full(6, 100.0), np.full(6, 20.0)
         self.tasks["base"] = ctrl.add_task("base", [True, True, True, False, False, False], 1)
@@ -78,8 +109,15 @@ class LocomotionPlanner:
 
     # ---------------------------------------------------------------- interface
     def set_command(self, vx: float, vy: float, wz: float) -> bool:
-        """Base velocity command (base yaw frame); returns True when it was clamped."""
-        self.cmd, self.cmd_clamped = clamp_command([vx, vy, wz], self.limits)
+        """Base velocity command (base yaw frame); returns True when it was clamped.
+
+        Raises:
+            ValueError: On NaN/Inf (the last valid command is kept).
+        """
+        key = (vx, vy, wz, self.limits)
+        if key != self._last_raw:  # validate and clamp only when the command or limits change
+            self.cmd, self.cmd_clamped = clamp_command([vx, vy, wz], self.limits)
+            self._last_raw = key
         return self.cmd_clamped
 
     def request_gait(self, gait: Gait) -> None:
@@ -130,69 +168,167 @@ class LocomotionPlanner:
 
     # ---------------------------------------------------------------- tick
     def _yaw_R(self) -> np.ndarray:
-        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
         return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
-    def update(self, t: float, dt: float, q: np.ndarray, v: np.ndarray) -> None:
-        """Set the controller's contacts and references for the tick at time t."""
-        self.sched.update(t)
-        phases = self.sched.phases(t)
+    def _ramp_time(self) -> float:
+        """Loading/unloading ramp of a foot [s]: 40 % of a static walk's four-feet phase, ≤ 0.15 s."""
         g = self.sched.gait
-        self.kin.compute(q, v)
-        base_W = np.array(self.kin.frame_pose("base")[0])
-        R_WB = np.array(self.kin.frame_pose("base")[1])
+        if g.name == "static_walk":
+            overlap = g.period / 4.0 - g.swing_time
+        else:  # a trot's four-feet phase is ~25 ms: ramps there cost more than they give
+            return 0.0  # (measured: 1 QP failure and 623 relaxed ticks with, 0 and 456 without)
+        return float(min(self.params.load_ramp_max, max(0.4 * overlap, 0.0)))
+
+    def update(self, t: float, dt: float, q: np.ndarray, v: np.ndarray) -> None:
+        """Set the controller's contacts and references for the tick at time t.
+
+        The schedule runs on the planner's own clock, which stops while a foot is late
+        (scheduled down, no ground found yet): the other legs wait for it.
+        """
+        # a static walk waits up to late_wait_s for a late foot; a trot's timing is its
+        # balance, so a late foot is put down almost at once (measured: waiting 0.3 s for
+        # a late trot foot fell in 2.6 s)
+        late_s = self.params.late_wait_s if self.sched.gait.name != "trot" else self.params.late_wait_trot_s
+        self.detector.max_late_ticks = max(1, int(round(late_s / dt)))
+        self.waiting = any(s is ContactState.LATE for s in self.detector.state.values())
+        if not self.waiting:
+            self.clock += dt
+        tc = self.clock
+        if self.sched.update(tc):
+            self._sched_stance = dict.fromkeys(LEGS, True)
+        phases = self.sched.phases(tc)
+        g = self.sched.gait
+        kin = self.kin
+        kin.compute(q, v)
+        base_W = q[0:3]
+        R_WB = _quat_matrix(q[3:7])
         v_W = R_WB @ v[0:3]
-        # command integration (reference pose)
         Ryaw = self._yaw_R()
         v_cmd_W = Ryaw @ np.array([self.cmd[0], self.cmd[1], 0.0])
         self.yaw += self.cmd[2] * dt
+        plane = self.terrain.plane
+        n = self._normal
         changed = False
         for leg in LEGS:
             ph = phases[leg]
-            if self.stance[leg] and not ph.stance:  # lift-off
-                p0 = np.array(self.kin.frame_pose(leg)[0])
-                # the terrain learns from footholds at lift-off, after a whole stance on the
-                # ground (at a scheduled touchdown a late foot may still be above it, and a
-                # tilted estimate then tilts the base and the next landings: it grew to 2° at a trot)
-                self.terrain.add_foothold(leg, p0 - np.array([0.0, 0.0, self.robot.contact(leg).radius]))
-                nominal = base_W + Ryaw @ self.nominal_B[leg]
-                nominal[2] = self.terrain.plane.height(nominal[0], nominal[1])
-                cmd_W = np.array([v_cmd_W[0], v_cmd_W[1], self.cmd[2]])
-                p1 = raibert_foothold(
-                    nominal,
-                    base_W,
-                    v_W,
-                    cmd_W,
-                    g.duty * g.period,
-                    g.swing_time,
-                    self.terrain.plane,
-                    reach=0.2,
-                )
-                p1[2] += self.robot.contact(leg).radius  # sphere centre above the ground
-                self.swing[leg] = (p0, p1, g.swing_time)
-                self.stance[leg] = False
-                self.ctrl.set_task_active(self.tasks[leg], True)
-                changed = True
-            elif not self.stance[leg] and ph.stance:  # touchdown (scheduled)
+            was_scheduled = self._sched_stance[leg]
+            self._sched_stance[leg] = ph.stance
+            if self.stance[leg]:
+                if was_scheduled and not ph.stance:  # lift-off (scheduled)
+                    self._lift_off(leg, base_W, v_W, v_cmd_W, Ryaw, g)
+                    changed = True
+                continue
+            # swinging, or late: contact evidence from the foot's force estimate (eq. 12),
+            # its speed and its clearance above the terrain estimate
+            p_foot, _ = kin.frame_pose(leg)
+            p_foot = np.asarray(p_foot)
+            speed = float(np.linalg.norm(np.asarray(kin.frame_velocity(leg))[0:3]))
+            force = np.asarray(self.ctrl.force_estimate(self.tasks[leg]))
+            f_n = float(force[0] * n[0] + force[1] * n[1] + force[2] * n[2])
+            radius = self._radius[leg]
+            clearance = float(n @ p_foot - plane.offset - radius)
+            state = self.detector.update(
+                leg, ph.stance, 1.0 if ph.stance else ph.swing_phase, f_n, speed, clearance
+            )
+            if state is ContactState.STANCE:  # touchdown: early, on time or late
                 self.stance[leg] = True
                 self.ctrl.set_task_active(self.tasks[leg], False)
-                self.anchor[leg] = np.array(self.kin.frame_pose(leg)[0])
+                previous = self.anchor[leg]
+                self.anchor[leg] = p_foot
                 self.swing.pop(leg, None)
+                self.t_down[leg] = tc
+                # the terrain learns from footholds the detector confirmed (force, or arrival
+                # at the expected ground); the plane through the latest foothold of each foot
+                self.terrain.add_foothold(leg, p_foot - self._normal * radius)
+                self._normal = np.asarray(self.terrain.plane.normal, dtype=float)
+                local = self.terrain.local_normal(p_foot - self._normal * radius)
+                self.foot_normal[leg] = local if local is not None else self._step_normal(previous, p_foot)
                 changed = True
-            if not self.stance[leg]:
-                p0, p1, T = self.swing[leg]
-                pos, vel, acc = swing_profile(p0, p1, g.step_height, ph.swing_phase, T)
-                self.ctrl.set_task_reference(
-                    self.tasks[leg], pos, np.array([0, 0, 0, 1.0]), np.r_[vel, 0, 0, 0], np.r_[acc, 0, 0, 0]
+                continue
+            p0, p1, T = self.swing[leg]
+            if state is ContactState.LATE:  # keep reaching down along the normal
+                self._late_time[leg] += dt
+                depth = min(self.params.reach_speed * self._late_time[leg], self.params.reach_depth)
+                moving = depth < self.params.reach_depth
+                pos = p1 - depth * n
+                vel = -self.params.reach_speed * n if moving else np.zeros(3)
+                acc = np.zeros(3)
+            else:
+                pos, vel, acc = swing_profile(
+                    p0, p1, g.step_height, ph.swing_phase, T, self.params.horizontal_end
                 )
+            self.ctrl.set_task_reference(self.tasks[leg], pos, _QUAT_ID, np.r_[vel, ZERO3], np.r_[acc, ZERO3])
         if changed:
-            self.ctrl.set_contacts([leg for leg in LEGS if self.stance[leg]])
+            self._apply_contacts()
+        self._apply_force_limits(phases, tc)
         self._base_reference(t, dt, phases, v_cmd_W)
+
+    def _lift_off(self, leg, base_W, v_W, v_cmd_W, Ryaw, g) -> None:
+        p0 = np.asarray(self.kin.frame_pose(leg)[0])
+        nominal = base_W + Ryaw @ self.nominal_B[leg]
+        nominal[2] = self.terrain.plane.height(nominal[0], nominal[1])
+        cmd_W = np.array([v_cmd_W[0], v_cmd_W[1], self.cmd[2]])
+        p1 = raibert_foothold(
+            nominal, base_W, v_W, cmd_W, g.duty * g.period, g.swing_time, self.terrain.plane, reach=0.2
+        )
+        # sphere centre above the ground, aimed slightly into it so that a foot arriving
+        # on time presses with a few newtons and the detector sees the contact at once
+        p1 = p1 + self._normal * (self._radius[leg] - self.params.touchdown_depth)
+        self.swing[leg] = (p0, p1, g.swing_time)
+        self.stance[leg] = False
+        self._late_time[leg] = 0.0
+        self.detector.update(leg, False, 0.0, 0.0, 0.0)
+        self.ctrl.set_task_active(self.tasks[leg], True)
+
+    def _step_normal(self, p_prev: np.ndarray, p_new: np.ndarray) -> np.ndarray:
+        """Surface normal under a foot that stepped from p_prev to p_new.
+
+        The terrain plane averages all four feet, so on the way onto a ramp it is tilted
+        by about half the ramp while the front feet already stand on it, and a friction
+        pyramid about it lets a front foot slide down (measured: 20° ramp, plane at 10°,
+        the foot slid off). The foot's own step measures the slope along its direction;
+        the plane gives the slope across it.
+        """
+        n = self._normal
+        d = p_new - p_prev
+        run = math.hypot(d[0], d[1])
+        if run < self.params.step_normal_min:
+            return n.copy()
+        ux, uy = d[0] / run, d[1] / run
+        gx, gy = -n[0] / n[2], -n[1] / n[2]  # the plane's height gradient
+        along = d[2] / run - (gx * ux + gy * uy)
+        gx, gy = gx + along * ux, gy + along * uy
+        out = np.array([-gx, -gy, 1.0])
+        return out / np.linalg.norm(out)
+
+    def _apply_contacts(self) -> None:
+        names = [leg for leg in LEGS if self.stance[leg]]
+        self.ctrl.set_contacts(names)
+        if names:  # friction pyramids about each foot's surface normal
+            self.ctrl.set_contact_normals(np.array([self.foot_normal[leg] for leg in names]))
+
+    def _apply_force_limits(self, phases, tc) -> None:
+        """Load a foot gradually after touchdown and unload it before lift-off."""
+        ramp = self._ramp_time()
+        if ramp <= 0.0:
+            return
+        k = 0
+        for leg in LEGS:
+            if not self.stance[leg]:
+                continue
+            load = (tc - self.t_down[leg]) / ramp
+            unload = phases[leg].time_to_liftoff / ramp
+            scale = min(load, unload)
+            self.ctrl.set_max_normal_force(k, self.weight * scale if scale < 1.0 else math.inf)
+            k += 1
 
     def _base_reference(self, t, dt, phases, v_cmd_W) -> None:
         # The commanded path moves a "nominal" point; in a static walk the base target is the
         # point of the next support triangle, shrunk by the margin, closest to it; a critically
         # damped second-order filter makes the reference smooth (velocity and acceleration).
+        if self.waiting:  # the commanded path waits for a late foot too
+            v_cmd_W = np.zeros(3)
         self.path_xy = self.path_xy + v_cmd_W[:2] * dt
         target = self.path_xy
         if self.sched.gait.name == "static_walk":
@@ -205,50 +341,69 @@ class LocomotionPlanner:
         vel = vel + acc * dt
         self.ref_xy = self.ref_xy + vel * dt
         self.ref_vel = vel
-        z = self.terrain.plane.height(self.ref_xy[0], self.ref_xy[1]) + self.params.base_height
+        n = self._normal
+        # base origin at base_height along the normal above the terrain point under it
+        z = self.terrain.plane.height(self.ref_xy[0], self.ref_xy[1]) + self.params.base_height / n[2]
         p_ref = np.array([self.ref_xy[0], self.ref_xy[1], z])
-        n = np.asarray(self.terrain.plane.normal)
-        tilt = np.cross([0.0, 0.0, 1.0], n)
-        R_ref = (
-            rot_exp(tilt * np.arcsin(min(np.linalg.norm(tilt), 1.0)) / max(np.linalg.norm(tilt), 1e-12))
-            @ self._yaw_R()
-        )
-        vref = np.r_[vel, 0.0, 0.0, 0.0, self.cmd[2]]
-        aref = np.r_[acc, 0.0, 0.0, 0.0, 0.0]
+        if n is not self._tilt_for:  # the tilt changes only with the terrain estimate
+            self._tilt_for = n
+            tilt = np.array([-n[1], n[0], 0.0])  # ẑ × n
+            st = math.sqrt(tilt[0] ** 2 + tilt[1] ** 2)
+            self._tilt_R = rot_exp(tilt * (math.asin(min(st, 1.0)) / st)) if st > 1e-12 else np.eye(3)
+        R_ref = self._tilt_R @ self._yaw_R()
+        vref = np.array([vel[0], vel[1], 0.0, 0.0, 0.0, self.cmd[2]])
+        aref = np.array([acc[0], acc[1], 0.0, 0.0, 0.0, 0.0])
+        quat = quat_xyzw(R_ref)
         for name in ("base", "base_rot"):
-            self.ctrl.set_task_reference(self.tasks[name], p_ref, quat_xyzw(R_ref), vref, aref)
+            self.ctrl.set_task_reference(self.tasks[name], p_ref, quat, vref, aref)
 
 
-def _cross2(a: np.ndarray, b: np.ndarray) -> float:
-    return float(a[0] * b[1] - a[1] * b[0])
+_QUAT_ID = np.array([0.0, 0.0, 0.0, 1.0])
+ZERO3 = np.zeros(3)
+
+
+def _quat_matrix(quat: np.ndarray) -> np.ndarray:
+    x, y, z, w = quat
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _closest_in_triangle(p: np.ndarray, tri: np.ndarray, margin: float) -> np.ndarray:
-    """Closest point to p inside triangle ``tri`` (3 × 2) with every edge moved inward by ``margin``."""
-    # shrink: every edge moves inward by the margin when the triangle is scaled about its
-    # incentre by (r − margin)/r, r the in-radius (the incentre is r away from all edges)
-    side = np.array(
-        [np.linalg.norm(tri[(k + 1) % 3] - tri[(k + 2) % 3]) for k in range(3)]
-    )  # opposite vertex k
-    c = (side[:, None] * tri).sum(axis=0) / side.sum()
-    area = 0.5 * abs(_cross2(tri[1] - tri[0], tri[2] - tri[0]))
-    r_in = 2 * area / side.sum()
-    scale = max(r_in - margin, 0.0) / r_in
-    t = c + scale * (tri - c)
+    """Closest point to p inside triangle ``tri`` (3 × 2) with every edge moved inward by ``margin``.
 
-    # inside test with barycentric signs; otherwise project on the nearest edge
-    def inside(q):
-        s = [_cross2(t[(k + 1) % 3] - t[k], q - t[k]) for k in range(3)]
-        return all(x >= 0 for x in s) or all(x <= 0 for x in s)
-
-    if inside(p):
+    Shrinking: every edge moves inward by the margin when the triangle is scaled about its
+    incentre by (r − margin)/r, r the in-radius (the incentre is r away from all edges).
+    Plain floats: this runs every control tick.
+    """
+    (ax, ay), (bx, by), (cx, cy) = tri.tolist()
+    px, py = float(p[0]), float(p[1])
+    la = math.hypot(bx - cx, by - cy)  # side opposite vertex a
+    lb = math.hypot(cx - ax, cy - ay)
+    lc = math.hypot(ax - bx, ay - by)
+    per = la + lb + lc
+    ix, iy = (la * ax + lb * bx + lc * cx) / per, (la * ay + lb * by + lc * cy) / per
+    area2 = abs((bx - ax) * (cy - ay) - (by - ay) * (cx - ax))
+    r_in = area2 / per
+    k = max(r_in - margin, 0.0) / r_in
+    t = [(ix + k * (x - ix), iy + k * (y - iy)) for x, y in ((ax, ay), (bx, by), (cx, cy))]
+    signs = [
+        (t[(i + 1) % 3][0] - t[i][0]) * (py - t[i][1]) - (t[(i + 1) % 3][1] - t[i][1]) * (px - t[i][0])
+        for i in range(3)
+    ]
+    if all(x >= 0 for x in signs) or all(x <= 0 for x in signs):
         return p
-    best, best_d = c, np.inf
-    for k in range(3):
-        a, b = t[k], t[(k + 1) % 3]
-        u = np.clip(np.dot(p - a, b - a) / max(np.dot(b - a, b - a), 1e-12), 0.0, 1.0)
-        q = a + u * (b - a)
-        d = np.linalg.norm(p - q)
+    best, best_d = (ix, iy), math.inf
+    for i in range(3):
+        (x0, y0), (x1, y1) = t[i], t[(i + 1) % 3]
+        ex, ey = x1 - x0, y1 - y0
+        u = min(max(((px - x0) * ex + (py - y0) * ey) / max(ex * ex + ey * ey, 1e-24), 0.0), 1.0)
+        qx, qy = x0 + u * ex, y0 + u * ey
+        d = math.hypot(px - qx, py - qy)
         if d < best_d:
-            best, best_d = q, d
-    return best
+            best, best_d = (qx, qy), d
+    return np.array(best)

@@ -16,7 +16,6 @@ from pronghorn.planning.gait import GAITS
 from pronghorn.planning.locomotion import LocomotionPlanner
 from pronghorn.scenarios.base import Context, Scenario
 from pronghorn.scenarios.common import rot_error, standing_state
-from pronghorn.scenarios.plotting import plot_series
 from pronghorn.sim.sensors import SensorSuite
 
 LEGS = ("LF", "LH", "RF", "RH")
@@ -47,15 +46,22 @@ class Walk(Scenario):
     def _p(self, params, key):
         return params[f"{self.group}.{key}"]
 
+    def target_distance(self, params) -> float:
+        """Distance to walk before stopping (and turning) [m]."""
+        return self._p(params, "distance")
+
     def _schedule(self, params):
-        """(start, end of translation, start of turn, end of turn) [s]; ramps up and down."""
+        """(start, nominal walking time, turn time) [s]."""
         start = self._p(params, "start_s")
-        move = self._p(params, "distance") / self._p(params, "speed") + self._p(params, "ramp_s")
+        move = self.target_distance(params) / self._p(params, "speed") + self._p(params, "ramp_s")
         turn = np.deg2rad(abs(self._p(params, "turn_deg"))) / self._p(params, "turn_rate")
-        return start, start + move, start + move + 1.0, start + move + 1.0 + turn
+        return start, move, turn
 
     def duration(self, params):
-        return self._schedule(params)[3] + 1.0
+        # walking stops at the distance (as a "go 3 m" mission does), so waits for late feet
+        # cost time, not distance: 40 % slack over the nominal walking time
+        start, move, turn = self._schedule(params)
+        return start + 1.4 * move + 1.0 + turn + 1.5
 
     def initial_state(self, ctx: Context):
         self.q0, v0 = standing_state(ctx)
@@ -75,16 +81,42 @@ class Walk(Scenario):
         self.ekf.reset(*ctx.sim.state())
         self._dt = 1.0 / ctx.control_rate
         self._stopping = False
+        # the command's schedule, read once (the tick runs at the control rate)
+        self._times = self._schedule(p)
+        self._target = self.target_distance(p)
+        self._phase, self._x0, self._t_stop, self._t_turn = "wait", np.zeros(2), np.inf, np.inf
+        self._est_xy = self.q0[0:2].copy()
+        self._speed, self._ramp = self._p(p, "speed"), self._p(p, "ramp_s")
+        self._turning = self._p(p, "turn_deg") != 0.0
+        self._turn_rate = float(np.sign(self._p(p, "turn_deg"))) * self._p(p, "turn_rate")
 
     def command(self, params, t) -> tuple[float, float, float]:
-        """Velocity command (v_x, v_y, ω_z) at time t: ramp, cruise, stop, turn in place."""
-        start, stop, turn0, turn1 = self._schedule(params)
-        speed, ramp = self._p(params, "speed"), self._p(params, "ramp_s")
-        if start <= t < stop:
-            scale = min(1.0, (t - start) / ramp, (stop - t) / ramp) if ramp > 0 else 1.0
-            return speed * scale, 0.0, 0.0
-        if turn0 <= t < turn1:
-            return 0.0, 0.0, float(np.sign(self._p(params, "turn_deg"))) * self._p(params, "turn_rate")
+        """Velocity command (v_x, v_y, ω_z) at time t: start, walk the distance, settle, turn.
+
+        The walked distance is the planner's (estimated) base travel since the start; the
+        speed ramps up over ``ramp_s`` and down over the last ``speed · ramp_s / 2`` metres.
+        """
+        start, _, turn = self._times
+        if self._phase == "wait" and t >= start:
+            self._phase, self._x0 = "move", self._est_xy.copy()
+        if self._phase == "move":
+            remaining = self._target - float(np.linalg.norm(self._est_xy - self._x0))
+            if remaining <= 0.0:
+                self._phase, self._t_stop = "settle", t
+            else:
+                speed, ramp = self._speed, self._ramp
+                scale = 1.0
+                if ramp > 0:
+                    scale = min(
+                        1.0, max((t - start) / ramp, 0.05), max(remaining / (0.5 * speed * ramp), 0.2)
+                    )
+                return speed * scale, 0.0, 0.0
+        if self._phase == "settle" and t >= self._t_stop + 1.0:
+            self._phase, self._t_turn = ("turn", t) if self._turning else ("done", t)
+        if self._phase == "turn":
+            if t < self._t_turn + turn:
+                return 0.0, 0.0, self._turn_rate
+            self._phase = "done"
         return 0.0, 0.0, 0.0
 
     def state_source(self, ctx: Context):
@@ -92,17 +124,16 @@ class Walk(Scenario):
         return _EstimatedState(self, ctx) if self._p(ctx.params, "estimator_in_loop") else None
 
     def update(self, ctx: Context, t, q, v) -> None:
-        p = ctx.params
-        start, stop, _, _ = self._schedule(p)
-        self.planner.set_command(*self.command(p, t))
-        _, _, _, turn1 = self._schedule(p)
-        done = turn1 if self._p(p, "turn_deg") != 0.0 else stop
-        if t >= done and not self._stopping:  # motion over: back to a stand (at all feet down)
+        self._est_xy = q[0:2]
+        self.planner.set_command(*self.command(ctx.params, t))
+        if self._phase == "done" and not self._stopping:  # back to a stand (at all feet down)
             self.planner.request_gait(GAITS["stand"]())
             self._stopping = True
-        self.planner.update(t, 1.0 / ctx.control_rate, q, v)
+        self.planner.update(t, self._dt, q, v)
         ctx.contacts = [leg for leg in LEGS if self.planner.stance[leg]]
-        self._moving = start + self._p(p, "ramp_s") <= t < stop - self._p(p, "ramp_s")
+        self._moving = (
+            self._phase == "move" and t >= self._times[0] + self._ramp and self.planner.cmd[0] >= self._speed
+        )
 
     def observe(self, ctx: Context, t) -> None:
         sim = ctx.sim
@@ -113,12 +144,22 @@ class Walk(Scenario):
         ctx.record("base_pos", q[0:3].copy())
         ctx.record("base_vel_W", sim.base_rotation() @ v[0:3])
         ctx.record("moving", self._moving)
+        ctx.record("turning", self._phase in ("turn", "done"))
         ctx.record("est_pos", self.ekf.p_W.copy())
         ctx.record("est_rot_err", rot_error(self.ekf.R_WB, sim.base_rotation()))
         ctx.record("feet", np.array([sim.site_position(leg) for leg in LEGS]))
+        slide = np.full((4, 3), np.nan)
+        for k, leg in enumerate(LEGS):
+            vel = sim.sliding_velocity(leg)
+            if vel is not None:
+                slide[k] = vel
+        ctx.record("slide_vel", slide)
         R = sim.base_rotation()
         ctx.record("yaw", float(np.arctan2(R[1, 0], R[0, 0])))
         ctx.record("stance", np.array([self.planner.stance[leg] for leg in LEGS]))
+        ctx.record("cmd", self.planner.cmd.copy())
+        ctx.record("est_vel_W", self.ekf.v_W.copy())
+        ctx.record("terrain_slope", self.planner.terrain.slope_rad)
 
     def evaluate(self, ctx: Context):
         p = ctx.params
@@ -126,35 +167,25 @@ class Walk(Scenario):
         vel = ctx.series("base_vel_W")
         moving = ctx.series("moving").astype(bool)
         feet, stance = ctx.series("feet"), ctx.series("stance")
-        # stance slip: horizontal motion of each foot while it stays in stance
-        slip = 0.0
-        for k in range(4):
-            start = None
-            for i in range(len(stance)):
-                if stance[i, k] and start is None:
-                    start = feet[i, k, :2]
-                elif stance[i, k]:
-                    slip = max(slip, float(np.linalg.norm(feet[i, k, :2] - start)))
-                else:
-                    start = None
+        slip = stance_slip(stance, ctx.series("slide_vel"), 1.0 / ctx.control_rate)
+        travel = centre_travel(stance, feet)
         est_err = ctx.series("est_pos") - pos
         rot = ctx.series("est_rot_err")
         vel_err = vel[moving, 0] - self._p(p, "speed") if moving.any() else np.zeros(1)
-        t = ctx.series("time")
-        turn0 = self._schedule(p)[2]
-        before_turn = t < turn0
+        before_turn = ~ctx.series("turning").astype(bool)
         turn = np.deg2rad(self._p(p, "turn_deg"))
         yaw = np.unwrap(ctx.series("yaw"))
         metrics = {
             "distance_m": float(pos[before_turn][-1, 0] - pos[0, 0]) if before_turn.any() else 0.0,
             "vel_err_rms_mps": float(np.sqrt(np.mean(vel_err**2))),
             "max_stance_slip_m": slip,
+            "max_foot_centre_travel_m": travel,
             "est_pos_drift_m": float(np.linalg.norm(est_err[-1])),
             "est_rot_err_max_rad": float(np.abs(rot[:, 0:2]).max()),
             "est_yaw_drift_rad": float(abs(rot[-1, 2])),
             "estimator_in_loop": bool(self._p(p, "estimator_in_loop")),
         }
-        ok = metrics["distance_m"] >= self._p(p, "distance") - 0.05
+        ok = metrics["distance_m"] >= self.target_distance(p) - 0.05
         if turn != 0.0:
             metrics["yaw_err_rad"] = float(yaw[-1] - yaw[0] - turn)
             ok = ok and abs(metrics["yaw_err_rad"]) <= np.deg2rad(5.0)
@@ -167,27 +198,93 @@ class Walk(Scenario):
         return self.ekf.state()
 
     def plots(self, ctx: Context, out_dir: str):
-        t = ctx.series("time")
-        return [
-            plot_series(
-                out_dir,
-                "walk_base_position",
-                t,
-                ctx.series("base_pos"),
-                ["x", "y", "z"],
-                "position [m]",
-                "walk: true base position",
-            ),
-            plot_series(
-                out_dir,
-                "walk_estimator_error",
-                t,
-                (ctx.series("est_pos") - ctx.series("base_pos")) * 1000,
-                ["x", "y", "z"],
-                "error [mm]",
-                "walk: EKF base position error",
-            ),
-        ]
+        return locomotion_plots(ctx, out_dir, self.name)
+
+
+def locomotion_plots(ctx: Context, out_dir: str, name: str) -> list[str]:
+    """Velocity tracking, foot heights with contact phases, estimated vs true base position."""
+    import os
+
+    from pronghorn.scenarios.plotting import plt, save_figure
+
+    t = ctx.series("time")
+    paths = []
+    # velocity: command (base yaw frame, forward) vs true and estimated (world)
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.plot(t, ctx.series("cmd")[:, 0], "k--", lw=1.2, label="command v_x")
+    ax.plot(t, ctx.series("base_vel_W")[:, 0], lw=1.0, label="true v_x")
+    ax.plot(t, ctx.series("est_vel_W")[:, 0], lw=1.0, alpha=0.8, label="estimated v_x")
+    ax.set(xlabel="time [s]", ylabel="velocity [m/s]", title=f"{name}: velocity tracking")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(os.path.join(out_dir, f"{name}_velocity.png"))
+    save_figure(fig, paths[-1])
+    # foot heights, stance phases shaded
+    feet, stance = ctx.series("feet"), ctx.series("stance").astype(bool)
+    fig, axes = plt.subplots(4, 1, figsize=(7, 6), sharex=True)
+    for k, (ax, leg) in enumerate(zip(axes, LEGS, strict=True)):
+        ax.plot(t, feet[:, k, 2] * 1000, lw=1.0)
+        ax.fill_between(t, 0, 1, where=stance[:, k], transform=ax.get_xaxis_transform(), color="0.88", lw=0)
+        ax.set_ylabel(f"{leg} z [mm]")
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"{name}: foot heights (grey: planner stance)")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    paths.append(os.path.join(out_dir, f"{name}_feet.png"))
+    save_figure(fig, paths[-1])
+    # estimated vs true base position
+    pos, est = ctx.series("base_pos"), ctx.series("est_pos")
+    fig, axes = plt.subplots(3, 1, figsize=(7, 5.5), sharex=True)
+    for i, (ax, axis) in enumerate(zip(axes, "xyz", strict=True)):
+        ax.plot(t, pos[:, i], lw=1.2, label="true")
+        ax.plot(t, est[:, i], "--", lw=1.0, label="EKF")
+        ax.set_ylabel(f"{axis} [m]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"{name}: estimated vs true base position")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    paths.append(os.path.join(out_dir, f"{name}_estimate.png"))
+    save_figure(fig, paths[-1])
+    return paths
+
+
+def stance_slip(stance: np.ndarray, slide_vel: np.ndarray, dt: float) -> float:
+    """Largest sliding distance of a foot during one stance phase [m].
+
+    The tangential velocity of the material point in contact (NaN while the sphere does
+    not touch) is integrated over each planned stance phase, restarting at every lift-off:
+    the distance the foot slid on the ground. Rolling (the sphere's centre moving while its
+    contact point does not slide) is not slip; ``centre_travel`` measures that.
+    """
+    worst = 0.0
+    for k in range(stance.shape[1]):
+        disp = np.zeros(3)
+        for i in range(len(stance)):
+            if not stance[i, k]:
+                disp[:] = 0.0
+                continue
+            vel = slide_vel[i, k]
+            if np.all(np.isfinite(vel)):
+                disp += vel * dt
+                worst = max(worst, float(np.linalg.norm(disp)))
+    return worst
+
+
+def centre_travel(stance: np.ndarray, feet: np.ndarray) -> float:
+    """Largest horizontal displacement of a foot sphere's centre within one stance phase [m]."""
+    worst = 0.0
+    for k in range(stance.shape[1]):
+        start = None
+        for i in range(len(stance)):
+            if not stance[i, k]:
+                start = None
+            elif start is None:
+                start = feet[i, k, :2]
+            else:
+                worst = max(worst, float(np.linalg.norm(feet[i, k, :2] - start)))
+    return worst
 
 
 class _EstimatedState:

@@ -166,6 +166,28 @@ class Simulator:
             total += f_W if c.geom2 == gid else -f_W
         return total
 
+    def sliding_velocity(self, contact: str) -> np.ndarray | None:
+        """Tangential velocity of the contact sphere's material point touching the world [m/s].
+
+        This is the slip a friction cone resists: a sphere rolling without slipping has zero
+        here while its centre moves. Uses the first MuJoCo contact of the sphere (its
+        position and normal); ``None`` when the sphere touches nothing.
+        """
+        gid = self.contact_geoms[contact]
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            if gid not in (c.geom1, c.geom2):
+                continue
+            sid = self.contact_sites[contact]
+            vel = np.zeros(6)  # [ω, v] of the site, world axes
+            mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, sid, vel, 0)
+            w, r = vel[0:3], c.pos - self.data.site_xpos[sid]
+            wxr = [w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]]
+            v_point = vel[3:6] + np.array(wxr)
+            n = c.frame[0:3]
+            return v_point - (v_point @ n) * n
+        return None
+
     def in_contact(self, contact: str) -> bool:
         """Whether the contact sphere touches anything."""
         gid = self.contact_geoms[contact]

@@ -1,0 +1,189 @@
+"""``slope`` and ``bridge``: static walks over the paper's course elements (§IV-C).
+
+* ``slope``: flat ground, a ramp rising at ``slope.deg`` (20° by default) over
+  ``slope.length`` along its surface, then a flat platform. ``climbed`` is true when all
+  four feet stand on the platform at the end.
+* ``bridge``: a start deck, a slab ``bridge.length`` long and ``bridge.width`` wide over
+  a 0.5 m deep ditch, with friction ``bridge.friction`` (0.2: artificial ice), and an end
+  deck. The controller's μ is set to ``bridge.controller_mu`` before the walk, as the
+  paper's operator does. ``crossed`` is true when all four feet stand on the end deck.
+
+Both reuse the ``walk`` machinery (planner, EKF in the loop, metrics); the distance to
+walk follows from the geometry.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
+from pronghorn.scenarios.base import Context
+from pronghorn.scenarios.walk import LEGS, Walk
+from pronghorn.sim.world import flat_ground
+
+__all__ = ["Slope", "Bridge"]
+
+HIND_BEHIND = 0.45  # the hind feet are about this far behind the base origin [m]
+
+
+def _box(spec, name, centre, half, friction, quat=(1, 0, 0, 0), priority=0, rgba=(0.55, 0.55, 0.6, 1)):
+    spec.worldbody.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=list(half),
+        pos=list(centre),
+        quat=list(quat),
+        contype=WORLD_CONTYPE,
+        conaffinity=WORLD_CONAFFINITY,
+        friction=[friction, 0.005, 0.0001],
+        priority=priority,
+        rgba=list(rgba),
+    )
+
+
+class Slope(Walk):
+    name = "slope"
+    description = "static walk up a 20° slope (slope.deg) onto a platform"
+    group = "slope"
+
+    def default_params(self):
+        d = super().default_params()
+        d["slope"].update(
+            {
+                "deg": 20.0,
+                "start": 0.8,  # ramp foot, ahead of the base's start [m]
+                "length": 1.5,  # along the ramp surface [m]
+                "platform": 2.0,
+                "width": 1.6,
+                "speed": 0.1,
+            }
+        )
+        d["slope"].pop("distance")
+        return d
+
+    def _geometry(self, params):
+        a = math.radians(self._p(params, "deg"))
+        if not (0.0 <= self._p(params, "deg") <= 30.0):
+            raise ValueError(f"slope.deg must be in [0, 30], got {self._p(params, 'deg')}")
+        x0 = self._p(params, "start")
+        run = self._p(params, "length") * math.cos(a)
+        rise = self._p(params, "length") * math.sin(a)
+        return a, x0, x0 + run, rise
+
+    def target_distance(self, params) -> float:
+        _, _, x1, _ = self._geometry(params)
+        return x1 + HIND_BEHIND + 0.15
+
+    def scene(self, params):
+        a, x0, x1, rise = self._geometry(params)
+        mu = params["sim.friction"]
+        width = self._p(params, "width")
+        length = self._p(params, "length")
+        t = 0.05  # half thickness of the ramp slab
+
+        def build(spec):
+            flat_ground(spec, mu)
+            n = np.array([-math.sin(a), 0.0, math.cos(a)])
+            mid = np.array([0.5 * (x0 + x1), 0.0, 0.5 * rise]) - t * n
+            quat = (math.cos(-a / 2), 0.0, math.sin(-a / 2), 0.0)
+            _box(spec, "ramp", mid, (0.5 * length, 0.5 * width, t), mu, quat)
+            plat = self._p(params, "platform")
+            centre = (x1 + 0.5 * plat, 0.0, 0.5 * rise)
+            _box(spec, "platform", centre, (0.5 * plat, 0.5 * width, 0.5 * rise), mu)
+
+        return [build]
+
+    def duration(self, params):
+        return super().duration(params) + 1.0
+
+    def evaluate(self, ctx: Context):
+        metrics, ok = super().evaluate(ctx)
+        _, _, x1, rise = self._geometry(ctx.params)
+        feet = ctx.series("feet")[-1]
+        radius = [ctx.robot.contact(leg).radius for leg in LEGS]
+        on = [f[0] > x1 + 0.02 and abs(f[2] - rise - r) < 0.02 for f, r in zip(feet, radius, strict=True)]
+        metrics["climbed"] = bool(all(on))
+        metrics["slope_deg"] = float(self._p(ctx.params, "deg"))
+        metrics["terrain_slope_est_deg"] = float(np.degrees(np.max(ctx.series("terrain_slope"))))
+        return metrics, bool(ok and metrics["climbed"])
+
+
+class Bridge(Walk):
+    name = "bridge"
+    description = "static walk across a slippery bridge (bridge.friction, μ 0.2), controller μ set for it"
+    group = "bridge"
+
+    def default_params(self):
+        d = super().default_params()
+        d["bridge"].update(
+            {
+                "friction": 0.2,
+                "controller_mu": 0.2,
+                "start": 0.6,  # bridge start, ahead of the base's start [m]
+                "length": 3.0,
+                "width": 1.0,
+            }
+        )
+        d["bridge"].pop("distance")
+        return d
+
+    def _span(self, params):
+        x0 = self._p(params, "start")
+        length = self._p(params, "length")
+        if not (0.5 <= length <= 10.0):
+            raise ValueError(f"bridge.length must be in [0.5, 10] m, got {length}")
+        if not (0.0 < self._p(params, "friction") <= 2.0):
+            raise ValueError(f"bridge.friction must be in (0, 2], got {self._p(params, 'friction')}")
+        return x0, x0 + length
+
+    def target_distance(self, params) -> float:
+        _, x1 = self._span(params)
+        return x1 + HIND_BEHIND + 0.15
+
+    def scene(self, params):
+        x0, x1 = self._span(params)
+        mu = params["sim.friction"]
+        ice = self._p(params, "friction")
+        width = self._p(params, "width")
+        depth = 0.5
+
+        def build(spec):
+            spec.worldbody.add_geom(
+                name="ditch",
+                type=mujoco.mjtGeom.mjGEOM_PLANE,
+                size=[20, 20, 0.1],
+                pos=[0, 0, -depth],
+                contype=WORLD_CONTYPE,
+                conaffinity=WORLD_CONAFFINITY,
+                friction=[mu, 0.005, 0.0001],
+                rgba=[0.35, 0.35, 0.4, 1],
+            )
+            _box(spec, "deck_start", (x0 - 1.5, 0.0, -0.5 * depth), (1.5, 1.0, 0.5 * depth), mu)
+            _box(
+                spec,
+                "bridge",
+                (0.5 * (x0 + x1), 0.0, -0.05),
+                (0.5 * (x1 - x0), 0.5 * width, 0.05),
+                ice,
+                priority=1,  # its friction wins over the feet's (MuJoCo otherwise takes the max)
+                rgba=(0.7, 0.85, 0.95, 1),
+            )
+            _box(spec, "deck_end", (x1 + 1.5, 0.0, -0.5 * depth), (1.5, 1.0, 0.5 * depth), mu)
+
+        return [build]
+
+    def setup(self, ctx: Context) -> None:
+        super().setup(ctx)
+        self.planner.set(mu=self._p(ctx.params, "controller_mu"))
+
+    def evaluate(self, ctx: Context):
+        metrics, ok = super().evaluate(ctx)
+        _, x1 = self._span(ctx.params)
+        feet = ctx.series("feet")[-1]
+        metrics["crossed"] = bool(np.all(feet[:, 0] > x1 + 0.02) and np.all(np.abs(feet[:, 2] - 0.03) < 0.02))
+        metrics["bridge_friction"] = float(self._p(ctx.params, "friction"))
+        metrics["controller_mu"] = float(self._p(ctx.params, "controller_mu"))
+        return metrics, bool(ok and metrics["crossed"])
