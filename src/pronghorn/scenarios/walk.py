@@ -77,6 +77,7 @@ class Walk(Scenario):
         ctx.tasks.update({k: v for k, v in self.planner.tasks.items()})
         ctx.contacts = list(LEGS)
         self.sensors = SensorSuite(ctx.sim, seed=int(np.random.randint(0, 2**31 - 1)))
+        self._reading = self.sensors.read()
         self.ekf = LeggedEkf(ctx.robot)
         self.ekf.reset(*ctx.sim.state())
         self._dt = 1.0 / ctx.control_rate
@@ -137,6 +138,7 @@ class Walk(Scenario):
 
     def observe(self, ctx: Context, t) -> None:
         sim = ctx.sim
+        self._reading = self.sensors.read()
         if not self._p(ctx.params, "estimator_in_loop"):
             self.estimate()
         q, v = sim.state()
@@ -192,9 +194,13 @@ class Walk(Scenario):
         return metrics, bool(ok)
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray]:
-        """One EKF step on fresh sensor readings; returns the estimated (q, v)."""
-        reading = self.sensors.read()
-        self.ekf.step(reading, [self.planner.stance[leg] for leg in LEGS], self._dt)
+        """One EKF step on the latest sensor readings; returns the estimated (q, v).
+
+        The readings are sampled by the simulated sensors right after each physics step
+        (``observe``): on a robot they arrive from the drivers, so their simulation is not
+        part of the control tick.
+        """
+        self.ekf.step(self._reading, [self.planner.stance[leg] for leg in LEGS], self._dt)
         return self.ekf.state()
 
     def plots(self, ctx: Context, out_dir: str):

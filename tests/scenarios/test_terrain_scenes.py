@@ -1,0 +1,66 @@
+"""The slope and bridge scenes are built as their parameters say (ray casts against MuJoCo)."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from pronghorn.model import load_robot
+from pronghorn.runner import build_params
+from pronghorn.scenarios import get_scenario
+from pronghorn.sim.world import Simulator
+
+
+def _surface(sim, x, y=0.0):
+    """(height, geom name) of the world surface under (x, y), by a downward ray."""
+    sim.data.qpos[0:3] = [-8.0, 5.0, 1.0]  # the robot out of the way of the rays
+    mujoco.mj_forward(sim.model, sim.data)
+    geomid = np.zeros(1, dtype=np.int32)
+    start = np.array([x, y, 3.0])
+    d = mujoco.mj_ray(sim.model, sim.data, start, np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid)
+    return 3.0 - d, sim.model.geom(int(geomid[0])).name
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot("anymal_c")
+
+
+def test_slope_scene_rises_at_the_angle_onto_a_platform(robot):
+    scenario = get_scenario("slope")
+    params = build_params(scenario, [("slope.deg", "20")])
+    sim = Simulator(robot, scenario.scene(params))
+    x0, length = params["slope.start"], params["slope.length"]
+    a = math.radians(20.0)
+    run, rise = length * math.cos(a), length * math.sin(a)
+    assert _surface(sim, x0 - 0.3)[0] == pytest.approx(0.0, abs=1e-6)
+    for f in (0.2, 0.5, 0.8):  # on the ramp the height grows at tan(20°)
+        z, name = _surface(sim, x0 + f * run)
+        assert name == "ramp"
+        assert z == pytest.approx(f * rise, abs=1e-6)
+    z, name = _surface(sim, x0 + run + 0.5)
+    assert name == "platform" and z == pytest.approx(rise, abs=1e-6)
+
+
+def test_bridge_scene_is_a_slippery_slab_over_a_ditch(robot):
+    scenario = get_scenario("bridge")
+    params = build_params(scenario, [("bridge.friction", "0.2"), ("bridge.length", "3.0")])
+    sim = Simulator(robot, scenario.scene(params))
+    x0 = params["bridge.start"]
+    z, name = _surface(sim, x0 + 1.5)
+    assert name == "bridge" and z == pytest.approx(0.0, abs=1e-6)
+    assert sim.model.geom("bridge").friction[0] == pytest.approx(0.2)
+    assert sim.model.geom("bridge").priority > 0  # its friction wins over the feet's
+    z, name = _surface(sim, x0 + 1.5, y=0.8)  # beside the bridge: the ditch
+    assert name == "ditch" and z == pytest.approx(-0.5, abs=1e-6)
+    assert _surface(sim, x0 + 3.5)[1] == "deck_end"
+
+
+def test_bad_geometry_is_rejected(robot):
+    with pytest.raises(ValueError, match="slope.deg"):
+        scenario = get_scenario("slope")
+        scenario.scene(build_params(scenario, [("slope.deg", "45")]))
+    with pytest.raises(ValueError, match="bridge.friction"):
+        scenario = get_scenario("bridge")
+        scenario.scene(build_params(scenario, [("bridge.friction", "0")]))
