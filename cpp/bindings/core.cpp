@@ -10,6 +10,7 @@
 #include <nanobind/stl/vector.h>
 
 #include <Eigen/Geometry>
+#include <cmath>
 
 #include "pronghorn/controller.hpp"
 #include "pronghorn/ekf.hpp"
@@ -352,6 +353,14 @@ NB_MODULE(_core, m) {
             std::string err;
             raise_if(c.set_mu(mu, &err), err);
           })
+      .def_prop_rw(
+          "tangential_weight", [](WholeBodyController& c) { return c.options().qp.tangential_weight; },
+          [](WholeBodyController& c, double w) {
+            if (!(std::isfinite(w) && w >= 0.0 && w <= 100.0))
+              throw nb::value_error("tangential_weight must be in [0, 100]");
+            c.options().qp.tangential_weight = w;
+          },
+          "Weight of the tangential contact forces in the contact QP's cost (0: torques only).")
       .def_prop_rw(
           "prioritized_base", [](WholeBodyController& c) { return c.options().prioritized_base; },
           [](WholeBodyController& c, bool b) { c.options().prioritized_base = b; })

@@ -11,7 +11,8 @@ namespace pq = proxsuite::proxqp;
 
 struct QpProblemBuffers {
   QpProblemBuffers(int n, int n_eq, int n_in)
-      : qp(n, n_eq, n_in),
+      : prev_f_max(ContactQp::Settings::filled(1e20)),
+        qp(n, n_eq, n_in),
         H(Eigen::MatrixXd::Zero(n, n)),
         g(Eigen::VectorXd::Zero(n)),
         A(Eigen::MatrixXd::Zero(n_eq, n)),
@@ -32,6 +33,7 @@ struct QpProblemBuffers {
     qp.settings.verbose = false;
     qp.settings.initial_guess = pq::InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
   }
+  std::array<double, kMaxContacts> prev_f_max;  // normal-force bounds of the last solve
   pq::dense::QP<double> qp;
   Eigen::MatrixXd H;
   Eigen::VectorXd g;
@@ -111,6 +113,17 @@ void friction_rows(QpProblemBuffers& p, int c, int row0, int col0, const Vec3& n
 }
 }  // namespace
 
+namespace {
+// H[off + 3c .. , off + 3c ..] += w (I − n_c n_cᵀ) for every contact c.
+void add_tangential_weight(Eigen::MatrixXd& H, int off, int k, const BMat<kMaxContacts, 3>& normals, double w) {
+  if (w <= 0.0) return;
+  for (int c = 0; c < k; ++c) {
+    const Vec3 n = normals.row(c).transpose();
+    H.block<3, 3>(off + 3 * c, off + 3 * c).noalias() += w * (Mat3::Identity() - n * n.transpose());
+  }
+}
+}  // namespace
+
 void contact_tangents(const Vec3& n, Vec3& t1, Vec3& t2) {
   const Vec3 ref = std::abs(n.x()) < 0.9 ? Vec3::UnitX() : Vec3::UnitY();
   t1 = (ref - n.dot(ref) * n).normalized();
@@ -151,6 +164,10 @@ bool ContactQp::structured_equality(int k, const BMat<kMaxContactDim, kMaxNv>& J
     }
     Mat3 H = Jcc[c] * Jcc[c].transpose();
     H.diagonal().array() += s.eps_lambda;
+    if (s.tangential_weight > 0.0) {
+      const Vec3 n = normals.row(c).transpose();
+      H.noalias() += s.tangential_weight * (Mat3::Identity() - n * n.transpose());
+    }
     Hinv[c] = H.inverse();
     const Mat36 Jb = Jc.block<3, 6>(3 * c, 0);
     HiAt[c] = Hinv[c] * Jb;
@@ -198,12 +215,21 @@ QpOutcome ContactQp::solve_hard(int k, const BMat<kMaxContactDim, kMaxNv>& Jc, c
   // cost ½‖r0_j − J_c,jᵀ λ‖² + ½ε‖λ‖²
   p.H.noalias() = Jcj * Jcj.transpose();
   p.H.diagonal().array() += s.eps_lambda;
+  add_tangential_weight(p.H, 0, k, normals, s.tangential_weight);
   p.g.noalias() = -(Jcj * r0j);
   // base rows: J_c,bᵀ λ = r0_b
   p.A = Jc.leftCols(6).transpose();
   p.b = r0.head(6);
-  for (int c = 0; c < k; ++c)
-    friction_rows(p, c, 5 * c, 3 * c, normals.row(c).transpose(), s.mu, s.f_min, s.f_max[static_cast<std::size_t>(c)]);
+  for (int c = 0; c < k; ++c) {
+    const auto cc = static_cast<std::size_t>(c);
+    friction_rows(p, c, 5 * c, 3 * c, normals.row(c).transpose(), s.mu, s.f_min, s.f_max[cc]);
+    // A warm start from a solve where this bound was lower can stop at once on the old λ: its
+    // multiplier still balances the dual residual, and proxsuite does not check complementarity
+    // (measured: a bound raised from 0 to 60 N kept λ_n = 0 after 0 iterations). Loosened
+    // bounds (the planner's loading ramps) therefore start cold.
+    if (s.f_max[cc] > p.prev_f_max[cc]) p.initialized = false;
+    p.prev_f_max[cc] = s.f_max[cc];
+  }
   // torque limits: −τmax − τ_m − r0_j ≤ −J_c,jᵀ λ ≤ τmax − τ_m − r0_j
   const int t0 = 5 * k;
   p.C.block(t0, 0, nj_, n) = -Jcj.transpose();
@@ -233,6 +259,7 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
   p.H.topLeftCorner(nj_, nj_).setIdentity();
   p.H.topLeftCorner(nj_, nj_).noalias() += s.relax_weight * (G.transpose() * G);
   p.H.block(nj_, nj_, n3, n3).diagonal().setConstant(s.eps_lambda);
+  add_tangential_weight(p.H, nj_, k, normals, s.tangential_weight);
   p.H.bottomRightCorner(k, k).diagonal().setConstant(s.slack_weight);
   p.g.setZero();
   // constrained-space rows (padded with 0 = 0 up to 3k rows)

@@ -40,6 +40,7 @@ def make_controller(
     mode: str = "prioritized",
     mu: float = 0.6,
     rolling: bool = False,
+    tangential_weight: float = 0.0,
 ) -> _core.WholeBodyController:
     """A whole-body controller for ``robot``.
 
@@ -50,14 +51,17 @@ def make_controller(
             ``"paper"`` (eq. 10 as printed).
         mu: Friction coefficient used by the contact QP.
         rolling: Rolling-sphere contact model (see ``core_model``).
+        tangential_weight: Weight of the tangential contact forces in the contact QP's cost.
     """
     if mode not in ("prioritized", "paper"):
         raise ValueError(f"unknown controller mode '{mode}' (valid: prioritized, paper)")
     if not (10.0 <= control_rate <= 10000.0):
         raise ValueError("control rate must be in [10, 10000] Hz")
-    return _core.WholeBodyController(
+    ctrl = _core.WholeBodyController(
         core_model(robot, rolling),
         control_period=1.0 / control_rate,
         prioritized_base=(mode == "prioritized"),
         mu=mu,
     )
+    ctrl.tangential_weight = tangential_weight
+    return ctrl

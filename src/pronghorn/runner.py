@@ -90,6 +90,7 @@ def run(cfg: RunConfig) -> RunResult:
         mode=params["controller.mode"],
         mu=params["controller.mu"],
         rolling=params["controller.rolling_contacts"],
+        tangential_weight=params["controller.tangential_weight"],
     )
     kin = _core.Kinematics(core_model(robot))
     ctx = Context(robot=robot, sim=sim, ctrl=ctrl, kin=kin, params=params, control_rate=cfg.control_rate)

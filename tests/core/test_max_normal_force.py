@@ -182,14 +182,6 @@ def test_infinite_bound_means_none(robot):
     np.testing.assert_allclose(ctrl.contact_forces, free.contact_forces, atol=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="contact_qp.cpp warm-starts proxsuite from the previous (x, y, z): after a bound is "
-    "loosened at an (almost) unchanged state the old point is still primal/dual feasible, so "
-    "proxsuite stops after 0 iterations and returns the stale λ at the old bound (e.g. LF stays "
-    "at 0 N after 0 -> 60 N, a fresh QP gives 60 N); complementarity is never checked. Seen "
-    "with joint-velocity changes up to 1e-4 rad/s between ticks.",
-)
 def test_loosening_a_bound_gives_the_same_forces_as_a_fresh_controller(robot):
     q, v = _state(robot)
     fresh = _controller(robot)

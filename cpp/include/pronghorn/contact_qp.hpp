@@ -56,6 +56,11 @@ class ContactQp {
     double mu = 0.6;
     double f_min = 0.0;
     double eps_lambda = 1e-6;
+    /// Weight of ½ w Σ‖(I − n nᵀ) λ_c‖², the tangential part of each contact force, in the cost
+    /// [N·m²/N²]. ½‖τ_c‖² alone puts internal forces on the pyramid's edges, where a foot creeps
+    /// on soft ground (measured in MuJoCo: 0.64 of μ 0.8 slid at 0.16 m/s); this keeps them
+    /// nearer the normal at little cost in torque.
+    double tangential_weight = 0.0;
     double relax_weight = 1e4;
     double slack_weight = 1e6;  ///< relaxed QP: weight of the friction slack
     /// Upper bound of each active contact's normal force [N] (hard QP only; the relaxed QP

@@ -64,6 +64,7 @@ class ContactDetector:
         force_n: float,
         speed: float,
         clearance: float | None = None,
+        blocked: bool = False,
     ) -> ContactState:
         """Advance one foot by one tick and return its state.
 
@@ -75,6 +76,9 @@ class ContactDetector:
             speed: Estimated foot speed [m/s].
             clearance: Estimated height of the foot above the terrain estimate [m]
                 (``None``: force evidence only).
+            blocked: The foot stays above its reaching-down reference by more than the
+                planner's blocking depth: something stops it (kinematic contact evidence,
+                independent of the force estimate).
         """
         if foot not in self.state:
             raise KeyError(f"unknown foot '{foot}' (valid: {', '.join(self.state)})")
@@ -84,7 +88,7 @@ class ContactDetector:
             raise ValueError("contact detector inputs must be finite")
         p = self.params
         slow = speed <= p.speed_max
-        touching = force_n >= p.force_on and slow
+        touching = (force_n >= p.force_on or blocked) and slow
         # arrival at the expected ground counts only with some force: the terrain estimate
         # can be above the ground (a plane through feet on a ramp and before it is above the
         # ramp's foot), and a foot declared down in the air drops and slides (measured)

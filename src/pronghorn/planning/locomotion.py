@@ -34,13 +34,18 @@ class LocomotionParams:
     """Tunable parameters (runtime-changeable through ``LocomotionPlanner.set``)."""
 
     base_height: float = 0.50  # above the terrain [m]
-    shift_omega: float = 8.0  # natural frequency of the base shift filter [rad/s]
-    margin: float = 0.04  # CoM margin inside the support triangle [m]
+    # natural frequency of the base shift filter [rad/s]; at 8 the shift accelerations moved the
+    # ZMP onto the support edge during a swing, the diagonal foot unloaded and lifted, and slid
+    # when it came down (walk, 10 seeds: slip 15-26 mm at 8, 8.7-10.5 mm at 4)
+    shift_omega: float = 4.0
+    margin: float = 0.04  # the base shift aims the CoM this far inside the support triangle [m]
+    liftoff_margin: float = 0.03  # a foot unloads only with the CoM this far inside the others [m]
     foot_kp: float = 400.0
     foot_kd: float = 40.0
     load_ramp_max: float = 0.15  # longest loading/unloading ramp of a foot [s]
     reach_speed: float = 0.15  # a late foot keeps reaching down at this speed [m/s]
     reach_depth: float = 0.08  # ... by at most this much below its planned foothold [m]
+    block_depth: float = 0.015  # a late foot this far above its reference is on the ground [m]
     late_wait_s: float = 0.5  # longest wait for a late foot in a static walk [s]
     late_wait_trot_s: float = 0.01  # ... in a trot [s]
     horizontal_end: float = 0.85  # swing phase at which the foot is over its foothold
@@ -85,9 +90,12 @@ class LocomotionPlanner:
         self.detector = ContactDetector(list(LEGS), detector)
         self.clock = 0.0  # schedule time; stops while a foot is late
         self.waiting = False
+        self.holding = False  # the static walk waits for the CoM before unloading a foot
         self._sched_stance = dict.fromkeys(LEGS, True)
         self.t_down = dict.fromkeys(LEGS, -math.inf)
         self._late_time = dict.fromkeys(LEGS, 0.0)
+        self._com_offset_xy = np.zeros(2)
+        self._reach_ref: dict[str, np.ndarray] = {}  # reaching-down reference of late feet
         self._radius = {leg: robot.contact(leg).radius for leg in LEGS}
         self._normal = np.array([0.0, 0.0, 1.0])
         self.foot_normal = {leg: self._normal.copy() for leg in LEGS}
@@ -192,7 +200,8 @@ class LocomotionPlanner:
         late_s = self.params.late_wait_s if self.sched.gait.name != "trot" else self.params.late_wait_trot_s
         self.detector.max_late_ticks = max(1, int(round(late_s / dt)))
         self.waiting = any(s is ContactState.LATE for s in self.detector.state.values())
-        if not self.waiting:
+        self.holding = not self.waiting and self._hold_for_balance(q, dt)
+        if not (self.waiting or self.holding):
             self.clock += dt
         tc = self.clock
         if self.sched.update(tc):
@@ -203,6 +212,10 @@ class LocomotionPlanner:
         kin.compute(q, v)
         base_W = q[0:3]
         R_WB = _quat_matrix(q[3:7])
+        # CoM relative to the base origin from M's linear-angular block, m [c]×ᵀ in base axes
+        M = np.asarray(kin.mass_matrix())
+        c_B = np.array([M[1, 5], M[2, 3], M[0, 4]]) / M[0, 0]
+        self._com_offset_xy = (R_WB @ c_B)[:2]
         v_W = R_WB @ v[0:3]
         Ryaw = self._yaw_R()
         v_cmd_W = Ryaw @ np.array([self.cmd[0], self.cmd[1], 0.0])
@@ -228,8 +241,13 @@ class LocomotionPlanner:
             f_n = float(force[0] * n[0] + force[1] * n[1] + force[2] * n[2])
             radius = self._radius[leg]
             clearance = float(n @ p_foot - plane.offset - radius)
+            # a late foot that stays above its reaching-down reference is stopped by the ground
+            # (the force estimate builds slowly there: the top-priority foot task lifts the body
+            # instead, measured 10–30 N after 0.5 s while the reference was 7 cm below)
+            ref = self._reach_ref.get(leg)
+            blocked = ref is not None and float(n @ (p_foot - ref)) > self.params.block_depth
             state = self.detector.update(
-                leg, ph.stance, 1.0 if ph.stance else ph.swing_phase, f_n, speed, clearance
+                leg, ph.stance, 1.0 if ph.stance else ph.swing_phase, f_n, speed, clearance, blocked
             )
             if state is ContactState.STANCE:  # touchdown: early, on time or late
                 self.stance[leg] = True
@@ -237,6 +255,7 @@ class LocomotionPlanner:
                 previous = self.anchor[leg]
                 self.anchor[leg] = p_foot
                 self.swing.pop(leg, None)
+                self._reach_ref.pop(leg, None)
                 self.t_down[leg] = tc
                 # the terrain learns from footholds the detector confirmed (force, or arrival
                 # at the expected ground); the plane through the latest foothold of each foot
@@ -254,6 +273,7 @@ class LocomotionPlanner:
                 pos = p1 - depth * n
                 vel = -self.params.reach_speed * n if moving else np.zeros(3)
                 acc = np.zeros(3)
+                self._reach_ref[leg] = pos
             else:
                 pos, vel, acc = swing_profile(
                     p0, p1, g.step_height, ph.swing_phase, T, self.params.horizontal_end
@@ -263,6 +283,35 @@ class LocomotionPlanner:
             self._apply_contacts()
         self._apply_force_limits(phases, tc)
         self._base_reference(t, dt, phases, v_cmd_W)
+
+    def _hold_for_balance(self, q: np.ndarray, dt: float) -> bool:
+        """In a static walk, whether to hold the schedule before a foot starts to unload.
+
+        A foot starts unloading ``_ramp_time()`` before its lift-off; it may only do so once
+        the estimated CoM is inside the triangle of the three other feet with at least
+        ``liftoff_margin`` (the issue's static-walk rule). Otherwise the schedule waits for
+        the base shift (measured before this rule: a CoM 2.5 cm inside the edge with the
+        base still accelerating put the ZMP on the edge, a stance foot unloaded to 0 N and
+        lifted, and the next touchdown slipped by 1.3 m/s).
+        """
+        if self.sched.gait.name != "static_walk" or self.params.liftoff_margin <= 0.0:
+            return False
+        lead = self._ramp_time() + dt
+        ahead = self.sched.phases(self.clock + lead)
+        com = q[0:2] + self._com_offset_xy
+        for leg in LEGS:
+            if not (self.stance[leg] and self._sched_stance[leg] and not ahead[leg].stance):
+                continue  # this leg does not start unloading within the next tick
+            if self.sched.phases(self.clock)[leg].time_to_liftoff < lead - dt:
+                continue  # already unloading
+            others = [other for other in LEGS if other != leg and self.stance[other]]
+            if len(others) != 3:
+                return True  # a foot is still in the air: wait
+            tri = np.array([self.anchor[other][:2] for other in others])
+            inside = _closest_in_triangle(com, tri, self.params.liftoff_margin)
+            if math.hypot(inside[0] - com[0], inside[1] - com[1]) > 1e-9:
+                return True
+        return False
 
     def _lift_off(self, leg, base_W, v_W, v_cmd_W, Ryaw, g) -> None:
         p0 = np.asarray(self.kin.frame_pose(leg)[0])
@@ -327,17 +376,21 @@ class LocomotionPlanner:
         # The commanded path moves a "nominal" point; in a static walk the base target is the
         # point of the next support triangle, shrunk by the margin, closest to it; a critically
         # damped second-order filter makes the reference smooth (velocity and acceleration).
-        if self.waiting:  # the commanded path waits for a late foot too
+        if self.waiting or self.holding:  # the commanded path waits too
             v_cmd_W = np.zeros(3)
-        self.path_xy = self.path_xy + v_cmd_W[:2] * dt
+        v_path = v_cmd_W[:2]
+        self.path_xy = self.path_xy + v_path * dt
         target = self.path_xy
         if self.sched.gait.name == "static_walk":
             nxt = min(LEGS, key=lambda leg: 0.0 if not self.stance[leg] else phases[leg].time_to_liftoff)
             tri = np.array([self.anchor[leg][:2] for leg in LEGS if leg != nxt])
-            target = _closest_in_triangle(target, tri, self.params.margin)
+            # the CoM, not the base origin, goes into the triangle: it sits 7 cm below the
+            # base, 2.4 cm downhill of it on a 20° slope
+            off = self._com_offset_xy
+            target = _closest_in_triangle(target + off, tri, self.params.margin) - off
         w = self.params.shift_omega
         vel = self.ref_vel
-        acc = w * w * (target - self.ref_xy) + 2 * w * (v_cmd_W[:2] - vel)
+        acc = w * w * (target - self.ref_xy) + 2 * w * (v_path - vel)
         vel = vel + acc * dt
         self.ref_xy = self.ref_xy + vel * dt
         self.ref_vel = vel

@@ -15,7 +15,7 @@ from pronghorn.planning.footstep import VelocityLimits
 from pronghorn.planning.gait import GAITS
 from pronghorn.planning.locomotion import LocomotionPlanner
 from pronghorn.scenarios.base import Context, Scenario
-from pronghorn.scenarios.common import rot_error, standing_state
+from pronghorn.scenarios.common import base_gains, foot_gains, rot_error, standing_state
 from pronghorn.sim.sensors import SensorSuite
 
 LEGS = ("LF", "LH", "RF", "RH")
@@ -75,6 +75,12 @@ class Walk(Scenario):
         self.planner = LocomotionPlanner(ctx.robot, ctx.ctrl, ctx.kin, self.q0, gait)
         self.planner.limits = VelocityLimits(vx=1.0, vy=0.3, wz=1.0)
         ctx.tasks.update({k: v for k, v in self.planner.tasks.items()})
+        kp, kd = base_gains(ctx)  # the controller group's base gains (--set controller.base_kp=…)
+        for name in ("base", "base_rot"):
+            ctx.ctrl.set_task_gains(self.planner.tasks[name], kp, kd)
+        kp, kd = foot_gains(ctx)
+        for leg in LEGS:
+            ctx.ctrl.set_task_gains(self.planner.tasks[leg], kp, kd)
         ctx.contacts = list(LEGS)
         self.sensors = SensorSuite(ctx.sim, seed=int(np.random.randint(0, 2**31 - 1)))
         self._reading = self.sensors.read()
