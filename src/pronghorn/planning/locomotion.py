@@ -34,9 +34,8 @@ class LocomotionParams:
     """Tunable parameters (runtime-changeable through ``LocomotionPlanner.set``)."""
 
     base_height: float = 0.50  # above the terrain [m]
-    # natural frequency of the base shift filter [rad/s]; at 8 the shift accelerations moved the
-    # ZMP onto the support edge during a swing, the diagonal foot unloaded and lifted, and slid
-    # when it came down (walk, 10 seeds: slip 15-26 mm at 8, 8.7-10.5 mm at 4)
+    # natural frequency of the base shift filter [rad/s]; at 8 the walk slipped up to 24 mm
+    # and had QP failures (10 seeds), at 4 it is slower (0.09 m/s average for 0.15 commanded)
     shift_omega: float = 4.0
     margin: float = 0.04  # the base shift aims the CoM this far inside the support triangle [m]
     liftoff_margin: float = 0.03  # a foot unloads only with the CoM this far inside the others [m]
@@ -387,7 +386,13 @@ class LocomotionPlanner:
             # the CoM, not the base origin, goes into the triangle: it sits 7 cm below the
             # base, 2.4 cm downhill of it on a 20° slope
             off = self._com_offset_xy
-            target = _closest_in_triangle(target + off, tri, self.params.margin) - off
+            com_target = target + off
+            clamped = _closest_in_triangle(com_target, tri, self.params.margin)
+            if clamped is not com_target:
+                # the clamped target stands still: feeding the command's velocity forward drove
+                # the reference 1.3 cm past the margin during swings (measured on the bridge)
+                v_path = 0.0 * v_path
+                target = clamped - off
         w = self.params.shift_omega
         vel = self.ref_vel
         acc = w * w * (target - self.ref_xy) + 2 * w * (v_path - vel)

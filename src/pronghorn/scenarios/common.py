@@ -15,7 +15,7 @@ CONTROLLER_DEFAULTS: dict[str, Any] = {
     "mu": 0.6,
     "mode": "prioritized",
     "rolling_contacts": False,
-    "tangential_weight": 0.05,
+    "tangential_weight": 2.0,
     "base_split": True,
     "base_kp": 100.0,
     "base_kd": 20.0,

@@ -122,6 +122,8 @@ class Bridge(Walk):
             {
                 "friction": 0.2,
                 "controller_mu": 0.2,
+                "speed": 0.1,
+                "shift_omega": 4.0,  # a gentler base shift on ice
                 "start": 0.6,  # bridge start, ahead of the base's start [m]
                 "length": 3.0,
                 "width": 1.0,
@@ -178,6 +180,7 @@ class Bridge(Walk):
     def setup(self, ctx: Context) -> None:
         super().setup(ctx)
         self.planner.set(mu=self._p(ctx.params, "controller_mu"))
+        self.planner.params.shift_omega = float(self._p(ctx.params, "shift_omega"))
 
     def evaluate(self, ctx: Context):
         metrics, ok = super().evaluate(ctx)

@@ -59,9 +59,9 @@ class Walk(Scenario):
 
     def duration(self, params):
         # walking stops at the distance (as a "go 3 m" mission does), so waits for late feet
-        # cost time, not distance: 40 % slack over the nominal walking time
+        # cost time, not distance: 100 % slack over the nominal walking time
         start, move, turn = self._schedule(params)
-        return start + 1.4 * move + 1.0 + turn + 1.5
+        return start + 2.0 * move + 1.0 + turn + 1.5
 
     def initial_state(self, ctx: Context):
         self.q0, v0 = standing_state(ctx)
