@@ -48,6 +48,7 @@ class LocomotionParams:
     late_wait_s: float = 0.5  # longest wait for a late foot in a static walk [s]
     late_wait_trot_s: float = 0.01  # ... in a trot [s]
     horizontal_end: float = 0.85  # swing phase at which the foot is over its foothold
+    settle_s: float = 0.08  # the estimator trusts a stance foot this long after touchdown [s]
     touchdown_depth: float = 0.005  # the swing aims this far below the expected ground [m]
     step_normal_min: float = 0.05  # shortest step that measures the slope under a foot [m]
 
@@ -282,6 +283,18 @@ class LocomotionPlanner:
             self._apply_contacts()
         self._apply_force_limits(phases, tc)
         self._base_reference(t, dt, phases, v_cmd_W)
+
+    def estimator_contacts(self) -> list[bool]:
+        """Feet the state estimator may treat as fixed, in ``LEGS`` order.
+
+        A stance foot, once ``settle_s`` has passed since its touchdown: a landing sphere
+        sinks into the soft ground and rises back out of it over the first ~0.1 s of stance
+        (measured in MuJoCo at a trot: 5 mm down, then up again), and a filter that trusts
+        the foot meanwhile reads the rise as the base sinking (its height drifted −1.3 cm/s,
+        110 mm in 8 s). Until then the foot keeps its swing uncertainty and absorbs the motion.
+        """
+        settle = self.params.settle_s
+        return [self.stance[leg] and self.clock - self.t_down[leg] >= settle for leg in LEGS]
 
     def _hold_for_balance(self, q: np.ndarray, dt: float) -> bool:
         """In a static walk, whether to hold the schedule before a foot starts to unload.
