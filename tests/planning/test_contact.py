@@ -88,3 +88,11 @@ def test_non_finite_clearance_is_rejected():
     d = _detector()
     with pytest.raises(ValueError):
         d.update("LF", True, 0.0, 0.0, 0.0, clearance=float("nan"))
+
+
+def test_late_foot_starts_its_next_swing_when_the_schedule_says_so():
+    d = ContactDetector(["LF"], DetectorParams())
+    d.max_late_ticks = 10**9  # a trot never puts a foot down without evidence
+    d.update("LF", False, 0.5, 0.0, 0.5)
+    assert d.update("LF", True, 0.0, 0.0, 0.0, clearance=0.1) == ContactState.LATE
+    assert d.update("LF", False, 0.0, 0.0, 0.0, clearance=0.1) == ContactState.SWING

@@ -116,6 +116,8 @@ class ContactDetector:
             self._late[foot] += 1
             if touching or self._late[foot] >= self.max_late_ticks:
                 s = ContactState.STANCE
+            elif not scheduled_stance:
+                s = ContactState.SWING  # its next swing began before it found the ground
         if s == ContactState.STANCE and self.state[foot] != ContactState.STANCE:
             self._low[foot] = 0
         self.state[foot] = s

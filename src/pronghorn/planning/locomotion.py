@@ -196,7 +196,8 @@ class LocomotionPlanner:
         """
         # a static walk waits up to late_wait_s for a late foot; a trot's timing is its
         # balance, so a late foot is put down almost at once (measured: waiting 0.3 s for
-        # a late trot foot fell in 2.6 s)
+        # a late trot foot fell in 2.6 s; letting it reach down while the trot goes on fell
+        # in 9 of 10 seeds)
         late_s = self.params.late_wait_s if self.sched.gait.name != "trot" else self.params.late_wait_trot_s
         self.detector.max_late_ticks = max(1, int(round(late_s / dt)))
         self.waiting = any(s is ContactState.LATE for s in self.detector.state.values())

@@ -15,7 +15,7 @@ from pronghorn.planning.footstep import VelocityLimits
 from pronghorn.planning.gait import GAITS
 from pronghorn.planning.locomotion import LocomotionPlanner
 from pronghorn.scenarios.base import Context, Scenario
-from pronghorn.scenarios.common import base_gains, foot_gains, rot_error, standing_state
+from pronghorn.scenarios.common import base_gains, rot_error, standing_state
 from pronghorn.sim.sensors import SensorSuite
 
 LEGS = ("LF", "LH", "RF", "RH")
@@ -38,6 +38,9 @@ class Walk(Scenario):
                 "period": 2.4,
                 "duty": 0.9,
                 "step_height": 0.06,
+                "swing_kp": 400.0,
+                "swing_kd": 40.0,
+                "horizontal_end": 0.85,
                 "start_s": 1.0,
                 "estimator_in_loop": True,
             }
@@ -78,9 +81,17 @@ class Walk(Scenario):
         kp, kd = base_gains(ctx)  # the controller group's base gains (--set controller.base_kp=…)
         for name in ("base", "base_rot"):
             ctx.ctrl.set_task_gains(self.planner.tasks[name], kp, kd)
-        kp, kd = foot_gains(ctx)
+        # swing-foot gains and shape are the gait's (a trot's 0.225 s swings need stiffer
+        # tracking: at 400/40 its feet landed moving sideways and slipped 30-45 mm)
+        kp, kd = np.full(6, float(self._p(p, "swing_kp"))), np.full(6, float(self._p(p, "swing_kd")))
         for leg in LEGS:
             ctx.ctrl.set_task_gains(self.planner.tasks[leg], kp, kd)
+        h_end = float(self._p(p, "horizontal_end"))
+        if not 0.0 < h_end <= 1.0:
+            raise ValueError(f"{self.group}.horizontal_end must be in (0, 1], got {h_end}")
+        if not (self._p(p, "swing_kp") > 0 and self._p(p, "swing_kd") > 0):
+            raise ValueError(f"{self.group}.swing_kp and swing_kd must be > 0")
+        self.planner.params.horizontal_end = h_end
         ctx.contacts = list(LEGS)
         self.sensors = SensorSuite(ctx.sim, seed=int(np.random.randint(0, 2**31 - 1)))
         self._reading = self.sensors.read()
@@ -329,6 +340,9 @@ class Trot(Walk):
                 "period": 0.5,
                 "duty": 0.55,
                 "step_height": 0.08,
+                "swing_kp": 900.0,
+                "swing_kd": 60.0,
+                "horizontal_end": 0.7,
             }
         )
         return d
