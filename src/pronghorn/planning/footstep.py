@@ -42,6 +42,8 @@ class TerrainPlane:
         n = _finite("terrain normal", self.normal, (3,))
         if not (np.isfinite(self.offset) and np.linalg.norm(n) > 0.5 and n[2] > 0.1):
             raise ValueError("terrain normal must be finite, unit-ish and pointing up")
+        # z = a − b x − c y, kept as floats: height() runs every control tick
+        object.__setattr__(self, "_hz", (self.offset / n[2], n[0] / n[2], n[1] / n[2]))
 
     @staticmethod
     def from_slope(angle_rad: float, height: float = 0.0, heading_rad: float = 0.0) -> TerrainPlane:
@@ -57,9 +59,8 @@ class TerrainPlane:
 
     def height(self, x: float, y: float) -> float:
         """Z of the plane above (x, y)."""
-        n = np.asarray(self.normal) / np.linalg.norm(self.normal)
-        d = self.offset / np.linalg.norm(self.normal)
-        return float((d - n[0] * x - n[1] * y) / n[2])
+        a, b, c = self._hz
+        return float(a - b * x - c * y)
 
 
 @dataclass(frozen=True)

@@ -173,25 +173,22 @@ def swing_profile(
         raise ValueError("swing duration must be > 0")
     if not 0.0 < horizontal_end <= 1.0:
         raise ValueError("horizontal_end must be in (0, 1]")
-    s = min(max(s, 0.0), 1.0)
+    s = min(max(float(s), 0.0), 1.0)
     m, dm, ddm = _min_jerk(s)
     # horizontal travel ends at s = horizontal_end: the foot comes down vertically, so an
     # early contact (a step, a ramp) does not land it while it still moves sideways
-    h = min(s / horizontal_end, 1.0)
-    mh, dmh, ddmh = _min_jerk(h)
+    mh, dmh, ddmh = _min_jerk(min(s / horizontal_end, 1.0))
     dmh, ddmh = dmh / horizontal_end, ddmh / horizontal_end**2
-    b = 64 * s**3 * (1 - s) ** 3
-    db = 64 * (3 * s**2 * (1 - s) ** 3 - 3 * s**3 * (1 - s) ** 2)
-    ddb = 64 * (6 * s * (1 - s) ** 3 - 18 * s**2 * (1 - s) ** 2 + 6 * s**3 * (1 - s))
-    p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
-    d = p1 - p0
-    w = np.array([mh, mh, m])
-    dw = np.array([dmh, dmh, dm])
-    ddw = np.array([ddmh, ddmh, ddm])
-    up = np.array([0.0, 0.0, height])
-    pos = p0 + w * d + b * up
-    vel = (dw * d + db * up) / duration
-    acc = (ddw * d + ddb * up) / duration**2
+    u, r = s * (1 - s), 1 - s
+    b = 64 * u**3
+    db = 192 * u * u * (1 - 2 * s)  # d/ds 64 s³(1 − s)³
+    ddb = 64 * (6 * s * r**3 - 18 * s * s * r * r + 6 * s**3 * r)
+    (x0, y0, z0), (x1, y1, z1) = p0, p1  # plain floats: this runs every control tick
+    dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+    T, T2 = duration, duration * duration
+    pos = np.array([x0 + mh * dx, y0 + mh * dy, z0 + m * dz + b * height])
+    vel = np.array([dmh * dx / T, dmh * dy / T, (dm * dz + db * height) / T])
+    acc = np.array([ddmh * dx / T2, ddmh * dy / T2, (ddm * dz + ddb * height) / T2])
     return pos, vel, acc
 
 

@@ -95,6 +95,12 @@ class LocomotionPlanner:
         self.t_down = dict.fromkeys(LEGS, -math.inf)
         self._late_time = dict.fromkeys(LEGS, 0.0)
         self._com_offset_xy = np.zeros(2)
+        self._c_B = np.zeros(3)
+        self._ticks = 0
+        self._phases = None  # the schedule of the last tick
+        self._quat_key = None
+        self._quat_ref = _QUAT_ID
+        self._v6, self._a6 = np.zeros(6), np.zeros(6)  # swing references (angular part zero)
         self._reach_ref: dict[str, np.ndarray] = {}  # reaching-down reference of late feet
         self._radius = {leg: robot.contact(leg).radius for leg in LEGS}
         self._normal = np.array([0.0, 0.0, 1.0])
@@ -208,15 +214,18 @@ class LocomotionPlanner:
         if self.sched.update(tc):
             self._sched_stance = dict.fromkeys(LEGS, True)
         phases = self.sched.phases(tc)
+        self._phases = phases
         g = self.sched.gait
         kin = self.kin
         kin.compute(q, v)
         base_W = q[0:3]
         R_WB = _quat_matrix(q[3:7])
-        # CoM relative to the base origin from M's linear-angular block, m [c]×ᵀ in base axes
-        M = np.asarray(kin.mass_matrix())
-        c_B = np.array([M[1, 5], M[2, 3], M[0, 4]]) / M[0, 0]
-        self._com_offset_xy = (R_WB @ c_B)[:2]
+        self._ticks += 1
+        if self._ticks % 8 == 1:  # the CoM moves slowly relative to the base: 50 Hz is enough
+            # CoM relative to the base origin from M's linear-angular block, m [c]×ᵀ in base axes
+            M = np.asarray(kin.mass_matrix())
+            self._c_B = np.array([M[1, 5], M[2, 3], M[0, 4]]) / M[0, 0]
+        self._com_offset_xy = (R_WB @ self._c_B)[:2]
         v_W = R_WB @ v[0:3]
         Ryaw = self._yaw_R()
         v_cmd_W = Ryaw @ np.array([self.cmd[0], self.cmd[1], 0.0])
@@ -235,13 +244,14 @@ class LocomotionPlanner:
                 continue
             # swinging, or late: contact evidence from the foot's force estimate (eq. 12),
             # its speed and its clearance above the terrain estimate
-            p_foot, _ = kin.frame_pose(leg)
-            p_foot = np.asarray(p_foot)
-            speed = float(np.linalg.norm(np.asarray(kin.frame_velocity(leg))[0:3]))
-            force = np.asarray(self.ctrl.force_estimate(self.tasks[leg]))
-            f_n = float(force[0] * n[0] + force[1] * n[1] + force[2] * n[2])
+            p_foot = np.asarray(kin.frame_pose(leg)[0])
+            w = kin.frame_velocity(leg)
+            speed = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+            force = self.ctrl.force_estimate(self.tasks[leg])
+            nx, ny, nz = n[0], n[1], n[2]
+            f_n = float(force[0] * nx + force[1] * ny + force[2] * nz)
             radius = self._radius[leg]
-            clearance = float(n @ p_foot - plane.offset - radius)
+            clearance = float(p_foot[0] * nx + p_foot[1] * ny + p_foot[2] * nz - plane.offset - radius)
             # a late foot that stays above its reaching-down reference is stopped by the ground
             # (the force estimate builds slowly there: the top-priority foot task lifts the body
             # instead, measured 10–30 N after 0.5 s while the reference was 7 cm below)
@@ -279,7 +289,10 @@ class LocomotionPlanner:
                 pos, vel, acc = swing_profile(
                     p0, p1, g.step_height, ph.swing_phase, T, self.params.horizontal_end
                 )
-            self.ctrl.set_task_reference(self.tasks[leg], pos, _QUAT_ID, np.r_[vel, ZERO3], np.r_[acc, ZERO3])
+            v6, a6 = self._v6, self._a6
+            v6[0:3] = vel
+            a6[0:3] = acc
+            self.ctrl.set_task_reference(self.tasks[leg], pos, _QUAT_ID, v6, a6)
         if changed:
             self._apply_contacts()
         self._apply_force_limits(phases, tc)
@@ -310,13 +323,15 @@ class LocomotionPlanner:
         if self.sched.gait.name != "static_walk" or self.params.liftoff_margin <= 0.0:
             return False
         lead = self._ramp_time() + dt
-        ahead = self.sched.phases(self.clock + lead)
-        com = q[0:2] + self._com_offset_xy
+        phases = self._phases if self._phases is not None else self.sched.phases(self.clock)
+        com = None
         for leg in LEGS:
-            if not (self.stance[leg] and self._sched_stance[leg] and not ahead[leg].stance):
-                continue  # this leg does not start unloading within the next tick
-            if self.sched.phases(self.clock)[leg].time_to_liftoff < lead - dt:
-                continue  # already unloading
+            if not (self.stance[leg] and self._sched_stance[leg]):
+                continue
+            if not lead - dt <= phases[leg].time_to_liftoff < lead:
+                continue  # it does not start unloading within the next tick
+            if com is None:
+                com = q[0:2] + self._com_offset_xy
             others = [other for other in LEGS if other != leg and self.stance[other]]
             if len(others) != 3:
                 return True  # a foot is still in the air: wait
@@ -422,10 +437,13 @@ class LocomotionPlanner:
             tilt = np.array([-n[1], n[0], 0.0])  # ẑ × n
             st = math.sqrt(tilt[0] ** 2 + tilt[1] ** 2)
             self._tilt_R = rot_exp(tilt * (math.asin(min(st, 1.0)) / st)) if st > 1e-12 else np.eye(3)
-        R_ref = self._tilt_R @ self._yaw_R()
+        key = (self.yaw, id(self._tilt_R))
+        if key != self._quat_key:  # the orientation reference changes with yaw and terrain only
+            self._quat_key = key
+            self._quat_ref = quat_xyzw(self._tilt_R @ self._yaw_R())
+        quat = self._quat_ref
         vref = np.array([vel[0], vel[1], 0.0, 0.0, 0.0, self.cmd[2]])
         aref = np.array([acc[0], acc[1], 0.0, 0.0, 0.0, 0.0])
-        quat = quat_xyzw(R_ref)
         for name in ("base", "base_rot"):
             self.ctrl.set_task_reference(self.tasks[name], p_ref, quat, vref, aref)
 
