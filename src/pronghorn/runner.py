@@ -80,8 +80,13 @@ def run(cfg: RunConfig) -> RunResult:
     # physics step: a divisor of the control period, at most sim.timestep (≥ 1 kHz physics)
     n_sub = max(1, int(np.ceil(1.0 / (cfg.control_rate * params["sim.timestep"]) - 1e-9)))
     dt_sim = 1.0 / (cfg.control_rate * n_sub)
+    if params["sim.cone"] not in ("pyramidal", "elliptic"):
+        raise ValueError(f"sim.cone must be pyramidal or elliptic, got '{params['sim.cone']}'")
     contact = SimContactSettings(
-        timestep=dt_sim, noslip_iterations=params["sim.noslip_iterations"], friction=params["sim.friction"]
+        timestep=dt_sim,
+        noslip_iterations=params["sim.noslip_iterations"],
+        friction=params["sim.friction"],
+        cone=params["sim.cone"],
     )
     sim = Simulator(robot, scenario.scene(params), contact)
     ctrl = make_controller(

@@ -33,7 +33,7 @@ class SimContactSettings:
 
     timestep: float = 0.0005
     noslip_iterations: int = 10
-    cone: str = "pyramidal"
+    cone: str = "elliptic"
     impratio: float = 1.0
     friction: float = 0.8
 

@@ -24,7 +24,15 @@ CONTROLLER_DEFAULTS: dict[str, Any] = {
     "foot_kp": 400.0,
     "foot_kd": 40.0,
 }
-SIM_DEFAULTS: dict[str, Any] = {"friction": 0.8, "noslip_iterations": 10, "timestep": 0.0005}
+# Elliptic friction cones: MuJoCo's pyramidal cones let a loaded tripod of spheres creep down a
+# 30° slope at 4.6 mm/s with μ = 0.8 (force ratio 0.58), even with noslip; elliptic ones hold it
+# to 35° (tests/sim/test_friction_cone.py), as Coulomb friction does.
+SIM_DEFAULTS: dict[str, Any] = {
+    "friction": 0.8,
+    "noslip_iterations": 10,
+    "timestep": 0.0005,
+    "cone": "elliptic",
+}
 
 
 def shared_defaults() -> dict[str, dict[str, Any]]:
