@@ -96,3 +96,13 @@ def test_late_foot_starts_its_next_swing_when_the_schedule_says_so():
     d.update("LF", False, 0.5, 0.0, 0.5)
     assert d.update("LF", True, 0.0, 0.0, 0.0, clearance=0.1) == ContactState.LATE
     assert d.update("LF", False, 0.0, 0.0, 0.0, clearance=0.1) == ContactState.SWING
+
+
+def test_touchdown_needs_the_evidence_for_confirm_ticks():
+    d = ContactDetector(["LF"], DetectorParams(confirm_ticks=3))
+    d.update("LF", False, 0.5, 0.0, 0.5)
+    assert d.update("LF", True, 0.0, 80.0, 0.05) == ContactState.LATE  # one sample: not yet
+    assert d.update("LF", True, 0.0, 0.0, 0.05) == ContactState.LATE  # the spike is gone
+    for _ in range(2):
+        assert d.update("LF", True, 0.0, 80.0, 0.05) == ContactState.LATE
+    assert d.update("LF", True, 0.0, 80.0, 0.05) == ContactState.STANCE

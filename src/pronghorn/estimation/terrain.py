@@ -61,6 +61,39 @@ class TerrainEstimator:
             return
         self.plane = TerrainPlane(tuple(n), float(n @ pts.mean(axis=0)))
 
+    def local_height(self, x: float, y: float, radius: float = 0.2, min_spread: float = 0.05) -> float | None:
+        """Ground height at (x, y) from the recent footholds around it (see ``local_normal``).
+
+        The four-feet plane is wrong where the ground bends: at a ramp's crest it passes
+        above the ramp under the hind feet, which then aim for footholds in the air (measured:
+        10 cm). ``None`` when fewer than 3 footholds lie within ``radius`` or they spread less
+        than ``min_spread`` along their line.
+        """
+        fit = self._local_fit(np.array([x, y, 0.0]), radius, min_spread)
+        if fit is None:
+            return None
+        centre, g = fit
+        return float(centre[2] + g[0] * (x - centre[0]) + g[1] * (y - centre[1]))
+
+    def _local_fit(self, p: np.ndarray, radius: float, min_spread: float):
+        """(centroid, height gradient) of the footholds near p, or None."""
+        pts = [q for q in self._recent if math.hypot(q[0] - p[0], q[1] - p[1]) <= radius]
+        if len(pts) < 3:
+            return None
+        pts = np.array(pts)
+        centre = pts.mean(axis=0)
+        xy = pts[:, :2] - centre[:2]
+        w, vecs = np.linalg.eigh(xy.T @ xy)
+        if math.sqrt(w[-1] / len(pts)) * 2.0 < min_spread:
+            return None
+        u = vecs[:, -1]
+        n = np.asarray(self.plane.normal, dtype=float)
+        g = np.array([-n[0] / n[2], -n[1] / n[2]])  # the plane's height gradient
+        s = xy @ u
+        z = pts[:, 2] - pts[:, :2] @ g
+        b = float(s @ (z - z.mean()) / (s @ s))  # slope along u beyond the plane's
+        return centre, g + b * u
+
     def local_normal(self, p_W, radius: float = 0.2, min_spread: float = 0.05) -> np.ndarray | None:
         """Surface normal near a foothold from the recent footholds of all feet around it.
 
@@ -71,22 +104,10 @@ class TerrainEstimator:
         four-feet plane does. ``None`` when fewer than 3 footholds lie within ``radius`` or
         they spread less than ``min_spread`` [m].
         """
-        p = np.asarray(p_W, dtype=float)
-        pts = [q for q in self._recent if math.hypot(q[0] - p[0], q[1] - p[1]) <= radius]
-        if len(pts) < 3:
+        fit = self._local_fit(np.asarray(p_W, dtype=float), radius, min_spread)
+        if fit is None:
             return None
-        pts = np.array(pts)
-        xy = pts[:, :2] - pts[:, :2].mean(axis=0)
-        w, vecs = np.linalg.eigh(xy.T @ xy)
-        if math.sqrt(w[-1] / len(pts)) * 2.0 < min_spread:
-            return None
-        u = vecs[:, -1]
-        n = np.asarray(self.plane.normal, dtype=float)
-        g = np.array([-n[0] / n[2], -n[1] / n[2]])  # the plane's height gradient
-        s = xy @ u
-        z = pts[:, 2] - pts[:, :2] @ g
-        b = float(s @ (z - z.mean()) / (s @ s))  # slope along u beyond the plane's
-        g = g + b * u
+        g = fit[1]
         out = np.array([-g[0], -g[1], 1.0])
         return out / np.linalg.norm(out)
 

@@ -41,6 +41,7 @@ class DetectorParams:
     early_phase: float = 0.5  # earliest swing phase for an early touchdown
     off_ticks: int = 5
     clearance_tol: float = 0.015  # m, at the scheduled touchdown
+    confirm_ticks: int = 1  # consecutive ticks of contact evidence before a touchdown
     max_late_ticks: int = 200
 
 
@@ -51,9 +52,12 @@ class ContactDetector:
         self.params = params or DetectorParams()
         if not self.params.force_on > self.params.force_off >= 0:
             raise ValueError("contact thresholds need force_on > force_off >= 0")
+        if self.params.confirm_ticks < 1:
+            raise ValueError("confirm_ticks must be >= 1")
         self.state = dict.fromkeys(feet, ContactState.STANCE)
         self._low = dict.fromkeys(feet, 0)
         self._late = dict.fromkeys(feet, 0)
+        self._evidence = dict.fromkeys(feet, 0)
         self.max_late_ticks = self.params.max_late_ticks  # the planner sets it per gait
 
     def update(
@@ -96,6 +100,11 @@ class ContactDetector:
             clearance is not None and abs(clearance) <= p.clearance_tol and slow and force_n >= p.force_off
         )
         s = self.state[foot]
+        # touchdown evidence must last confirm_ticks: a single noisy force sample of a foot
+        # above a mis-estimated crest declared it down 6 cm in the air (measured)
+        evidence = touching or (arrived and scheduled_stance)
+        self._evidence[foot] = self._evidence[foot] + 1 if evidence else 0
+        confirmed = self._evidence[foot] >= p.confirm_ticks
         if s in (ContactState.STANCE, ContactState.LOST):
             if not scheduled_stance:
                 s = ContactState.SWING  # lift-off follows the schedule
@@ -107,14 +116,14 @@ class ContactDetector:
                 self._low[foot] = 0
                 s = ContactState.STANCE
         elif s == ContactState.SWING:
-            if touching and swing_phase >= p.early_phase:
+            if touching and confirmed and swing_phase >= p.early_phase:
                 s = ContactState.STANCE  # early touchdown
             elif scheduled_stance:
-                s = ContactState.STANCE if touching or arrived else ContactState.LATE
+                s = ContactState.STANCE if confirmed else ContactState.LATE
                 self._late[foot] = 0
         elif s == ContactState.LATE:
             self._late[foot] += 1
-            if touching or self._late[foot] >= self.max_late_ticks:
+            if confirmed or self._late[foot] >= self.max_late_ticks:
                 s = ContactState.STANCE
             elif not scheduled_stance:
                 s = ContactState.SWING  # its next swing began before it found the ground

@@ -87,7 +87,7 @@ class LocomotionPlanner:
         self.path_xy = self.ref_xy.copy()
         self.stance = dict.fromkeys(LEGS, True)
         self.swing: dict[str, tuple[np.ndarray, np.ndarray, float]] = {}
-        self.detector = ContactDetector(list(LEGS), detector)
+        self.detector = ContactDetector(list(LEGS), detector or DetectorParams(confirm_ticks=3))
         self.clock = 0.0  # schedule time; stops while a foot is late
         self.waiting = False
         self.holding = False  # the static walk waits for the CoM before unloading a foot
@@ -256,7 +256,13 @@ class LocomotionPlanner:
             # (the force estimate builds slowly there: the top-priority foot task lifts the body
             # instead, measured 10–30 N after 0.5 s while the reference was 7 cm below)
             ref = self._reach_ref.get(leg)
-            blocked = ref is not None and float(n @ (p_foot - ref)) > self.params.block_depth
+            # (with at least force_off: a leg stretched to its reach limit also stops short of its
+            # reference, in the air — measured on the slope's crest, 10 cm above the ramp)
+            blocked = (
+                ref is not None
+                and float(n @ (p_foot - ref)) > self.params.block_depth
+                and f_n >= self.detector.params.force_off
+            )
             state = self.detector.update(
                 leg, ph.stance, 1.0 if ph.stance else ph.swing_phase, f_n, speed, clearance, blocked
             )
@@ -349,6 +355,9 @@ class LocomotionPlanner:
         p1 = raibert_foothold(
             nominal, base_W, v_W, cmd_W, g.duty * g.period, g.swing_time, self.terrain.plane, reach=0.2
         )
+        local = self.terrain.local_height(p1[0], p1[1])
+        if local is not None:  # where the ground bends the footholds know better than the plane
+            p1[2] = local
         # sphere centre above the ground, aimed slightly into it so that a foot arriving
         # on time presses with a few newtons and the detector sees the contact at once
         p1 = p1 + self._normal * (self._radius[leg] - self.params.touchdown_depth)
