@@ -87,20 +87,44 @@ def test_cli_metrics_file_contract(tmp_path):
     assert set(doc["timing"]) >= {"tick_us_median", "tick_us_p99", "real_time_factor"}
 
 
-def test_walk_shortened_covers_the_distance_without_falling():
-    doc = run(RunConfig("walk", overrides=[("walk.distance", "0.5")])).document
+def _locomotion_targets(doc, distance):
+    """Issue 3's targets, computed from the run (EKF in the loop; the true state for metrics)."""
     m = doc["metrics"]
     assert doc["success"] and not doc["fell"], m
-    assert m["distance_m"] >= 0.45
+    assert m["estimator_in_loop"]
+    assert m["distance_m"] >= distance - max(0.05, 0.05 * distance)
+    assert m["max_stance_slip_m"] <= 0.02
+    assert m["est_pos_drift_m"] <= 0.05 * m["distance_m"]
+    assert m["est_rot_err_max_rad"] <= np.deg2rad(2.0)
     assert m["qp_failures"] == 0
+    return m
 
 
-def test_trot_5m_and_turn_in_place_on_the_true_state():
-    # The trot target with the EKF in the loop is not met yet; this pins what works:
-    # 5 m at 0.5 m/s, stop, 90° turn in place, on the simulator's true state.
-    doc = run(RunConfig("trot", overrides=[("trot.estimator_in_loop", "false")])).document
-    m = doc["metrics"]
-    assert doc["success"] and not doc["fell"], m
+def test_walk_shortened_meets_the_locomotion_targets():
+    doc = run(RunConfig("walk", overrides=[("walk.distance", "0.6")])).document
+    _locomotion_targets(doc, 0.6)
+
+
+def test_trot_shortened_and_turn_in_place_with_the_estimator_in_the_loop():
+    doc = run(RunConfig("trot", overrides=[("trot.distance", "1.5")])).document
+    m = _locomotion_targets(doc, 1.5)
     assert abs(m["yaw_err_rad"]) <= np.deg2rad(5.0)
-    assert m["distance_m"] >= 4.95
-    assert m["qp_failures"] == 0
+
+
+def test_slope_shortened_climbs_onto_the_platform():
+    # a 20° ramp 0.6 m long (0.21 m rise) from 0.5 m ahead
+    overrides = [("slope.start", "0.5"), ("slope.length", "0.6")]
+    doc = run(RunConfig("slope", overrides=overrides)).document
+    m = _locomotion_targets(doc, 0.5 + 0.6 * np.cos(np.deg2rad(20)) + 0.6)
+    assert m["climbed"]
+
+
+def test_bridge_shortened_crosses_the_ice_with_mu_lowered():
+    overrides = [("bridge.start", "0.5"), ("bridge.length", "0.8")]
+    doc = run(RunConfig("bridge", overrides=overrides)).document
+    m = _locomotion_targets(doc, 0.5 + 0.8 + 0.6)
+    assert (
+        m["crossed"]
+        and m["controller_mu"] == pytest.approx(0.2)
+        and m["bridge_friction"] == pytest.approx(0.2)
+    )

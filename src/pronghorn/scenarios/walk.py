@@ -82,7 +82,8 @@ class Walk(Scenario):
         for name in ("base", "base_rot"):
             ctx.ctrl.set_task_gains(self.planner.tasks[name], kp, kd)
         # swing-foot gains and shape are the gait's (a trot's 0.225 s swings need stiffer
-        # tracking: at 400/40 its feet landed moving sideways and slipped 30-45 mm)
+        # tracking: at 400/40 its feet landed moving sideways and slipped 30-45 mm, at 900/60
+        # up to 21 mm, at 1600/80 up to 9 mm)
         kp, kd = np.full(6, float(self._p(p, "swing_kp"))), np.full(6, float(self._p(p, "swing_kd")))
         for leg in LEGS:
             ctx.ctrl.set_task_gains(self.planner.tasks[leg], kp, kd)
@@ -340,8 +341,8 @@ class Trot(Walk):
                 "period": 0.5,
                 "duty": 0.55,
                 "step_height": 0.08,
-                "swing_kp": 900.0,
-                "swing_kd": 60.0,
+                "swing_kp": 1600.0,
+                "swing_kd": 80.0,
                 "horizontal_end": 0.7,
             }
         )
