@@ -42,6 +42,7 @@ class DetectorParams:
     off_ticks: int = 5
     clearance_tol: float = 0.015  # m, at the scheduled touchdown
     confirm_ticks: int = 1  # consecutive ticks of contact evidence before a touchdown
+    arrive_force: float = 10.0  # N, the force an on-time arrival needs (at least force_off)
     max_late_ticks: int = 200
 
 
@@ -97,7 +98,7 @@ class ContactDetector:
         # can be above the ground (a plane through feet on a ramp and before it is above the
         # ramp's foot), and a foot declared down in the air drops and slides (measured)
         arrived = (
-            clearance is not None and abs(clearance) <= p.clearance_tol and slow and force_n >= p.force_off
+            clearance is not None and abs(clearance) <= p.clearance_tol and slow and force_n >= p.arrive_force
         )
         s = self.state[foot]
         # touchdown evidence must last confirm_ticks: a single noisy force sample of a foot

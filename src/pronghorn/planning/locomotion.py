@@ -80,6 +80,7 @@ class LocomotionPlanner:
         self.anchor = {leg: np.array(kin.frame_pose(leg)[0]) for leg in LEGS}
         # nominal stance points relative to the base, in the base's yaw frame
         self.nominal_B = {leg: self._yaw_R().T @ (self.anchor[leg] - self.base_p) for leg in LEGS}
+        self._anchor_xy = {leg: (float(self.anchor[leg][0]), float(self.anchor[leg][1])) for leg in LEGS}
         for leg in LEGS:  # footholds are the ground points under the sphere centres
             self.terrain.add_foothold(leg, self.anchor[leg] - np.array([0.0, 0.0, robot.contact(leg).radius]))
         self.ref_xy = self.base_p[:2].copy()  # filtered base reference, its velocity, the commanded path
@@ -87,7 +88,11 @@ class LocomotionPlanner:
         self.path_xy = self.ref_xy.copy()
         self.stance = dict.fromkeys(LEGS, True)
         self.swing: dict[str, tuple[np.ndarray, np.ndarray, float]] = {}
-        self.detector = ContactDetector(list(LEGS), detector or DetectorParams(confirm_ticks=3))
+        # an on-time arrival needs 25 N: the eq. 12 estimate of a foot decelerating in the air
+        # reached 18 N over 3 ticks above a mis-estimated platform, 4 cm up (measured)
+        self.detector = ContactDetector(
+            list(LEGS), detector or DetectorParams(confirm_ticks=3, arrive_force=25.0)
+        )
         self.clock = 0.0  # schedule time; stops while a foot is late
         self.waiting = False
         self.holding = False  # the static walk waits for the CoM before unloading a foot
@@ -101,6 +106,7 @@ class LocomotionPlanner:
         self._quat_key = None
         self._quat_ref = _QUAT_ID
         self._v6, self._a6 = np.zeros(6), np.zeros(6)  # swing references (angular part zero)
+        self._f_max_sent: dict[int, float] = {}  # normal-force bounds the controller holds
         self._reach_ref: dict[str, np.ndarray] = {}  # reaching-down reference of late feet
         self._radius = {leg: robot.contact(leg).radius for leg in LEGS}
         self._normal = np.array([0.0, 0.0, 1.0])
@@ -271,6 +277,7 @@ class LocomotionPlanner:
                 self.ctrl.set_task_active(self.tasks[leg], False)
                 previous = self.anchor[leg]
                 self.anchor[leg] = p_foot
+                self._anchor_xy[leg] = (float(p_foot[0]), float(p_foot[1]))
                 self.swing.pop(leg, None)
                 self._reach_ref.pop(leg, None)
                 self.t_down[leg] = tc
@@ -341,7 +348,7 @@ class LocomotionPlanner:
             others = [other for other in LEGS if other != leg and self.stance[other]]
             if len(others) != 3:
                 return True  # a foot is still in the air: wait
-            tri = np.array([self.anchor[other][:2] for other in others])
+            tri = [self._anchor_xy[other] for other in others]
             inside = _closest_in_triangle(com, tri, self.params.liftoff_margin)
             if math.hypot(inside[0] - com[0], inside[1] - com[1]) > 1e-9:
                 return True
@@ -391,6 +398,7 @@ class LocomotionPlanner:
     def _apply_contacts(self) -> None:
         names = [leg for leg in LEGS if self.stance[leg]]
         self.ctrl.set_contacts(names)
+        self._f_max_sent = {}  # set_contacts lifts every bound
         if names:  # friction pyramids about each foot's surface normal
             self.ctrl.set_contact_normals(np.array([self.foot_normal[leg] for leg in names]))
 
@@ -400,13 +408,17 @@ class LocomotionPlanner:
         if ramp <= 0.0:
             return
         k = 0
+        sent = self._f_max_sent
         for leg in LEGS:
             if not self.stance[leg]:
                 continue
             load = (tc - self.t_down[leg]) / ramp
             unload = phases[leg].time_to_liftoff / ramp
             scale = min(load, unload)
-            self.ctrl.set_max_normal_force(k, self.weight * scale if scale < 1.0 else math.inf)
+            f_max = self.weight * scale if scale < 1.0 else math.inf
+            if sent.get(k) != f_max:  # one binding call per change, not per tick
+                self.ctrl.set_max_normal_force(k, f_max)
+                sent[k] = f_max
             k += 1
 
     def _base_reference(self, t, dt, phases, v_cmd_W) -> None:
@@ -420,7 +432,7 @@ class LocomotionPlanner:
         target = self.path_xy
         if self.sched.gait.name == "static_walk":
             nxt = min(LEGS, key=lambda leg: 0.0 if not self.stance[leg] else phases[leg].time_to_liftoff)
-            tri = np.array([self.anchor[leg][:2] for leg in LEGS if leg != nxt])
+            tri = [self._anchor_xy[leg] for leg in LEGS if leg != nxt]
             # the CoM, not the base origin, goes into the triangle: it sits 7 cm below the
             # base, 2.4 cm downhill of it on a 20° slope
             off = self._com_offset_xy
@@ -432,15 +444,19 @@ class LocomotionPlanner:
                 v_path = 0.0 * v_path
                 target = clamped - off
         w = self.params.shift_omega
-        vel = self.ref_vel
-        acc = w * w * (target - self.ref_xy) + 2 * w * (v_path - vel)
-        vel = vel + acc * dt
-        self.ref_xy = self.ref_xy + vel * dt
-        self.ref_vel = vel
+        (rx, ry), (vx, vy) = self.ref_xy.tolist(), self.ref_vel.tolist()  # floats: every tick
+        tx, ty = float(target[0]), float(target[1])
+        fx, fy = float(v_path[0]), float(v_path[1])
+        ax = w * w * (tx - rx) + 2 * w * (fx - vx)
+        ay = w * w * (ty - ry) + 2 * w * (fy - vy)
+        vx, vy = vx + ax * dt, vy + ay * dt
+        rx, ry = rx + vx * dt, ry + vy * dt
+        self.ref_xy = np.array([rx, ry])
+        self.ref_vel = np.array([vx, vy])
         n = self._normal
         # base origin at base_height along the normal above the terrain point under it
-        z = self.terrain.plane.height(self.ref_xy[0], self.ref_xy[1]) + self.params.base_height / n[2]
-        p_ref = np.array([self.ref_xy[0], self.ref_xy[1], z])
+        z = self.terrain.plane.height(rx, ry) + self.params.base_height / n[2]
+        p_ref = np.array([rx, ry, z])
         if n is not self._tilt_for:  # the tilt changes only with the terrain estimate
             self._tilt_for = n
             tilt = np.array([-n[1], n[0], 0.0])  # ẑ × n
@@ -451,8 +467,8 @@ class LocomotionPlanner:
             self._quat_key = key
             self._quat_ref = quat_xyzw(self._tilt_R @ self._yaw_R())
         quat = self._quat_ref
-        vref = np.array([vel[0], vel[1], 0.0, 0.0, 0.0, self.cmd[2]])
-        aref = np.array([acc[0], acc[1], 0.0, 0.0, 0.0, 0.0])
+        vref = np.array([vx, vy, 0.0, 0.0, 0.0, self.cmd[2]])
+        aref = np.array([ax, ay, 0.0, 0.0, 0.0, 0.0])
         for name in ("base", "base_rot"):
             self.ctrl.set_task_reference(self.tasks[name], p_ref, quat, vref, aref)
 
@@ -479,7 +495,7 @@ def _closest_in_triangle(p: np.ndarray, tri: np.ndarray, margin: float) -> np.nd
     incentre by (r − margin)/r, r the in-radius (the incentre is r away from all edges).
     Plain floats: this runs every control tick.
     """
-    (ax, ay), (bx, by), (cx, cy) = tri.tolist()
+    (ax, ay), (bx, by), (cx, cy) = tri.tolist() if isinstance(tri, np.ndarray) else tri
     px, py = float(p[0]), float(p[1])
     la = math.hypot(bx - cx, by - cy)  # side opposite vertex a
     lb = math.hypot(cx - ax, cy - ay)
