@@ -134,10 +134,10 @@ class LocomotionPlanner:
         Raises:
             ValueError: On NaN/Inf (the last valid command is kept).
         """
-        key = (vx, vy, wz, self.limits)
-        if key != self._last_raw:  # validate and clamp only when the command or limits change
+        last = self._last_raw  # validate and clamp only when the command or the limits change
+        if last is None or last[3] is not self.limits or (vx, vy, wz) != last[:3]:
             self.cmd, self.cmd_clamped = clamp_command([vx, vy, wz], self.limits)
-            self._last_raw = key
+            self._last_raw = (vx, vy, wz, self.limits)
         return self.cmd_clamped
 
     def request_gait(self, gait: Gait) -> None:

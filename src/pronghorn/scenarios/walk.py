@@ -108,6 +108,7 @@ class Walk(Scenario):
         self._speed, self._ramp = self._p(p, "speed"), self._p(p, "ramp_s")
         self._turning = self._p(p, "turn_deg") != 0.0
         self._turn_rate = float(np.sign(self._p(p, "turn_deg"))) * self._p(p, "turn_rate")
+        self._t_update = 0.0
 
     def command(self, params, t) -> tuple[float, float, float]:
         """Velocity command (v_x, v_y, ω_z) at time t: start, walk the distance, settle, turn.
@@ -149,12 +150,13 @@ class Walk(Scenario):
             self.planner.request_gait(GAITS["stand"]())
             self._stopping = True
         self.planner.update(t, self._dt, q, v)
-        ctx.contacts = [leg for leg in LEGS if self.planner.stance[leg]]
-        self._moving = (
-            self._phase == "move" and t >= self._times[0] + self._ramp and self.planner.cmd[0] >= self._speed
-        )
+        self._t_update = t
 
     def observe(self, ctx: Context, t) -> None:
+        # bookkeeping for the metrics and the recorder, outside the timed control tick
+        ctx.contacts = [leg for leg in LEGS if self.planner.stance[leg]]
+        cruising = self.planner.cmd[0] >= self._speed
+        self._moving = self._phase == "move" and self._t_update >= self._times[0] + self._ramp and cruising
         sim = ctx.sim
         self._reading = self.sensors.read()
         if not self._p(ctx.params, "estimator_in_loop"):
