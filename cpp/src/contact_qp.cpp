@@ -111,16 +111,15 @@ void friction_rows(QpProblemBuffers& p, int c, int row0, int col0, const Vec3& n
   }
   (void)c;
 }
-}  // namespace
 
-namespace {
+// w (I − n nᵀ): the Hessian block of ½ w ‖(I − n nᵀ) λ_c‖², one contact's tangential force cost.
+Mat3 tangential_block(const Vec3& n, double w) { return w * (Mat3::Identity() - n * n.transpose()); }
+
 // H[off + 3c .. , off + 3c ..] += w (I − n_c n_cᵀ) for every contact c.
 void add_tangential_weight(Eigen::MatrixXd& H, int off, int k, const BMat<kMaxContacts, 3>& normals, double w) {
   if (w <= 0.0) return;
-  for (int c = 0; c < k; ++c) {
-    const Vec3 n = normals.row(c).transpose();
-    H.block<3, 3>(off + 3 * c, off + 3 * c).noalias() += w * (Mat3::Identity() - n * n.transpose());
-  }
+  for (int c = 0; c < k; ++c)
+    H.block<3, 3>(off + 3 * c, off + 3 * c) += tangential_block(normals.row(c).transpose(), w);
 }
 }  // namespace
 
@@ -164,10 +163,7 @@ bool ContactQp::structured_equality(int k, const BMat<kMaxContactDim, kMaxNv>& J
     }
     Mat3 H = Jcc[c] * Jcc[c].transpose();
     H.diagonal().array() += s.eps_lambda;
-    if (s.tangential_weight > 0.0) {
-      const Vec3 n = normals.row(c).transpose();
-      H.noalias() += s.tangential_weight * (Mat3::Identity() - n * n.transpose());
-    }
+    if (s.tangential_weight > 0.0) H += tangential_block(normals.row(c).transpose(), s.tangential_weight);
     Hinv[c] = H.inverse();
     const Mat36 Jb = Jc.block<3, 6>(3 * c, 0);
     HiAt[c] = Hinv[c] * Jb;

@@ -3,19 +3,6 @@
 import numpy as np
 import pytest
 
-from pronghorn import _core
-from pronghorn.control import core_model, make_controller
-from pronghorn.planning.locomotion import LocomotionPlanner
-
-
-@pytest.fixture
-def planner(robot):
-    kin = _core.Kinematics(core_model(robot))
-    q = np.zeros(19)
-    q[2], q[6] = 0.54, 1.0
-    q[7:] = robot.q_stand
-    return LocomotionPlanner(robot, make_controller(robot), kin, q)
-
 
 def test_parameters_change_at_runtime(planner):
     planner.set(mu=0.2, velocity=(0.1, 0.0, 0.0), step_height=0.1, gait="static_walk", base_height=0.45)

@@ -5,22 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from pronghorn import _core
-from pronghorn.control import core_model, make_controller
 from pronghorn.planning.footstep import TerrainPlane
-from pronghorn.planning.locomotion import LEGS, LocomotionPlanner
+from pronghorn.planning.locomotion import LEGS
 
 SLOPE = math.radians(20.0)
 P_PREV = np.array([0.35, 0.25, 0.02])
-
-
-@pytest.fixture
-def planner(robot):
-    kin = _core.Kinematics(core_model(robot))
-    q = np.zeros(19)
-    q[2], q[6] = 0.54, 1.0
-    q[7:] = robot.q_stand
-    return LocomotionPlanner(robot, make_controller(robot), kin, q)
 
 
 def _inclination(n):

@@ -15,7 +15,34 @@ import numpy as np
 
 from pronghorn.planning.footstep import TerrainPlane
 
-__all__ = ["TerrainEstimator"]
+__all__ = ["TerrainEstimator", "gradient_normal", "line_fit"]
+
+
+def line_fit(points: np.ndarray, plane_normal, min_spread: float):
+    """(centroid, height gradient) of footholds that lie roughly along a line, or None.
+
+    z is regressed on the coordinate along the points' principal direction; the slope across
+    it comes from the plane with normal ``plane_normal``. ``None`` when the points spread less
+    than ``min_spread`` along their line (for two points: closer than ``min_spread``).
+    """
+    centre = points.mean(axis=0)
+    xy = points[:, :2] - centre[:2]
+    w, vecs = np.linalg.eigh(xy.T @ xy)
+    if math.sqrt(w[-1] / len(points)) * 2.0 < min_spread:
+        return None
+    u = vecs[:, -1]
+    n = np.asarray(plane_normal, dtype=float)
+    g = np.array([-n[0] / n[2], -n[1] / n[2]])  # the plane's height gradient
+    s = xy @ u
+    z = points[:, 2] - points[:, :2] @ g
+    b = float(s @ (z - z.mean()) / (s @ s))  # slope along u beyond the plane's
+    return centre, g + b * u
+
+
+def gradient_normal(g) -> np.ndarray:
+    """Unit normal (pointing up) of the surface z = g · (x, y) + c."""
+    out = np.array([-g[0], -g[1], 1.0])
+    return out / np.linalg.norm(out)
 
 
 class TerrainEstimator:
@@ -80,19 +107,7 @@ class TerrainEstimator:
         pts = [q for q in self._recent if math.hypot(q[0] - p[0], q[1] - p[1]) <= radius]
         if len(pts) < 3:
             return None
-        pts = np.array(pts)
-        centre = pts.mean(axis=0)
-        xy = pts[:, :2] - centre[:2]
-        w, vecs = np.linalg.eigh(xy.T @ xy)
-        if math.sqrt(w[-1] / len(pts)) * 2.0 < min_spread:
-            return None
-        u = vecs[:, -1]
-        n = np.asarray(self.plane.normal, dtype=float)
-        g = np.array([-n[0] / n[2], -n[1] / n[2]])  # the plane's height gradient
-        s = xy @ u
-        z = pts[:, 2] - pts[:, :2] @ g
-        b = float(s @ (z - z.mean()) / (s @ s))  # slope along u beyond the plane's
-        return centre, g + b * u
+        return line_fit(np.array(pts), self.plane.normal, min_spread)
 
     def local_normal(self, p_W, radius: float = 0.2, min_spread: float = 0.05) -> np.ndarray | None:
         """Surface normal near a foothold from the recent footholds of all feet around it.
@@ -107,9 +122,7 @@ class TerrainEstimator:
         fit = self._local_fit(np.asarray(p_W, dtype=float), radius, min_spread)
         if fit is None:
             return None
-        g = fit[1]
-        out = np.array([-g[0], -g[1], 1.0])
-        return out / np.linalg.norm(out)
+        return gradient_normal(fit[1])
 
     @property
     def slope_rad(self) -> float:

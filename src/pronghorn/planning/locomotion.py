@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pronghorn.estimation.terrain import TerrainEstimator
+from pronghorn.estimation.terrain import TerrainEstimator, gradient_normal, line_fit
 from pronghorn.planning.contact import ContactDetector, ContactState, DetectorParams
 from pronghorn.planning.footstep import VelocityLimits, clamp_command, raibert_foothold
 from pronghorn.planning.gait import GAITS, Gait, GaitScheduler, swing_profile
@@ -26,7 +26,6 @@ from pronghorn.scenarios.base import quat_xyzw, rot_exp
 __all__ = ["LocomotionPlanner", "LocomotionParams"]
 
 LEGS = ("LF", "LH", "RF", "RH")
-ZERO6 = np.zeros(6)
 
 
 @dataclass
@@ -309,7 +308,7 @@ class LocomotionPlanner:
         if changed:
             self._apply_contacts()
         self._apply_force_limits(phases, tc)
-        self._base_reference(t, dt, phases, v_cmd_W)
+        self._base_reference(dt, phases, v_cmd_W)
 
     def estimator_contacts(self) -> list[bool]:
         """Feet the state estimator may treat as fixed, in ``LEGS`` order.
@@ -383,17 +382,8 @@ class LocomotionPlanner:
         the foot slid off). The foot's own step measures the slope along its direction;
         the plane gives the slope across it.
         """
-        n = self._normal
-        d = p_new - p_prev
-        run = math.hypot(d[0], d[1])
-        if run < self.params.step_normal_min:
-            return n.copy()
-        ux, uy = d[0] / run, d[1] / run
-        gx, gy = -n[0] / n[2], -n[1] / n[2]  # the plane's height gradient
-        along = d[2] / run - (gx * ux + gy * uy)
-        gx, gy = gx + along * ux, gy + along * uy
-        out = np.array([-gx, -gy, 1.0])
-        return out / np.linalg.norm(out)
+        fit = line_fit(np.array([p_prev, p_new], dtype=float), self._normal, self.params.step_normal_min)
+        return self._normal.copy() if fit is None else gradient_normal(fit[1])
 
     def _apply_contacts(self) -> None:
         names = [leg for leg in LEGS if self.stance[leg]]
@@ -421,7 +411,7 @@ class LocomotionPlanner:
                 sent[k] = f_max
             k += 1
 
-    def _base_reference(self, t, dt, phases, v_cmd_W) -> None:
+    def _base_reference(self, dt, phases, v_cmd_W) -> None:
         # The commanded path moves a "nominal" point; in a static walk the base target is the
         # point of the next support triangle, shrunk by the margin, closest to it; a critically
         # damped second-order filter makes the reference smooth (velocity and acceleration).
@@ -474,7 +464,6 @@ class LocomotionPlanner:
 
 
 _QUAT_ID = np.array([0.0, 0.0, 0.0, 1.0])
-ZERO3 = np.zeros(3)
 
 
 def _quat_matrix(quat: np.ndarray) -> np.ndarray:

@@ -44,6 +44,15 @@ def _box(spec, name, centre, half, friction, quat=(1, 0, 0, 0), priority=0, rgba
     )
 
 
+def _feet_stand_beyond(ctx: Context, x: float, height: float) -> bool:
+    """Whether all four feet stand, at the end of the run, past x on ground at ``height``."""
+    feet = ctx.series("feet")[-1]
+    radius = [ctx.robot.contact(leg).radius for leg in LEGS]
+    return bool(
+        all(f[0] > x + 0.02 and abs(f[2] - height - r) < 0.02 for f, r in zip(feet, radius, strict=True))
+    )
+
+
 class Slope(Walk):
     name = "slope"
     description = "static walk up a 20° slope (slope.deg) onto a platform"
@@ -102,10 +111,7 @@ class Slope(Walk):
     def evaluate(self, ctx: Context):
         metrics, ok = super().evaluate(ctx)
         _, _, x1, rise = self._geometry(ctx.params)
-        feet = ctx.series("feet")[-1]
-        radius = [ctx.robot.contact(leg).radius for leg in LEGS]
-        on = [f[0] > x1 + 0.02 and abs(f[2] - rise - r) < 0.02 for f, r in zip(feet, radius, strict=True)]
-        metrics["climbed"] = bool(all(on))
+        metrics["climbed"] = _feet_stand_beyond(ctx, x1, rise)
         metrics["slope_deg"] = float(self._p(ctx.params, "deg"))
         metrics["terrain_slope_est_deg"] = float(np.degrees(np.max(ctx.series("terrain_slope"))))
         return metrics, bool(ok and metrics["climbed"])
@@ -185,8 +191,7 @@ class Bridge(Walk):
     def evaluate(self, ctx: Context):
         metrics, ok = super().evaluate(ctx)
         _, x1 = self._span(ctx.params)
-        feet = ctx.series("feet")[-1]
-        metrics["crossed"] = bool(np.all(feet[:, 0] > x1 + 0.02) and np.all(np.abs(feet[:, 2] - 0.03) < 0.02))
+        metrics["crossed"] = _feet_stand_beyond(ctx, x1, 0.0)
         metrics["bridge_friction"] = float(self._p(ctx.params, "friction"))
         metrics["controller_mu"] = float(self._p(ctx.params, "controller_mu"))
         return metrics, bool(ok and metrics["crossed"])
