@@ -1,8 +1,10 @@
 import numpy as np
 import pytest
 
-from pronghorn.control import core_model
+from pronghorn import _core
+from pronghorn.control import core_model, make_controller
 from pronghorn.model import load_robot
+from pronghorn.planning.locomotion import LocomotionPlanner
 
 
 @pytest.fixture(scope="session")
@@ -23,3 +25,13 @@ def random_state(robot, rng, base_z=0.55):
     q[7:] = robot.q_stand + 0.3 * rng.standard_normal(12)
     v = rng.standard_normal(18)
     return q, v
+
+
+@pytest.fixture
+def planner(robot):
+    """A locomotion planner for ANYmal C standing at 0.54 m, with a fresh controller."""
+    kin = _core.Kinematics(core_model(robot))
+    q = np.zeros(19)
+    q[2], q[6] = 0.54, 1.0
+    q[7:] = robot.q_stand
+    return LocomotionPlanner(robot, make_controller(robot), kin, q)
