@@ -22,8 +22,10 @@ list(APPEND CMAKE_PREFIX_PATH "${CMEEL_PREFIX}")
 find_package(pinocchio REQUIRED)
 find_package(proxsuite REQUIRED)
 
-# The core: four translation units (Pinocchio, Eigen-only maths, proxsuite, the EKF).
-add_library(pronghorn_core STATIC cpp/src/robot_model.cpp cpp/src/wbc.cpp cpp/src/contact_qp.cpp cpp/src/ekf.cpp)
+# The core: five translation units (Pinocchio, Eigen-only maths, proxsuite, the EKF, the
+# planner's per-tick path).
+add_library(pronghorn_core STATIC cpp/src/robot_model.cpp cpp/src/wbc.cpp cpp/src/contact_qp.cpp cpp/src/ekf.cpp
+                                  cpp/src/locomotion.cpp)
 target_include_directories(pronghorn_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
 target_link_libraries(pronghorn_core PUBLIC pinocchio::pinocchio_default pinocchio::pinocchio_parsers
                                             proxsuite::proxsuite)

@@ -4,6 +4,7 @@
 #include <nanobind/eigen/dense.h>
 #include <nanobind/nanobind.h>
 #include <nanobind/stl/array.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/shared_ptr.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
@@ -14,6 +15,7 @@
 
 #include "pronghorn/controller.hpp"
 #include "pronghorn/ekf.hpp"
+#include "pronghorn/locomotion.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -96,6 +98,25 @@ void raise_if(EkfStatus s, const LeggedEkf& f) {
   if (s != EkfStatus::kOk) throw nb::value_error(f.error());
 }
 
+GaitSpec gait_spec(int kind, double period, double duty, const std::array<double, kLegs>& offsets, double step_height) {
+  if (kind < 0 || kind > 2) throw nb::value_error("gait kind must be 0 (stand), 1 (static_walk) or 2 (trot)");
+  if (!(std::isfinite(period) && period > 0.0)) throw nb::value_error("gait period must be > 0");
+  if (!(std::isfinite(duty) && duty > 0.0 && duty <= 1.0)) throw nb::value_error("gait duty must be in (0, 1]");
+  if (!(std::isfinite(step_height) && step_height >= 0.0)) throw nb::value_error("step height must be >= 0");
+  for (double o : offsets)
+    if (!(o >= 0.0 && o < 1.0)) throw nb::value_error("gait offsets must be four fractions in [0, 1)");
+  return {static_cast<GaitKind>(kind), period, duty, offsets, step_height};
+}
+
+int leg_or_raise(int leg) {
+  if (leg < 0 || leg >= kLegs) throw nb::value_error("leg index must be 0..3 (LF, LH, RF, RH)");
+  return leg;
+}
+
+std::tuple<bool, double, double> phase_tuple(const FootPhase& p) {
+  return {p.stance, p.swing_phase, p.time_to_liftoff};
+}
+
 }  // namespace
 
 NB_MODULE(_core, m) {
@@ -156,6 +177,13 @@ NB_MODULE(_core, m) {
             e.model->compute(q, v, *e.data);
           },
           "q"_a, "v"_a)
+      .def(
+          "compute_motion",
+          [](Evaluator& e, const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v) {
+            check_state(*e.model, q, v);
+            e.model->compute_motion(q, v, *e.data);
+          },
+          "q"_a, "v"_a, "Placements and velocities only (frame_pose, frame_velocity); what the planner's tick uses.")
       .def("mass_matrix", [](Evaluator& e) { return Eigen::MatrixXd(e.model->mass_matrix(*e.data)); })
       .def("nonlinear_effects", [](Evaluator& e) { return Eigen::VectorXd(e.model->nonlinear_effects(*e.data)); })
       .def(
@@ -412,4 +440,203 @@ NB_MODULE(_core, m) {
       .def("hierarchy_residual", [](const WholeBodyController& c) { return Eigen::MatrixXd(c.hierarchy_residual()); })
       .def("constrained_inverse_inertia",
            [](const WholeBodyController& c) { return Eigen::MatrixXd(c.constrained_inverse_inertia()); });
+  // ---- the locomotion planner's per-tick path (pronghorn.planning.locomotion) ----
+  m.def(
+      "gait_phases",
+      [](int kind, double period, double duty, const std::array<double, kLegs>& offsets, double step_height, double t0,
+         double t) {
+        const auto ph = gait_phases(gait_spec(kind, period, duty, offsets, step_height), t0, t);
+        std::vector<std::tuple<bool, double, double>> out;
+        for (const auto& p : ph) out.push_back(phase_tuple(p));
+        return out;
+      },
+      "kind"_a, "period"_a, "duty"_a, "offsets"_a, "step_height"_a, "t0"_a, "t"_a,
+      "(stance, swing_phase, time_to_liftoff) of each leg (LF, LH, RF, RH); see GaitScheduler.phases.");
+  m.def(
+      "swing_profile",
+      [](const Eigen::Vector3d& p0, const Eigen::Vector3d& p1, double height, double s, double duration,
+         double horizontal_end) {
+        if (!(duration > 0.0)) throw nb::value_error("swing duration must be > 0");
+        if (!(horizontal_end > 0.0 && horizontal_end <= 1.0)) throw nb::value_error("horizontal_end must be in (0, 1]");
+        const SwingSample x = swing_profile(p0, p1, height, s, duration, horizontal_end);
+        return std::make_tuple(Eigen::Vector3d(x.pos), Eigen::Vector3d(x.vel), Eigen::Vector3d(x.acc));
+      },
+      "p0"_a, "p1"_a, "height"_a, "s"_a, "duration"_a, "horizontal_end"_a = 1.0);
+  m.def(
+      "closest_in_triangle",
+      [](const Eigen::Vector2d& p, const Eigen::Matrix<double, 3, 2>& tri, double margin) {
+        bool inside = false;
+        const std::array<Eigen::Vector2d, 3> t{tri.row(0).transpose(), tri.row(1).transpose(), tri.row(2).transpose()};
+        const Eigen::Vector2d c = closest_in_triangle(p, t, margin, &inside);
+        return std::make_tuple(Eigen::Vector2d(c), inside);
+      },
+      "p"_a, "triangle"_a, "margin"_a, "(closest point inside the shrunk triangle, whether p was inside).");
+
+  nb::class_<DetectorParams>(m, "ContactDetectorParams", "Thresholds of ContactDetector (see DetectorParams).")
+      .def(nb::init<>())
+      .def_rw("force_on", &DetectorParams::force_on)
+      .def_rw("force_off", &DetectorParams::force_off)
+      .def_rw("speed_max", &DetectorParams::speed_max)
+      .def_rw("early_phase", &DetectorParams::early_phase)
+      .def_rw("off_ticks", &DetectorParams::off_ticks)
+      .def_rw("clearance_tol", &DetectorParams::clearance_tol)
+      .def_rw("confirm_ticks", &DetectorParams::confirm_ticks)
+      .def_rw("arrive_force", &DetectorParams::arrive_force)
+      .def_rw("max_late_ticks", &DetectorParams::max_late_ticks);
+
+  nb::class_<ContactDetector>(m, "ContactDetector", "The touchdown state machine of pronghorn.planning.contact.")
+      .def(nb::init<const DetectorParams&>(), "params"_a)
+      .def(
+          "update",
+          [](ContactDetector& d, int foot, bool scheduled, double phase, double force, double speed,
+             std::optional<double> clearance, bool blocked) {
+            return static_cast<int>(d.update(leg_or_raise(foot), scheduled, phase, force, speed, clearance.has_value(),
+                                             clearance.value_or(0.0), blocked));
+          },
+          "foot"_a, "scheduled_stance"_a, "swing_phase"_a, "force_n"_a, "speed"_a, "clearance"_a = nb::none(),
+          "blocked"_a = false, "New state: 0 swing, 1 stance, 2 late, 3 lost.")
+      .def_rw("max_late_ticks", &ContactDetector::max_late_ticks);
+
+  nb::class_<LocomotionCoreParams>(m, "LocomotionCoreParams", "The per-tick parameters (see LocomotionParams).")
+      .def(nb::init<>())
+      .def_rw("base_height", &LocomotionCoreParams::base_height)
+      .def_rw("shift_omega", &LocomotionCoreParams::shift_omega)
+      .def_rw("margin", &LocomotionCoreParams::margin)
+      .def_rw("liftoff_margin", &LocomotionCoreParams::liftoff_margin)
+      .def_rw("load_ramp_max", &LocomotionCoreParams::load_ramp_max)
+      .def_rw("reach_speed", &LocomotionCoreParams::reach_speed)
+      .def_rw("reach_depth", &LocomotionCoreParams::reach_depth)
+      .def_rw("block_depth", &LocomotionCoreParams::block_depth)
+      .def_rw("late_wait_s", &LocomotionCoreParams::late_wait_s)
+      .def_rw("late_wait_trot_s", &LocomotionCoreParams::late_wait_trot_s)
+      .def_rw("horizontal_end", &LocomotionCoreParams::horizontal_end)
+      .def_rw("settle_s", &LocomotionCoreParams::settle_s);
+
+  nb::class_<LocomotionCore>(m, "LocomotionCore",
+                             "The planner's per-tick path: begin → start_swing per lift-off → track → finish.")
+      .def(
+          "__init__",
+          [](LocomotionCore* self, std::shared_ptr<RobotModel> model, WholeBodyController& ctrl,
+             const std::vector<std::string>& feet, const std::array<double, kLegs>& radius,
+             const std::array<int, kLegs>& foot_tasks, int base_task, int base_rot_task, double weight,
+             const DetectorParams& detector, const Eigen::Matrix<double, kLegs, 3>& anchors, double yaw,
+             const Eigen::Vector2d& base_xy) {
+            if (feet.size() != kLegs) throw nb::value_error("four feet (LF, LH, RF, RH)");
+            LocomotionSetup setup;
+            for (int i = 0; i < kLegs; ++i) {
+              const int pt = model->point_index(feet[static_cast<std::size_t>(i)]);
+              if (pt < 0)
+                throw nb::value_error(("unknown contact point '" + feet[static_cast<std::size_t>(i)] + "'").c_str());
+              setup.foot_frames[static_cast<std::size_t>(i)] = model->point_frame(pt);
+              const double r = radius[static_cast<std::size_t>(i)];
+              if (!(std::isfinite(r) && r >= 0.0)) throw nb::value_error("foot radii must be finite and >= 0");
+              setup.radius[static_cast<std::size_t>(i)] = r;  // the sphere's, also with a fixed-centre model
+            }
+            for (int t : foot_tasks)
+              if (t < 0 || t >= ctrl.num_tasks()) throw nb::value_error("foot task index out of range");
+            if (base_task < 0 || base_task >= ctrl.num_tasks() || base_rot_task < 0 ||
+                base_rot_task >= ctrl.num_tasks())
+              throw nb::value_error("base task index out of range");
+            if (!(std::isfinite(weight) && weight > 0.0)) throw nb::value_error("weight must be > 0");
+            setup.foot_tasks = foot_tasks;
+            setup.base_task = base_task;
+            setup.base_rot_task = base_rot_task;
+            setup.weight = weight;
+            std::array<Vec3, kLegs> a;
+            for (int i = 0; i < kLegs; ++i) a[static_cast<std::size_t>(i)] = anchors.row(i).transpose();
+            new (self) LocomotionCore(model, &ctrl, setup, detector, a, yaw, base_xy);
+          },
+          "model"_a, "ctrl"_a, "feet"_a, "radius"_a, "foot_tasks"_a, "base_task"_a, "base_rot_task"_a, "weight"_a,
+          "detector"_a, "anchors"_a, "yaw"_a, "base_xy"_a, nb::keep_alive<1, 3>())
+      .def_rw("params", &LocomotionCore::params)
+      .def(
+          "set_gait",
+          [](LocomotionCore& c, int kind, double period, double duty, const std::array<double, kLegs>& offsets,
+             double step_height, double t0) { c.set_gait(gait_spec(kind, period, duty, offsets, step_height), t0); },
+          "kind"_a, "period"_a, "duty"_a, "offsets"_a, "step_height"_a, "t0"_a)
+      .def(
+          "request_gait",
+          [](LocomotionCore& c, int kind, double period, double duty, const std::array<double, kLegs>& offsets,
+             double step_height) { c.request_gait(gait_spec(kind, period, duty, offsets, step_height)); },
+          "kind"_a, "period"_a, "duty"_a, "offsets"_a, "step_height"_a)
+      .def("clear_request", &LocomotionCore::clear_request)
+      .def(
+          "set_command",
+          [](LocomotionCore& c, const Eigen::Vector3d& cmd) {
+            if (!cmd.allFinite()) throw nb::value_error("velocity command contains NaN or Inf");
+            c.set_command(cmd);
+          },
+          "cmd"_a)
+      .def(
+          "set_terrain",
+          [](LocomotionCore& c, const Eigen::Vector3d& plane_normal, double offset, const Eigen::Vector3d& normal) {
+            if (!plane_normal.allFinite() || !normal.allFinite() || !std::isfinite(offset) || plane_normal.z() < 0.1 ||
+                normal.z() < 0.1)
+              throw nb::value_error("terrain normals must be finite and point up");
+            c.set_terrain(plane_normal, offset, normal);
+          },
+          "plane_normal"_a, "plane_offset"_a, "normal"_a)
+      .def("contacts_reset", &LocomotionCore::contacts_reset)
+      .def(
+          "begin",
+          [](LocomotionCore& c, const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v,
+             double dt) {
+            if (q.size() < 7 || v.size() < 6 || !q.allFinite() || !v.allFinite())
+              throw nb::value_error("q and v must be finite robot states");
+            if (!(dt > 0.0 && dt < 1.0)) throw nb::value_error("dt must be in (0, 1) s");
+            return c.begin(q, v, dt);
+          },
+          "q"_a, "v"_a, "dt"_a, "Bits 0–3: legs lifting off now; bit 4: a requested gait took effect.")
+      .def(
+          "start_swing",
+          [](LocomotionCore& c, int leg, const Eigen::Vector3d& p1) {
+            if (!p1.allFinite()) throw nb::value_error("foothold contains NaN or Inf");
+            c.start_swing(leg_or_raise(leg), p1);
+          },
+          "leg"_a, "foothold"_a)
+      .def("track", &LocomotionCore::track, "dt"_a, "Bits 0–3: legs that touched down.")
+      .def("finish", &LocomotionCore::finish, "dt"_a)
+      .def_prop_ro("clock", &LocomotionCore::clock)
+      .def_prop_ro("yaw", &LocomotionCore::yaw)
+      .def_prop_ro("tick_yaw", &LocomotionCore::tick_yaw)
+      .def_prop_ro("waiting", &LocomotionCore::waiting)
+      .def_prop_ro("holding", &LocomotionCore::holding)
+      .def_prop_ro("gait_kind", [](const LocomotionCore& c) { return static_cast<int>(c.gait().kind); })
+      .def_prop_ro("gait_t0", &LocomotionCore::gait_t0)
+      .def_prop_ro("has_pending", &LocomotionCore::has_pending)
+      .def_prop_ro("stance",
+                   [](const LocomotionCore& c) {
+                     std::array<bool, kLegs> out{};
+                     for (int i = 0; i < kLegs; ++i) out[static_cast<std::size_t>(i)] = c.stance(i);
+                     return out;
+                   })
+      .def_prop_ro("t_down",
+                   [](const LocomotionCore& c) {
+                     std::array<double, kLegs> out{};
+                     for (int i = 0; i < kLegs; ++i) out[static_cast<std::size_t>(i)] = c.t_down(i);
+                     return out;
+                   })
+      .def("anchor", [](const LocomotionCore& c, int leg) { return Eigen::Vector3d(c.anchor(leg_or_raise(leg))); })
+      .def("foot_position",
+           [](const LocomotionCore& c, int leg) { return Eigen::Vector3d(c.foot_position(leg_or_raise(leg))); })
+      .def("phase", [](const LocomotionCore& c, int leg) { return phase_tuple(c.phase(leg_or_raise(leg))); })
+      .def("contact_state",
+           [](const LocomotionCore& c, int leg) { return static_cast<int>(c.contact_state(leg_or_raise(leg))); })
+      .def("estimator_contacts", &LocomotionCore::estimator_contacts)
+      .def(
+          "evidence",
+          [](const LocomotionCore& c, int leg) {
+            const auto& e = c.evidence(leg_or_raise(leg));
+            return std::make_tuple(e.force_n, e.speed, e.clearance, e.blocked);
+          },
+          "leg"_a, "Contact evidence of the last track(): (normal force, speed, clearance, blocked).")
+      .def_prop_ro("base_position", [](const LocomotionCore& c) { return Eigen::Vector3d(c.base_position()); })
+      .def_prop_ro("base_velocity_world",
+                   [](const LocomotionCore& c) { return Eigen::Vector3d(c.base_velocity_world()); })
+      .def_prop_ro("command_velocity_world",
+                   [](const LocomotionCore& c) { return Eigen::Vector3d(c.command_velocity_world()); })
+      .def_prop_ro("reference_xy", [](const LocomotionCore& c) { return Eigen::Vector2d(c.reference_xy()); })
+      .def_prop_ro("reference_velocity",
+                   [](const LocomotionCore& c) { return Eigen::Vector2d(c.reference_velocity()); })
+      .def_prop_ro("com_offset_xy", [](const LocomotionCore& c) { return Eigen::Vector2d(c.com_offset_xy()); });
 }

@@ -96,6 +96,11 @@ void RobotModel::compute_kinematics(const Eigen::Ref<const Eigen::VectorXd>& q, 
   pin::computeJointJacobians(impl_->model, d.data, q);  // forward kinematics (oMi) and the joint Jacobians
 }
 
+void RobotModel::compute_motion(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v,
+                                KinematicsData& d) const {
+  pin::forwardKinematics(impl_->model, d.data, q, v);
+}
+
 void RobotModel::frame_jacobian(int fid, KinematicsData& d, Eigen::Ref<BMat<6, kMaxNv>> J) const {
   d.J6.setZero();
   pin::getFrameJacobian(impl_->model, d.data, static_cast<pin::FrameIndex>(fid), pin::LOCAL_WORLD_ALIGNED, d.J6);

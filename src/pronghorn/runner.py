@@ -109,6 +109,7 @@ def run(cfg: RunConfig) -> RunResult:
     n_ticks = int(round(duration * cfg.control_rate))
     recorder = _open_recorder(cfg, robot, ctx) if cfg.record else None
     tick_us = np.empty(n_ticks)
+    part_us = np.empty((n_ticks, 3))  # estimate, plan, control
     statuses = {"OK": 0, "QP_RELAXED": 0, "QP_FAILED": 0}
     fell = False
     wall0 = time.perf_counter()
@@ -119,10 +120,14 @@ def run(cfg: RunConfig) -> RunResult:
             t = sim.time
             t0 = time.perf_counter()
             q, v = source.read()
+            t1 = time.perf_counter()
             scenario.update(ctx, t, q, v)
+            t2 = time.perf_counter()
             status = ctrl.compute(q, v)
             tau = ctrl.tau
-            tick_us[i] = (time.perf_counter() - t0) * 1e6
+            t3 = time.perf_counter()
+            tick_us[i] = (t3 - t0) * 1e6
+            part_us[i] = (t1 - t0) * 1e6, (t2 - t1) * 1e6, (t3 - t2) * 1e6
             statuses[status.name] += 1
             ctx.record("status", int(status.value))
             ctx.record("tau", tau)
@@ -172,6 +177,12 @@ def run(cfg: RunConfig) -> RunResult:
         "timing": {
             "tick_us_median": float(np.median(ticks)) if done else 0.0,
             "tick_us_p99": float(np.percentile(ticks, 99)) if done else 0.0,
+            # the tick's parts: state estimate (EKF or true state), plan (the scenario's
+            # update: planner and commands), control (the whole-body controller)
+            **{
+                f"{part}_us_median": float(np.median(part_us[:done, k])) if done else 0.0
+                for k, part in enumerate(("estimate", "plan", "control"))
+            },
             "real_time_factor": float(sim.time / wall) if wall > 0 else 0.0,
         },
         "metrics": metrics,

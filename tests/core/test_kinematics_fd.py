@@ -34,3 +34,19 @@ def test_jacobians_and_drifts_match_finite_differences(robot, model):
         kin.compute(pin.integrate(pm, q, h * v), v)
         J1 = kin.frame_jacobian(frame)
         np.testing.assert_allclose(drift, (J1 @ v - J @ v) / h, atol=2e-3 * (1 + np.abs(drift).max()))
+
+
+def test_the_planners_light_kinematics_match_the_full_pass(robot, model):
+    """compute_motion (placements and velocities only) gives what compute gives, and J v."""
+    full, light = _core.Kinematics(model), _core.Kinematics(model)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q, v = random_state(robot, rng)
+        full.compute(q, v)
+        light.compute_motion(q, v)
+        for frame in FRAMES:
+            np.testing.assert_allclose(light.frame_pose(frame)[0], full.frame_pose(frame)[0], atol=1e-12)
+            np.testing.assert_allclose(light.frame_pose(frame)[1], full.frame_pose(frame)[1], atol=1e-12)
+            np.testing.assert_allclose(
+                light.frame_velocity(frame), full.frame_jacobian(frame) @ v, atol=1e-10
+            )

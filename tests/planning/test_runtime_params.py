@@ -38,3 +38,23 @@ def test_bad_changes_are_rejected_and_change_nothing(planner, changes, match):
     assert planner.ctrl.mu == mu
     np.testing.assert_array_equal(planner.cmd, cmd)
     assert planner.sched.pending is None
+
+
+def _standing(planner):
+    q = np.zeros(19)
+    q[2], q[6] = 0.54, 1.0
+    q[7:] = planner.robot.q_stand
+    return q, np.zeros(18)
+
+
+def test_changes_reach_the_per_tick_path(planner):
+    """Parameters, command and gait reach the C++ core at the next tick."""
+    q, v = _standing(planner)
+    planner.params.base_height = 0.45
+    planner.set(gait="static_walk", velocity=(0.1, 0.0, 0.2))
+    planner.update(0.0, 0.0025, q, v)
+    assert planner._core.params.base_height == 0.45
+    # all feet are down at the start: the walk takes effect at once, in both halves
+    assert planner.sched.gait.name == "static_walk" and planner.sched.pending is None
+    assert planner._core.gait_kind == 1 and not planner._core.has_pending
+    assert planner.yaw == pytest.approx(0.2 * 0.0025)

@@ -64,6 +64,11 @@ class RobotModel {
   /// frame_jacobian need); mass matrix, h, velocities and drifts are not updated.
   void compute_kinematics(const Eigen::Ref<const Eigen::VectorXd>& q, KinematicsData& d) const;
 
+  /// Placements and velocities at (q, v) (what frame_pose and frame_velocity need; a
+  /// third of compute()'s cost: no M, h, Jacobians or drifts).
+  void compute_motion(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v,
+                      KinematicsData& d) const;
+
   /// 6 × nv LOCAL_WORLD_ALIGNED Jacobian of frame `fid` into J (must be 6 × nv).
   void frame_jacobian(int fid, KinematicsData& d, Eigen::Ref<BMat<6, kMaxNv>> J) const;
   /// Classical acceleration of the frame origin and angular acceleration with

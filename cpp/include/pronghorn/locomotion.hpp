@@ -1,0 +1,198 @@
+// LocomotionCore: the per-tick path of the locomotion planner, the C++ twin of
+// pronghorn.planning.locomotion (whose docstrings are the specification; the
+// Python GaitScheduler, ContactDetector, swing_profile and _closest_in_triangle
+// are the oracles of the pieces here).
+//
+// A tick is three calls, with the planner's event handling (footholds, terrain,
+// contact normals: rare, in Python) between them:
+//   begin(q, v, dt)  clock (held while a foot is late or the CoM is not yet inside the
+//                    next support triangle), schedule, gait switch, kinematics, CoM
+//                    offset; returns the legs the schedule lifts off now;
+//   start_swing()    once per lifted leg, with the foothold the planner chose;
+//   track(dt)        contact detection and the swing (or reaching-down) reference of
+//                    every foot in the air; returns the legs that touched down;
+//   finish(dt)       normal-force ramps and the base reference.
+// Nothing here allocates after construction.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <limits>
+#include <memory>
+
+#include "pronghorn/controller.hpp"
+
+namespace pronghorn {
+
+constexpr int kLegs = 4;  // LF, LH, RF, RH
+
+enum class GaitKind : std::int32_t { kStand = 0, kStaticWalk = 1, kTrot = 2 };
+
+struct GaitSpec {
+  GaitKind kind = GaitKind::kStand;
+  double period = 1.0;
+  double duty = 1.0;
+  std::array<double, kLegs> offsets{};
+  double step_height = 0.0;
+  double swing_time() const { return (1.0 - duty) * period; }
+};
+
+struct FootPhase {
+  bool stance = true;
+  double swing_phase = 0.0;      ///< progress of the swing in [0, 1) (0 in stance)
+  double time_to_liftoff = 0.0;  ///< [s]; +inf for a stand
+};
+
+/// Schedule of every foot at time t of a gait whose cycle started at t0.
+std::array<FootPhase, kLegs> gait_phases(const GaitSpec& g, double t0, double t);
+
+struct SwingSample {
+  Vec3 pos, vel, acc;
+};
+
+/// Min-jerk swing from p0 to p1 with a 64 s³(1 − s)³ apex bump (see the Python swing_profile).
+SwingSample swing_profile(const Vec3& p0, const Vec3& p1, double height, double s, double duration,
+                          double horizontal_end);
+
+/// Closest point to p inside the triangle shrunk by margin; `inside` says whether p already was.
+Eigen::Vector2d closest_in_triangle(const Eigen::Vector2d& p, const std::array<Eigen::Vector2d, 3>& tri, double margin,
+                                    bool* inside);
+
+enum class ContactState : std::int32_t { kSwing = 0, kStance = 1, kLate = 2, kLost = 3 };
+
+struct DetectorParams {
+  double force_on = 30.0, force_off = 10.0, speed_max = 0.3, early_phase = 0.5;
+  int off_ticks = 5;
+  double clearance_tol = 0.015;
+  int confirm_ticks = 1;
+  double arrive_force = 10.0;
+  int max_late_ticks = 200;
+};
+
+/// Per-foot touchdown state machine (see pronghorn.planning.contact).
+class ContactDetector {
+ public:
+  explicit ContactDetector(const DetectorParams& p = DetectorParams());
+  /// One tick of one foot. Non-finite force or speed count as no contact evidence.
+  ContactState update(int foot, bool scheduled_stance, double swing_phase, double force_n, double speed,
+                      bool has_clearance, double clearance, bool blocked);
+  ContactState state(int foot) const { return state_[static_cast<std::size_t>(foot)]; }
+  const DetectorParams& params() const { return p_; }
+  int max_late_ticks = 200;
+
+ private:
+  DetectorParams p_;
+  std::array<ContactState, kLegs> state_;
+  std::array<int, kLegs> low_{}, late_{}, evidence_{};
+};
+
+/// The tunable parameters the per-tick path reads (see the Python LocomotionParams).
+struct LocomotionCoreParams {
+  double base_height = 0.50, shift_omega = 4.0, margin = 0.04, liftoff_margin = 0.03;
+  double load_ramp_max = 0.15, reach_speed = 0.15, reach_depth = 0.08, block_depth = 0.015;
+  double late_wait_s = 0.5, late_wait_trot_s = 0.01, horizontal_end = 0.85, settle_s = 0.08;
+};
+
+/// What the core drives: frames of the feet and their tasks in the controller.
+struct LocomotionSetup {
+  std::array<int, kLegs> foot_frames{};  ///< Pinocchio frame ids of the foot sphere centres
+  std::array<int, kLegs> foot_tasks{};   ///< swing-level 3D tasks, one per foot
+  std::array<double, kLegs> radius{};    ///< foot sphere radii [m] (clearance of the centre)
+  int base_task = -1, base_rot_task = -1;
+  double weight = 0.0;  ///< m g [N], the scale of the load ramps
+};
+
+class LocomotionCore {
+ public:
+  /// `ctrl` must outlive the core; anchors are the initial foot centres (world).
+  LocomotionCore(std::shared_ptr<const RobotModel> model, WholeBodyController* ctrl, const LocomotionSetup& setup,
+                 const DetectorParams& detector, const std::array<Vec3, kLegs>& anchors, double yaw,
+                 const Eigen::Vector2d& base_xy);
+
+  // ---- configuration (between ticks) ----
+  LocomotionCoreParams params;
+  /// The gait in effect and the time its cycle started (schedule clock).
+  void set_gait(const GaitSpec& g, double t0);
+  /// A gait change applied at the next all-feet-down instant (replaces an earlier request).
+  void request_gait(const GaitSpec& g);
+  void clear_request() { has_pending_ = false; }
+  void set_command(const Vec3& cmd) { cmd_ = cmd; }
+  /// Terrain plane (normal, offset: n·p = offset) and the normal used for the feet and the base.
+  void set_terrain(const Vec3& plane_normal, double plane_offset, const Vec3& normal);
+  /// The controller's contact set was replaced (its normal-force bounds were lifted).
+  void contacts_reset() { f_max_sent_.fill(std::numeric_limits<double>::quiet_NaN()); }
+
+  // ---- the tick ----
+  /// Returns the lift-off legs as bits 0–3, bit 4 when a requested gait took effect.
+  int begin(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v, double dt);
+  void start_swing(int leg, const Vec3& p1);
+  /// Returns the touchdown legs as bits 0–3.
+  int track(double dt);
+  void finish(double dt);
+
+  // ---- state ----
+  const GaitSpec& gait() const { return gait_; }
+  double gait_t0() const { return t0_; }
+  bool has_pending() const { return has_pending_; }
+  double clock() const { return clock_; }
+  double yaw() const { return yaw_; }
+  bool waiting() const { return waiting_; }
+  bool holding() const { return holding_; }
+  bool stance(int leg) const { return stance_[static_cast<std::size_t>(leg)]; }
+  double t_down(int leg) const { return t_down_[static_cast<std::size_t>(leg)]; }
+  const Vec3& anchor(int leg) const { return anchor_[static_cast<std::size_t>(leg)]; }
+  Vec3 foot_position(int leg) const;
+  const FootPhase& phase(int leg) const { return phases_[static_cast<std::size_t>(leg)]; }
+  ContactState contact_state(int leg) const { return detector_.state(leg); }
+  /// Contact evidence of the last track(): normal force [N], speed [m/s], clearance [m], blocked.
+  struct Evidence {
+    double force_n = 0.0, speed = 0.0, clearance = 0.0;
+    bool blocked = false;
+  };
+  const Evidence& evidence(int leg) const { return evidence_[static_cast<std::size_t>(leg)]; }
+  /// Feet the state estimator may treat as fixed (stance for settle_s).
+  std::array<bool, kLegs> estimator_contacts() const;
+  // quantities of the last begin(), for the planner's footholds
+  const Vec3& base_position() const { return base_W_; }
+  const Vec3& base_velocity_world() const { return v_W_; }
+  const Vec3& command_velocity_world() const { return v_cmd_W_; }
+  double tick_yaw() const { return tick_yaw_; }  ///< the yaw before this tick's increment
+  const Vec3& command() const { return cmd_; }
+  const Eigen::Vector2d& reference_xy() const { return ref_xy_; }
+  const Eigen::Vector2d& reference_velocity() const { return ref_vel_; }
+  const Eigen::Vector2d& com_offset_xy() const { return com_offset_xy_; }
+
+ private:
+  double ramp_time() const;
+  bool hold_for_balance(const Eigen::Ref<const Eigen::VectorXd>& q, double dt) const;
+  Mat3 yaw_rotation(double yaw) const;
+  void apply_force_limits(double tc);
+  void base_reference(double dt);
+
+  std::shared_ptr<const RobotModel> model_;
+  std::shared_ptr<KinematicsData> data_;
+  WholeBodyController* ctrl_;
+  LocomotionSetup setup_;
+  ContactDetector detector_;
+  GaitSpec gait_, pending_;
+  double t0_ = 0.0;
+  bool has_pending_ = false;
+  Vec3 cmd_ = Vec3::Zero();
+  Vec3 plane_n_ = Vec3::UnitZ(), normal_ = Vec3::UnitZ();
+  double plane_offset_ = 0.0;
+  Mat3 tilt_R_ = Mat3::Identity();
+
+  double clock_ = 0.0, yaw_ = 0.0, tick_yaw_ = 0.0;
+  bool waiting_ = false, holding_ = false, has_phases_ = false;
+  long ticks_ = 0;
+  std::array<FootPhase, kLegs> phases_{};
+  std::array<bool, kLegs> stance_{}, sched_stance_{}, lifted_{}, has_reach_{};
+  std::array<double, kLegs> t_down_{}, late_time_{}, f_max_sent_{};
+  std::array<Vec3, kLegs> anchor_{}, p0_{}, p1_{}, reach_ref_{};
+  std::array<Evidence, kLegs> evidence_{};
+  std::array<double, kLegs> swing_T_{};
+  Vec3 base_W_ = Vec3::Zero(), v_W_ = Vec3::Zero(), v_cmd_W_ = Vec3::Zero(), c_B_ = Vec3::Zero();
+  Eigen::Vector2d com_offset_xy_ = Eigen::Vector2d::Zero(), ref_xy_, ref_vel_ = Eigen::Vector2d::Zero(), path_xy_;
+};
+
+}  // namespace pronghorn
