@@ -224,8 +224,8 @@ class HapticMapping:
         self._force = self._force + alpha * (R_WB.T @ f - self._force)
         out = self.params.force_scale * self._force
         n = float(np.linalg.norm(out))
-        if n > self.force_limit:
-            out = out * (self.force_limit / n)
+        if n > self.force_limit:  # (1 − 1e-12): the rounding of the scaling may not cross the limit
+            out = out * (self.force_limit / n * (1.0 - 1e-12))
         return out
 
 

@@ -1,0 +1,364 @@
+"""Manipulation mode: stand on three legs and use the fourth foot as a manipulator.
+
+Phases (paper §III-B, §IV-C): ``stand`` → ``shift`` (the base moves the CoM over the support
+triangle of the three stance legs) → ``unload`` (the foot's normal-force bound ramps to 0) →
+``lift`` (the foot leaves the contact set; its shank task, 6D or any subset of axes, lifts it)
+→ ``manipulate`` (the shank follows ``set_target``: a haptic mapping, a mission's target) →
+``place`` (back above its foothold, then down until the ground is felt) → ``load`` (the
+normal-force bound ramps back up) → ``unshift`` → ``stand``.
+
+Every transition is continuous in the controller's inputs: the base moves on min-jerk
+profiles, a foot leaves or joins the contact set only at zero normal force, and its task
+starts at its measured pose with zero velocity, so the torques change by a bounded amount per
+tick (measured in ``tests/planning/test_manipulation.py``). ``start`` refuses, with a reason,
+a request that would make the stance unstable or is out of order; ``stop`` may be called at
+any time and returns to a stand from wherever the mode is.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pronghorn import _core
+from pronghorn.scenarios.base import min_jerk, quat_xyzw
+
+__all__ = ["ManipulationMode", "ManipulationParams", "ManipulationRefused", "LEGS"]
+
+LEGS = ("LF", "LH", "RF", "RH")
+
+
+class ManipulationRefused(ValueError):
+    """A manipulation request that cannot be carried out now (the reason is the message)."""
+
+
+@dataclass
+class ManipulationParams:
+    """Timing and margins of the mode."""
+
+    mask: tuple[bool, bool, bool, bool, bool, bool] = (True, True, True, True, True, True)  # shank axes
+    shift_s: float = 1.5  # base shift onto (and back off) the support triangle [s]
+    lower_m: float = 0.03  # the base lowers this much on three legs [m]
+    margin_m: float = 0.05  # the CoM must be this far inside the support triangle [m]
+    unload_s: float = 0.4  # normal-force ramp of the foot before it lifts, and after it lands [s]
+    lift_m: float = 0.08  # first lift straight up [m]
+    lift_s: float = 0.8
+    place_s: float = 1.2  # back above the foothold [s]
+    descend_mps: float = 0.05  # then down at this speed until contact
+    touch_force_n: float = 20.0  # eq. 12 normal force that says the ground is there [N]
+    reach_down_m: float = 0.05  # lowest search below the foothold before it is put down anyway
+    max_target_step_m: float = 0.02  # a set_target further than this from the last one is refused
+    max_target_turn_rad: float = 0.2
+    foot_kp: float = 400.0
+    foot_kd: float = 40.0
+    settle_s: float = 0.3  # hold after each base move before the next phase [s]
+
+
+class ManipulationMode:
+    """Drives ``ctrl`` through a manipulation with one foot.
+
+    Args:
+        robot: Robot description.
+        ctrl: The whole-body controller (its base tasks are ``tasks['base']`` and, when
+            present, ``tasks['base_rot']``).
+        kin: The core's kinematics (``_core.Kinematics``) for the estimated state.
+        tasks: The controller's base task indices.
+        foot: The manipulating foot.
+        params: Mode parameters.
+        normals: Contact normals of the feet (world); default +z.
+    """
+
+    def __init__(
+        self,
+        robot,
+        ctrl,
+        kin,
+        tasks: dict[str, int],
+        foot: str = "LF",
+        params: ManipulationParams | None = None,
+        normals: dict[str, np.ndarray] | None = None,
+    ) -> None:
+        if foot not in LEGS:
+            raise ValueError(f"unknown foot '{foot}' (valid: {', '.join(LEGS)})")
+        self.robot, self.ctrl, self.kin = robot, ctrl, kin
+        self.params = params or ManipulationParams()
+        if len(self.params.mask) != 6 or not any(self.params.mask):
+            raise ValueError("the shank task mask needs 6 flags, at least one set")
+        self.foot = foot
+        self.stance = [leg for leg in LEGS if leg != foot]
+        self.base_tasks = [tasks[name] for name in ("base", "base_rot") if name in tasks]
+        self.normals = {leg: np.array([0.0, 0.0, 1.0]) for leg in LEGS}
+        if normals:
+            self.normals.update({k: np.asarray(v, dtype=float) for k, v in normals.items()})
+        # lifting and placing track the position only: a 3-DoF leg holding its shank's world
+        # orientation while the foot rises rotates the base instead (measured: the base was
+        # yanked up 3 cm and the QP failed within 0.25 s of a 6D lift); the chosen mask takes
+        # over at the manipulation's start, with zero orientation error
+        self.task = ctrl.add_task(foot, list(_POSITION), 0)
+        p = self.params
+        ctrl.set_task_gains(self.task, np.full(6, p.foot_kp), np.full(6, p.foot_kd))
+        ctrl.set_task_active(self.task, False)
+        self.weight = 0.0  # m g [N], from M at start()
+        self.state = "stand"
+        self.reason = ""  # why the last request was refused or the mode returned early
+        self._t0 = 0.0  # start time of the current phase
+        self._stop_requested = False
+        self.target_p = np.zeros(3)
+        self.target_R = np.eye(3)
+        self._v6, self._a6 = np.zeros(6), np.zeros(6)
+
+    # ---------------------------------------------------------------- requests
+    def start(self, t: float, q: np.ndarray, v: np.ndarray, feet_down: list[str]) -> None:
+        """Begin a manipulation at time t from a stand.
+
+        Raises:
+            ManipulationRefused: Not standing on all four feet, the mode is busy, the base is
+                moving, or the support triangle cannot hold the CoM with the margin.
+        """
+        if self.state != "stand":
+            raise ManipulationRefused(f"manipulation already in progress (state '{self.state}')")
+        missing = [leg for leg in LEGS if leg not in feet_down]
+        if missing:
+            raise ManipulationRefused(f"not standing on all four feet (in the air: {', '.join(missing)})")
+        if np.linalg.norm(v[0:3]) > 0.05 or np.linalg.norm(v[3:6]) > 0.1:
+            raise ManipulationRefused("the base is moving: stand still first")
+        self._kinematics(q, v)
+        tri = np.array([self._foot_pos(leg)[:2] for leg in self.stance])
+        r_in = _in_radius(tri)
+        if r_in < self.params.margin_m + 0.01:
+            raise ManipulationRefused(
+                f"support triangle of {', '.join(self.stance)} too small: in-radius {r_in:.3f} m "
+                f"for a {self.params.margin_m:.3f} m CoM margin"
+            )
+        self._stand_p = q[0:3].copy()
+        self._stand_R = _quat_matrix(q[3:7])
+        self._foothold = self._foot_pos(self.foot)
+        self._foot_R0 = self._foot_rot(self.foot)
+        centroid = tri.mean(axis=0)
+        target = centroid - self._com_offset_xy  # the CoM over the centroid
+        self._shift_p = np.array([target[0], target[1], self._stand_p[2] - self.params.lower_m])
+        self._tri = tri
+        self._enter("shift", t)
+        self._from_p = self._stand_p.copy()
+        self._stop_requested = False
+        self.reason = ""
+
+    def stop(self) -> None:
+        """Put the foot back and return to a stand, from any phase (a no-op when standing)."""
+        self._stop_requested = True
+
+    def set_target(self, position: np.ndarray, rotation: np.ndarray) -> None:
+        """Shank target (world) while manipulating; only the mask's axes are tracked.
+
+        Raises:
+            ValueError: Not manipulating, non-finite values, not a rotation, or a step larger
+                than ``max_target_step_m`` / ``max_target_turn_rad`` from the last target
+                (the caller's mapping must rate-limit; a jump is never followed).
+        """
+        if self.state != "manipulate":
+            raise ValueError(f"set_target needs the 'manipulate' state (now '{self.state}')")
+        p = np.asarray(position, dtype=float)
+        R = np.asarray(rotation, dtype=float)
+        if p.shape != (3,) or R.shape != (3, 3) or not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+            raise ValueError("shank target must be a finite position (3,) and rotation (3, 3)")
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+            raise ValueError("shank target rotation is not a rotation")
+        step = float(np.linalg.norm(p - self.target_p))
+        if step > self.params.max_target_step_m:
+            raise ValueError(f"shank target jumps {step:.3f} m (limit {self.params.max_target_step_m} m)")
+        turn = float(np.arccos(np.clip((np.trace(R @ self.target_R.T) - 1.0) / 2.0, -1.0, 1.0)))
+        if turn > self.params.max_target_turn_rad:
+            raise ValueError(
+                f"shank target turns {turn:.3f} rad (limit {self.params.max_target_turn_rad} rad)"
+            )
+        self.target_p, self.target_R = p.copy(), R.copy()
+
+    # ---------------------------------------------------------------- state
+    @property
+    def lifted(self) -> bool:
+        """The foot is out of the contact set."""
+        return self.state in ("lift", "manipulate", "place")
+
+    def feet_down(self) -> list[str]:
+        """The controller's contact set."""
+        return list(self.stance) if self.lifted else list(LEGS)
+
+    def estimator_contacts(self) -> list[bool]:
+        """Feet the state estimator may treat as fixed (``LEGS`` order)."""
+        trusted = self.state not in ("lift", "manipulate", "place", "load")
+        return [leg != self.foot or trusted for leg in LEGS]
+
+    def force_estimate(self) -> np.ndarray:
+        """Eq. 12 force the environment exerts on the foot (world) [N]; zero when it is down."""
+        if not self.lifted:
+            return np.zeros(3)
+        return np.asarray(self.ctrl.force_estimate(self.task))[:3].copy()
+
+    # ---------------------------------------------------------------- tick
+    def update(self, t: float, dt: float, q: np.ndarray, v: np.ndarray) -> None:
+        """References and contact changes for the tick at time t (does nothing when standing)."""
+        if self.state == "stand":
+            return
+        p = self.params
+        self._kinematics(q, v)
+        elapsed = t - self._t0
+        if self._stop_requested:
+            self._stop_requested = False
+            self._on_stop(t)
+            elapsed = t - self._t0
+        s = self.state
+        if s == "shift":
+            self._move_base(self._from_p, self._shift_p, elapsed, p.shift_s)
+            if elapsed >= p.shift_s + p.settle_s:
+                com = q[0:2] + self._com_offset_xy
+                if _inside(com, self._tri, p.margin_m):
+                    self._enter("unload", t)
+                elif elapsed >= p.shift_s + 3.0:
+                    self.reason = "the CoM did not reach the support triangle: back to a stand"
+                    self._begin_unshift(t)
+        elif s == "unload":
+            self._hold_base(self._shift_p)
+            frac = max(0.0, 1.0 - elapsed / p.unload_s)
+            self._set_foot_bound(self.weight * frac)
+            if elapsed >= p.unload_s:  # at zero force: the foot leaves the contact set
+                self._set_contacts(self.stance)
+                self._p_lift = self._foot_pos(self.foot)
+                self.target_p, self.target_R = self._p_lift.copy(), self._foot_rot(self.foot)
+                self._send_foot(self.target_p, np.zeros(3), np.zeros(3))
+                self.ctrl.set_task_active(self.task, True)
+                self._enter("lift", t)
+        elif s == "lift":
+            self._hold_base(self._shift_p)
+            a, da, dda = min_jerk(elapsed, 0.0, p.lift_s)
+            up = np.array([0.0, 0.0, p.lift_m])
+            self.target_p = self._p_lift + a * up
+            self._send_foot(self.target_p, da * up, dda * up)
+            if elapsed >= p.lift_s:
+                self.target_R = self._foot_rot(self.foot)
+                self.ctrl.set_task_mask(self.task, list(p.mask))
+                self._send_foot(self.target_p, np.zeros(3), np.zeros(3))
+                self._enter("manipulate", t)
+        elif s == "manipulate":
+            self._hold_base(self._shift_p)
+            self._send_foot(self.target_p, np.zeros(3), np.zeros(3))
+        elif s == "place":
+            self._hold_base(self._shift_p)
+            above = self._foothold + np.array([0.0, 0.0, p.lift_m])
+            if elapsed < p.place_s:
+                a, da, dda = min_jerk(elapsed, 0.0, p.place_s)
+                d = above - self._place_from
+                self._send_foot(self._place_from + a * d, da * d, dda * d)
+            else:
+                depth = p.descend_mps * (elapsed - p.place_s)
+                pos = above - np.array([0.0, 0.0, depth])
+                f_n = float(self.force_estimate() @ self.normals[self.foot])
+                self._touch = self._touch + 1 if f_n >= p.touch_force_n else 0
+                blocked = self._foot_pos(self.foot)[2] - pos[2] > 0.015 and f_n > 0.5 * p.touch_force_n
+                if self._touch >= 3 or blocked or depth >= p.lift_m + p.reach_down_m:
+                    self.ctrl.set_task_active(self.task, False)
+                    self._set_contacts(list(LEGS))
+                    self._set_foot_bound(0.0)
+                    self._enter("load", t)
+                else:
+                    self._send_foot(pos, np.array([0.0, 0.0, -p.descend_mps]), np.zeros(3))
+        elif s == "load":
+            self._hold_base(self._shift_p)
+            frac = min(1.0, elapsed / p.unload_s)
+            self._set_foot_bound(self.weight * frac if frac < 1.0 else math.inf)
+            if elapsed >= p.unload_s:
+                self._begin_unshift(t)
+        elif s == "unshift":
+            self._move_base(self._from_p, self._stand_p, elapsed, p.shift_s)
+            if elapsed >= p.shift_s + p.settle_s:
+                self._enter("stand", t)
+
+    # ---------------------------------------------------------------- pieces
+    def _on_stop(self, t: float) -> None:
+        s = self.state
+        if s == "shift":
+            self._begin_unshift(t)
+        elif s == "unload":  # load back from the bound it has reached
+            frac = max(0.0, 1.0 - (t - self._t0) / self.params.unload_s)
+            self._enter("load", t - frac * self.params.unload_s)
+        elif s in ("lift", "manipulate"):
+            self.ctrl.set_task_mask(self.task, list(_POSITION))
+            self._place_from = self.target_p.copy()
+            self._touch = 0
+            self._enter("place", t)
+
+    def _begin_unshift(self, t: float) -> None:
+        self._from_p = self._base_ref.copy() if hasattr(self, "_base_ref") else self._shift_p.copy()
+        self._enter("unshift", t)
+
+    def _enter(self, state: str, t: float) -> None:
+        self.state, self._t0 = state, t
+
+    def _kinematics(self, q: np.ndarray, v: np.ndarray) -> None:
+        kin = self.kin
+        kin.compute(q, v)
+        M = np.asarray(kin.mass_matrix())
+        c_B = np.array([M[1, 5], M[2, 3], M[0, 4]]) / M[0, 0]  # CoM from the base origin
+        self._com_offset_xy = (_quat_matrix(q[3:7]) @ c_B)[:2]
+        self.weight = float(M[0, 0]) * 9.81
+
+    def _foot_pos(self, leg: str) -> np.ndarray:
+        return np.asarray(self.kin.frame_pose(leg)[0], dtype=float).copy()
+
+    def _foot_rot(self, leg: str) -> np.ndarray:
+        return np.asarray(self.kin.frame_pose(leg)[1], dtype=float).copy()
+
+    def _move_base(self, p_from, p_to, elapsed, duration) -> None:
+        a, da, dda = min_jerk(elapsed, 0.0, duration)
+        d = p_to - p_from
+        self._send_base(p_from + a * d, da * d, dda * d)
+
+    def _hold_base(self, p) -> None:
+        self._send_base(p, np.zeros(3), np.zeros(3))
+
+    def _send_base(self, p, vel, acc) -> None:
+        self._base_ref = np.asarray(p, dtype=float).copy()
+        quat = quat_xyzw(self._stand_R)
+        v6 = np.r_[vel, 0.0, 0.0, 0.0]
+        a6 = np.r_[acc, 0.0, 0.0, 0.0]
+        for i in self.base_tasks:
+            self.ctrl.set_task_reference(i, self._base_ref, quat, v6, a6)
+
+    def _send_foot(self, p, vel, acc) -> None:
+        self._v6[0:3], self._a6[0:3] = vel, acc
+        self.ctrl.set_task_reference(self.task, p, quat_xyzw(self.target_R), self._v6, self._a6)
+
+    def _set_contacts(self, names: list[str]) -> None:
+        self.ctrl.set_contacts(names)
+        self.ctrl.set_contact_normals(np.array([self.normals[n] for n in names]))
+
+    def _set_foot_bound(self, f_max: float) -> None:
+        # bounds are set only while all four feet are contacts (LEGS order)
+        self.ctrl.set_max_normal_force(LEGS.index(self.foot), max(f_max, 0.0))
+
+
+_POSITION = (True, True, True, False, False, False)
+
+
+def _quat_matrix(quat) -> np.ndarray:
+    x, y, z, w = (float(c) for c in quat)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _in_radius(tri: np.ndarray) -> float:
+    a, b, c = tri
+    per = np.linalg.norm(b - c) + np.linalg.norm(c - a) + np.linalg.norm(a - b)
+    area2 = abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+    return float(area2 / per)
+
+
+def _inside(p: np.ndarray, tri: np.ndarray, margin: float) -> bool:
+    _, inside = _core.closest_in_triangle(np.asarray(p, dtype=float), np.asarray(tri, dtype=float), margin)
+    return bool(inside)

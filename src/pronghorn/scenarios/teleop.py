@@ -1,0 +1,322 @@
+"""``haptic``: teleoperate the LF foot against a wall; the operator feels the eq. 12 estimate.
+
+The robot stands in front of a plate, goes on three legs (``ManipulationMode``), and a
+simulated haptic device (``ScriptedDevice``) pushes the foot forward through the bounded
+mapping until it meets the plate, holds, and pulls back; the foot is then put down and the
+robot returns to a stand. The EKF on the simulated IMU and encoders is the state source.
+
+Metrics: ``force_est_err_rel`` (|F̂ − F_sim| / |F_sim| averaged over the steady contact, the
+last ``haptic.hold_s − 0.5`` s of the hold), ``max_foot_force_n`` (the simulator's contact force
+on the foot), ``max_device_force_n`` against the device's ``device_limit_n``,
+``max_torque_step_nm`` (largest torque change of one tick), ``back_to_stand``.
+Success: force error ≤ 15 %, device force never above its limit, the mode back in a stand.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pronghorn.estimation.ekf import LeggedEkf
+from pronghorn.haptics import HapticMapping, MappingParams, ScriptedDevice
+from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
+from pronghorn.scenarios.base import Context, Scenario
+from pronghorn.scenarios.common import add_base_tasks, base_gains, set_base_ref, standing_state
+from pronghorn.scenarios.terrain import _box
+from pronghorn.sim.sensors import SensorSuite
+from pronghorn.sim.world import flat_ground
+
+FOOT = "LF"
+
+
+class EstimatedScenario(Scenario):
+    """A scenario whose controller reads the legged EKF on the simulated sensors."""
+
+    def start_estimator(self, ctx: Context) -> None:
+        self.sensors = SensorSuite(ctx.sim, seed=int(np.random.randint(0, 2**31 - 1)))
+        self._reading = self.sensors.read()
+        self.ekf = LeggedEkf(ctx.robot)
+        self.ekf.reset(*ctx.sim.state())
+        self._dt = 1.0 / ctx.control_rate
+
+    def estimator_contacts(self) -> list[bool]:
+        """Stance flags of the EKF (``LEGS`` order)."""
+        return [True] * 4
+
+    def state_source(self, ctx: Context):
+        scenario = self
+
+        class _Source:
+            def read(self):
+                scenario.ekf.step(scenario._reading, scenario.estimator_contacts(), scenario._dt)
+                return scenario.ekf.state()
+
+        return _Source()
+
+    def sense(self) -> None:
+        """Sample the sensors after the physics step (``observe``)."""
+        self._reading = self.sensors.read()
+
+
+class Haptic(EstimatedScenario):
+    name = "haptic"
+    description = (
+        "teleoperate the LF foot against a wall with a simulated haptic device; eq. 12 force feedback"
+    )
+
+    def default_params(self):
+        return {
+            "haptic": {
+                "wall_gap": 0.10,  # from the lifted foot's sphere surface to the plate [m]
+                "push": 0.20,  # device travel forward (beyond the plate: the force bound holds) [m]
+                "approach_s": 2.0,
+                "hold_s": 2.5,
+                "device_limit_n": 12.0,
+                "force_scale": 0.2,
+                "max_offset": 0.06,
+                "start_s": 0.5,
+                "axes": "xyz",  # shank axes under teleoperation: any of x y z roll pitch yaw
+            }
+        }
+
+    def duration(self, params):
+        p = ManipulationParams()
+        lifted = params["haptic.start_s"] + p.shift_s + p.settle_s + p.unload_s + p.lift_s
+        tele = 2 * params["haptic.approach_s"] + params["haptic.hold_s"] + 0.5
+        back = p.place_s + 2.0 + p.unload_s + p.shift_s + p.settle_s
+        return lifted + tele + back + 0.5
+
+    def initial_state(self, ctx: Context):
+        self.q0, v0 = standing_state(ctx)
+        return self.q0, v0
+
+    def scene(self, params):
+        def build(spec):
+            flat_ground(spec, params["sim.friction"])
+            # a plate in front of the LF foot only (beside the body), its face wall_gap ahead of
+            # the sphere of the lifted foot
+            x_face = _standing_foot(FOOT)[0] + 0.03 + params["haptic.wall_gap"]
+            _box(spec, "plate", (x_face + 0.05, 0.30, 0.20), (0.05, 0.13, 0.18), params["sim.friction"])
+
+        return [build]
+
+    def setup(self, ctx: Context) -> None:
+        p = ctx.params
+        add_base_tasks(ctx)
+        kp, kd = base_gains(ctx)
+        for name in ("base", "base_rot"):
+            if name in ctx.tasks:
+                ctx.ctrl.set_task_gains(ctx.tasks[name], kp, kd)
+        ctx.set_contacts(list(LEGS))
+        set_base_ref(ctx, self.q0[0:3], np.eye(3))  # stand until the mode takes the base
+        self.mode = ManipulationMode(
+            ctx.robot,
+            ctx.ctrl,
+            ctx.kin,
+            ctx.tasks,
+            FOOT,
+            ManipulationParams(mask=axes_mask(p["haptic.axes"])),
+        )
+        ctx.tasks["LF"] = self.mode.task
+        self.start_estimator(ctx)
+        self._sim_t = 0.0
+        limit = float(p["haptic.device_limit_n"])
+        self.device = ScriptedDevice(self._script, lambda: self._sim_t, max_force_n=limit)
+        self.mapping = None
+        self._mparams = MappingParams(
+            force_scale=float(p["haptic.force_scale"]), max_offset_m=float(p["haptic.max_offset"])
+        )
+        self._t_tele = None
+        self._last_tau = None
+        self._stopped = False
+        self.refusal = ""
+
+    def _script(self, t: float):
+        """Device handle: engaged, forward over approach_s, hold, back over approach_s."""
+        p = self._p
+        if self._t_tele is None:
+            return np.zeros(3), None, False
+        a = float(p["haptic.approach_s"])
+        s = t - self._t_tele
+        push = float(p["haptic.push"])
+        if s < 0.2:
+            return np.zeros(3), None, True
+        s -= 0.2
+        if s < a:
+            x = push * _smooth(s / a)
+        elif s < a + float(p["haptic.hold_s"]):
+            x = push
+        else:
+            x = push * (1.0 - _smooth((s - a - float(p["haptic.hold_s"])) / a))
+        return np.array([x, 0.0, 0.0]), None, True
+
+    def estimator_contacts(self) -> list[bool]:
+        return self.mode.estimator_contacts()
+
+    def update(self, ctx: Context, t, q, v) -> None:
+        self._p = ctx.params
+        p = ctx.params
+        mode = self.mode
+        if mode.state == "stand" and not self._stopped and t >= p["haptic.start_s"]:
+            try:
+                mode.start(t, q, v, list(LEGS))
+            except ManipulationRefused as refused:  # retried each tick; the reason is reported
+                self.refusal = str(refused)
+        mode.update(t, self._dt, q, v)
+        if mode.state == "manipulate":
+            if self.mapping is None:
+                self.mapping = HapticMapping(
+                    self._mparams, mode.target_p, mode.target_R, self.device.max_force_n
+                )
+                self._t_tele = t
+            self._sim_t = t
+            R_WB = _quat_matrix(q[3:7])
+            foot = np.asarray(ctx.kin.frame_pose(FOOT)[0])
+            hip = np.asarray(ctx.kin.frame_pose("LF_THIGH")[0])
+            result = self.mapping.update(self.device.read(), t, foot, hip, R_WB)
+            mode.set_target(result.position, result.rotation)
+            self.device.send_force(self.mapping.feedback(mode.force_estimate(), R_WB, self._dt))
+            done = t - self._t_tele >= 0.2 + 2 * p["haptic.approach_s"] + p["haptic.hold_s"] + 0.3
+            if done:
+                mode.stop()
+                self._stopped = True
+
+    def observe(self, ctx: Context, t) -> None:
+        self.sense()
+        sim = ctx.sim
+        ctx.record("time", t)
+        ctx.record("state", self.mode.state)
+        ctx.record("f_sim", sim.contact_force(FOOT))
+        ctx.record("f_est", self.mode.force_estimate())
+        ctx.record("f_dev", self.device.forces[-1][1] if self.device.forces else np.zeros(3))
+        ctx.record("foot", sim.site_position(FOOT))
+        tau = ctx.ctrl.tau
+        ctx.record("tau_step", 0.0 if self._last_tau is None else float(np.abs(tau - self._last_tau).max()))
+        self._last_tau = np.array(tau)
+        ctx.record("holding", self._holding(t))
+        ctx.record("other_contacts", len(sim.robot_touches_world_except(set(LEGS))))
+
+    def _holding(self, t) -> bool:
+        if self._t_tele is None:
+            return False
+        p = self._p
+        s = t - self._t_tele - 0.2 - p["haptic.approach_s"]
+        return 0.5 <= s <= p["haptic.hold_s"]
+
+    def evaluate(self, ctx: Context):
+        f_sim, f_est = ctx.series("f_sim"), ctx.series("f_est")
+        hold = ctx.series("holding").astype(bool)
+        state = ctx.series("state")
+        manip = np.isin(state, ["lift", "manipulate", "place"])
+        contact = hold & (np.linalg.norm(f_sim, axis=1) > 5.0)
+        if contact.sum() >= 10:
+            # per sample (the estimate's noise counts), and of the window's mean force
+            fs, fe = f_sim[contact], f_est[contact]
+            rel = float(np.mean(np.linalg.norm(fe - fs, axis=1) / np.linalg.norm(fs, axis=1)))
+            rel_mean = float(
+                np.linalg.norm(fe.mean(axis=0) - fs.mean(axis=0)) / np.linalg.norm(fs.mean(axis=0))
+            )
+        else:
+            rel = rel_mean = float("inf")
+        f_dev = np.linalg.norm(ctx.series("f_dev"), axis=1)
+        metrics = {
+            "force_est_err_rel": rel,
+            "force_est_mean_err_rel": rel_mean,
+            "steady_contact_s": float(contact.sum() / ctx.control_rate),
+            "mean_contact_force_n": float(np.linalg.norm(f_sim[contact], axis=1).mean())
+            if contact.any()
+            else 0.0,
+            "max_foot_force_n": float(np.linalg.norm(f_sim[manip], axis=1).max()) if manip.any() else 0.0,
+            "max_device_force_n": float(f_dev.max()) if len(f_dev) else 0.0,
+            "device_limit_n": float(self.device.max_force_n),
+            "max_torque_step_nm": float(ctx.series("tau_step").max()),
+            "back_to_stand": bool(state[-1] == "stand" and self._stopped),
+            "body_contacts": int(ctx.series("other_contacts").max()),
+            "refusal": self.refusal,
+        }
+        ok = (
+            rel <= 0.15
+            and metrics["steady_contact_s"] >= 1.0
+            and metrics["max_device_force_n"] <= metrics["device_limit_n"]
+            and metrics["back_to_stand"]
+        )
+        return metrics, bool(ok)
+
+    def plots(self, ctx: Context, out_dir: str):
+        return force_plots(ctx, out_dir, self.name, self.device.max_force_n)
+
+
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+def axes_mask(spec: str) -> tuple[bool, ...]:
+    """'xyz', 'xyz roll pitch', 'all' … → a 6-flag task mask; an unknown axis is an error."""
+    words = spec.replace(",", " ").split()
+    if spec.strip() == "all":
+        return (True,) * 6
+    names = []
+    for w in words:
+        names += list(w) if set(w) <= {"x", "y", "z"} else [w]
+    bad = [n for n in names if n not in AXES]
+    if bad or not names:
+        raise ValueError(f"bad shank axes '{spec}' (use any of: {' '.join(AXES)}, or 'all')")
+    return tuple(a in names for a in AXES)
+
+
+def _standing_foot(foot: str) -> np.ndarray:
+    """A foot's sphere centre in the nominal stand, base at the origin (before the sim exists)."""
+    from pronghorn import _core
+    from pronghorn.control import core_model
+    from pronghorn.model import load_robot
+
+    robot = load_robot()
+    kin = _core.Kinematics(core_model(robot))
+    q = np.zeros(19)
+    q[6], q[7:] = 1.0, robot.q_stand
+    kin.compute(q, np.zeros(18))
+    return np.asarray(kin.frame_pose(foot)[0])
+
+
+def force_plots(ctx: Context, out_dir: str, name: str, limit: float) -> list[str]:
+    """Estimated (eq. 12) vs simulated foot force, and the force sent to the device."""
+    import os
+
+    from pronghorn.scenarios.plotting import plt, save_figure
+
+    t = ctx.series("time")
+    f_sim, f_est, f_dev = ctx.series("f_sim"), ctx.series("f_est"), ctx.series("f_dev")
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True)
+    for k, axis in enumerate("xyz"):
+        (line,) = axes[0].plot(t, f_sim[:, k], lw=1.4, label=f"simulated {axis}")
+        axes[0].plot(
+            t, f_est[:, k], lw=0.8, alpha=0.8, color=line.get_color(), ls="--", label=f"eq. 12 {axis}"
+        )
+    axes[0].set_ylabel("foot force [N]")
+    axes[0].set_title(f"{name}: estimated (eq. 12, no force sensor) vs simulated contact force")
+    axes[0].legend(fontsize=7, ncol=3)
+    axes[0].grid(alpha=0.3)
+    axes[1].plot(t, np.linalg.norm(f_dev, axis=1), lw=1.2, label="|force sent to the device|")
+    axes[1].axhline(limit, color="r", ls=":", label="device limit")
+    axes[1].set_ylabel("device force [N]")
+    axes[1].set_xlabel("time [s]")
+    axes[1].legend(fontsize=7)
+    axes[1].grid(alpha=0.3)
+    fig.tight_layout()
+    path = os.path.join(out_dir, f"{name}_force.png")
+    save_figure(fig, path)
+    return [path]
+
+
+def _smooth(x: float) -> float:
+    x = min(max(x, 0.0), 1.0)
+    return 10 * x**3 - 15 * x**4 + 6 * x**5
+
+
+def _quat_matrix(quat) -> np.ndarray:
+    x, y, z, w = (float(c) for c in quat)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
