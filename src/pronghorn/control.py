@@ -41,6 +41,7 @@ def make_controller(
     mu: float = 0.6,
     rolling: bool = False,
     tangential_weight: float = 0.0,
+    damping: float = 1e-3,
 ) -> _core.WholeBodyController:
     """A whole-body controller for ``robot``.
 
@@ -52,6 +53,8 @@ def make_controller(
         mu: Friction coefficient used by the contact QP.
         rolling: Rolling-sphere contact model (see ``core_model``).
         tangential_weight: Weight of the tangential contact forces in the contact QP's cost.
+        damping: Relative damping of the task-space inverses Λ = Φ⁻¹ near singular
+            configurations (ρ = damping · the largest eigenvalue of Φ).
     """
     if mode not in ("prioritized", "paper"):
         raise ValueError(f"unknown controller mode '{mode}' (valid: prioritized, paper)")
@@ -62,6 +65,7 @@ def make_controller(
         control_period=1.0 / control_rate,
         prioritized_base=(mode == "prioritized"),
         mu=mu,
+        damping=damping,
     )
     ctrl.tangential_weight = tangential_weight
     return ctrl

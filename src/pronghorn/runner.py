@@ -96,6 +96,7 @@ def run(cfg: RunConfig) -> RunResult:
         mu=params["controller.mu"],
         rolling=params["controller.rolling_contacts"],
         tangential_weight=params["controller.tangential_weight"],
+        damping=params["controller.damping"],
     )
     kin = _core.Kinematics(core_model(robot))
     ctx = Context(robot=robot, sim=sim, ctrl=ctrl, kin=kin, params=params, control_rate=cfg.control_rate)

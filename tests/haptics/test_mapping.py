@@ -155,7 +155,7 @@ def test_feedback_is_in_the_device_frame():
     [
         ({"scale": 0.0}, "scale"),
         ({"max_speed_mps": np.nan}, "max_speed"),
-        ({"reach_min_m": 0.6}, "reach"),
+        ({"reach_min_m": 0.7}, "reach"),
         ({"box_lo_m": (0.5, 0.0, 0.0)}, "box"),
         ({"force_limit_n": -1.0}, "force_limit"),
     ],

@@ -128,3 +128,24 @@ def test_bridge_shortened_crosses_the_ice_with_mu_lowered():
         and m["controller_mu"] == pytest.approx(0.2)
         and m["bridge_friction"] == pytest.approx(0.2)
     )
+
+
+def test_haptic_shortened_meets_the_issue_targets():
+    doc = run(
+        RunConfig("haptic", overrides=[("haptic.hold_s", "1.6"), ("haptic.approach_s", "1.2")])
+    ).document
+    m = doc["metrics"]
+    assert doc["success"] and not doc["fell"], m
+    assert m["force_est_err_rel"] <= 0.15 and m["steady_contact_s"] >= 1.0
+    assert m["max_device_force_n"] <= m["device_limit_n"]
+    assert m["back_to_stand"] and m["qp_failures"] == 0 and m["body_contacts"] == 0
+
+
+def test_estop_walks_up_and_presses_the_button_near_the_singular_leg():
+    doc = run(RunConfig("estop")).document
+    m = doc["metrics"]
+    assert doc["success"] and not doc["fell"], m
+    assert m["button_pressed"] and m["max_button_travel_m"] >= 0.010
+    assert m["singular_region_reached"] and not m["knee_flipped"]
+    assert m["qp_failures"] == 0 and m["back_to_stand"]
+    assert m["max_device_force_n"] <= m["device_limit_n"]

@@ -44,7 +44,8 @@ class MappingParams:
     max_rate_rps: float = 1.0  # fastest target rotation [rad/s]
     max_jump_m: float = 0.03  # a sample this far from the previous one is rejected [m]
     reach_min_m: float = 0.20  # target distance from the hip [m]
-    reach_max_m: float = 0.56
+    reach_max_m: float = 0.62  # ANYmal C's stretched leg is 0.623 m from the hip to the sphere centre
+    reach_band_m: float = 0.03  # outward motion slows down over this band inside reach_max_m [m]
     box_lo_m: tuple[float, float, float] = (-0.25, -0.25, -0.60)  # target − hip, base frame [m]
     box_hi_m: tuple[float, float, float] = (0.45, 0.25, 0.30)
     max_offset_m: float = 0.06  # farthest target from the measured foot [m] (the force bound)
@@ -55,7 +56,15 @@ class MappingParams:
 
     def validate(self) -> None:
         """Raise ValueError with the first bad value."""
-        for name in ("scale", "rot_scale", "max_speed_mps", "max_rate_rps", "max_jump_m", "max_offset_m"):
+        for name in (
+            "scale",
+            "rot_scale",
+            "max_speed_mps",
+            "max_rate_rps",
+            "max_jump_m",
+            "max_offset_m",
+            "reach_band_m",
+        ):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
@@ -171,12 +180,23 @@ class HapticMapping:
         reasons += why
         desired_R, why = self._bound_rotation(desired_R)
         reasons += why
-        # rate limits
+        # rate limits; outward motion slows to zero at the reach limit, so a foot driven to
+        # the stretched leg settles there instead of overshooting into it
         step = desired_p - self.target_p
         reach = p.max_speed_mps * dt
         if np.linalg.norm(step) > reach:
             step *= reach / np.linalg.norm(step)
             reasons.append("rate limit")
+        rel = self.target_p - hip_W
+        r = float(np.linalg.norm(rel))
+        if r > 1e-9:
+            u = rel / r
+            out = float(step @ u)
+            room = max(p.reach_max_m - r, 0.0)
+            allowed = reach * min(room / p.reach_band_m, 1.0)
+            if out > allowed:
+                step -= (out - allowed) * u
+                reasons.append("slowing at the reach limit")
         self.target_p = self.target_p + step
         w = rot_log(desired_R @ self.target_R.T)
         turn = p.max_rate_rps * dt

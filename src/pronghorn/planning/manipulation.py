@@ -108,6 +108,7 @@ class ManipulationMode:
         self.target_p = np.zeros(3)
         self.target_R = np.eye(3)
         self._v6, self._a6 = np.zeros(6), np.zeros(6)
+        self._prev_target, self._v_target = None, np.zeros(3)
 
     # ---------------------------------------------------------------- requests
     def start(self, t: float, q: np.ndarray, v: np.ndarray, feet_down: list[str]) -> None:
@@ -239,10 +240,17 @@ class ManipulationMode:
                 self.target_R = self._foot_rot(self.foot)
                 self.ctrl.set_task_mask(self.task, list(p.mask))
                 self._send_foot(self.target_p, np.zeros(3), np.zeros(3))
+                self._prev_target, self._v_target = None, np.zeros(3)
                 self._enter("manipulate", t)
         elif s == "manipulate":
             self._hold_base(self._shift_p)
-            self._send_foot(self.target_p, np.zeros(3), np.zeros(3))
+            # the targets' velocity, fed forward (filtered finite difference): without it the
+            # foot lagged a target moving at 0.25 m/s by kd v / kp = 2.5 cm (measured)
+            if self._prev_target is not None and dt > 0.0:
+                alpha = 1.0 - math.exp(-2.0 * math.pi * 20.0 * dt)
+                self._v_target += alpha * ((self.target_p - self._prev_target) / dt - self._v_target)
+            self._prev_target = self.target_p.copy()
+            self._send_foot(self.target_p, self._v_target, np.zeros(3))
         elif s == "place":
             self._hold_base(self._shift_p)
             above = self._foothold + np.array([0.0, 0.0, p.lift_m])

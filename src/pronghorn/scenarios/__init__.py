@@ -7,13 +7,14 @@ from pronghorn.scenarios.base import Scenario
 
 def _registry() -> dict[str, type[Scenario]]:
     from pronghorn.scenarios.circle import Circle
+    from pronghorn.scenarios.estop import EStop
     from pronghorn.scenarios.prong import Prong, Prong2
     from pronghorn.scenarios.stand import Stand
     from pronghorn.scenarios.teleop import Haptic
     from pronghorn.scenarios.terrain import Bridge, Slope
     from pronghorn.scenarios.walk import Trot, Walk
 
-    return {s.name: s for s in (Stand, Circle, Prong, Prong2, Walk, Trot, Slope, Bridge, Haptic)}
+    return {s.name: s for s in (Stand, Circle, Prong, Prong2, Walk, Trot, Slope, Bridge, Haptic, EStop)}
 
 
 def scenario_names() -> list[str]:

@@ -16,6 +16,7 @@ CONTROLLER_DEFAULTS: dict[str, Any] = {
     "mode": "prioritized",
     "rolling_contacts": False,
     "tangential_weight": 2.0,
+    "damping": 1e-3,  # relative damping of the task-space inverses near singularities
     "base_split": True,
     "base_kp": 100.0,
     "base_kd": 20.0,

@@ -57,6 +57,32 @@ class EstimatedScenario(Scenario):
         self._reading = self.sensors.read()
 
 
+class TeleopLink:
+    """Device → bounded mapping → ``ManipulationMode.set_target``; eq. 12 estimate → device."""
+
+    def __init__(self, device, params: MappingParams, foot: str = FOOT, hip: str = "LF_THIGH") -> None:
+        self.device, self.params, self.foot, self.hip = device, params, foot, hip
+        self.mapping: HapticMapping | None = None
+        self.t_engaged: float | None = None
+        self.last: object = None
+
+    def step(self, ctx: Context, mode: ManipulationMode, t: float, q: np.ndarray, dt: float) -> None:
+        """One tick while the mode manipulates (the mapping starts at the shank's pose)."""
+        if self.mapping is None:
+            self.mapping = HapticMapping(self.params, mode.target_p, mode.target_R, self.device.max_force_n)
+            self.t_engaged = t
+        R_WB = _quat_matrix(q[3:7])
+        foot = np.asarray(ctx.kin.frame_pose(self.foot)[0])
+        hip = np.asarray(ctx.kin.frame_pose(self.hip)[0])
+        self.last = self.mapping.update(self.device.read(), t, foot, hip, R_WB)
+        mode.set_target(self.last.position, self.last.rotation)
+        self.device.send_force(self.mapping.feedback(mode.force_estimate(), R_WB, dt))
+
+    def release(self) -> None:
+        """The operator let go (or the mode left teleoperation): render no force."""
+        self.device.send_force(np.zeros(3))
+
+
 class Haptic(EstimatedScenario):
     name = "haptic"
     description = (
@@ -121,11 +147,12 @@ class Haptic(EstimatedScenario):
         self._sim_t = 0.0
         limit = float(p["haptic.device_limit_n"])
         self.device = ScriptedDevice(self._script, lambda: self._sim_t, max_force_n=limit)
-        self.mapping = None
-        self._mparams = MappingParams(
-            force_scale=float(p["haptic.force_scale"]), max_offset_m=float(p["haptic.max_offset"])
+        self.link = TeleopLink(
+            self.device,
+            MappingParams(
+                force_scale=float(p["haptic.force_scale"]), max_offset_m=float(p["haptic.max_offset"])
+            ),
         )
-        self._t_tele = None
         self._last_tau = None
         self._stopped = False
         self.refusal = ""
@@ -133,10 +160,10 @@ class Haptic(EstimatedScenario):
     def _script(self, t: float):
         """Device handle: engaged, forward over approach_s, hold, back over approach_s."""
         p = self._p
-        if self._t_tele is None:
+        if self.link.t_engaged is None:
             return np.zeros(3), None, False
         a = float(p["haptic.approach_s"])
-        s = t - self._t_tele
+        s = t - self.link.t_engaged
         push = float(p["haptic.push"])
         if s < 0.2:
             return np.zeros(3), None, True
@@ -163,22 +190,13 @@ class Haptic(EstimatedScenario):
                 self.refusal = str(refused)
         mode.update(t, self._dt, q, v)
         if mode.state == "manipulate":
-            if self.mapping is None:
-                self.mapping = HapticMapping(
-                    self._mparams, mode.target_p, mode.target_R, self.device.max_force_n
-                )
-                self._t_tele = t
             self._sim_t = t
-            R_WB = _quat_matrix(q[3:7])
-            foot = np.asarray(ctx.kin.frame_pose(FOOT)[0])
-            hip = np.asarray(ctx.kin.frame_pose("LF_THIGH")[0])
-            result = self.mapping.update(self.device.read(), t, foot, hip, R_WB)
-            mode.set_target(result.position, result.rotation)
-            self.device.send_force(self.mapping.feedback(mode.force_estimate(), R_WB, self._dt))
-            done = t - self._t_tele >= 0.2 + 2 * p["haptic.approach_s"] + p["haptic.hold_s"] + 0.3
+            self.link.step(ctx, mode, t, q, self._dt)
+            done = t - self.link.t_engaged >= 0.2 + 2 * p["haptic.approach_s"] + p["haptic.hold_s"] + 0.3
             if done:
                 mode.stop()
                 self._stopped = True
+                self.link.release()
 
     def observe(self, ctx: Context, t) -> None:
         self.sense()
@@ -196,10 +214,10 @@ class Haptic(EstimatedScenario):
         ctx.record("other_contacts", len(sim.robot_touches_world_except(set(LEGS))))
 
     def _holding(self, t) -> bool:
-        if self._t_tele is None:
+        if self.link.t_engaged is None:
             return False
         p = self._p
-        s = t - self._t_tele - 0.2 - p["haptic.approach_s"]
+        s = t - self.link.t_engaged - 0.2 - p["haptic.approach_s"]
         return 0.5 <= s <= p["haptic.hold_s"]
 
     def evaluate(self, ctx: Context):
