@@ -9,12 +9,15 @@ def _registry() -> dict[str, type[Scenario]]:
     from pronghorn.scenarios.circle import Circle
     from pronghorn.scenarios.estop import EStop
     from pronghorn.scenarios.prong import Prong, Prong2
+    from pronghorn.scenarios.push_box import PushBox
     from pronghorn.scenarios.stand import Stand
     from pronghorn.scenarios.teleop import Haptic
     from pronghorn.scenarios.terrain import Bridge, Slope
     from pronghorn.scenarios.walk import Trot, Walk
 
-    return {s.name: s for s in (Stand, Circle, Prong, Prong2, Walk, Trot, Slope, Bridge, Haptic, EStop)}
+    return {
+        s.name: s for s in (Stand, Circle, Prong, Prong2, Walk, Trot, Slope, Bridge, Haptic, EStop, PushBox)
+    }
 
 
 def scenario_names() -> list[str]:

@@ -1,0 +1,288 @@
+"""Prone mode: lie on the prongs and the rear feet, free both fore legs, and stand up again.
+
+Phases: ``stand`` → ``lower`` (four feet; the torso pitches nose-down and descends on min-jerk
+profiles until the prongs are estimated to touch: their kinematic height above the ground within
+``touch_tol_m`` of their radius) → ``load`` (the prongs join the contact set at zero normal force,
+and the fore feet's bounds ramp to zero as the prongs take their load) → ``prone`` (contacts:
+prongs + rear feet; each fore foot follows a 3D task, its knee held at the lowest level; the torso
+holds its orientation) → ``reach_down`` (the fore feet go back to their footholds and down until
+the ground is felt) → ``unload`` (fore feet loaded, prongs unloaded) → ``rise`` (four feet; the
+torso back to the stand pose) → ``stand``.
+
+The contact set changes when the estimated contact says so (the prongs' and feet's kinematic
+heights and the eq. 12 force of the fore feet), not at scheduled times.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pronghorn.scenarios.base import min_jerk, quat_xyzw, rot_exp
+
+__all__ = ["ProneMode", "ProneParams", "ProneRefused"]
+
+LEGS = ("LF", "LH", "RF", "RH")
+FORE = ("LF", "RF")
+REAR = ("LH", "RH")
+PRONGS = ("prong_left", "prong_right")
+
+
+class ProneRefused(ValueError):
+    """A prone request that cannot be carried out now (the reason is the message)."""
+
+
+@dataclass
+class ProneParams:
+    pitch: float = 0.15  # nose-down torso pitch lying down [rad]
+    lower_s: float = 3.0  # stand → just above the ground [s]
+    clearance_m: float = 0.03  # prongs this far above the ground at the end of the first descent
+    descend_mps: float = 0.02  # then down at this speed until they touch
+    touch_tol_m: float = 0.004  # prong estimated down within this of its radius [m]
+    load_s: float = 0.6  # load transfer fore feet → prongs (and back) [s]
+    foot_kp: float = 400.0
+    foot_kd: float = 40.0
+    place_s: float = 1.5
+    touch_force_n: float = 20.0
+    rise_s: float = 3.0
+
+
+class ProneMode:
+    """Drives ``ctrl`` to lie on the prongs and back; its base tasks are ``tasks['base']`` (+ ``base_rot``)."""
+
+    def __init__(self, robot, ctrl, kin, tasks: dict[str, int], params: ProneParams | None = None) -> None:
+        self.robot, self.ctrl, self.kin = robot, ctrl, kin
+        self.params = params or ProneParams()
+        self.base_pos_task = tasks["base"]
+        self.base_rot_task = tasks.get("base_rot")
+        p = self.params
+        self.fore_tasks, self.knee_tasks = {}, {}
+        for f in FORE:
+            i = ctrl.add_task(f, [True, True, True, False, False, False], 0)
+            ctrl.set_task_gains(i, np.full(6, p.foot_kp), np.full(6, p.foot_kd))
+            ctrl.set_task_active(i, False)
+            self.fore_tasks[f] = i
+            # lowest level: hold the knee, so a leg whose foot lies near its HAA axis (a direction
+            # no other task sees) does not swing about it (as in the prong scenarios)
+            k = ctrl.add_task(f"{f}_SHANK", [True, True, True, False, False, False], 3)
+            ctrl.set_task_gains(k, np.full(6, 100.0), np.full(6, 20.0))
+            ctrl.set_task_active(k, False)
+            self.knee_tasks[f] = k
+        self.radius = {c.name: c.radius for c in robot.contact_points}
+        self.state = "stand"
+        self.targets: dict[str, np.ndarray] = {}
+        self._t0 = 0.0
+        self.contacts = list(LEGS)
+        self._rise_requested = False
+
+    # ---------------------------------------------------------------- requests
+    def lie_down(self, t: float, q: np.ndarray, v: np.ndarray, feet_down: list[str]) -> None:
+        """Begin lowering onto the prongs from a stand."""
+        if self.state != "stand":
+            raise ProneRefused(f"prone mode busy (state '{self.state}')")
+        missing = [leg for leg in LEGS if leg not in feet_down]
+        if missing:
+            raise ProneRefused(f"not standing on all four feet (in the air: {', '.join(missing)})")
+        if np.linalg.norm(v[0:3]) > 0.05:
+            raise ProneRefused("the base is moving: stand still first")
+        self._kin(q, v)
+        self._stand_p = q[0:3].copy()
+        self._stand_R = _quat_matrix(q[3:7])
+        self._footholds = {leg: self._pos(leg) for leg in LEGS}
+        R = rot_exp(np.array([0.0, self.params.pitch, 0.0])) @ self._stand_R
+        # base height at which the prongs are clearance_m above the ground with the torso pitched
+        prong_B = np.mean(
+            [np.array(c.offset) for c in self.robot.contact_points if c.kind == "prong"], axis=0
+        )
+        ground = np.mean([self._footholds[leg][2] - self.radius[leg] for leg in LEGS])
+        z = ground + self.radius[PRONGS[0]] + self.params.clearance_m - (R @ prong_B)[2]
+        self._low_p = np.array([self._stand_p[0], self._stand_p[1], z])
+        self._low_R = R
+        self._enter("lower", t)
+
+    def stand_up(self) -> None:
+        """Return to a stand (from prone; ignored in other phases, which are on their way)."""
+        self._rise_requested = True
+
+    def set_fore_target(self, foot: str, position: np.ndarray) -> None:
+        """A fore foot's target (world) while prone."""
+        if self.state != "prone":
+            raise ValueError(f"set_fore_target needs the 'prone' state (now '{self.state}')")
+        if foot not in FORE:
+            raise ValueError(f"unknown fore foot '{foot}' (valid: {', '.join(FORE)})")
+        p = np.asarray(position, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError("fore foot target must be three finite values")
+        if np.linalg.norm(p - self.targets[foot]) > 0.02:
+            raise ValueError("fore foot target jumps more than 2 cm")
+        self.targets[foot] = p.copy()
+
+    # ---------------------------------------------------------------- state
+    def estimator_contacts(self) -> list[bool]:
+        return [leg in self.contacts for leg in LEGS]
+
+    def fore_force(self, foot: str) -> np.ndarray:
+        return np.asarray(self.ctrl.force_estimate(self.fore_tasks[foot]))[:3].copy()
+
+    # ---------------------------------------------------------------- tick
+    def update(self, t: float, dt: float, q: np.ndarray, v: np.ndarray) -> None:
+        if self.state == "stand":
+            return
+        p = self.params
+        self._kin(q, v)
+        e = t - self._t0
+        s = self.state
+        if s == "lower":
+            a, da, dda = min_jerk(e, 0.0, p.lower_s)
+            d = self._low_p - self._stand_p
+            w = _log(self._low_R @ self._stand_R.T)
+            pos = self._stand_p + a * d
+            if e > p.lower_s:
+                pos = self._low_p - np.array([0.0, 0.0, p.descend_mps * (e - p.lower_s)])
+                vel = np.array([0.0, 0.0, -p.descend_mps])
+                self._base(pos, self._low_R, vel, np.zeros(3), np.zeros(3))
+            else:
+                self._base(pos, rot_exp(a * w) @ self._stand_R, da * d, dda * d, da * w)
+            heights = [self._pos(n)[2] - self.radius[n] for n in PRONGS]
+            if e > p.lower_s and max(heights) - self._ground() <= p.touch_tol_m:
+                self._hold_p = pos.copy()
+                self._set_contacts(list(LEGS) + list(PRONGS), bounds={n: 0.0 for n in PRONGS})
+                self._enter("load", t)
+            elif e > p.lower_s + 3.0:
+                self._enter("rise", t)  # never touched: give up, stand again
+                self._from_p, self._from_R = pos, self._low_R
+        elif s == "load":
+            self._base(self._hold_p, self._low_R, np.zeros(3), np.zeros(3), np.zeros(3))
+            frac = min(e / p.load_s, 1.0)
+            w = self.weight
+            self._bounds({**{n: w * frac for n in PRONGS}, **{f: w * (1.0 - frac) for f in FORE}})
+            if e >= p.load_s:
+                self._set_contacts(list(REAR) + list(PRONGS))
+                self.ctrl.set_task_active(self.base_pos_task, False)  # tied to the contacts
+                for f in FORE:
+                    self.targets[f] = self._pos(f)
+                    self._foot(f, self.targets[f])
+                    self.ctrl.set_task_active(self.fore_tasks[f], True)
+                    knee = self._pos(f"{f}_SHANK")
+                    self.ctrl.set_task_reference(self.knee_tasks[f], knee, _QID, _Z6, _Z6)
+                    self.ctrl.set_task_active(self.knee_tasks[f], True)
+                self._enter("prone", t)
+        elif s == "prone":
+            self._base(self._hold_p, self._low_R, np.zeros(3), np.zeros(3), np.zeros(3))
+            for f in FORE:
+                self._foot(f, self.targets[f])
+            if self._rise_requested:
+                self._rise_requested = False
+                self._place_from = {f: self.targets[f].copy() for f in FORE}
+                self._touch = dict.fromkeys(FORE, 0)
+                self._down = set()
+                self._enter("reach_down", t)
+        elif s == "reach_down":
+            self._base(self._hold_p, self._low_R, np.zeros(3), np.zeros(3), np.zeros(3))
+            for f in FORE:
+                if f in self._down:
+                    continue
+                hold = self._footholds[f]
+                above = hold + np.array([0.0, 0.0, 0.06])
+                if e < p.place_s:
+                    a, da, _ = min_jerk(e, 0.0, p.place_s)
+                    self._foot(
+                        f,
+                        self._place_from[f] + a * (above - self._place_from[f]),
+                        da * (above - self._place_from[f]),
+                    )
+                else:
+                    depth = 0.05 * (e - p.place_s)
+                    target = above - np.array([0.0, 0.0, depth])
+                    f_n = float(self.fore_force(f)[2])
+                    self._touch[f] = self._touch[f] + 1 if f_n >= p.touch_force_n else 0
+                    if self._touch[f] >= 3 or depth > 0.1:
+                        self._down.add(f)
+                        self.ctrl.set_task_active(self.fore_tasks[f], False)
+                        self.ctrl.set_task_active(self.knee_tasks[f], False)
+                    else:
+                        self._foot(f, target, np.array([0.0, 0.0, -0.05]))
+            if len(self._down) == len(FORE):
+                self._set_contacts(list(LEGS) + list(PRONGS), bounds={f: 0.0 for f in FORE})
+                self._enter("unload", t)
+        elif s == "unload":
+            self._base(self._hold_p, self._low_R, np.zeros(3), np.zeros(3), np.zeros(3))
+            frac = min(e / p.load_s, 1.0)
+            w = self.weight
+            self._bounds({**{n: w * (1.0 - frac) for n in PRONGS}, **{f: w * frac for f in FORE}})
+            if e >= p.load_s:
+                self._set_contacts(list(LEGS))
+                self.ctrl.set_task_active(self.base_pos_task, True)
+                self._from_p, self._from_R = q[0:3].copy(), _quat_matrix(q[3:7])
+                self._enter("rise", t)
+        elif s == "rise":
+            a, da, dda = min_jerk(e, 0.0, p.rise_s)
+            d = self._stand_p - self._from_p
+            w = _log(self._stand_R @ self._from_R.T)
+            self._base(self._from_p + a * d, rot_exp(a * w) @ self._from_R, da * d, dda * d, da * w)
+            if e >= p.rise_s + 0.3:
+                self._enter("stand", t)
+
+    # ---------------------------------------------------------------- pieces
+    def _enter(self, state: str, t: float) -> None:
+        self.state, self._t0 = state, t
+
+    def _kin(self, q, v) -> None:
+        self.kin.compute(q, v)
+        self.weight = float(np.asarray(self.kin.mass_matrix())[0, 0]) * 9.81
+
+    def _pos(self, frame: str) -> np.ndarray:
+        return np.asarray(self.kin.frame_pose(frame)[0], dtype=float).copy()
+
+    def _ground(self) -> float:
+        return float(np.mean([self._footholds[leg][2] - self.radius[leg] for leg in LEGS]))
+
+    def _base(self, p, R, v, a, w) -> None:
+        quat = quat_xyzw(R)
+        v6 = np.r_[v, w]
+        a6 = np.r_[a, 0.0, 0.0, 0.0]
+        self.ctrl.set_task_reference(self.base_pos_task, p, quat, v6, a6)
+        if self.base_rot_task is not None:
+            self.ctrl.set_task_reference(self.base_rot_task, p, quat, v6, a6)
+
+    def _foot(self, f, p, v=None) -> None:
+        v6 = np.zeros(6)
+        if v is not None:
+            v6[0:3] = v
+        self.ctrl.set_task_reference(self.fore_tasks[f], p, _QID, v6, _Z6)
+
+    def _set_contacts(self, names: list[str], bounds: dict[str, float] | None = None) -> None:
+        self.ctrl.set_contacts(names)
+        self.contacts = list(names)
+        if bounds:
+            self._bounds(bounds)
+
+    def _bounds(self, bounds: dict[str, float]) -> None:
+        for name, f_max in bounds.items():
+            if name in self.contacts:
+                self.ctrl.set_max_normal_force(
+                    self.contacts.index(name), max(f_max, 0.0) if f_max < self.weight else math.inf
+                )
+
+
+_QID = np.array([0.0, 0.0, 0.0, 1.0])
+_Z6 = np.zeros(6)
+
+
+def _log(R: np.ndarray) -> np.ndarray:
+    from pronghorn.scenarios.base import rot_log
+
+    return rot_log(R)
+
+
+def _quat_matrix(quat) -> np.ndarray:
+    x, y, z, w = (float(c) for c in quat)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )

@@ -1,0 +1,230 @@
+"""``push_box``: lie on the prongs and rear feet and push a box away with both fore legs, then stand.
+
+The paper's box clearing (§IV-C): a box (``push_box.mass`` 5 kg, 0.4 × 0.6 × 0.4 m, μ
+``push_box.friction`` 0.4 on the floor) stands ``push_box.gap`` ahead of the standing robot's front.
+``ProneMode`` lowers the torso onto the prongs, frees the fore legs, and each fore foot makes
+strokes: up to the box's mid-height, forward to ``push_box.reach`` of the stretched leg (the box
+moves), back; then the feet go down, the robot stands up. The EKF is the state source.
+
+Metrics: ``box_displacement_m`` (target ≥ 0.3 m), ``lay_down`` and ``stood_up`` (the phases
+reached), ``prong_slip_max_m`` (the prongs' travel while loaded), ``body_contacts`` (robot geoms
+other than the feet and prongs touching the world), ``max_torque_step_nm``.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
+from pronghorn.planning.prone import FORE, LEGS, PRONGS, ProneMode, ProneParams, ProneRefused
+from pronghorn.scenarios.base import Context, min_jerk
+from pronghorn.scenarios.common import add_base_tasks, base_gains, set_base_ref, standing_state
+from pronghorn.scenarios.teleop import EstimatedScenario
+from pronghorn.sim.world import flat_ground
+
+BOX = (0.4, 0.6, 0.4)  # x, y, z size [m]
+
+
+class PushBox(EstimatedScenario):
+    name = "push_box"
+    description = "lie on the prongs and rear feet, push a box away with both fore legs, stand up"
+
+    def default_params(self):
+        return {
+            "push_box": {
+                "mass": 5.0,
+                "friction": 0.4,
+                "face_x": 0.70,  # the box's near face ahead of the base origin [m]
+                "strokes": 1,
+                "reach": 0.56,  # stroke end: this far from the hip [m] (the stretched leg: 0.62)
+                "stroke_s": 3.0,
+                # the feet push this high above the floor and this far outside their hips: a fore
+                # foot straight ahead of its hip lies on the HAA axis (along x), a singularity
+                "height": 0.12,
+                "outward": 0.09,
+                "start_s": 0.5,
+            }
+        }
+
+    def duration(self, params):
+        p = ProneParams()
+        strokes = int(params["push_box.strokes"])
+        return (
+            1.0
+            + p.lower_s
+            + 2.0
+            + p.load_s
+            + strokes * (2 * params["push_box.stroke_s"] + 2.0)
+            + 4.0
+            + p.rise_s
+            + 2.0
+        )
+
+    def scene(self, params):
+        mass, mu, x0 = (
+            float(params["push_box.mass"]),
+            float(params["push_box.friction"]),
+            params["push_box.face_x"],
+        )
+        if not (0.5 <= mass <= 50.0):
+            raise ValueError(f"push_box.mass must be in [0.5, 50] kg, got {mass}")
+
+        def build(spec):
+            flat_ground(spec, params["sim.friction"])
+            a, b, c = BOX
+            inertia = [mass * (b * b + c * c) / 12, mass * (a * a + c * c) / 12, mass * (a * a + b * b) / 12]
+            body = spec.worldbody.add_body(
+                name="box", pos=[x0 + a / 2, 0.0, c / 2 + 0.001], mass=mass, inertia=inertia
+            )
+            body.explicitinertial = True
+            body.add_freejoint(name="box")
+            body.add_geom(
+                name="box",
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[BOX[0] / 2, BOX[1] / 2, BOX[2] / 2],
+                contype=WORLD_CONTYPE,  # touches the robot ...
+                conaffinity=WORLD_CONAFFINITY | WORLD_CONTYPE,  # ... and the floor
+                friction=[mu, 0.005, 0.0001],
+                priority=1,  # its friction, not the floor's, on both contacts
+                rgba=[0.6, 0.45, 0.25, 1],
+            )
+
+        return [build]
+
+    def initial_state(self, ctx: Context):
+        self.q0, v0 = standing_state(ctx)
+        return self.q0, v0
+
+    def setup(self, ctx: Context) -> None:
+        add_base_tasks(ctx)
+        kp, kd = base_gains(ctx)
+        for name in ("base", "base_rot"):
+            if name in ctx.tasks:
+                ctx.ctrl.set_task_gains(ctx.tasks[name], kp, kd)
+        ctx.set_contacts(list(LEGS))
+        set_base_ref(ctx, self.q0[0:3], np.eye(3))
+        self.mode = ProneMode(ctx.robot, ctx.ctrl, ctx.kin, ctx.tasks)
+        self.start_estimator(ctx)
+        m = ctx.sim.model
+        self._box_q = m.jnt_qposadr[m.joint("box").id]
+        self._box0 = ctx.sim.data.qpos[self._box_q : self._box_q + 3].copy()
+        self._phase_seen: set[str] = set()
+        self._strokes_done = 0
+        self._t_stroke = None
+        self._asked_up = False
+        self.refusal = ""
+        self._last_tau = None
+        self._started = False
+
+    def estimator_contacts(self):
+        return self.mode.estimator_contacts()
+
+    def _stroke(self, ctx: Context, t: float) -> None:
+        """Fore-feet targets: up, forward to the reach, back; one stroke after another."""
+        p = ctx.params
+        mode = self.mode
+        T = float(p["push_box.stroke_s"])
+        if self._t_stroke is None:
+            self._t_stroke = t
+            self._from = {f: mode.targets[f].copy() for f in FORE}
+            self._hip = {f: np.asarray(ctx.kin.frame_pose(f"{f}_THIGH")[0]) for f in FORE}
+        e = t - self._t_stroke
+        h = float(p["push_box.height"])
+        for f in FORE:
+            hip = self._hip[f]
+            ready = np.array([hip[0] + 0.15, self._from[f][1], h])
+            dz = h - hip[2]
+            far = np.sqrt(
+                max(float(p["push_box.reach"]) ** 2 - dz**2 - (self._from[f][1] - hip[1]) ** 2, 0.0)
+            )
+            out = np.array([hip[0] + far, self._from[f][1], h])
+            up = np.array([self._from[f][0], self._from[f][1], h])
+            if e < 0.8:  # straight up first: dragged forward low, the shank touched the floor
+                a, _, _ = min_jerk(e, 0.0, 0.8)
+                x = self._from[f] + a * (up - self._from[f])
+            elif e < 1.5:  # to the pushing height and lateral offset
+                a, _, _ = min_jerk(e, 0.8, 1.5)
+                x = up + a * (ready - up)
+            elif e < 1.5 + T:  # push
+                a, _, _ = min_jerk(e, 1.5, 1.5 + T)
+                x = ready + a * (out - ready)
+            elif e < 1.5 + 2 * T:  # back
+                a, _, _ = min_jerk(e, 1.5 + T, 1.5 + 2 * T)
+                x = out + a * (ready - out)
+            else:
+                x = ready
+            step = x - mode.targets[f]
+            if np.linalg.norm(step) > 0.019:  # the mode refuses jumps: approach at its rate
+                x = mode.targets[f] + step * (0.019 / np.linalg.norm(step))
+            mode.set_fore_target(f, x)
+        if e >= 1.5 + 2 * T + 0.3:
+            self._strokes_done += 1
+            self._t_stroke = None
+            self._from = None
+
+    def update(self, ctx: Context, t, q, v) -> None:
+        p = ctx.params
+        mode = self.mode
+        if not self._started and t >= p["push_box.start_s"]:
+            try:
+                mode.lie_down(t, q, v, list(LEGS))
+                self._started = True
+            except ProneRefused as refused:
+                self.refusal = str(refused)
+        mode.update(t, self._dt, q, v)
+        self._phase_seen.add(mode.state)
+        if mode.state == "prone":
+            if self._strokes_done < int(p["push_box.strokes"]):
+                self._stroke(ctx, t)
+            elif not self._asked_up:
+                mode.stand_up()
+                self._asked_up = True
+
+    def observe(self, ctx: Context, t) -> None:
+        self.sense()
+        sim = ctx.sim
+        ctx.record("time", t)
+        ctx.record("state", self.mode.state)
+        ctx.record("box", sim.data.qpos[self._box_q : self._box_q + 3].copy())
+        ctx.record("prongs", np.array([sim.site_position(n) for n in PRONGS]))
+        ctx.record("prong_loaded", self.mode.state in ("prone", "reach_down"))
+        ctx.record("other_contacts", self._body_on_floor(sim))
+        tau = np.array(ctx.ctrl.tau)
+        ctx.record("tau_step", 0.0 if self._last_tau is None else float(np.abs(tau - self._last_tau).max()))
+        self._last_tau = tau
+
+    def _body_on_floor(self, sim) -> int:
+        """Robot geoms other than the feet and prongs touching the floor."""
+        m, d = sim.model, sim.data
+        allowed = {sim.contact_geoms[n] for n in (*LEGS, *PRONGS)}
+        floor = m.geom("floor").id
+        box_body = m.body("box").id
+        n = 0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            other = c.geom2 if c.geom1 == floor else c.geom1 if c.geom2 == floor else None
+            if other is not None and other not in allowed and m.geom_bodyid[other] not in (0, box_body):
+                n += 1
+        return n
+
+    def evaluate(self, ctx: Context):
+        box = ctx.series("box")
+        state = ctx.series("state")
+        loaded = ctx.series("prong_loaded").astype(bool)
+        prongs = ctx.series("prongs")
+        slip = 0.0
+        if loaded.any():
+            pr = prongs[loaded]
+            slip = float(np.linalg.norm(pr[:, :, :2] - pr[0, :, :2], axis=2).max())
+        metrics = {
+            "box_displacement_m": float(np.linalg.norm(box[-1, :2] - self._box0[:2])),
+            "lay_down": "prone" in self._phase_seen,
+            "stood_up": bool("rise" in self._phase_seen and state[-1] == "stand"),
+            "prong_slip_max_m": slip,
+            "body_contacts": int(ctx.series("other_contacts").max()),
+            "max_torque_step_nm": float(ctx.series("tau_step").max()),
+            "refusal": self.refusal,
+        }
+        ok = metrics["box_displacement_m"] >= 0.3 and metrics["lay_down"] and metrics["stood_up"]
+        return metrics, bool(ok)
