@@ -78,17 +78,31 @@ class PushBox(EstimatedScenario):
                 name="box", pos=[x0 + a / 2, 0.0, c / 2 + 0.001], mass=mass, inertia=inertia
             )
             body.explicitinertial = True
+            body.ipos = [0.0, 0.0, 0.0]  # (add_body copies pos into the centre of mass offset)
             body.add_freejoint(name="box")
             body.add_geom(
                 name="box",
                 type=mujoco.mjtGeom.mjGEOM_BOX,
                 size=[BOX[0] / 2, BOX[1] / 2, BOX[2] / 2],
-                contype=WORLD_CONTYPE,  # touches the robot ...
-                conaffinity=WORLD_CONAFFINITY | WORLD_CONTYPE,  # ... and the floor
+                contype=WORLD_CONTYPE,  # touches the robot only
+                conaffinity=WORLD_CONAFFINITY,
                 friction=[mu, 0.005, 0.0001],
-                priority=1,  # its friction, not the floor's, on both contacts
                 rgba=[0.6, 0.45, 0.25, 1],
             )
+            # it stands on four small spheres at its bottom corners: MuJoCo's box-plane contact
+            # gave this box two contact points, and it sank 2.6 cm and tipped over at rest
+            for sx in (-1, 1):
+                for sy in (-1, 1):
+                    body.add_geom(
+                        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                        size=[0.01, 0.0, 0.0],
+                        pos=[sx * (a / 2 - 0.01), sy * (b / 2 - 0.01), -c / 2 + 0.01],
+                        contype=WORLD_CONTYPE,
+                        conaffinity=WORLD_CONAFFINITY | WORLD_CONTYPE,  # the floor
+                        friction=[mu, 0.005, 0.0001],
+                        priority=1,  # its friction, not the floor's
+                        rgba=[0.3, 0.3, 0.3, 1],
+                    )
 
         return [build]
 
