@@ -41,8 +41,8 @@ class PushBox(EstimatedScenario):
                 "stroke_s": 3.0,
                 # the feet push this high above the floor and this far outside their hips: a fore
                 # foot straight ahead of its hip lies on the HAA axis (along x), a singularity
-                "height": 0.12,
-                "outward": 0.09,
+                "height": 0.15,
+                "outward": 0.07,
                 "start_s": 0.5,
             }
         }
@@ -153,12 +153,14 @@ class PushBox(EstimatedScenario):
                 max(float(p["push_box.reach"]) ** 2 - dz**2 - (self._from[f][1] - hip[1]) ** 2, 0.0)
             )
             out = np.array([hip[0] + far, self._from[f][1], h])
-            up = np.array([self._from[f][0], self._from[f][1], h])
-            if e < 0.8:  # straight up first: dragged forward low, the shank touched the floor
-                a, _, _ = min_jerk(e, 0.0, 0.8)
+            up = self._from[f] + np.array([0.0, 0.0, 0.04])
+            if e < 0.6:  # clear the ground
+                a, _, _ = min_jerk(e, 0.0, 0.6)
                 x = self._from[f] + a * (up - self._from[f])
-            elif e < 1.5:  # to the pushing height and lateral offset
-                a, _, _ = min_jerk(e, 0.8, 1.5)
+            elif e < 1.5:  # forward and up together, the leg unfolding: straight up first folded
+                # the leg shut (knee −2.9 rad) and its HAA hit the limit; forward low, the shank
+                # touched the floor
+                a, _, _ = min_jerk(e, 0.6, 1.5)
                 x = up + a * (ready - up)
             elif e < 1.5 + T:  # push
                 a, _, _ = min_jerk(e, 1.5, 1.5 + T)
