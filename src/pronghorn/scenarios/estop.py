@@ -89,6 +89,7 @@ class EStop(Walk):
                 name="estop_button", pos=[x_face, BUTTON_Y, h], mass=0.05, inertia=[2e-5, 2e-5, 2e-5]
             )
             body.explicitinertial = True
+            body.ipos = [0.0, 0.0, 0.0]  # (add_body copies pos into the centre of mass offset)
             body.add_joint(
                 name="estop_button",
                 type=mujoco.mjtJoint.mjJNT_SLIDE,
