@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pronghorn.haptics.device import DeviceState
-from pronghorn.scenarios.base import rot_exp, rot_log
+from pronghorn.scenarios.base import quat_matrix, rot_exp, rot_log
 
 __all__ = ["MappingParams", "MappingResult", "HapticMapping"]
 
@@ -165,15 +165,13 @@ class HapticMapping:
                     self._wait_reengage = False  # releasing the button clears a rejected jump
                 if engaged and not self._engaged and not self._wait_reengage:  # clutch: re-anchor
                     self._anchor_dev = state.position.copy()
-                    self._anchor_dev_R = _quat_matrix(state.quat_xyzw)
+                    self._anchor_dev_R = quat_matrix(state.quat_xyzw)
                     self._anchor_p, self._anchor_R = self.target_p.copy(), self.target_R.copy()
                 self._engaged = engaged and not self._wait_reengage
                 if self._engaged:
                     d_dev = R_WB @ (p.scale * (state.position - self._anchor_dev))
                     desired_p = self._anchor_p + d_dev
-                    rel = (
-                        _quat_matrix(state.quat_xyzw) @ self._anchor_dev_R.T
-                    )  # device rotation since engaged
+                    rel = quat_matrix(state.quat_xyzw) @ self._anchor_dev_R.T  # device rotation since engaged
                     rel = rot_exp(p.rot_scale * rot_log(R_WB @ rel @ R_WB.T))
                     desired_R = rel @ self._anchor_R
         desired_p, why = self._bound_position(desired_p, foot_W, hip_W, R_WB)
@@ -258,14 +256,3 @@ def _valid(state: DeviceState) -> tuple[bool, str]:
     if abs(np.linalg.norm(quat) - 1.0) > 1e-3:
         return False, "device quaternion is not unit norm: rejected"
     return True, ""
-
-
-def _quat_matrix(q: np.ndarray) -> np.ndarray:
-    x, y, z, w = (float(c) for c in q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )

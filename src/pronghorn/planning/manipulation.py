@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pronghorn import _core
-from pronghorn.scenarios.base import min_jerk, quat_xyzw
+from pronghorn.scenarios.base import min_jerk, quat_matrix, quat_xyzw
 
 __all__ = ["ManipulationMode", "ManipulationParams", "ManipulationRefused", "LEGS"]
 
@@ -134,7 +134,7 @@ class ManipulationMode:
                 f"for a {self.params.margin_m:.3f} m CoM margin"
             )
         self._stand_p = q[0:3].copy()
-        self._stand_R = _quat_matrix(q[3:7])
+        self._stand_R = quat_matrix(q[3:7])
         self._foothold = self._foot_pos(self.foot)
         self._foot_R0 = self._foot_rot(self.foot)
         centroid = tri.mean(axis=0)
@@ -308,7 +308,7 @@ class ManipulationMode:
         kin.compute(q, v)
         M = np.asarray(kin.mass_matrix())
         c_B = np.array([M[1, 5], M[2, 3], M[0, 4]]) / M[0, 0]  # CoM from the base origin
-        self._com_offset_xy = (_quat_matrix(q[3:7]) @ c_B)[:2]
+        self._com_offset_xy = (quat_matrix(q[3:7]) @ c_B)[:2]
         self.weight = float(M[0, 0]) * 9.81
 
     def _foot_pos(self, leg: str) -> np.ndarray:
@@ -347,17 +347,6 @@ class ManipulationMode:
 
 
 _POSITION = (True, True, True, False, False, False)
-
-
-def _quat_matrix(quat) -> np.ndarray:
-    x, y, z, w = (float(c) for c in quat)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 def _in_radius(tri: np.ndarray) -> float:

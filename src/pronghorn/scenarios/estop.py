@@ -12,10 +12,11 @@ the robot (as from the camera), not in the world. The EKF is the state source th
 Metrics: ``button_pressed``, ``press_time_s`` (from engaging the device to the latch),
 ``max_button_travel_m``, ``max_foot_force_n`` (simulated contact force on the foot),
 ``force_est_err_rel`` (eq. 12 vs simulated, per sample, while the button is held in),
-``knee_stretch_err_min_rad`` (closest approach of the knee to the fully stretched leg) and
-``singularity_reached`` (within 0.05 rad), ``max_device_force_n`` vs ``device_limit_n``,
-``back_to_stand``. Success: pressed, the singular configuration reached and left with no fall and
-no QP failure, device force within its limit, back to a stand.
+``knee_stretch_err_min_rad`` (closest approach of the knee to the fully stretched leg),
+``leg_sigma_min_ratio`` (the leg Jacobian's smallest singular value over its value in the stand)
+and ``singular_region_reached`` (≤ 10 %), ``knee_flipped``, ``max_device_force_n`` vs
+``device_limit_n``, ``back_to_stand``. Success: pressed, the near-singular leg reached and left on
+the knee's own side with no fall, device force within its limit, back to a stand.
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ import numpy as np
 from pronghorn.haptics import MappingParams, ScriptedDevice
 from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
-from pronghorn.scenarios.base import Context, min_jerk
-from pronghorn.scenarios.teleop import FOOT, TeleopLink, _quat_matrix, axes_mask, force_plots
+from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
+from pronghorn.scenarios.teleop import FOOT, TeleopLink, axes_mask, force_errors, force_plots
 from pronghorn.scenarios.terrain import _box
 from pronghorn.scenarios.walk import Walk
 from pronghorn.sim.world import flat_ground
@@ -161,9 +162,9 @@ class EStop(Walk):
     def _plan_operator(self, ctx: Context, t: float, q: np.ndarray) -> None:
         """The scripted operator's path (world, estimated frame), from where it sees the button."""
         p = ctx.params
-        R_est = _quat_matrix(q[3:7])
+        R_est = quat_matrix(q[3:7])
         q_true, _ = ctx.sim.state()
-        R_true = _quat_matrix(q_true[3:7])
+        R_true = quat_matrix(q_true[3:7])
         button_W = np.array([self._panel_x(p) - 0.02, BUTTON_Y, self._p(p, "height")])  # its face
         button = q[0:3] + R_est @ (R_true.T @ (button_W - q_true[0:3]))  # seen from the robot
         touch = button - R_est @ np.array([RADIUS, 0.0, 0.0])  # sphere centre touching it
@@ -266,14 +267,7 @@ class EStop(Walk):
         press_time = float(t[np.argmax(pressed)] - t_engaged) if pressed.any() and t_engaged else float("inf")
         # steady press: the button held in at its stop, the foot still
         held = (button >= latch) & (np.linalg.norm(f_sim, axis=1) > 5.0)
-        if held.sum() >= 10:  # per sample (the estimate's noise counts), and of the mean force
-            fs, fe = f_sim[held], f_est[held]
-            rel = float(np.mean(np.linalg.norm(fe - fs, axis=1) / np.linalg.norm(fs, axis=1)))
-            rel_mean = float(
-                np.linalg.norm(fe.mean(axis=0) - fs.mean(axis=0)) / np.linalg.norm(fs.mean(axis=0))
-            )
-        else:
-            rel = rel_mean = float("inf")
+        rel, rel_mean = force_errors(f_sim[held], f_est[held])
         kfe = ctx.series("kfe")
         dev = kfe[manip] - self._kfe_straight if manip.any() else np.array([np.inf])
         sigma = _leg_sigma_ratio(ctx, ctx.series("lf_joints")[manip][::4]) if manip.any() else np.array([1.0])

@@ -19,7 +19,7 @@ import numpy as np
 from pronghorn.estimation.ekf import LeggedEkf
 from pronghorn.haptics import HapticMapping, MappingParams, ScriptedDevice
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
-from pronghorn.scenarios.base import Context, Scenario
+from pronghorn.scenarios.base import Context, Scenario, quat_matrix
 from pronghorn.scenarios.common import add_base_tasks, base_gains, set_base_ref, standing_state
 from pronghorn.scenarios.terrain import _box
 from pronghorn.sim.sensors import SensorSuite
@@ -71,7 +71,7 @@ class TeleopLink:
         if self.mapping is None:
             self.mapping = HapticMapping(self.params, mode.target_p, mode.target_R, self.device.max_force_n)
             self.t_engaged = t
-        R_WB = _quat_matrix(q[3:7])
+        R_WB = quat_matrix(q[3:7])
         foot = np.asarray(ctx.kin.frame_pose(self.foot)[0])
         hip = np.asarray(ctx.kin.frame_pose(self.hip)[0])
         self.last = self.mapping.update(self.device.read(), t, foot, hip, R_WB)
@@ -226,15 +226,7 @@ class Haptic(EstimatedScenario):
         state = ctx.series("state")
         manip = np.isin(state, ["lift", "manipulate", "place"])
         contact = hold & (np.linalg.norm(f_sim, axis=1) > 5.0)
-        if contact.sum() >= 10:
-            # per sample (the estimate's noise counts), and of the window's mean force
-            fs, fe = f_sim[contact], f_est[contact]
-            rel = float(np.mean(np.linalg.norm(fe - fs, axis=1) / np.linalg.norm(fs, axis=1)))
-            rel_mean = float(
-                np.linalg.norm(fe.mean(axis=0) - fs.mean(axis=0)) / np.linalg.norm(fs.mean(axis=0))
-            )
-        else:
-            rel = rel_mean = float("inf")
+        rel, rel_mean = force_errors(f_sim[contact], f_est[contact])
         f_dev = np.linalg.norm(ctx.series("f_dev"), axis=1)
         metrics = {
             "force_est_err_rel": rel,
@@ -294,6 +286,20 @@ def _standing_foot(foot: str) -> np.ndarray:
     return np.asarray(kin.frame_pose(foot)[0])
 
 
+def force_errors(f_sim: np.ndarray, f_est: np.ndarray) -> tuple[float, float]:
+    """Eq. 12 error relative to the simulated force: per sample (its noise counts), and of the mean.
+
+    Both ``inf`` with fewer than 10 samples.
+    """
+    if len(f_sim) < 10:
+        return float("inf"), float("inf")
+    per_sample = np.linalg.norm(f_est - f_sim, axis=1) / np.linalg.norm(f_sim, axis=1)
+    mean_sim = f_sim.mean(axis=0)
+    return float(per_sample.mean()), float(
+        np.linalg.norm(f_est.mean(axis=0) - mean_sim) / np.linalg.norm(mean_sim)
+    )
+
+
 def force_plots(ctx: Context, out_dir: str, name: str, limit: float) -> list[str]:
     """Estimated (eq. 12) vs simulated foot force, and the force sent to the device."""
     import os
@@ -327,14 +333,3 @@ def force_plots(ctx: Context, out_dir: str, name: str, limit: float) -> list[str
 def _smooth(x: float) -> float:
     x = min(max(x, 0.0), 1.0)
     return 10 * x**3 - 15 * x**4 + 6 * x**5
-
-
-def _quat_matrix(quat) -> np.ndarray:
-    x, y, z, w = (float(c) for c in quat)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
