@@ -92,29 +92,38 @@ def test_unknown_foot_and_empty_mask_are_errors(robot):
         ManipulationMode(robot, ctrl, kin, {"base": 0}, "LF", ManipulationParams(mask=(False,) * 6))
 
 
-class StopMidLift(Haptic):
-    """The haptic scenario with the operator's stop arriving while the foot is still rising."""
+class StopIn(Haptic):
+    """The haptic scenario with the operator's stop arriving during a given phase."""
 
+    phase = "lift"
     states: list = []
 
     def update(self, ctx, t, q, v):
         super().update(ctx, t, q, v)
-        if self.mode.state == "lift" and t - self.mode._t0 > 0.4:
+        if self.mode.state == self.phase and t - self.mode._t0 > 0.3 and not self._stopped:
             self.mode.stop()
             self._stopped = True
-        StopMidLift.states.append(self.mode.state)
+        StopIn.states.append(self.mode.state)
 
 
-def test_a_stop_mid_lift_puts_the_foot_back_smoothly(monkeypatch):
-    monkeypatch.setattr(registry, "get_scenario", lambda name: StopMidLift())
-    monkeypatch.setattr("pronghorn.runner.get_scenario", lambda name: StopMidLift())
-    StopMidLift.states = []
+@pytest.mark.parametrize(
+    "phase, expected",
+    [
+        ("shift", ["stand", "shift", "unshift", "stand"]),
+        ("unload", ["stand", "shift", "unload", "load", "unshift", "stand"]),
+        ("lift", ["stand", "shift", "unload", "lift", "place", "load", "unshift", "stand"]),
+    ],
+)
+def test_a_stop_returns_to_a_stand_smoothly_from_any_phase(monkeypatch, phase, expected):
+    scenario = type("Stop", (StopIn,), {"phase": phase})
+    monkeypatch.setattr(registry, "get_scenario", lambda name: scenario())
+    monkeypatch.setattr("pronghorn.runner.get_scenario", lambda name: scenario())
+    StopIn.states = []
     result = run(RunConfig("haptic", duration=9.0))
-    states = StopMidLift.states
+    states = StopIn.states
     assert not result.document["fell"] and result.document["metrics"]["qp_failures"] == 0
-    assert "manipulate" not in states  # it never went on to teleoperation
     visited = [s for i, s in enumerate(states) if i == 0 or states[i - 1] != s]
-    assert visited == ["stand", "shift", "unload", "lift", "place", "load", "unshift", "stand"]
+    assert visited == expected
     steps = result.ctx.series("tau_step")
     assert steps.max() <= TORQUE_STEP_NM, steps.max()
     # the foot is back on the ground where it started

@@ -143,6 +143,7 @@ class ManipulationMode:
         self._tri = tri
         self._enter("shift", t)
         self._from_p = self._stand_p.copy()
+        self._base_ref, self._base_vel, self._base_acc = self._stand_p.copy(), np.zeros(3), np.zeros(3)
         self._stop_requested = False
         self.reason = ""
 
@@ -277,8 +278,9 @@ class ManipulationMode:
             self._set_foot_bound(self.weight * frac if frac < 1.0 else math.inf)
             if elapsed >= p.unload_s:
                 self._begin_unshift(t)
-        elif s == "unshift":
-            self._move_base(self._from_p, self._stand_p, elapsed, p.shift_s)
+        elif s == "unshift":  # from wherever the base reference is, with its velocity
+            pos, vel, acc = _quintic(self._from, self._stand_p, elapsed, p.shift_s)
+            self._send_base(pos, vel, acc)
             if elapsed >= p.shift_s + p.settle_s:
                 self._enter("stand", t)
 
@@ -297,7 +299,10 @@ class ManipulationMode:
             self._enter("place", t)
 
     def _begin_unshift(self, t: float) -> None:
-        self._from_p = self._base_ref.copy() if hasattr(self, "_base_ref") else self._shift_p.copy()
+        # the reference's position, velocity and acceleration now: a stop mid-shift turns the
+        # base round without a jump in its commanded acceleration (measured with a fresh
+        # min-jerk from rest instead: a 8.8 N m torque step)
+        self._from = (self._base_ref.copy(), self._base_vel.copy(), self._base_acc.copy())
         self._enter("unshift", t)
 
     def _enter(self, state: str, t: float) -> None:
@@ -327,6 +332,10 @@ class ManipulationMode:
 
     def _send_base(self, p, vel, acc) -> None:
         self._base_ref = np.asarray(p, dtype=float).copy()
+        self._base_vel, self._base_acc = (
+            np.asarray(vel, dtype=float).copy(),
+            np.asarray(acc, dtype=float).copy(),
+        )
         quat = quat_xyzw(self._stand_R)
         v6 = np.r_[vel, 0.0, 0.0, 0.0]
         a6 = np.r_[acc, 0.0, 0.0, 0.0]
@@ -347,6 +356,21 @@ class ManipulationMode:
 
 
 _POSITION = (True, True, True, False, False, False)
+
+
+def _quintic(start, p1: np.ndarray, t: float, T: float):
+    """Quintic from (p0, v0, a0) = start to p1 at rest over T: position, velocity, acceleration at t."""
+    p0, v0, a0 = start
+    t = min(max(t, 0.0), T)
+    d = p1 - p0
+    # p(τ) = p0 + v0 t + a0 t²/2 + c3 t³ + c4 t⁴ + c5 t⁵ with p(T) = p1, v(T) = a(T) = 0
+    c3 = (20 * d - 12 * v0 * T - 3 * a0 * T * T) / (2 * T**3)
+    c4 = (-30 * d + 16 * v0 * T + 3 * a0 * T * T) / (2 * T**4)
+    c5 = (12 * d - 6 * v0 * T - a0 * T * T) / (2 * T**5)
+    pos = p0 + v0 * t + a0 * t * t / 2 + c3 * t**3 + c4 * t**4 + c5 * t**5
+    vel = v0 + a0 * t + 3 * c3 * t * t + 4 * c4 * t**3 + 5 * c5 * t**4
+    acc = a0 + 6 * c3 * t + 12 * c4 * t * t + 20 * c5 * t**3
+    return pos, vel, acc
 
 
 def _in_radius(tri: np.ndarray) -> float:
