@@ -11,6 +11,7 @@
 #include <nanobind/stl/vector.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 
 #include "pronghorn/controller.hpp"
@@ -340,6 +341,31 @@ NB_MODULE(_core, m) {
           },
           "frame"_a, "mask"_a, "priority"_a,
           "Task on a frame or contact point; mask selects [x y z roll pitch yaw]; priority 0 = swing, 1 = base.")
+      .def(
+          "add_joint_task",
+          [](WholeBodyController& c, const std::vector<std::string>& joints, int priority) {
+            const auto names = c.model().joint_names();
+            std::vector<int> idx;
+            for (const auto& j : joints) {
+              const auto it = std::find(names.begin(), names.end(), j);
+              if (it == names.end()) throw nb::value_error(("unknown joint '" + j + "'").c_str());
+              idx.push_back(static_cast<int>(it - names.begin()));
+            }
+            std::string err;
+            const int i = c.add_joint_task(idx, priority, &err);
+            raise_if(i >= 0, err);
+            return i;
+          },
+          "joints"_a, "priority"_a,
+          "Joint-space (posture) task on 1-6 actuated joints: q̈_des = q̈_d − kd (q̇ − q̇_d) − kp (q − q_d).")
+      .def(
+          "set_joint_task_reference",
+          [](WholeBodyController& c, int i, const Eigen::Ref<const Eigen::VectorXd>& q,
+             const Eigen::Ref<const Eigen::VectorXd>& v, const Eigen::Ref<const Eigen::VectorXd>& a) {
+            std::string err;
+            raise_if(c.set_joint_task_reference(i, q, v, a, &err), err);
+          },
+          "index"_a, "q"_a, "v"_a, "a"_a)
       .def(
           "set_task_active",
           [](WholeBodyController& c, int i, bool a) {

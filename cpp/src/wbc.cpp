@@ -350,6 +350,61 @@ int WholeBodyController::add_task(const std::string& frame, const std::array<boo
   return i;
 }
 
+int WholeBodyController::add_joint_task(const std::vector<int>& joints, int priority, std::string* error) {
+  if (static_cast<int>(tasks_.size()) >= kMaxTasks) {
+    *error = "too many tasks";
+    return -1;
+  }
+  if (priority < 0 || priority >= kMaxLevels) {
+    *error = "priority must be in 0..3 (0 = highest: swing feet; 1 = base; lower levels below)";
+    return -1;
+  }
+  if (joints.empty() || joints.size() > 6) {
+    *error = "a joint task takes 1 to 6 joints";
+    return -1;
+  }
+  Task t;
+  t.joint_space = true;
+  t.priority = priority;
+  for (std::size_t a = 0; a < 6; ++a) t.mask[a] = a < joints.size();
+  for (std::size_t a = 0; a < joints.size(); ++a) {
+    if (joints[a] < 0 || joints[a] >= nj_) {
+      *error = "joint index out of range";
+      return -1;
+    }
+    t.joints[a] = joints[a];
+  }
+  t.dim = static_cast<int>(joints.size());
+  tasks_.push_back(t);
+  return static_cast<int>(tasks_.size()) - 1;
+}
+
+bool WholeBodyController::set_joint_task_reference(int i, const Eigen::Ref<const Eigen::VectorXd>& q,
+                                                   const Eigen::Ref<const Eigen::VectorXd>& v,
+                                                   const Eigen::Ref<const Eigen::VectorXd>& a, std::string* error) {
+  if (!check_index(i, error)) return false;
+  auto& t = tasks_[static_cast<std::size_t>(i)];
+  if (!t.joint_space) {
+    *error = "not a joint task (use set_task_reference)";
+    return false;
+  }
+  if (q.size() != t.dim || v.size() != t.dim || a.size() != t.dim) {
+    *error = "joint task reference: expected " + std::to_string(t.dim) + " values each";
+    return false;
+  }
+  if (!q.allFinite() || !v.allFinite() || !a.allFinite()) {
+    *error = "task reference contains NaN or Inf";
+    return false;
+  }
+  t.q_d.setZero();
+  t.v_d.setZero();
+  t.a_d.setZero();
+  t.q_d.head(t.dim) = q;
+  t.v_d.head(t.dim) = v;
+  t.a_d.head(t.dim) = a;
+  return true;
+}
+
 bool WholeBodyController::check_index(int i, std::string* error) const {
   if (i < 0 || i >= static_cast<int>(tasks_.size())) {
     *error = "task index out of range";
@@ -374,6 +429,10 @@ bool WholeBodyController::set_task_mask(int i, const std::array<bool, 6>& mask, 
     return false;
   }
   auto& t = tasks_[static_cast<std::size_t>(i)];
+  if (t.joint_space) {
+    *error = "a joint task's axes are its joints (its mask is fixed)";
+    return false;
+  }
   t.mask = mask;
   t.dim = dim;
   return true;
@@ -394,6 +453,10 @@ bool WholeBodyController::set_task_gains(int i, const Vec6& kp, const Vec6& kd, 
 bool WholeBodyController::set_task_reference(int i, const Vec3& p, const Mat3& R, const Vec6& v, const Vec6& a,
                                              std::string* error) {
   if (!check_index(i, error)) return false;
+  if (tasks_[static_cast<std::size_t>(i)].joint_space) {
+    *error = "a joint task (use set_joint_task_reference)";
+    return false;
+  }
   if (!p.allFinite() || !R.allFinite() || !v.allFinite() || !a.allFinite()) {
     *error = "task reference contains NaN or Inf";
     return false;
@@ -428,10 +491,25 @@ Status WholeBodyController::check_inputs(const Eigen::Ref<const Eigen::VectorXd>
   return Status::kOk;
 }
 
-void WholeBodyController::evaluate_tasks() {
+void WholeBodyController::evaluate_tasks(const Eigen::Ref<const Eigen::VectorXd>& q,
+                                         const Eigen::Ref<const Eigen::VectorXd>& v) {
   for (std::size_t i = 0; i < tasks_.size(); ++i) {
     auto& t = tasks_[i];
     if (!t.active) continue;
+    if (t.joint_space) {  // rows select joints: J = e_(6+j)ᵀ, no drift
+      J_task_[i].setZero(6, nv_);
+      drift_task_[i].setZero();
+      t.error.setZero();
+      t.velocity.setZero();
+      for (int a = 0; a < t.dim; ++a) {
+        const int j = t.joints[static_cast<std::size_t>(a)];
+        J_task_[i](a, 6 + j) = 1.0;
+        t.error(a) = q(7 + j) - t.q_d(a);
+        t.velocity(a) = v(6 + j);
+      }
+      t.acc_des = t.a_d - t.kd.cwiseProduct(t.velocity - t.v_d) - t.kp.cwiseProduct(t.error);
+      continue;
+    }
     model_->frame_jacobian(t.frame, *kin_, J_task_[i]);
     drift_task_[i] = model_->frame_drift(t.frame, *kin_);
     Vec3 p;
@@ -535,7 +613,7 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   // its force F_k acts through N_k J_kᵀ and adds the acceleration y += Ā_k J_kᵀ F_k, and
   // Ā_{k+1} = Ā_k − (Ā_k J_kᵀ) Λ_k (Ā_k J_kᵀ)ᵀ. Γ = Σ N_k J_kᵀ F_k is never formed: the
   // constraint-free law only needs Wᵀ Γ = Wᵀ M y (because Wᵀ M A = Wᵀ).
-  evaluate_tasks();
+  evaluate_tasks(q, v);
   if (!stack_tasks()) {
     status_ = Status::kTaskOverflow;
     tau_.setZero(nj_);

@@ -62,6 +62,11 @@ struct Task {
   Vec6 error = Vec6::Zero(), velocity = Vec6::Zero(), prev_velocity = Vec6::Zero();
   Vec6 acc_des = Vec6::Zero(), force_estimate = Vec6::Zero();
   bool has_prev = false;
+  /// A joint-space (posture) task: its axes are `joints` (the first `dim`), its reference
+  /// q_d with v_d and a_d in the first `dim` entries; `frame` is unused.
+  bool joint_space = false;
+  std::array<int, 6> joints{-1, -1, -1, -1, -1, -1};
+  Vec6 q_d = Vec6::Zero();
 };
 
 class WholeBodyController {
@@ -88,6 +93,12 @@ class WholeBodyController {
   bool set_task_gains(int i, const Vec6& kp, const Vec6& kd, std::string* error);
   /// Reference: position, rotation, twist and acceleration (world axes).
   bool set_task_reference(int i, const Vec3& p, const Mat3& R, const Vec6& v, const Vec6& a, std::string* error);
+  /// A joint-space (posture) task on 1-6 actuated joints (indices 0..nj-1); returns its index or -1.
+  int add_joint_task(const std::vector<int>& joints, int priority, std::string* error);
+  /// Reference of a joint-space task: its joints' positions, velocities and accelerations.
+  bool set_joint_task_reference(int i, const Eigen::Ref<const Eigen::VectorXd>& q,
+                                const Eigen::Ref<const Eigen::VectorXd>& v, const Eigen::Ref<const Eigen::VectorXd>& a,
+                                std::string* error);
   bool set_mu(double mu, std::string* error);
 
   // ---- real-time ----
@@ -118,7 +129,7 @@ class WholeBodyController {
  private:
   bool check_index(int i, std::string* error) const;
   Status check_inputs(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v) const;
-  void evaluate_tasks();
+  void evaluate_tasks(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v);
   bool stack_tasks();
   void update_force_estimates();
 
