@@ -208,7 +208,7 @@ class HapticMapping:
         p, why = self.params, []
         rel = R_WB.T @ (x - hip_W)  # base frame, from the hip
         boxed = np.clip(rel, p.box_lo_m, p.box_hi_m)
-        if not np.allclose(boxed, rel):
+        if np.any(boxed != rel):
             why.append("outside the workspace box")
         r = np.linalg.norm(boxed)
         if r > p.reach_max_m or r < p.reach_min_m:

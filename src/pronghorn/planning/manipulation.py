@@ -108,6 +108,10 @@ class ManipulationMode:
         self.target_p = np.zeros(3)
         self.target_R = np.eye(3)
         self._v6, self._a6 = np.zeros(6), np.zeros(6)
+        self._bv6, self._ba6 = np.zeros(6), np.zeros(6)  # base references (angular part zero)
+        self._kin_ticks = 0
+        self._c_B = np.zeros(3)
+        self._quat_for = self._foot_quat_for = None
         self._prev_target, self._v_target = None, np.zeros(3)
 
     # ---------------------------------------------------------------- requests
@@ -125,7 +129,7 @@ class ManipulationMode:
             raise ManipulationRefused(f"not standing on all four feet (in the air: {', '.join(missing)})")
         if np.linalg.norm(v[0:3]) > 0.05 or np.linalg.norm(v[3:6]) > 0.1:
             raise ManipulationRefused("the base is moving: stand still first")
-        self._kinematics(q, v)
+        self._kinematics(q, v, full=True)
         tri = np.array([self._foot_pos(leg)[:2] for leg in self.stance])
         r_in = _in_radius(tri)
         if r_in < self.params.margin_m + 0.01:
@@ -308,13 +312,18 @@ class ManipulationMode:
     def _enter(self, state: str, t: float) -> None:
         self.state, self._t0 = state, t
 
-    def _kinematics(self, q: np.ndarray, v: np.ndarray) -> None:
+    def _kinematics(self, q: np.ndarray, v: np.ndarray, full: bool = False) -> None:
+        # poses every tick; M (for the CoM, which moves slowly relative to the base) at 50 Hz
         kin = self.kin
-        kin.compute(q, v)
-        M = np.asarray(kin.mass_matrix())
-        c_B = np.array([M[1, 5], M[2, 3], M[0, 4]]) / M[0, 0]  # CoM from the base origin
-        self._com_offset_xy = (quat_matrix(q[3:7]) @ c_B)[:2]
-        self.weight = float(M[0, 0]) * 9.81
+        self._kin_ticks += 1
+        if full or self._kin_ticks % 8 == 1:
+            kin.compute(q, v)
+            M = np.asarray(kin.mass_matrix())
+            self._c_B = np.array([M[1, 5], M[2, 3], M[0, 4]]) / M[0, 0]  # CoM from the base origin
+            self.weight = float(M[0, 0]) * 9.81
+        else:
+            kin.compute_motion(q, v)
+        self._com_offset_xy = (quat_matrix(q[3:7]) @ self._c_B)[:2]
 
     def _foot_pos(self, leg: str) -> np.ndarray:
         return np.asarray(self.kin.frame_pose(leg)[0], dtype=float).copy()
@@ -336,15 +345,18 @@ class ManipulationMode:
             np.asarray(vel, dtype=float).copy(),
             np.asarray(acc, dtype=float).copy(),
         )
-        quat = quat_xyzw(self._stand_R)
-        v6 = np.r_[vel, 0.0, 0.0, 0.0]
-        a6 = np.r_[acc, 0.0, 0.0, 0.0]
+        if self._quat_for is not self._stand_R:  # the orientation reference changes only at start()
+            self._quat_for, self._stand_quat = self._stand_R, quat_xyzw(self._stand_R)
+        v6, a6 = self._bv6, self._ba6
+        v6[0:3], a6[0:3] = vel, acc
         for i in self.base_tasks:
-            self.ctrl.set_task_reference(i, self._base_ref, quat, v6, a6)
+            self.ctrl.set_task_reference(i, self._base_ref, self._stand_quat, v6, a6)
 
     def _send_foot(self, p, vel, acc) -> None:
         self._v6[0:3], self._a6[0:3] = vel, acc
-        self.ctrl.set_task_reference(self.task, p, quat_xyzw(self.target_R), self._v6, self._a6)
+        if self._foot_quat_for is not self.target_R:
+            self._foot_quat_for, self._foot_quat = self.target_R, quat_xyzw(self.target_R)
+        self.ctrl.set_task_reference(self.task, p, self._foot_quat, self._v6, self._a6)
 
     def _set_contacts(self, names: list[str]) -> None:
         self.ctrl.set_contacts(names)
