@@ -149,3 +149,11 @@ def test_estop_walks_up_and_presses_the_button_near_the_singular_leg():
     assert m["singular_region_reached"] and not m["knee_flipped"]
     assert m["qp_failures"] == 0 and m["back_to_stand"]
     assert m["max_device_force_n"] <= m["device_limit_n"]
+
+
+def test_push_box_lies_down_pushes_the_box_away_and_stands_up():
+    doc = run(RunConfig("push_box")).document
+    m = doc["metrics"]
+    assert doc["success"] and not doc["fell"], m
+    assert m["box_displacement_m"] >= 0.3 and m["lay_down"] and m["stood_up"]
+    assert m["qp_failures"] == 0 and m["body_contacts"] == 0 and m["prong_slip_max_m"] <= 0.005

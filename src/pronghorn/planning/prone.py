@@ -4,7 +4,7 @@ Phases: ``stand`` → ``lower`` (four feet; the torso pitches nose-down and desc
 profiles until the prongs are estimated to touch: their kinematic height above the ground within
 ``touch_tol_m`` of their radius) → ``load`` (the prongs join the contact set at zero normal force,
 and the fore feet's bounds ramp to zero as the prongs take their load) → ``prone`` (contacts:
-prongs + rear feet; each fore foot follows a 3D task, its knee held at the lowest level; the torso
+prongs + rear feet; each fore leg follows a joint-space reference, ``set_fore_joints``; the torso
 holds its orientation) → ``reach_down`` (the fore feet go back to their footholds and down until
 the ground is felt) → ``unload`` (fore feet loaded, prongs unloaded) → ``rise`` (four feet; the
 torso back to the stand pose) → ``stand``.
@@ -36,6 +36,8 @@ class ProneRefused(ValueError):
 
 @dataclass
 class ProneParams:
+    """Timing, heights and gains of the prone mode."""
+
     pitch: float = 0.15  # nose-down torso pitch lying down [rad]
     lower_s: float = 3.0  # stand → just above the ground [s]
     clearance_m: float = 0.03  # prongs this far above the ground at the end of the first descent
@@ -47,10 +49,15 @@ class ProneParams:
     place_s: float = 1.5
     touch_force_n: float = 20.0
     rise_s: float = 3.0
+    # fore-leg joint gains (acceleration level): a leg's joint inertia is small, so pushing the
+    # box's 20 N needs them stiff (measured: at 400/40 the knee stalled 0.24 rad short, the box
+    # moved 0.258 m; at 3000/110, 0.306 m)
+    joint_kp: float = 3000.0
+    joint_kd: float = 110.0
 
 
 class ProneMode:
-    """Drives ``ctrl`` to lie on the prongs and back; its base tasks are ``tasks['base']`` (+ ``base_rot``)."""
+    """Drives ``ctrl`` to lie on the prongs and back (base tasks ``tasks['base']``, ``tasks['base_rot']``)."""
 
     def __init__(self, robot, ctrl, kin, tasks: dict[str, int], params: ProneParams | None = None) -> None:
         self.robot, self.ctrl, self.kin = robot, ctrl, kin
@@ -58,18 +65,21 @@ class ProneMode:
         self.base_pos_task = tasks["base"]
         self.base_rot_task = tasks.get("base_rot")
         p = self.params
-        self.fore_tasks, self.knee_tasks = {}, {}
+        self.fore_tasks, self.joint_tasks = {}, {}
+        names = list(robot.joint_names)
+        self._joint_idx = {f: [names.index(f"{f}_{j}") for j in ("HAA", "HFE", "KFE")] for f in FORE}
         for f in FORE:
             i = ctrl.add_task(f, [True, True, True, False, False, False], 0)
             ctrl.set_task_gains(i, np.full(6, p.foot_kp), np.full(6, p.foot_kd))
             ctrl.set_task_active(i, False)
             self.fore_tasks[f] = i
-            # lowest level: hold the knee, so a leg whose foot lies near its HAA axis (a direction
-            # no other task sees) does not swing about it (as in the prong scenarios)
-            k = ctrl.add_task(f"{f}_SHANK", [True, True, True, False, False, False], 3)
-            ctrl.set_task_gains(k, np.full(6, 100.0), np.full(6, 20.0))
-            ctrl.set_task_active(k, False)
-            self.knee_tasks[f] = k
+            # prone, the fore legs move in joint space: the pushing posture (knee in front of
+            # the hip) is reached over the top, through a singular leg a foot task cannot follow
+            j = ctrl.add_joint_task([f"{f}_{n}" for n in ("HAA", "HFE", "KFE")], 0)
+            ctrl.set_task_gains(j, np.full(6, p.joint_kp), np.full(6, p.joint_kd))
+            ctrl.set_task_active(j, False)
+            self.joint_tasks[f] = j
+        self.joint_targets: dict[str, tuple] = {}
         self.radius = {c.name: c.radius for c in robot.contact_points}
         self.state = "stand"
         self.targets: dict[str, np.ndarray] = {}
@@ -106,28 +116,37 @@ class ProneMode:
         """Return to a stand (from prone; ignored in other phases, which are on their way)."""
         self._rise_requested = True
 
-    def set_fore_target(self, foot: str, position: np.ndarray) -> None:
-        """A fore foot's target (world) while prone."""
+    def set_fore_joints(self, foot: str, q, v=None, a=None) -> None:
+        """A fore leg's joint reference (HAA, HFE, KFE) while prone, with its velocity and acceleration.
+
+        Raises:
+            ValueError: Not prone, an unknown foot, non-finite values, or a jump over 0.05 rad.
+        """
         if self.state != "prone":
-            raise ValueError(f"set_fore_target needs the 'prone' state (now '{self.state}')")
+            raise ValueError(f"set_fore_joints needs the 'prone' state (now '{self.state}')")
         if foot not in FORE:
             raise ValueError(f"unknown fore foot '{foot}' (valid: {', '.join(FORE)})")
-        p = np.asarray(position, dtype=float)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
-            raise ValueError("fore foot target must be three finite values")
-        if np.linalg.norm(p - self.targets[foot]) > 0.02:
-            raise ValueError("fore foot target jumps more than 2 cm")
-        self.targets[foot] = p.copy()
+        q = np.asarray(q, dtype=float)
+        v = np.zeros(3) if v is None else np.asarray(v, dtype=float)
+        a = np.zeros(3) if a is None else np.asarray(a, dtype=float)
+        if any(x.shape != (3,) or not np.all(np.isfinite(x)) for x in (q, v, a)):
+            raise ValueError("fore leg joint references must be three finite values each")
+        if np.abs(q - self.joint_targets[foot][0]).max() > 0.05:
+            raise ValueError("fore leg joint reference jumps more than 0.05 rad")
+        self.joint_targets[foot] = (q, v, a)
 
     # ---------------------------------------------------------------- state
     def estimator_contacts(self) -> list[bool]:
+        """Feet the state estimator may treat as fixed (``LEGS`` order)."""
         return [leg in self.contacts for leg in LEGS]
 
     def fore_force(self, foot: str) -> np.ndarray:
+        """Eq. 12 force on a fore foot (world) while its foot task is active [N]."""
         return np.asarray(self.ctrl.force_estimate(self.fore_tasks[foot]))[:3].copy()
 
     # ---------------------------------------------------------------- tick
     def update(self, t: float, dt: float, q: np.ndarray, v: np.ndarray) -> None:
+        """References and contact changes for the tick at time t (nothing when standing)."""
         if self.state == "stand":
             return
         p = self.params
@@ -162,19 +181,22 @@ class ProneMode:
                 self._set_contacts(list(REAR) + list(PRONGS))
                 self.ctrl.set_task_active(self.base_pos_task, False)  # tied to the contacts
                 for f in FORE:
-                    self.targets[f] = self._pos(f)
-                    self._foot(f, self.targets[f])
-                    self.ctrl.set_task_active(self.fore_tasks[f], True)
-                    knee = self._pos(f"{f}_SHANK")
-                    self.ctrl.set_task_reference(self.knee_tasks[f], knee, _QID, _Z6, _Z6)
-                    self.ctrl.set_task_active(self.knee_tasks[f], True)
+                    jq = q[7 + np.array(self._joint_idx[f])]
+                    self.joint_targets[f] = (jq.copy(), np.zeros(3), np.zeros(3))
+                    self.ctrl.set_joint_task_reference(self.joint_tasks[f], *self.joint_targets[f])
+                    self.ctrl.set_task_active(self.joint_tasks[f], True)
                 self._enter("prone", t)
         elif s == "prone":
             self._base(self._hold_p, self._low_R, np.zeros(3), np.zeros(3), np.zeros(3))
             for f in FORE:
-                self._foot(f, self.targets[f])
+                self.ctrl.set_joint_task_reference(self.joint_tasks[f], *self.joint_targets[f])
             if self._rise_requested:
                 self._rise_requested = False
+                for f in FORE:  # back to foot tasks to find the ground
+                    self.ctrl.set_task_active(self.joint_tasks[f], False)
+                    self.targets[f] = self._pos(f)
+                    self._foot(f, self.targets[f])
+                    self.ctrl.set_task_active(self.fore_tasks[f], True)
                 self._place_from = {f: self.targets[f].copy() for f in FORE}
                 self._touch = dict.fromkeys(FORE, 0)
                 self._down = set()
@@ -201,7 +223,6 @@ class ProneMode:
                     if self._touch[f] >= 3 or depth > 0.1:
                         self._down.add(f)
                         self.ctrl.set_task_active(self.fore_tasks[f], False)
-                        self.ctrl.set_task_active(self.knee_tasks[f], False)
                     else:
                         self._foot(f, target, np.array([0.0, 0.0, -0.05]))
             if len(self._down) == len(FORE):

@@ -2,9 +2,12 @@
 
 The paper's box clearing (§IV-C): a box (``push_box.mass`` 5 kg, 0.4 × 0.6 × 0.4 m, μ
 ``push_box.friction`` 0.4 on the floor) stands ``push_box.gap`` ahead of the standing robot's front.
-``ProneMode`` lowers the torso onto the prongs, frees the fore legs, and each fore foot makes
-strokes: up to the box's mid-height, forward to ``push_box.reach`` of the stretched leg (the box
-moves), back; then the feet go down, the robot stands up. The EKF is the state source.
+``ProneMode`` lowers the torso onto the prongs and frees the fore legs. Lying down the hips are
+0.25 m up: with the knees behind the hips (as standing) a fore foot reaches only ~0.13 m ahead of
+its hip, so each fore leg swings over the top in joint space (HFE +3.5 rad, through a singular leg
+a foot task could not follow) to a knees-in-front posture, comes down in front of the box at 0.37 m,
+pushes out to ~0.97 m, and swings back; then the feet go down and the robot stands up. The EKF is
+the state source.
 
 Metrics: ``box_displacement_m`` (target ≥ 0.3 m), ``lay_down`` and ``stood_up`` (the phases
 reached), ``prong_slip_max_m`` (the prongs' travel while loaded), ``body_contacts`` (robot geoms
@@ -35,31 +38,18 @@ class PushBox(EstimatedScenario):
             "push_box": {
                 "mass": 5.0,
                 "friction": 0.4,
-                "face_x": 0.70,  # the box's near face ahead of the base origin [m]
-                "strokes": 1,
-                "reach": 0.56,  # stroke end: this far from the hip [m] (the stretched leg: 0.62)
-                "stroke_s": 3.0,
-                # the feet push this high above the floor and this far outside their hips: a fore
-                # foot straight ahead of its hip lies on the HAA axis (along x), a singularity
-                "height": 0.15,
-                "outward": 0.07,
+                "face_x": 0.68,  # the box's near face ahead of the base origin [m]
+                "strokes": 1,  # one reaches the box's new place only if it moved less than ~0.3 m
                 "start_s": 0.5,
             }
         }
 
     def duration(self, params):
         p = ProneParams()
-        strokes = int(params["push_box.strokes"])
-        return (
-            1.0
-            + p.lower_s
-            + 2.0
-            + p.load_s
-            + strokes * (2 * params["push_box.stroke_s"] + 2.0)
-            + 4.0
-            + p.rise_s
-            + 2.0
-        )
+        stroke = sum(T for _, T in PushBox.LEGS_T) + 0.5
+        down = 1.0 + p.lower_s + 2.5 + p.load_s  # until prone (the last descent is by contact)
+        up = p.place_s + 3.0 + p.load_s + p.rise_s + 2.0  # until standing again
+        return down + int(params["push_box.strokes"]) * stroke + up
 
     def scene(self, params):
         mass, mu, x0 = (
@@ -134,50 +124,51 @@ class PushBox(EstimatedScenario):
     def estimator_contacts(self):
         return self.mode.estimator_contacts()
 
-    def _stroke(self, ctx: Context, t: float) -> None:
-        """Fore-feet targets: up, forward to the reach, back; one stroke after another."""
-        p = ctx.params
+    # fore-leg joint waypoints (LF; RF mirrors HAA): over the top to the knee-in-front posture, to
+    # the front of the box at 0.37 m, push out to 0.955 m, and back the same way (joint space: the
+    # over-the-top swing passes a singular leg)
+    OVER = (0.30, 4.90, -2.28)
+    READY = (0.45, 5.60, -1.90)
+    PUSH = (0.35, 4.75, -0.10)
+    LEGS_T = (
+        ("over", 2.5),
+        ("ready", 1.5),
+        ("push", 3.0),
+        ("hold", 0.5),
+        ("ready", 2.0),
+        ("over", 1.5),
+        ("start", 2.5),
+    )
+
+    def _stroke(self, ctx: Context, t: float, q) -> None:
         mode = self.mode
-        T = float(p["push_box.stroke_s"])
         if self._t_stroke is None:
             self._t_stroke = t
-            self._from = {f: mode.targets[f].copy() for f in FORE}
-            self._hip = {f: np.asarray(ctx.kin.frame_pose(f"{f}_THIGH")[0]) for f in FORE}
+            self._start = {f: mode.joint_targets[f][0].copy() for f in FORE}
         e = t - self._t_stroke
-        h = float(p["push_box.height"])
         for f in FORE:
-            hip = self._hip[f]
-            ready = np.array([hip[0] + 0.15, self._from[f][1], h])
-            dz = h - hip[2]
-            far = np.sqrt(
-                max(float(p["push_box.reach"]) ** 2 - dz**2 - (self._from[f][1] - hip[1]) ** 2, 0.0)
-            )
-            out = np.array([hip[0] + far, self._from[f][1], h])
-            up = self._from[f] + np.array([0.0, 0.0, 0.04])
-            if e < 0.6:  # clear the ground
-                a, _, _ = min_jerk(e, 0.0, 0.6)
-                x = self._from[f] + a * (up - self._from[f])
-            elif e < 1.5:  # forward and up together, the leg unfolding: straight up first folded
-                # the leg shut (knee −2.9 rad) and its HAA hit the limit; forward low, the shank
-                # touched the floor
-                a, _, _ = min_jerk(e, 0.6, 1.5)
-                x = up + a * (ready - up)
-            elif e < 1.5 + T:  # push
-                a, _, _ = min_jerk(e, 1.5, 1.5 + T)
-                x = ready + a * (out - ready)
-            elif e < 1.5 + 2 * T:  # back
-                a, _, _ = min_jerk(e, 1.5 + T, 1.5 + 2 * T)
-                x = out + a * (ready - out)
-            else:
-                x = ready
-            step = x - mode.targets[f]
-            if np.linalg.norm(step) > 0.019:  # the mode refuses jumps: approach at its rate
-                x = mode.targets[f] + step * (0.019 / np.linalg.norm(step))
-            mode.set_fore_target(f, x)
-        if e >= 1.5 + 2 * T + 0.3:
+            sign = 1.0 if f[0] == "L" else -1.0
+            pose = {
+                "start": self._start[f],
+                "over": np.array([sign * self.OVER[0], *self.OVER[1:]]),
+                "ready": np.array([sign * self.READY[0], *self.READY[1:]]),
+                "push": np.array([sign * self.PUSH[0], *self.PUSH[1:]]),
+            }
+            prev, s_ = self._start[f], e
+            target, vel, acc = prev, np.zeros(3), np.zeros(3)
+            for name, T in self.LEGS_T:
+                goal = prev if name == "hold" else pose[name]
+                if s_ <= T:
+                    a, da, dda = min_jerk(s_, 0.0, T)
+                    target, vel, acc = prev + a * (goal - prev), da * (goal - prev), dda * (goal - prev)
+                    break
+                s_ -= T
+                prev = goal
+                target, vel, acc = prev, np.zeros(3), np.zeros(3)
+            mode.set_fore_joints(f, target, vel, acc)
+        if e >= sum(T for _, T in self.LEGS_T) + 0.3:
             self._strokes_done += 1
             self._t_stroke = None
-            self._from = None
 
     def update(self, ctx: Context, t, q, v) -> None:
         p = ctx.params
@@ -192,7 +183,7 @@ class PushBox(EstimatedScenario):
         self._phase_seen.add(mode.state)
         if mode.state == "prone":
             if self._strokes_done < int(p["push_box.strokes"]):
-                self._stroke(ctx, t)
+                self._stroke(ctx, t, q)
             elif not self._asked_up:
                 mode.stand_up()
                 self._asked_up = True
