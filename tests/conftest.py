@@ -17,6 +17,14 @@ def model(robot):
     return core_model(robot)
 
 
+def standing(robot):
+    """ANYmal C standing still at 0.54 m: (q, v)."""
+    q = np.zeros(19)
+    q[2], q[6] = 0.54, 1.0
+    q[7:] = robot.q_stand
+    return q, np.zeros(18)
+
+
 def random_state(robot, rng, base_z=0.55):
     q = np.zeros(19)
     q[0:3] = [0.1, -0.2, base_z] + 0.05 * rng.standard_normal(3)

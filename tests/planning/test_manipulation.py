@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import pronghorn.scenarios as registry
+from conftest import standing
 from pronghorn import _core
 from pronghorn.control import core_model, make_controller
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
@@ -22,13 +23,6 @@ def mode(robot):
     tasks["base_rot"] = ctrl.add_task("base", [False] * 3 + [True] * 3, 2)
     ctrl.set_contacts(list(LEGS))
     return ManipulationMode(robot, ctrl, _core.Kinematics(core_model(robot)), tasks, "LF")
-
-
-def standing(robot):
-    q = np.zeros(19)
-    q[2], q[6] = 0.54, 1.0
-    q[7:] = robot.q_stand
-    return q, np.zeros(18)
 
 
 def test_a_foot_in_the_air_is_refused(mode, robot):

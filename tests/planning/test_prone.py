@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from conftest import standing
 from pronghorn import _core
 from pronghorn.control import core_model, make_controller
 from pronghorn.planning.prone import LEGS, ProneMode, ProneRefused
@@ -15,13 +16,6 @@ def mode(robot):
     tasks["base_rot"] = ctrl.add_task("base", [False] * 3 + [True] * 3, 2)
     ctrl.set_contacts(list(LEGS))
     return ProneMode(robot, ctrl, _core.Kinematics(core_model(robot)), tasks)
-
-
-def standing(robot):
-    q = np.zeros(19)
-    q[2], q[6] = 0.54, 1.0
-    q[7:] = robot.q_stand
-    return q, np.zeros(18)
 
 
 def test_lying_down_needs_four_feet_and_a_still_base(mode, robot):

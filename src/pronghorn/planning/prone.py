@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pronghorn.scenarios.base import min_jerk, quat_xyzw, rot_exp
+from pronghorn.scenarios.base import min_jerk, quat_matrix, quat_xyzw, rot_exp, rot_log
 
 __all__ = ["ProneMode", "ProneParams", "ProneRefused"]
 
@@ -99,7 +99,7 @@ class ProneMode:
             raise ProneRefused("the base is moving: stand still first")
         self._kin(q, v)
         self._stand_p = q[0:3].copy()
-        self._stand_R = _quat_matrix(q[3:7])
+        self._stand_R = quat_matrix(q[3:7])
         self._footholds = {leg: self._pos(leg) for leg in LEGS}
         R = rot_exp(np.array([0.0, self.params.pitch, 0.0])) @ self._stand_R
         # base height at which the prongs are clearance_m above the ground with the torso pitched
@@ -156,7 +156,7 @@ class ProneMode:
         if s == "lower":
             a, da, dda = min_jerk(e, 0.0, p.lower_s)
             d = self._low_p - self._stand_p
-            w = _log(self._low_R @ self._stand_R.T)
+            w = rot_log(self._low_R @ self._stand_R.T)
             pos = self._stand_p + a * d
             if e > p.lower_s:
                 pos = self._low_p - np.array([0.0, 0.0, p.descend_mps * (e - p.lower_s)])
@@ -236,12 +236,12 @@ class ProneMode:
             if e >= p.load_s:
                 self._set_contacts(list(LEGS))
                 self.ctrl.set_task_active(self.base_pos_task, True)
-                self._from_p, self._from_R = q[0:3].copy(), _quat_matrix(q[3:7])
+                self._from_p, self._from_R = q[0:3].copy(), quat_matrix(q[3:7])
                 self._enter("rise", t)
         elif s == "rise":
             a, da, dda = min_jerk(e, 0.0, p.rise_s)
             d = self._stand_p - self._from_p
-            w = _log(self._stand_R @ self._from_R.T)
+            w = rot_log(self._stand_R @ self._from_R.T)
             self._base(self._from_p + a * d, rot_exp(a * w) @ self._from_R, da * d, dda * d, da * w)
             if e >= p.rise_s + 0.3:
                 self._enter("stand", t)
@@ -290,20 +290,3 @@ class ProneMode:
 
 _QID = np.array([0.0, 0.0, 0.0, 1.0])
 _Z6 = np.zeros(6)
-
-
-def _log(R: np.ndarray) -> np.ndarray:
-    from pronghorn.scenarios.base import rot_log
-
-    return rot_log(R)
-
-
-def _quat_matrix(quat) -> np.ndarray:
-    x, y, z, w = (float(c) for c in quat)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )

@@ -135,3 +135,10 @@ def set_base_ref(ctx: Context, p: np.ndarray, R: np.ndarray, v=ZERO6, a=ZERO6) -
     set_ref(ctx, "base", p, R, v, a)
     if "base_rot" in ctx.tasks:
         set_ref(ctx, "base_rot", p, R, v, a)
+
+
+def hold_stand(ctx: Context, q0: np.ndarray) -> None:
+    """Base tasks holding the stand pose at q0, on all four feet (until a mode takes the base)."""
+    add_base_tasks(ctx)
+    ctx.set_contacts([f.name for f in ctx.robot.feet])
+    set_base_ref(ctx, q0[0:3], np.eye(3))

@@ -22,7 +22,7 @@ import numpy as np
 from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
 from pronghorn.planning.prone import FORE, LEGS, PRONGS, ProneMode, ProneParams, ProneRefused
 from pronghorn.scenarios.base import Context, min_jerk
-from pronghorn.scenarios.common import add_base_tasks, base_gains, set_base_ref, standing_state
+from pronghorn.scenarios.common import hold_stand, standing_state
 from pronghorn.scenarios.teleop import EstimatedScenario
 from pronghorn.sim.world import flat_ground
 
@@ -101,13 +101,7 @@ class PushBox(EstimatedScenario):
         return self.q0, v0
 
     def setup(self, ctx: Context) -> None:
-        add_base_tasks(ctx)
-        kp, kd = base_gains(ctx)
-        for name in ("base", "base_rot"):
-            if name in ctx.tasks:
-                ctx.ctrl.set_task_gains(ctx.tasks[name], kp, kd)
-        ctx.set_contacts(list(LEGS))
-        set_base_ref(ctx, self.q0[0:3], np.eye(3))
+        hold_stand(ctx, self.q0)
         self.mode = ProneMode(ctx.robot, ctx.ctrl, ctx.kin, ctx.tasks)
         self.start_estimator(ctx)
         m = ctx.sim.model

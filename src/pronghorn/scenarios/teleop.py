@@ -20,7 +20,7 @@ from pronghorn.estimation.ekf import LeggedEkf
 from pronghorn.haptics import HapticMapping, MappingParams, ScriptedDevice
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
 from pronghorn.scenarios.base import Context, Scenario, quat_matrix
-from pronghorn.scenarios.common import add_base_tasks, base_gains, set_base_ref, standing_state
+from pronghorn.scenarios.common import hold_stand, standing_state
 from pronghorn.scenarios.terrain import _box
 from pronghorn.sim.sensors import SensorSuite
 from pronghorn.sim.world import flat_ground
@@ -127,13 +127,7 @@ class Haptic(EstimatedScenario):
 
     def setup(self, ctx: Context) -> None:
         p = ctx.params
-        add_base_tasks(ctx)
-        kp, kd = base_gains(ctx)
-        for name in ("base", "base_rot"):
-            if name in ctx.tasks:
-                ctx.ctrl.set_task_gains(ctx.tasks[name], kp, kd)
-        ctx.set_contacts(list(LEGS))
-        set_base_ref(ctx, self.q0[0:3], np.eye(3))  # stand until the mode takes the base
+        hold_stand(ctx, self.q0)
         self.mode = ManipulationMode(
             ctx.robot,
             ctx.ctrl,
