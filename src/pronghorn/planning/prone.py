@@ -97,7 +97,8 @@ class ProneMode:
             raise ProneRefused(f"not standing on all four feet (in the air: {', '.join(missing)})")
         if np.linalg.norm(v[0:3]) > 0.05:
             raise ProneRefused("the base is moving: stand still first")
-        self._kin(q, v)
+        self.kin.compute(q, v)
+        self.weight = float(np.asarray(self.kin.mass_matrix())[0, 0]) * 9.81  # m g, for the load ramps
         self._stand_p = q[0:3].copy()
         self._stand_R = quat_matrix(q[3:7])
         self._footholds = {leg: self._pos(leg) for leg in LEGS}
@@ -150,7 +151,7 @@ class ProneMode:
         if self.state == "stand":
             return
         p = self.params
-        self._kin(q, v)
+        self.kin.compute_motion(q, v)  # poses only: the mass (for the ramps) is known since lie_down
         e = t - self._t0
         s = self.state
         if s == "lower":
@@ -249,10 +250,6 @@ class ProneMode:
     # ---------------------------------------------------------------- pieces
     def _enter(self, state: str, t: float) -> None:
         self.state, self._t0 = state, t
-
-    def _kin(self, q, v) -> None:
-        self.kin.compute(q, v)
-        self.weight = float(np.asarray(self.kin.mass_matrix())[0, 0]) * 9.81
 
     def _pos(self, frame: str) -> np.ndarray:
         return np.asarray(self.kin.frame_pose(frame)[0], dtype=float).copy()

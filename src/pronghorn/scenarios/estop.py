@@ -208,10 +208,8 @@ class EStop(Walk):
         return self._waypoints is not None and t - self._t_plan > sum(d for d, _ in self._waypoints) + 0.2
 
     # ---------------------------------------------------------------- tick
-    def estimate(self):
-        contacts = self.mode.estimator_contacts() if self._manipulating else self.planner.estimator_contacts()
-        self.ekf.step(self._reading, contacts, self._dt)
-        return self.ekf.state()
+    def estimator_contacts(self) -> list[bool]:
+        return self.mode.estimator_contacts() if self._manipulating else self.planner.estimator_contacts()
 
     def update(self, ctx: Context, t, q, v) -> None:
         if not self._manipulating:
@@ -247,8 +245,7 @@ class EStop(Walk):
         ctx.record("f_est", self.mode.force_estimate())
         ctx.record("f_dev", self.device.forces[-1][1] if self.device.forces else np.zeros(3))
         q_sim = sim.state()[0]
-        ctx.record("kfe", float(q_sim[7 + self._kfe]))
-        ctx.record("lf_joints", q_sim[7 + self._kfe - 2 : 8 + self._kfe].copy())
+        ctx.record("lf_joints", q_sim[7 + self._kfe - 2 : 8 + self._kfe].copy())  # HAA, HFE, KFE
         tau = np.array(ctx.ctrl.tau)
         ctx.record("tau_step", 0.0 if self._last_tau is None else float(np.abs(tau - self._last_tau).max()))
         self._last_tau = tau
@@ -268,7 +265,7 @@ class EStop(Walk):
         # steady press: the button held in at its stop, the foot still
         held = (button >= latch) & (np.linalg.norm(f_sim, axis=1) > 5.0)
         rel, rel_mean = force_errors(f_sim[held], f_est[held])
-        kfe = ctx.series("kfe")
+        kfe = ctx.series("lf_joints")[:, 2]
         dev = kfe[manip] - self._kfe_straight if manip.any() else np.array([np.inf])
         sigma = _leg_sigma_ratio(ctx, ctx.series("lf_joints")[manip][::4]) if manip.any() else np.array([1.0])
         steps = ctx.series("tau_step")

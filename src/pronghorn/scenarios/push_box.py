@@ -23,7 +23,7 @@ from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
 from pronghorn.planning.prone import FORE, LEGS, PRONGS, ProneMode, ProneParams, ProneRefused
 from pronghorn.scenarios.base import Context, min_jerk
 from pronghorn.scenarios.common import hold_stand, standing_state
-from pronghorn.scenarios.teleop import EstimatedScenario
+from pronghorn.scenarios.walk import EstimatedScenario
 from pronghorn.sim.world import flat_ground
 
 BOX = (0.4, 0.6, 0.4)  # x, y, z size [m]

@@ -16,45 +16,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from pronghorn.estimation.ekf import LeggedEkf
 from pronghorn.haptics import HapticMapping, MappingParams, ScriptedDevice
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
-from pronghorn.scenarios.base import Context, Scenario, quat_matrix
+from pronghorn.scenarios.base import Context, quat_matrix
 from pronghorn.scenarios.common import hold_stand, standing_state
 from pronghorn.scenarios.terrain import _box
-from pronghorn.sim.sensors import SensorSuite
+from pronghorn.scenarios.walk import EstimatedScenario
 from pronghorn.sim.world import flat_ground
 
 FOOT = "LF"
-
-
-class EstimatedScenario(Scenario):
-    """A scenario whose controller reads the legged EKF on the simulated sensors."""
-
-    def start_estimator(self, ctx: Context) -> None:
-        self.sensors = SensorSuite(ctx.sim, seed=int(np.random.randint(0, 2**31 - 1)))
-        self._reading = self.sensors.read()
-        self.ekf = LeggedEkf(ctx.robot)
-        self.ekf.reset(*ctx.sim.state())
-        self._dt = 1.0 / ctx.control_rate
-
-    def estimator_contacts(self) -> list[bool]:
-        """Stance flags of the EKF (``LEGS`` order)."""
-        return [True] * 4
-
-    def state_source(self, ctx: Context):
-        scenario = self
-
-        class _Source:
-            def read(self):
-                scenario.ekf.step(scenario._reading, scenario.estimator_contacts(), scenario._dt)
-                return scenario.ekf.state()
-
-        return _Source()
-
-    def sense(self) -> None:
-        """Sample the sensors after the physics step (``observe``)."""
-        self._reading = self.sensors.read()
 
 
 class TeleopLink:

@@ -21,7 +21,45 @@ from pronghorn.sim.sensors import SensorSuite
 LEGS = ("LF", "LH", "RF", "RH")
 
 
-class Walk(Scenario):
+class EstimatedScenario(Scenario):
+    """A scenario whose controller reads the legged EKF on the simulated sensors.
+
+    ``start_estimator`` in ``setup``, ``sense`` in ``observe``; subclasses say which feet the
+    filter may trust (``estimator_contacts``).
+    """
+
+    def start_estimator(self, ctx: Context) -> None:
+        """Seeded sensors and an EKF started at the simulator's state."""
+        self.sensors = SensorSuite(ctx.sim, seed=int(np.random.randint(0, 2**31 - 1)))
+        self._reading = self.sensors.read()
+        self.ekf = LeggedEkf(ctx.robot)
+        self.ekf.reset(*ctx.sim.state())
+        self._dt = 1.0 / ctx.control_rate
+
+    def estimator_contacts(self) -> list[bool]:
+        """Stance flags of the EKF (``LEGS`` order)."""
+        return [True] * 4
+
+    def state_source(self, ctx: Context):
+        """The EKF, stepped once per control tick."""
+        return _EstimatedState(self)
+
+    def sense(self) -> None:
+        """Sample the sensors after the physics step (``observe``)."""
+        self._reading = self.sensors.read()
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        """One EKF step on the latest sensor readings; returns the estimated (q, v).
+
+        The readings are sampled by the simulated sensors right after each physics step
+        (``observe``): on a robot they arrive from the drivers, so their simulation is not
+        part of the control tick.
+        """
+        self.ekf.step(self._reading, self.estimator_contacts(), self._dt)
+        return self.ekf.state()
+
+
+class Walk(EstimatedScenario):
     name = "walk"
     description = "static walk on flat ground at a commanded velocity (walk.distance at walk.speed)"
     group = "walk"
@@ -94,11 +132,7 @@ class Walk(Scenario):
             raise ValueError(f"{self.group}.swing_kp and swing_kd must be > 0")
         self.planner.params.horizontal_end = h_end
         ctx.contacts = list(LEGS)
-        self.sensors = SensorSuite(ctx.sim, seed=int(np.random.randint(0, 2**31 - 1)))
-        self._reading = self.sensors.read()
-        self.ekf = LeggedEkf(ctx.robot)
-        self.ekf.reset(*ctx.sim.state())
-        self._dt = 1.0 / ctx.control_rate
+        self.start_estimator(ctx)
         self._stopping = False
         # the command's schedule, read once (the tick runs at the control rate)
         self._times = self._schedule(p)
@@ -141,7 +175,7 @@ class Walk(Scenario):
 
     def state_source(self, ctx: Context):
         """The EKF on simulated IMU and encoders, when ``walk.estimator_in_loop``."""
-        return _EstimatedState(self, ctx) if self._p(ctx.params, "estimator_in_loop") else None
+        return super().state_source(ctx) if self._p(ctx.params, "estimator_in_loop") else None
 
     def update(self, ctx: Context, t, q, v) -> None:
         self._est_xy = q[0:2]
@@ -158,7 +192,7 @@ class Walk(Scenario):
         cruising = self.planner.cmd[0] >= self._speed
         self._moving = self._phase == "move" and self._t_update >= self._times[0] + self._ramp and cruising
         sim = ctx.sim
-        self._reading = self.sensors.read()
+        self.sense()
         if not self._p(ctx.params, "estimator_in_loop"):
             self.estimate()
         q, v = sim.state()
@@ -215,15 +249,9 @@ class Walk(Scenario):
             ok = ok and abs(metrics["yaw_err_rad"]) <= np.deg2rad(5.0)
         return metrics, bool(ok)
 
-    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
-        """One EKF step on the latest sensor readings; returns the estimated (q, v).
-
-        The readings are sampled by the simulated sensors right after each physics step
-        (``observe``): on a robot they arrive from the drivers, so their simulation is not
-        part of the control tick.
-        """
-        self.ekf.step(self._reading, self.planner.estimator_contacts(), self._dt)
-        return self.ekf.state()
+    def estimator_contacts(self) -> list[bool]:
+        """The planner's: a stance foot once it has settled after touchdown."""
+        return self.planner.estimator_contacts()
 
     def plots(self, ctx: Context, out_dir: str):
         return locomotion_plots(ctx, out_dir, self.name)
@@ -316,9 +344,9 @@ def centre_travel(stance: np.ndarray, feet: np.ndarray) -> float:
 
 
 class _EstimatedState:
-    """State source: the walk's EKF, stepped once per control tick."""
+    """State source: a scenario's EKF, stepped once per control tick."""
 
-    def __init__(self, scenario: Walk, ctx: Context) -> None:
+    def __init__(self, scenario: EstimatedScenario) -> None:
         self.scenario = scenario
 
     def read(self) -> tuple[np.ndarray, np.ndarray]:
