@@ -286,12 +286,15 @@ NB_MODULE(_core, m) {
       .def(
           "__init__",
           [](WholeBodyController* self, std::shared_ptr<RobotModel> model, double control_period, bool prioritized_base,
-             double mu, double damping, double f_min) {
+             double mu, double damping, double f_min, double chain_sigma) {
             if (!(control_period > 0.0 && control_period < 1.0))
               throw nb::value_error("control_period must be in (0, 1) s");
             if (!(damping > 0.0 && damping < 1.0)) throw nb::value_error("damping must be in (0, 1)");
             if (!(f_min >= 0.0 && std::isfinite(f_min))) throw nb::value_error("f_min must be finite and >= 0");
+            if (!(chain_sigma >= 0.0 && chain_sigma < 1.0))
+              throw nb::value_error("chain_sigma must be in [0, 1) m/rad");
             ControllerOptions opt;
+            opt.chain_sigma = chain_sigma;
             opt.control_period = control_period;
             opt.prioritized_base = prioritized_base;
             opt.damping = damping;
@@ -304,7 +307,7 @@ NB_MODULE(_core, m) {
             }
           },
           "model"_a, "control_period"_a = 1.0 / 400.0, "prioritized_base"_a = true, "mu"_a = 0.6, "damping"_a = 1e-3,
-          "f_min"_a = 0.0)
+          "f_min"_a = 0.0, "chain_sigma"_a = 0.005)
       .def(
           "set_contacts",
           [](WholeBodyController& c, const std::vector<std::string>& names) {

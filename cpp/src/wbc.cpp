@@ -637,6 +637,9 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     if (l == 0) {  // C_0 = E_0: Φ_0 = G_00, and c = E_0 F_0
       Phi_ = Gram_.block(o, o, d, d);
       inv_b_.compute(Phi_, opt_.damping, scale, Lambda_b_);
+      Lambda_u_ = Lambda_b_;
+      xdd_s_ = xdd_b_;
+      if (chain_filter(S_)) Lambda_b_ = (S_ * Lambda_u_ * S_).eval();
       Fb_.noalias() = Lambda_b_ * xdd_b_;
       c_.segment(o, d) = Fb_;
       if (n_levels_ > 1) {
@@ -666,7 +669,7 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     }
     if (l == 0) {
       Js_ = Jall_.middleRows(o, d);
-      Lambda_s_ = Lambda_b_;
+      Lambda_s_ = Lambda_b_;  // the force the level applies (filtered); estimates use Λ_u
       ds_ = d;
       swing_level_ = level_id_[0];
     }
@@ -750,6 +753,58 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   return status_;
 }
 
+bool WholeBodyController::chain_filter(MatTask& S) const {
+  // For each translational block of the swing level, G = J_j J_jᵀ with J_j the block's joint
+  // columns (the point's own chain; the floating base excluded), and S = f(G): along each
+  // singular direction of the chain, α(σ) = σ⁴/(σ⁴ + σ₀⁴) — ½ at σ₀, → 0 at a singularity (a
+  // stretched knee) — blended (C², within 8·10⁻⁴ of it) to exactly 1 at σ ≥ 12σ₀, so the
+  // hierarchy stays strict where the chain moves well. The level's force Λ_f = S Λ S then no
+  // longer asks the base for what the leg cannot do, and the levels below get that direction.
+  // (Measured in estop: a filter reaching 1 already at 2σ₀ made 15-31 N m torque steps at the
+  // crossing and missed crossings; the σ⁴ law's tail is what lets the base levels take the
+  // direction over gradually.) Point tasks only: a task that also holds an orientation (a 5D
+  // or 6D shank on a 3-DoF leg) relies on the base by design, and its Λ couples the axes so
+  // strongly that S Λ S with S = I − 0.002 u uᵀ already moved the circle's eq. 12 estimate 60 N.
+  const double s0 = opt_.chain_sigma;
+  const int d = level_dim_[0];
+  if (!(s0 > 0.0) || n_levels_ == 0 || level_id_[0] != 0) return false;  // the swing level only
+  S.setIdentity(d, d);
+  bool any = false;
+  int row = 0;
+  const double full = 12.0 * s0, blend = 6.0 * s0, s04 = s0 * s0 * s0 * s0;
+  for (std::size_t i = 0; i < tasks_.size(); ++i) {
+    const auto& t = tasks_[i];
+    if (!t.active || t.priority != level_id_[0]) continue;
+    int rows[3], k = 0;
+    for (int a = 0; a < 3; ++a)
+      if (t.mask[static_cast<std::size_t>(a)]) rows[k++] = a;
+    const bool rotates = t.mask[3] || t.mask[4] || t.mask[5];
+    if (!t.joint_space && k > 0 && !rotates) {
+      const auto Jj = J_task_[i].block(0, 6, 3, nj_);
+      const Mat3 G = Jj * Jj.transpose();
+      Eigen::SelfAdjointEigenSolver<Mat3> eig;
+      eig.computeDirect(G);
+      const Vec3 ev = eig.eigenvalues();
+      // no chain of its own (a frame on the base), or well away from a singularity
+      if (ev.maxCoeff() > 1e-12 && ev.minCoeff() < full * full) {
+        Vec3 alpha;
+        for (int j = 0; j < 3; ++j) {
+          const double sg = std::sqrt(std::max(ev(j), 0.0)), sg4 = sg * sg * sg * sg;
+          const double x = std::clamp((sg - blend) / (full - blend), 0.0, 1.0);
+          const double w = 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+          alpha(j) = 1.0 - w * s04 / (sg4 + s04);
+        }
+        const Mat3 F = eig.eigenvectors() * alpha.asDiagonal() * eig.eigenvectors().transpose();
+        for (int a = 0; a < k; ++a)
+          for (int b = 0; b < k; ++b) S(row + a, row + b) = F(rows[a], rows[b]);
+        any = true;
+      }
+    }
+    row += t.dim;
+  }
+  return any;
+}
+
 void WholeBodyController::update_force_estimates() {
   // F̂ = Λ_s (ẍ_s − ẍ_des,s) over the whole swing stack, ẍ_s by backward difference.
   const double dt = opt_.control_period;
@@ -767,7 +822,10 @@ void WholeBodyController::update_force_estimates() {
       if (t.mask[static_cast<std::size_t>(a)]) diff(row++) = acc(a) - t.acc_des(a);
   }
   if (!ready) return;
-  const BVec<kMaxTaskDim> f = Lambda_s_ * diff;
+  // F̂ = Λ (ẍ − ẍ_des) + (Λ − Λ_f) ẍ_rest: with the chain filter the level applies Λ_f ẍ_rest
+  // instead of Λ ẍ_rest, and the acceleration it then leaves out is not an external force
+  BVec<kMaxTaskDim> f = Lambda_u_ * diff;
+  f.noalias() += (Lambda_u_ - Lambda_s_) * xdd_s_;
   row = 0;
   for (auto& t : tasks_) {
     if (!t.active || t.priority != swing_level_) continue;

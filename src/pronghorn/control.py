@@ -42,6 +42,7 @@ def make_controller(
     rolling: bool = False,
     tangential_weight: float = 0.0,
     damping: float = 1e-3,
+    chain_sigma: float = 0.005,
 ) -> _core.WholeBodyController:
     """A whole-body controller for ``robot``.
 
@@ -55,6 +56,10 @@ def make_controller(
         tangential_weight: Weight of the tangential contact forces in the contact QP's cost.
         damping: Relative damping of the task-space inverses Λ = Φ⁻¹ near singular
             configurations (ρ = damping · the largest eigenvalue of Φ).
+        chain_sigma: Singular value [m/rad] of a swing point's own joint chain (a leg) at which
+            the swing level keeps half its authority along that direction; it fades as
+            σ⁴/(σ⁴ + chain_sigma⁴), so a leg passing its stretched knee does not ask the base
+            for the motion it cannot make. 0 turns the filter off.
     """
     if mode not in ("prioritized", "paper"):
         raise ValueError(f"unknown controller mode '{mode}' (valid: prioritized, paper)")
@@ -66,6 +71,7 @@ def make_controller(
         prioritized_base=(mode == "prioritized"),
         mu=mu,
         damping=damping,
+        chain_sigma=chain_sigma,
     )
     ctrl.tangential_weight = tangential_weight
     return ctrl

@@ -97,6 +97,7 @@ def run(cfg: RunConfig) -> RunResult:
         rolling=params["controller.rolling_contacts"],
         tangential_weight=params["controller.tangential_weight"],
         damping=params["controller.damping"],
+        chain_sigma=params["controller.chain_sigma"],
     )
     kin = _core.Kinematics(core_model(robot))
     ctx = Context(robot=robot, sim=sim, ctrl=ctrl, kin=kin, params=params, control_rate=cfg.control_rate)

@@ -77,6 +77,16 @@ def test_bad_targets_are_refused_and_change_nothing(mode):
     np.testing.assert_array_equal(mode.target_p, [0.41, 0.25, 0.1])
 
 
+def test_the_knee_branch_needs_the_manipulate_state_and_finite_values(mode):
+    with pytest.raises(ValueError, match="manipulate"):
+        mode.set_knee(0.3)
+    mode.state = "manipulate"  # (white box: the validation alone)
+    with pytest.raises(ValueError, match="finite"):
+        mode.set_knee(0.3, np.nan)
+    mode.set_knee(0.3, 1.0, 0.0)
+    mode.release_knee()
+
+
 def test_unknown_foot_and_empty_mask_are_errors(robot):
     ctrl = make_controller(robot)
     kin = _core.Kinematics(core_model(robot))

@@ -141,12 +141,14 @@ def test_haptic_shortened_meets_the_issue_targets():
     assert m["back_to_stand"] and m["qp_failures"] == 0 and m["body_contacts"] == 0
 
 
-def test_estop_walks_up_and_presses_the_button_near_the_singular_leg():
+def test_estop_crosses_the_stretched_knee_and_presses_the_button():
     doc = run(RunConfig("estop")).document
     m = doc["metrics"]
     assert doc["success"] and not doc["fell"], m
     assert m["button_pressed"] and m["max_button_travel_m"] >= 0.010
-    assert m["singular_region_reached"] and not m["knee_flipped"]
+    # through the singular leg to the knee's other side and back, with bounded torque steps
+    assert m["knee_crossings"] == 2 and m["leg_sigma_min_ratio"] <= 0.02
+    assert m["crossing_torque_step_nm"] <= m["torque_step_limit_nm"] == 20.0
     assert m["qp_failures"] == 0 and m["back_to_stand"]
     assert m["max_device_force_n"] <= m["device_limit_n"]
 

@@ -41,8 +41,11 @@ struct ControllerOptions {
   double control_period = 1.0 / 400.0;  ///< [s], for the eq. 12 acceleration estimate
   double rank_tol = 1e-8;               ///< relative tolerance of the contact-rank QR
   double damping = 1e-3;                ///< relative damping of near-singular Λ inverses
-  bool prioritized_base = true;         ///< false: eq. 10 as printed ("paper" mode)
-  double force_filter_hz = 30.0;        ///< eq. 12 estimate low-pass cut-off
+  /// Singular value [m/rad] of a swing point's own joint chain at which the swing level keeps
+  /// half its authority along that direction (see WholeBodyController::chain_filter); 0: off.
+  double chain_sigma = 0.005;
+  bool prioritized_base = true;   ///< false: eq. 10 as printed ("paper" mode)
+  double force_filter_hz = 30.0;  ///< eq. 12 estimate low-pass cut-off
   ContactQp::Settings qp;
 };
 
@@ -132,6 +135,7 @@ class WholeBodyController {
   void evaluate_tasks(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v);
   bool stack_tasks();
   void update_force_estimates();
+  bool chain_filter(MatTask& S) const;
 
   std::shared_ptr<const RobotModel> model_;
   std::shared_ptr<KinematicsData> kin_;
@@ -167,6 +171,8 @@ class WholeBodyController {
   BVec<kMaxTaskDim> xdd_b_, Fb_;
   MatTask Phi_, Lambda_s_, Lambda_b_;
   DampedInverse inv_b_;
+  MatTask S_, Lambda_u_;     // chain filter of the swing level, its unfiltered Λ
+  BVec<kMaxTaskDim> xdd_s_;  // the swing level's ẍ still to produce (for eq. 12)
   int ds_ = 0, swing_level_ = 0;
   BMat<kMaxNv, kMaxNv> G_;  // Wᵀ B (m × nj)
   Eigen::CompleteOrthogonalDecomposition<BMat<kMaxNv, kMaxNv>> g_cod_;

@@ -53,6 +53,8 @@ class ManipulationParams:
     max_target_turn_rad: float = 0.2
     foot_kp: float = 400.0
     foot_kd: float = 40.0
+    knee_kp: float = 100.0  # the knee-branch task (set_knee), lowest priority
+    knee_kd: float = 20.0
     settle_s: float = 0.3  # hold after each base move before the next phase [s]
 
 
@@ -100,6 +102,14 @@ class ManipulationMode:
         p = self.params
         ctrl.set_task_gains(self.task, np.full(6, p.foot_kp), np.full(6, p.foot_kd))
         ctrl.set_task_active(self.task, False)
+        # the knee's branch near the stretched leg: a lowest-priority joint task. Away from the
+        # stretched knee the foot task leaves it no freedom; near it the controller's chain
+        # filter hands the leg's bending mode over, and this task decides on which side of the
+        # singularity the knee goes (measured in estop: without it, the knee bounced back or
+        # crossed at random; without the filter, crossing made 160 N m torque steps)
+        self.knee_task = ctrl.add_joint_task([f"{foot}_KFE"], 3)
+        ctrl.set_task_gains(self.knee_task, np.full(6, self.params.knee_kp), np.full(6, self.params.knee_kd))
+        ctrl.set_task_active(self.knee_task, False)
         self.weight = 0.0  # m g [N], from M at start()
         self.state = "stand"
         self.reason = ""  # why the last request was refused or the mode returned early
@@ -180,6 +190,27 @@ class ManipulationMode:
                 f"shank target turns {turn:.3f} rad (limit {self.params.max_target_turn_rad} rad)"
             )
         self.target_p, self.target_R = p.copy(), R.copy()
+
+    def set_knee(self, angle: float, rate: float = 0.0, acc: float = 0.0) -> None:
+        """Steer the knee's branch while manipulating (``release_knee`` ends it).
+
+        The knee reference (angle [rad], its rate and acceleration) of a path that crosses the
+        stretched leg.
+
+        Raises:
+            ValueError: Not manipulating, or non-finite values.
+        """
+        if self.state != "manipulate":
+            raise ValueError(f"set_knee needs the 'manipulate' state (now '{self.state}')")
+        ref = np.array([angle, rate, acc], dtype=float)
+        if not np.all(np.isfinite(ref)):
+            raise ValueError("knee reference must be finite")
+        self.ctrl.set_joint_task_reference(self.knee_task, ref[0:1], ref[1:2], ref[2:3])
+        self.ctrl.set_task_active(self.knee_task, True)
+
+    def release_knee(self) -> None:
+        """No knee reference (the foot task alone decides the leg's configuration)."""
+        self.ctrl.set_task_active(self.knee_task, False)
 
     # ---------------------------------------------------------------- state
     @property
@@ -297,6 +328,7 @@ class ManipulationMode:
             frac = max(0.0, 1.0 - (t - self._t0) / self.params.unload_s)
             self._enter("load", t - frac * self.params.unload_s)
         elif s in ("lift", "manipulate"):
+            self.release_knee()
             self.ctrl.set_task_mask(self.task, list(_POSITION))
             self._place_from = self.target_p.copy()
             self._touch = 0

@@ -17,6 +17,10 @@ CONTROLLER_DEFAULTS: dict[str, Any] = {
     "rolling_contacts": False,
     "tangential_weight": 2.0,
     "damping": 1e-3,  # relative damping of the task-space inverses near singularities
+    # [m/rad] a swing leg's singular value at which its task keeps half its authority (estop:
+    # 0.005-0.01 cross smoothly; at 0.002 the knee did not cross, at 0.02 the crossing made
+    # 77-97 N m torque steps)
+    "chain_sigma": 0.005,
     "base_split": True,
     "base_kp": 100.0,
     "base_kd": 20.0,

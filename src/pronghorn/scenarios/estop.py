@@ -4,19 +4,26 @@ The paper's intervention (§IV-C): the button is spring-loaded and latches once 
 ``estop.latch`` (10 mm), which takes ``estop.stiffness · latch`` ≥ 15 N; its centre is
 ``estop.height`` above the floor. The robot walks ``estop.distance`` with the static walk,
 stops, goes on three legs (``ManipulationMode``), and a scripted operator drives the foot
-through the simulated haptic device and the bounded mapping: out to the leg's full stretch (the
-knee's singular configuration), to the front of the button, in until it latches, and back; the
-foot is put down and the robot stands again. The operator knows where the button is relative to
-the robot (as from the camera), not in the world. The EKF is the state source throughout.
+through the simulated haptic device and the bounded mapping. Its path to the front of the
+button passes through the fully stretched leg — the knee's singular configuration — to the
+knee's other side (the image of a smooth joint path, so the foot touches the edge of its reach
+with zero radial speed and leaves it); it presses the button in until it latches, holds, backs
+off, and crosses back the same way before the foot is put down and the robot stands again.
+While a path crosses, the operator also gives the mode the knee's branch (``set_knee``). The
+operator knows where the button is relative to the robot (as from the camera), not in the
+world. The EKF is the state source throughout.
 
 Metrics: ``button_pressed``, ``press_time_s`` (from engaging the device to the latch),
 ``max_button_travel_m``, ``max_foot_force_n`` (simulated contact force on the foot),
 ``force_est_err_rel`` (eq. 12 vs simulated, per sample, while the button is held in),
-``knee_stretch_err_min_rad`` (closest approach of the knee to the fully stretched leg),
-``leg_sigma_min_ratio`` (the leg Jacobian's smallest singular value over its value in the stand)
-and ``singular_region_reached`` (≤ 10 %), ``knee_flipped``, ``max_device_force_n`` vs
-``device_limit_n``, ``back_to_stand``. Success: pressed, the near-singular leg reached and left on
-the knee's own side with no fall, device force within its limit, back to a stand.
+``knee_crossings`` (times the knee passed through the stretched leg), ``knee_stretch_err_min_rad``,
+``leg_sigma_min_ratio`` (the leg Jacobian's smallest singular value over its value in the stand),
+``crossing_torque_step_nm`` (largest one-tick torque change within 0.25 s of a crossing) against
+``torque_step_limit_nm`` (a quarter of the smallest effort limit), ``crossing_foot_err_m`` (foot
+to target there), ``max_torque_step_nm`` (whole manipulation), ``max_device_force_n`` vs
+``device_limit_n``, ``back_to_stand``. Success: pressed; the singularity crossed (≥ 1 crossing,
+an even number: the knee back on its own side) with torque steps within the limit and no QP
+failure; device force within its limit; back to a stand.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from pronghorn import _core
 from pronghorn.haptics import MappingParams, ScriptedDevice
 from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
@@ -60,10 +68,12 @@ class EStop(Walk):
                 "force_scale": 0.2,
                 "axes": "xyz",
                 "settle_s": 0.8,
-                # the mapping's reach bound, this far inside the stretched leg [m]: the knee comes
-                # within 0.05-0.1 rad of straight and back, on its own side (at 0 the knee crossed and
-                # its torque chattered at the effort limit; 1 cm beyond, the robot fell)
-                "reach_margin": 0.0005,
+                # the mapping's reach bound, this far inside the stretched leg [m] (the crossing
+                # path touches the stretched leg, so 0), and the band inside it where outward
+                # motion slows down (narrow: the path's own radial speed is 0 there)
+                "reach_margin": 0.0,
+                "reach_band": 0.003,
+                "cross_s": 3.0,  # each crossing path [s]
             }
         )
         return d
@@ -136,8 +146,8 @@ class EStop(Walk):
         ctx.tasks["LF_shank"] = self.mode.task
         self._sim_t = 0.0
         self.device = ScriptedDevice(self._script, lambda: self._sim_t, float(self._p(p, "device_limit_n")))
-        stretch = _full_stretch(ctx)
-        self._kfe_straight, reach = stretch
+        self._fk = _LegFK(ctx.robot, "LF")
+        self._kfe_straight, reach = _full_stretch(ctx)
         self.link = TeleopLink(
             self.device,
             MappingParams(
@@ -146,6 +156,7 @@ class EStop(Walk):
                 # singular configuration (measured: with the bound 1 cm beyond it, the top-priority
                 # foot task dragged the base along the leg axis, the knee flipped and the robot fell)
                 reach_max_m=reach - float(self._p(p, "reach_margin")),
+                reach_band_m=float(self._p(p, "reach_band")),
                 box_lo_m=(-0.30, -0.30, -0.60),
                 box_hi_m=(0.70, 0.50, 0.50),
             ),
@@ -160,7 +171,14 @@ class EStop(Walk):
 
     # ---------------------------------------------------------------- operator
     def _plan_operator(self, ctx: Context, t: float, q: np.ndarray) -> None:
-        """The scripted operator's path (world, estimated frame), from where it sees the button."""
+        """The scripted operator's path (world, estimated frame), from where it sees the button.
+
+        Out: from the lifted foot to 5 cm in front of the button along the image of a smooth
+        joint path whose knee passes through the fully stretched leg (the foot touches the
+        boundary of its reach with zero radial speed and leaves it again: the knee's singular
+        configuration, crossed to the knee's other side). In until the button latches, hold,
+        out. Back: the same kind of path, the knee crossing back, to the lifted foot.
+        """
         p = ctx.params
         R_est = quat_matrix(q[3:7])
         q_true, _ = ctx.sim.state()
@@ -171,41 +189,62 @@ class EStop(Walk):
         start = self.mode.target_p.copy()
         front = touch - R_est @ np.array([0.05, 0.0, 0.0])
         press = touch + R_est @ np.array([float(self._p(p, "press_depth")), 0.0, 0.0])
-        # out to the fully stretched leg, forward and down in front of the panel (the mapping holds
-        # a target beyond the reach at the stretched leg: the knee's singular configuration), to
-        # the front of the button, in until it latches, hold, out
         hip = np.asarray(ctx.kin.frame_pose("LF_THIGH")[0])
-        out = R_est @ np.array([0.52, 0.15, -0.30])
-        self._waypoints = [
-            (0.3, start),
-            (2.5, hip + 0.66 * out / np.linalg.norm(out)),
-            (1.0, None),
-            (2.5, front),
-            (0.3, None),
-            (1.5, press),
-            (1.5, None),
-            (1.2, front),
-            (0.3, None),
+        k0 = ctx.robot.joint_names.index("LF_HAA")
+        j_lift = _leg_ik(self._fk, R_est.T @ (start - hip), q[7 + k0 : 10 + k0])
+        j_front = _other_knee_ik(self._fk, R_est.T @ (front - hip), j_lift, self._kfe_straight)
+        cross = float(self._p(p, "cross_s"))
+        self._segments = [
+            (0.3, ("hold", start)),
+            (cross, ("joint", j_lift, j_front)),
+            (0.3, ("hold", front)),
+            (1.5, ("line", front, press)),
+            (1.5, ("hold", press)),
+            (1.2, ("line", press, front)),
+            (0.3, ("hold", front)),
+            (cross, ("joint", j_front, j_lift)),
+            (0.3, ("hold", start)),
         ]
-        self._anchor, self._R_anchor, self._t_plan = start, R_est, t
+        self._hip0, self._R_anchor, self._anchor, self._t_plan = hip, R_est, start, t
+        self._waypoints = True
+
+    def _path(self, seg, s: float, duration: float) -> np.ndarray:
+        kind = seg[0]
+        if kind == "hold":
+            return seg[1]
+        a, _, _ = min_jerk(s, 0.0, duration)
+        if kind == "line":
+            return seg[1] + a * (seg[2] - seg[1])
+        j = seg[1] + a * (seg[2] - seg[1])
+        return self._hip0 + self._R_anchor @ self._fk(j)
+
+    def _knee_reference(self, t: float) -> tuple[float, float, float] | None:
+        """The operator's knee (angle, rate, acceleration) along a joint segment, else None."""
+        s = t - self._t_plan
+        for duration, seg in self._segments:
+            if 0.0 <= s <= duration:
+                if seg[0] != "joint":
+                    return None
+                a, da, dda = min_jerk(s, 0.0, duration)
+                k0, k1 = seg[1][2], seg[2][2]
+                return k0 + a * (k1 - k0), da * (k1 - k0), dda * (k1 - k0)
+            s -= duration
+        return None
 
     def _script(self, t: float):
         if self._waypoints is None:
             return np.zeros(3), None, False
         s = t - self._t_plan
-        prev = self._waypoints[0][1]
-        for duration, point in self._waypoints:
-            point = prev if point is None else point
+        for duration, seg in self._segments:
             if s <= duration:
-                a, _, _ = min_jerk(s, 0.0, duration)
-                x = prev + a * (point - prev)
+                x = self._path(seg, s, duration)
                 return self._R_anchor.T @ (x - self._anchor), None, True
             s -= duration
-            prev = point
-        return self._R_anchor.T @ (prev - self._anchor), None, False  # done: release
+        x = self._path(self._segments[-1][1], 0.0, 1.0)
+        return self._R_anchor.T @ (x - self._anchor), None, False  # done: release
 
     def _operator_done(self, t: float) -> bool:
-        return self._waypoints is not None and t - self._t_plan > sum(d for d, _ in self._waypoints) + 0.2
+        return self._waypoints is not None and t - self._t_plan > sum(d for d, _ in self._segments) + 0.2
 
     # ---------------------------------------------------------------- tick
     def estimator_contacts(self) -> list[bool]:
@@ -231,6 +270,11 @@ class EStop(Walk):
                 self._plan_operator(ctx, t, q)
             self._sim_t = t
             self.link.step(ctx, mode, t, q, self._dt)
+            knee = self._knee_reference(t)
+            if knee is not None:  # the operator's path crosses the stretched leg: the knee's branch
+                mode.set_knee(*knee)
+            else:
+                mode.release_knee()
             if self._operator_done(t) and not self._stopped:
                 mode.stop()
                 self._stopped = True
@@ -249,6 +293,8 @@ class EStop(Walk):
         tau = np.array(ctx.ctrl.tau)
         ctx.record("tau_step", 0.0 if self._last_tau is None else float(np.abs(tau - self._last_tau).max()))
         self._last_tau = tau
+        err = np.asarray(ctx.ctrl.task_error(self.mode.task))[:3] if self.mode.lifted else np.zeros(3)
+        ctx.record("foot_err", float(np.linalg.norm(err)))
         ctx.record("engaged_t", self.link.t_engaged if self.link.t_engaged is not None else np.nan)
 
     def evaluate(self, ctx: Context):
@@ -267,6 +313,13 @@ class EStop(Walk):
         rel, rel_mean = force_errors(f_sim[held], f_est[held])
         kfe = ctx.series("lf_joints")[:, 2]
         dev = kfe[manip] - self._kfe_straight if manip.any() else np.array([np.inf])
+        side = np.sign(dev)
+        cross = np.flatnonzero(side[1:] != side[:-1]) if manip.any() else np.array([], dtype=int)
+        t_cross = t[manip][cross] if manip.any() else np.array([])
+        near = np.zeros(len(t), dtype=bool)
+        for tc in t_cross:
+            near |= np.abs(t - tc) <= 0.25
+        foot_err = ctx.series("foot_err")
         sigma = _leg_sigma_ratio(ctx, ctx.series("lf_joints")[manip][::4]) if manip.any() else np.array([1.0])
         steps = ctx.series("tau_step")
         f_dev = np.linalg.norm(ctx.series("f_dev"), axis=1)
@@ -281,8 +334,12 @@ class EStop(Walk):
             "knee_stretch_err_min_rad": float(np.abs(dev).min()),
             # σ_min of the leg's 3 × 3 Jacobian relative to the stand's: 0 at full stretch
             "leg_sigma_min_ratio": float(sigma.min()),
-            "singular_region_reached": bool(sigma.min() <= 0.10),
-            "knee_flipped": bool(np.any(np.sign(dev) != np.sign(dev[0]))),
+            "knee_crossings": int(len(t_cross)),
+            "knee_crossing_times_s": [float(x) for x in t_cross],
+            "crossing_torque_step_nm": float(steps[near].max()) if near.any() else 0.0,
+            "torque_step_limit_nm": float(0.25 * np.min(ctx.robot.effort_limit)),
+            "manipulation_qp_failures": _qp_failures(ctx, t[manip]) if manip.any() else 0,
+            "crossing_foot_err_m": float(foot_err[near].max()) if near.any() else 0.0,
             "max_device_force_n": float(f_dev.max()) if len(f_dev) else 0.0,
             "device_limit_n": float(self.device.max_force_n),
             "max_torque_step_nm": float(steps[manip].max()) if manip.any() else 0.0,
@@ -292,15 +349,49 @@ class EStop(Walk):
         }
         ok = (
             metrics["button_pressed"]
-            and metrics["singular_region_reached"]
-            and not metrics["knee_flipped"]
+            and metrics["knee_crossings"] >= 1
+            and metrics["knee_crossings"] % 2 == 0
+            and metrics["crossing_torque_step_nm"] <= metrics["torque_step_limit_nm"]
+            and metrics["manipulation_qp_failures"] == 0
             and metrics["max_device_force_n"] <= metrics["device_limit_n"]
             and metrics["back_to_stand"]
         )
         return metrics, bool(ok)
 
     def plots(self, ctx: Context, out_dir: str):
-        return force_plots(ctx, out_dir, self.name, self.device.max_force_n)
+        import os
+
+        from pronghorn.scenarios.plotting import plt, save_figure
+
+        paths = force_plots(ctx, out_dir, self.name, self.device.max_force_n)
+        t = ctx.series("time")
+        manip = np.isin(ctx.series("state"), ["lift", "manipulate", "place"])
+        if not manip.any():
+            return paths
+        fig, axes = plt.subplots(2, 1, figsize=(7, 4.6), sharex=True)
+        dev = ctx.series("lf_joints")[:, 2] - self._kfe_straight
+        axes[0].plot(t[manip], dev[manip], lw=1.2)
+        axes[0].axhline(0.0, color="k", lw=0.8, ls=":")
+        axes[0].set_ylabel("knee − stretched [rad]")
+        axes[0].set_title("estop: the LF knee through its fully stretched (singular) configuration")
+        axes[0].grid(alpha=0.3)
+        axes[1].plot(t[manip], ctx.series("tau_step")[manip], lw=0.8, label="largest torque change in a tick")
+        axes[1].axhline(0.25 * np.min(ctx.robot.effort_limit), color="r", ls=":", label="limit")
+        axes[1].set_ylabel("[N m]")
+        axes[1].set_xlabel("time [s]")
+        axes[1].legend(fontsize=7)
+        axes[1].grid(alpha=0.3)
+        fig.tight_layout()
+        path = os.path.join(out_dir, "estop_knee.png")
+        save_figure(fig, path)
+        return paths + [path]
+
+
+def _qp_failures(ctx: Context, window: np.ndarray) -> int:
+    """Ticks whose QP failed between the first and last time of ``window``."""
+    t, status = ctx.series("t"), ctx.series("status")
+    inside = (t >= window[0]) & (t <= window[-1])
+    return int(np.sum(status[inside] == int(_core.Status.QP_FAILED.value)))
 
 
 def _leg_sigma_ratio(ctx: Context, joints: np.ndarray) -> np.ndarray:
@@ -334,3 +425,63 @@ def _full_stretch(ctx: Context) -> tuple[float, float]:
         if d > best[1]:
             best = (float(kfe), d)
     return best
+
+
+class _LegFK:
+    """Foot-sphere centre from the hip (HFE joint), base frame, as a function of a leg's joints."""
+
+    def __init__(self, robot, leg: str) -> None:
+        from pronghorn import _core
+        from pronghorn.control import core_model
+
+        self._kin = _core.Kinematics(core_model(robot))
+        self._q = np.zeros(19)
+        self._q[6], self._q[7:] = 1.0, robot.q_stand
+        self._k = robot.joint_names.index(f"{leg}_HAA")
+        self._leg = leg
+
+    def __call__(self, j: np.ndarray) -> np.ndarray:
+        self._q[7 + self._k : 10 + self._k] = j
+        self._kin.compute(self._q, np.zeros(18))
+        foot = np.asarray(self._kin.frame_pose(self._leg)[0])
+        return foot - np.asarray(self._kin.frame_pose(f"{self._leg}_THIGH")[0])
+
+
+def _other_knee_ik(fk, target: np.ndarray, j_from: np.ndarray, straight: float) -> np.ndarray:
+    """Joints that put the foot at ``target`` with the knee on the other side of ``straight``.
+
+    The knee is bent to the other side than in ``j_from`` (within π of straight); of the
+    solutions found from a grid of starts, the one nearest ``j_from``.
+    """
+    side = -np.sign(j_from[2] - straight)
+    best = None
+    for hfe in np.linspace(-np.pi, np.pi, 13):
+        for bend in (0.3, 0.8, 1.5):
+            try:
+                j = _leg_ik(fk, target, np.array([j_from[0], j_from[1] + hfe, straight + side * bend]))
+            except RuntimeError:
+                continue
+            if not (0.0 < side * (j[2] - straight) < np.pi):
+                continue
+            if best is None or np.linalg.norm(j - j_from) < np.linalg.norm(best - j_from):
+                best = j
+    if best is None:
+        raise RuntimeError("no leg configuration reaches the target with the knee on its other side")
+    return best
+
+
+def _leg_ik(fk, target: np.ndarray, j0: np.ndarray, iters: int = 50) -> np.ndarray:
+    """Joints of one leg that put its foot at ``target`` (from ``fk``'s frame), from ``j0``.
+
+    Damped Gauss-Newton on a finite-difference Jacobian; raises if it does not converge to 1 mm.
+    """
+    j = np.asarray(j0, dtype=float).copy()
+    for _ in range(iters):
+        e = target - fk(j)
+        if np.linalg.norm(e) < 1e-6:
+            break
+        J = np.column_stack([(fk(j + 1e-6 * np.eye(3)[i]) - fk(j)) / 1e-6 for i in range(3)])
+        j += np.linalg.solve(J.T @ J + 1e-4 * np.eye(3), J.T @ e)
+    if np.linalg.norm(target - fk(j)) > 1e-3:
+        raise RuntimeError(f"leg IK did not converge ({np.linalg.norm(target - fk(j)):.4f} m off)")
+    return j
