@@ -18,7 +18,7 @@ from pronghorn.scenarios.base import Context, Params
 from pronghorn.scenarios.common import shared_defaults
 from pronghorn.sim.world import Simulator
 
-__all__ = ["RunConfig", "RunResult", "TrueStateSource", "run"]
+__all__ = ["RunConfig", "RunResult", "TrueStateSource", "build", "run"]
 
 
 class TrueStateSource:
@@ -69,17 +69,17 @@ def build_params(scenario, overrides: list[tuple[str, str]]) -> Params:
     return params
 
 
-def run(cfg: RunConfig) -> RunResult:
-    """Run one scenario headless; raises ValueError on bad configuration."""
-    scenario = get_scenario(cfg.scenario)
-    params = build_params(scenario, cfg.overrides)
-    if not (10.0 <= cfg.control_rate <= 4000.0):
+def build(scenario, params: Params, robot_name: str, control_rate: float) -> tuple[Context, int]:
+    """Simulator, controller and kinematics for ``scenario`` set up at its initial state.
+
+    Returns the context and the number of physics steps per control tick.
+    """
+    if not (10.0 <= control_rate <= 4000.0):
         raise ValueError("--control-rate must be in [10, 4000] Hz")
-    robot = load_robot(cfg.robot)
-    np.random.seed(cfg.seed)
+    robot = load_robot(robot_name)
     # physics step: a divisor of the control period, at most sim.timestep (≥ 1 kHz physics)
-    n_sub = max(1, int(np.ceil(1.0 / (cfg.control_rate * params["sim.timestep"]) - 1e-9)))
-    dt_sim = 1.0 / (cfg.control_rate * n_sub)
+    n_sub = max(1, int(np.ceil(1.0 / (control_rate * params["sim.timestep"]) - 1e-9)))
+    dt_sim = 1.0 / (control_rate * n_sub)
     if params["sim.cone"] not in ("pyramidal", "elliptic"):
         raise ValueError(f"sim.cone must be pyramidal or elliptic, got '{params['sim.cone']}'")
     contact = SimContactSettings(
@@ -91,7 +91,7 @@ def run(cfg: RunConfig) -> RunResult:
     sim = Simulator(robot, scenario.scene(params), contact)
     ctrl = make_controller(
         robot,
-        cfg.control_rate,
+        control_rate,
         mode=params["controller.mode"],
         mu=params["controller.mu"],
         rolling=params["controller.rolling_contacts"],
@@ -100,10 +100,20 @@ def run(cfg: RunConfig) -> RunResult:
         chain_sigma=params["controller.chain_sigma"],
     )
     kin = _core.Kinematics(core_model(robot))
-    ctx = Context(robot=robot, sim=sim, ctrl=ctrl, kin=kin, params=params, control_rate=cfg.control_rate)
+    ctx = Context(robot=robot, sim=sim, ctrl=ctrl, kin=kin, params=params, control_rate=control_rate)
     q0, v0 = scenario.initial_state(ctx)
     sim.set_state(q0, v0)
     scenario.setup(ctx)
+    return ctx, n_sub
+
+
+def run(cfg: RunConfig) -> RunResult:
+    """Run one scenario headless; raises ValueError on bad configuration."""
+    scenario = get_scenario(cfg.scenario)
+    params = build_params(scenario, cfg.overrides)
+    np.random.seed(cfg.seed)
+    ctx, n_sub = build(scenario, params, cfg.robot, cfg.control_rate)
+    sim, ctrl, robot = ctx.sim, ctx.ctrl, ctx.robot
     source = scenario.state_source(ctx) or TrueStateSource(sim)
     duration = cfg.duration if cfg.duration is not None else scenario.duration(params)
     if not (0.0 < duration <= 3600.0):

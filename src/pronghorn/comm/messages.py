@@ -18,6 +18,12 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 __all__ = [
     "SCHEMA_VERSION",
+    "COMMANDS",
+    "Command",
+    "encode_command",
+    "decode_command",
+    "encode_status",
+    "decode_status",
     "MessageError",
     "HapticCommand",
     "encode_haptic_command",
@@ -30,6 +36,22 @@ SCHEMA_VERSION = 1
 
 HAPTIC_COMMAND = "pronghorn_msgs/msg/HapticCommand"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
+VELOCITY = "pronghorn_msgs/msg/VelocityCommand"
+MODE = "pronghorn_msgs/msg/ModeCommand"
+ACTION = "pronghorn_msgs/msg/ActionCommand"
+ESTOP = "pronghorn_msgs/msg/EStop"
+LEASE = "pronghorn_msgs/msg/LeaseRequest"
+STATUS = "pronghorn_msgs/msg/Status"
+
+# every operator command starts with the same fields: who sends it under which lease, its
+# sequence number (strictly increasing per sender) and the sender's clock
+_COMMAND_FIELDS = """\
+uint32 schema_version
+string client
+string lease
+uint64 seq
+std_msgs/Header header
+"""
 
 # pronghorn's own message definitions (ROS 2 .msg syntax)
 DEFINITIONS = {
@@ -42,7 +64,67 @@ std_msgs/Header header
 geometry_msgs/Pose pose
 bool[] buttons
 """,
+    VELOCITY: _COMMAND_FIELDS
+    + """\
+# base velocity in the base's yaw frame; dropped once older than expiry_s (sender's stamp)
+float64 expiry_s
+geometry_msgs/Twist twist
+""",
+    MODE: _COMMAND_FIELDS
+    + """\
+# autonomous | semi | teleop
+string mode
+""",
+    ACTION: _COMMAND_FIELDS
+    + """\
+# gait (argument: stand | static_walk | trot), mu (value), base_height (value), mission
+# (argument: a mission name), pause, resume, lie_down, stand_up
+string name
+string argument
+float64 value
+""",
+    ESTOP: _COMMAND_FIELDS
+    + """\
+# category 0: torque off now; category 1: controlled stop, sit, then torque off. Latched;
+# reset = true (with the lease) clears it once heartbeats are fresh.
+uint8 category
+bool reset
+""",
+    LEASE: _COMMAND_FIELDS
+    + """\
+# acquire | keepalive | release | takeover (lease: the current one, for keepalive/release)
+string op
+""",
+    STATUS: """\
+uint32 schema_version
+std_msgs/Header header
+string mode
+string gait
+float64 mu
+string lease_holder
+# none | cat0 | cat1 (latched)
+string estop
+# ok | stopping | sitting | torque_off | fallen
+string safety
+string mission
+string mission_step
+string[] warnings
+uint32 accepted
+uint32 rejected
+uint32 ignored
+float64[] base_position
+float64[] base_velocity
+float64 max_torque
+uint32 deadline_misses
+""",
 }
+
+# the kinds a robot accepts on cmd/<kind>, with their types
+COMMANDS = {"velocity": VELOCITY, "mode": MODE, "action": ACTION, "estop": ESTOP, "lease": LEASE}
+MAX_MESSAGE_BYTES = 4096
+MODES = ("autonomous", "semi", "teleop")
+ACTIONS = ("gait", "mu", "base_height", "mission", "pause", "resume", "lie_down", "stand_up")
+LEASE_OPS = ("acquire", "keepalive", "release", "takeover")
 
 
 class MessageError(ValueError):
@@ -156,3 +238,161 @@ def decode_wrench(data: bytes) -> tuple[float, np.ndarray]:
     if not np.all(np.isfinite(force)):
         raise MessageError("WrenchStamped contains NaN or Inf")
     return _stamp(msg.header), force
+
+
+# ---------------------------------------------------------------- operator commands
+
+
+@dataclass(frozen=True)
+class Command:
+    """A decoded, validated operator command (the fields its kind has; the rest at defaults)."""
+
+    kind: str
+    client: str
+    lease: str
+    seq: int
+    stamp: float
+    expiry_s: float = 0.0
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mode: str = ""
+    name: str = ""
+    argument: str = ""
+    value: float = 0.0
+    category: int = 1
+    reset: bool = False
+    op: str = ""
+
+
+def encode_command(kind: str, client: str, lease: str, seq: int, stamp: float, **fields) -> bytes:
+    """CDR bytes of an operator command of ``kind`` (``COMMANDS``); ``fields`` as in ``Command``."""
+    if kind not in COMMANDS:
+        raise ValueError(f"unknown command kind '{kind}' (valid: {', '.join(COMMANDS)})")
+    ts = typestore()
+    T = ts.types
+    name = COMMANDS[kind]
+    common = dict(
+        schema_version=SCHEMA_VERSION, client=client, lease=lease, seq=int(seq), header=_header(ts, stamp, "")
+    )
+    if kind == "velocity":
+        vx, vy, wz = (float(x) for x in fields.get("velocity", (0.0, 0.0, 0.0)))
+        V3 = T["geometry_msgs/msg/Vector3"]
+        twist = T["geometry_msgs/msg/Twist"](linear=V3(x=vx, y=vy, z=0.0), angular=V3(x=0.0, y=0.0, z=wz))
+        msg = T[name](**common, expiry_s=float(fields.get("expiry_s", 0.5)), twist=twist)
+    elif kind == "mode":
+        msg = T[name](**common, mode=str(fields["mode"]))
+    elif kind == "action":
+        msg = T[name](
+            **common,
+            name=str(fields["name"]),
+            argument=str(fields.get("argument", "")),
+            value=float(fields.get("value", 0.0)),
+        )
+    elif kind == "estop":
+        category, reset = int(fields.get("category", 1)), bool(fields.get("reset", False))
+        msg = T[name](**common, category=category, reset=reset)
+    else:
+        msg = T[name](**common, op=str(fields["op"]))
+    return bytes(ts.serialize_cdr(msg, name))
+
+
+def decode_command(kind: str, data: bytes) -> Command:
+    """Decode and validate an operator command.
+
+    Raises:
+        MessageError: Oversized, undecodable, another schema version, NaN/Inf, a value out of
+            range, or an unknown mode, action or lease operation.
+    """
+    if kind not in COMMANDS:
+        raise MessageError(f"unknown command kind '{kind}'")
+    data = bytes(data)
+    if len(data) > MAX_MESSAGE_BYTES:
+        raise MessageError(f"{kind} command of {len(data)} bytes (limit {MAX_MESSAGE_BYTES})")
+    try:
+        msg = typestore().deserialize_cdr(data, COMMANDS[kind])
+    except Exception as exc:  # truncated or foreign payloads raise several types
+        raise MessageError(f"malformed {kind} command ({type(exc).__name__})") from None
+    if msg.schema_version != SCHEMA_VERSION:
+        raise MessageError(f"{kind} command schema version {msg.schema_version}, expected {SCHEMA_VERSION}")
+    stamp = _stamp(msg.header)
+    if not np.isfinite(stamp) or len(msg.client) == 0 or len(msg.client) > 64 or len(msg.lease) > 64:
+        raise MessageError(f"{kind} command with a bad stamp, client or lease")
+    base = dict(kind=kind, client=str(msg.client), lease=str(msg.lease), seq=int(msg.seq), stamp=stamp)
+    if kind == "velocity":
+        t = msg.twist
+        vel = (float(t.linear.x), float(t.linear.y), float(t.angular.z))
+        if not (np.all(np.isfinite(vel)) and np.isfinite(msg.expiry_s)):
+            raise MessageError("velocity command contains NaN or Inf")
+        if max(abs(vel[0]), abs(vel[1])) > 2.0 or abs(vel[2]) > 2.0:
+            raise MessageError(f"velocity command {vel} out of range (|v| ≤ 2 m/s, |ω| ≤ 2 rad/s)")
+        if not (0.0 < msg.expiry_s <= 2.0):
+            raise MessageError(f"velocity command expiry {msg.expiry_s} s not in (0, 2]")
+        return Command(**base, expiry_s=float(msg.expiry_s), velocity=vel)
+    if kind == "mode":
+        if msg.mode not in MODES:
+            raise MessageError(f"unknown mode '{msg.mode}' (valid: {', '.join(MODES)})")
+        return Command(**base, mode=str(msg.mode))
+    if kind == "action":
+        if msg.name not in ACTIONS:
+            raise MessageError(f"unknown action '{msg.name}' (valid: {', '.join(ACTIONS)})")
+        if not np.isfinite(msg.value) or len(msg.argument) > 64:
+            raise MessageError("action with a non-finite value or an oversized argument")
+        return Command(**base, name=str(msg.name), argument=str(msg.argument), value=float(msg.value))
+    if kind == "estop":
+        if msg.category not in (0, 1):
+            raise MessageError(f"E-stop category {msg.category} (valid: 0, 1)")
+        return Command(**base, category=int(msg.category), reset=bool(msg.reset))
+    if msg.op not in LEASE_OPS:
+        raise MessageError(f"unknown lease operation '{msg.op}' (valid: {', '.join(LEASE_OPS)})")
+    return Command(**base, op=str(msg.op))
+
+
+# ---------------------------------------------------------------- robot status
+
+
+def encode_status(stamp: float, **fields) -> bytes:
+    """CDR bytes of a ``pronghorn_msgs/Status`` (the fields of its definition)."""
+    ts = typestore()
+    defaults = dict(
+        mode="",
+        gait="",
+        mu=0.0,
+        lease_holder="",
+        estop="none",
+        safety="ok",
+        mission="",
+        mission_step="",
+        warnings=[],
+        accepted=0,
+        rejected=0,
+        ignored=0,
+        base_position=np.zeros(3),
+        base_velocity=np.zeros(3),
+        max_torque=0.0,
+        deadline_misses=0,
+    )
+    defaults.update(fields)
+    defaults["base_position"] = np.asarray(defaults["base_position"], dtype=float)
+    defaults["base_velocity"] = np.asarray(defaults["base_velocity"], dtype=float)
+    defaults["warnings"] = [str(w) for w in defaults["warnings"]]
+    for key in ("accepted", "rejected", "ignored", "deadline_misses"):
+        defaults[key] = int(defaults[key])
+    for key in ("mu", "max_torque"):
+        defaults[key] = float(defaults[key])
+    msg = ts.types[STATUS](schema_version=SCHEMA_VERSION, header=_header(ts, stamp, "robot"), **defaults)
+    return bytes(ts.serialize_cdr(msg, STATUS))
+
+
+def decode_status(data: bytes) -> dict:
+    """A ``Status`` as a dict (``MessageError`` when malformed)."""
+    try:
+        msg = typestore().deserialize_cdr(bytes(data), STATUS)
+    except Exception as exc:
+        raise MessageError(f"malformed Status ({type(exc).__name__})") from None
+    if msg.schema_version != SCHEMA_VERSION:
+        raise MessageError(f"Status schema version {msg.schema_version}, expected {SCHEMA_VERSION}")
+    out = {k: getattr(msg, k) for k in msg.__dataclass_fields__ if k not in ("header", "schema_version")}
+    out["stamp"] = _stamp(msg.header)
+    out["warnings"] = list(out["warnings"])
+    out["base_position"] = np.asarray(out["base_position"], dtype=float)
+    out["base_velocity"] = np.asarray(out["base_velocity"], dtype=float)
+    return out
