@@ -1,4 +1,4 @@
-"""``pronghorn`` command line: run | plot | bench.
+"""``pronghorn`` command line: run | robot | console | plot | bench.
 
 Exit status: 0 when a scenario met its targets, 1 when it ran but missed them,
 2 on bad usage or bad input (one-line reason, no traceback).
@@ -36,6 +36,24 @@ def _parser() -> argparse.ArgumentParser:
         "--viewer", action="store_true", help="replay the run in the MuJoCo viewer (needs a display)"
     )
     r.add_argument("--seed", type=int, default=0)
+    rb = sub.add_parser("robot", help="the robot node on Zenoh (simulated ANYmal), paced to wall time")
+    rb.add_argument("--robot", default="anymal_c")
+    rb.add_argument("--prefix", default=None, help="key prefix (default pronghorn/<robot>)")
+    rb.add_argument("--listen", action="append", default=None, metavar="ENDPOINT")
+    rb.add_argument("--connect", action="append", default=None, metavar="ENDPOINT", help="e.g. a router")
+    rb.add_argument("--zenoh-config", default=None, metavar="FILE", help="Zenoh config (TLS, user/password)")
+    rb.add_argument("--realtime", type=float, default=1.0, help="pace factor (0: as fast as possible)")
+    rb.add_argument("--duration", type=float, default=None, help="stop after this much robot time [s]")
+    rb.add_argument("--token", action="append", default=[], help="access token(s) for the lease")
+    rb.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    rb.add_argument("--seed", type=int, default=0)
+    co = sub.add_parser("console", help="the operator console (--headless: commands from stdin)")
+    co.add_argument("--headless", action="store_true")
+    co.add_argument("--name", default="console")
+    co.add_argument("--prefix", default="pronghorn/anymal_c")
+    co.add_argument("--connect", action="append", default=None, metavar="ENDPOINT")
+    co.add_argument("--zenoh-config", default=None, metavar="FILE")
+    co.add_argument("--token", default="")
     pl = sub.add_parser("plot", help="redraw the figures from a recording")
     pl.add_argument("file")
     pl.add_argument("--out", required=True)
@@ -133,6 +151,118 @@ def _replay(result) -> None:
             time.sleep(period)
 
 
+def _overrides(items: list[str]) -> list[tuple[str, str]] | None:
+    out = []
+    for item in items:
+        if "=" not in item:
+            print(f"pronghorn: error: --set expects KEY=VALUE, got '{item}'", file=sys.stderr)
+            return None
+        k, v = item.split("=", 1)
+        out.append((k.strip(), v.strip()))
+    return out
+
+
+def _cmd_robot(args) -> int:
+    import time
+
+    from pronghorn.comm.authority import GateParams
+    from pronghorn.robot import NodeConfig, RobotNode
+    from pronghorn.robot.server import RobotServer, serve_forever
+    from pronghorn.scenarios.base import BadParameter
+
+    overrides = _overrides(args.set)
+    if overrides is None:
+        return 2
+    try:
+        cfg = NodeConfig(
+            robot=args.robot, seed=args.seed, overrides=overrides, gate=GateParams(tokens=tuple(args.token))
+        )
+        node = RobotNode(cfg, clock=time.time)
+        prefix = args.prefix or f"pronghorn/{args.robot}"
+        server = RobotServer(node, prefix, args.listen, args.connect, args.zenoh_config, args.realtime)
+    except (BadParameter, ValueError, KeyError) as e:
+        print(f"pronghorn: error: {e.args[0] if e.args else e}", file=sys.stderr)
+        return 2
+    where = args.listen or args.connect or [args.zenoh_config or "tcp/127.0.0.1:7447"]
+    print(f"pronghorn robot: {prefix} on {', '.join(where)} (Ctrl-C stops)", flush=True)
+    serve_forever(server, args.duration)
+    return 0
+
+
+CONSOLE_HELP = """commands, one per line:
+  acquire | takeover | release         the lease
+  velocity VX VY WZ [SECONDS]          repeated at 20 Hz for SECONDS (default: once)
+  mode autonomous|semi|teleop
+  gait stand|static_walk|trot   mu VALUE   base_height VALUE
+  estop 0|1 | reset
+  status | wait SECONDS | quit"""
+
+
+def _cmd_console(args) -> int:
+    import time
+
+    from pronghorn.console import ConsoleClient, LeaseRefused
+
+    if not args.headless:
+        print("pronghorn: error: the web console is not built yet; use --headless", file=sys.stderr)
+        return 2
+    try:
+        c = ConsoleClient(args.name, args.prefix, args.connect, None, args.zenoh_config, args.token)
+    except ValueError as e:
+        print(f"pronghorn: error: {e}", file=sys.stderr)
+        return 2
+    print(CONSOLE_HELP, flush=True)
+    code = 0
+    try:
+        for line in sys.stdin:
+            words = line.split()
+            if not words:
+                continue
+            cmd, rest = words[0], words[1:]
+            try:
+                if cmd == "quit":
+                    break
+                elif cmd in ("acquire", "takeover"):
+                    print(f"lease {c.acquire(takeover=cmd == 'takeover')}", flush=True)
+                elif cmd == "release":
+                    c.release()
+                elif cmd == "velocity":
+                    v = [float(x) for x in rest[:3]]
+                    seconds = float(rest[3]) if len(rest) > 3 else 0.0
+                    t0 = time.time()
+                    while True:
+                        c.velocity(*v)
+                        if time.time() - t0 >= seconds:
+                            break
+                        time.sleep(0.05)
+                elif cmd == "mode":
+                    c.mode(rest[0])
+                elif cmd == "gait":
+                    c.action("gait", argument=rest[0])
+                elif cmd in ("mu", "base_height"):
+                    c.action(cmd, value=float(rest[0]))
+                elif cmd == "estop":
+                    c.estop(int(rest[0]))
+                elif cmd == "reset":
+                    c.reset()
+                elif cmd == "status":
+                    s = c.status()
+                    keys = ("mode", "gait", "mu", "lease_holder", "estop", "safety", "accepted", "rejected")
+                    fields = " ".join(f"{k}={s[k]}" for k in keys)
+                    pos = " ".join(f"{x:.3f}" for x in s["base_position"])
+                    print(f"status {fields} base=[{pos}] warnings={s['warnings'][-1:]}", flush=True)
+                elif cmd == "wait":
+                    time.sleep(float(rest[0]))
+                else:
+                    print(f"error: unknown command '{cmd}'", flush=True)
+            except (IndexError, ValueError, LeaseRefused, TimeoutError) as e:
+                print(f"error: {e}", flush=True)
+                code = 1
+    finally:
+        c.close()
+    return code
+
+
 def _cmd_plot(args) -> int:
     from pronghorn.record.plots import plot_recording
 
@@ -160,7 +290,13 @@ def _cmd_bench(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``pronghorn`` command."""
     args = _parser().parse_args(argv)
-    handlers = {"run": _cmd_run, "plot": _cmd_plot, "bench": _cmd_bench}
+    handlers = {
+        "run": _cmd_run,
+        "robot": _cmd_robot,
+        "console": _cmd_console,
+        "plot": _cmd_plot,
+        "bench": _cmd_bench,
+    }
     return handlers[args.command](args)
 
 

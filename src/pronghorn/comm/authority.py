@@ -7,7 +7,9 @@ the lease it was issued under, a sequence number strictly increasing per client,
 sender's timestamp; ``CommandGate.admit`` rejects, with a reason, a command
 
 - whose lease is not the current one (a second console, or a stale lease after a takeover),
-- whose sequence number is not above the last one accepted from that client (a replay),
+- whose sequence number is not above the last one accepted from that client for that kind of
+  command (a replay; per kind because lease queries are answered at once while other commands
+  wait for the next tick),
 - stamped more than ``max_age_s`` ago or ``max_future_s`` ahead of the robot's clock.
 
 An E-stop *trigger* is admitted from any client that passes the access check, lease or not:
@@ -67,7 +69,7 @@ class CommandGate:
     rejected: int = 0
     last_reason: str = ""
     events: list[LeaseEvent] = field(default_factory=list)
-    _seq: dict[str, int] = field(default_factory=dict)
+    _seq: dict[tuple[str, str], int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.params.validate()
@@ -126,7 +128,8 @@ class CommandGate:
 
     # ---------------------------------------------------------------- internals
     def _fresh(self, cmd: Command, now: float) -> tuple[bool, str]:
-        last = self._seq.get(cmd.client, -1)
+        key = (cmd.client, cmd.kind)  # per kind: lease queries overtake queued commands
+        last = self._seq.get(key, -1)
         if cmd.seq <= last:
             why = f"{cmd.kind} from '{cmd.client}' seq {cmd.seq} not above {last}: replayed or reordered"
             return False, why
@@ -136,7 +139,7 @@ class CommandGate:
             return False, f"{cmd.kind} from '{cmd.client}' is {age:.3f} s old (limit {limit} s)"
         if age < -self.params.max_future_s:
             return False, f"{cmd.kind} from '{cmd.client}' stamped {-age:.3f} s in the future"
-        self._seq[cmd.client] = cmd.seq
+        self._seq[key] = cmd.seq
         return True, ""
 
     def _expire(self, now: float) -> None:

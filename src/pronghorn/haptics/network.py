@@ -30,6 +30,7 @@ from pronghorn.comm.messages import (
     encode_haptic_command,
     encode_wrench,
 )
+from pronghorn.comm.session import open_session
 from pronghorn.haptics.device import DeviceState
 
 __all__ = ["NetworkDevice", "DeviceLink", "DEFAULT_ENDPOINT"]
@@ -40,18 +41,7 @@ FORCE_KEY = "haptic/force"
 
 
 def _session(listen: list[str] | None, connect: list[str] | None, config: str | None):
-    import json
-
-    import zenoh
-
-    conf = zenoh.Config.from_file(config) if config else zenoh.Config()
-    if not config:
-        conf.insert_json5("scouting/multicast/enabled", "false")
-    if listen:
-        conf.insert_json5("listen/endpoints", json.dumps(listen))
-    if connect:
-        conf.insert_json5("connect/endpoints", json.dumps(connect))
-    return zenoh.open(conf)
+    return open_session(listen, connect, config)
 
 
 class NetworkDevice:

@@ -138,6 +138,7 @@ class RobotNode:
         self.warnings: collections.deque[str] = collections.deque(maxlen=8)
         self._queue: collections.deque[tuple[str, bytes]] = collections.deque(maxlen=256)
         self._lock = threading.Lock()
+        self._gate_lock = threading.RLock()  # the gate and the mode, between ticks and queries
         self._vel = np.zeros(3)
         self._vel_until = -np.inf
         self._vel_ramped = np.zeros(3)
@@ -160,6 +161,18 @@ class RobotNode:
         """Queue a received command (CDR bytes) for the next tick."""
         with self._lock:
             self._queue.append((kind, bytes(payload)))
+
+    def lease(self, payload: bytes) -> tuple[bool, str]:
+        """Handle a lease request now (the network's query callback): (granted, lease or reason)."""
+        try:
+            cmd = decode_command("lease", payload)
+        except MessageError as err:
+            with self._gate_lock:
+                self.gate.rejected += 1
+                self.gate.last_reason = str(err)
+            return False, str(err)
+        with self._gate_lock:
+            return self.handle(cmd, self.clock())
 
     # ---------------------------------------------------------------- tick
     def tick(self, tick_s: float | None = None) -> None:
@@ -220,15 +233,16 @@ class RobotNode:
         with self._lock:
             items = list(self._queue)
             self._queue.clear()
-        for kind, payload in items:
-            try:
-                cmd = decode_command(kind, payload)
-            except MessageError as err:
-                self.gate.rejected += 1
-                self.gate.last_reason = str(err)
-                self.warnings.append(str(err))
-                continue
-            self.handle(cmd, now)
+        with self._gate_lock:
+            for kind, payload in items:
+                try:
+                    cmd = decode_command(kind, payload)
+                except MessageError as err:
+                    self.gate.rejected += 1
+                    self.gate.last_reason = str(err)
+                    self.warnings.append(str(err))
+                    continue
+                self.handle(cmd, now)
 
     def handle(self, cmd, now: float) -> tuple[bool, str]:
         """Apply one decoded command (also the in-process API)."""

@@ -1,0 +1,46 @@
+"""Zenoh sessions and the key expressions of one robot.
+
+On one machine the robot listens on loopback and consoles connect to it (no router); across
+machines both connect to a Zenoh router, or take a Zenoh config file (TLS, user/password: the
+transport's authentication). Multicast scouting is off unless a config file says otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+
+__all__ = ["open_session", "keys", "DEFAULT_ROBOT_ENDPOINT"]
+
+DEFAULT_ROBOT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def open_session(
+    listen: list[str] | None = None, connect: list[str] | None = None, config: str | None = None
+):
+    """A Zenoh session: a config file, or explicit listen/connect endpoints."""
+    import zenoh
+
+    conf = zenoh.Config.from_file(config) if config else zenoh.Config()
+    if not config:
+        conf.insert_json5("scouting/multicast/enabled", "false")
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(connect))
+    return zenoh.open(conf)
+
+
+def keys(prefix: str) -> dict[str, str]:
+    """Every key expression of a robot under ``prefix`` (e.g. ``pronghorn/anymal_c``)."""
+    if not prefix or prefix.endswith("/") or any(c in prefix for c in "*$?# "):
+        raise ValueError(f"bad key prefix '{prefix}'")
+    k = {f"cmd/{kind}": f"{prefix}/cmd/{kind}" for kind in ("velocity", "mode", "action", "estop")}
+    k.update(
+        {
+            "lease": f"{prefix}/lease",  # queryable: LeaseRequest in, the lease id (or why not) back
+            "state/status": f"{prefix}/state/status",
+            "state/joints": f"{prefix}/state/joints",
+            "state/base": f"{prefix}/state/base",
+        }
+    )
+    return k

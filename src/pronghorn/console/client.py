@@ -1,0 +1,174 @@
+"""The operator's end of the link, scriptable: what the web console does, from Python.
+
+``ConsoleClient`` holds the lease (acquire or explicit takeover, keepalives at 5 Hz from a
+background thread, release), sends commands stamped with the wall clock and a sequence number,
+and keeps the robot's latest ``Status``. A lease request is a Zenoh query to ``<prefix>/lease``
+whose reply reaches this client only.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from pronghorn.comm.messages import MessageError, decode_status, encode_command
+from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, keys, open_session
+
+__all__ = ["ConsoleClient", "LeaseRefused"]
+
+
+class LeaseRefused(RuntimeError):
+    """The robot refused a lease request (the reason is the message)."""
+
+
+class ConsoleClient:
+    """One operator console.
+
+    Args:
+        name: This console's client name (unique per operator).
+        prefix: The robot's key prefix.
+        connect: Endpoints (default: the robot's loopback endpoint).
+        config: A Zenoh config file instead.
+        token: Access token for acquire/takeover when the robot requires one.
+    """
+
+    def __init__(
+        self,
+        name: str = "console",
+        prefix: str = "pronghorn/anymal_c",
+        connect: list[str] | None = None,
+        listen: list[str] | None = None,
+        config: str | None = None,
+        token: str = "",
+    ) -> None:
+        if not name or len(name) > 64:
+            raise ValueError("client name must be 1 to 64 characters")
+        if connect is None and listen is None and config is None:
+            connect = [DEFAULT_ROBOT_ENDPOINT]
+        self.name, self.token, self.lease_id = name, token, ""
+        self.k = keys(prefix)
+        self._session = open_session(listen, connect, config)
+        self._pubs = {
+            kind: self._session.declare_publisher(self.k[f"cmd/{kind}"])
+            for kind in ("velocity", "mode", "action", "estop")
+        }
+        self._status: dict | None = None
+        self._status_t = 0.0
+        self._lock = threading.Lock()
+        self._seq = int(time.time() * 1000)  # increasing across restarts of this console
+        self._sub = self._session.declare_subscriber(self.k["state/status"], self._on_status)
+        self._quit = threading.Event()
+        self._keeper: threading.Thread | None = None
+
+    # ---------------------------------------------------------------- lease
+    def acquire(self, takeover: bool = False, timeout_s: float = 2.0) -> str:
+        """Acquire (or take over) the lease and keep it alive; returns the lease id."""
+        reply = self._lease("takeover" if takeover else "acquire", self.token, timeout_s)
+        self.lease_id = reply
+        if self._keeper is None:
+            self._quit.clear()
+            self._keeper = threading.Thread(target=self._keepalive, daemon=True)
+            self._keeper.start()
+        return reply
+
+    def release(self) -> None:
+        """Give the lease back (and stop the keepalives)."""
+        self._quit.set()
+        if self._keeper is not None:
+            self._keeper.join(timeout=1.0)
+            self._keeper = None
+        if self.lease_id:
+            try:
+                self._lease("release", self.lease_id, 2.0)
+            finally:
+                self.lease_id = ""
+
+    def _lease(self, op: str, lease: str, timeout_s: float) -> str:
+        data = encode_command("lease", self.name, lease, self._next(), time.time(), op=op)
+        for reply in self._session.get(self.k["lease"], payload=data, timeout=timeout_s):
+            if reply.ok is None:
+                continue
+            text = reply.ok.payload.to_bytes().decode()
+            if text.startswith("ok:"):
+                return text[3:]
+            raise LeaseRefused(text.removeprefix("refused:"))
+        raise LeaseRefused(f"no reply from the robot on '{self.k['lease']}' within {timeout_s} s")
+
+    def _keepalive(self) -> None:
+        while not self._quit.wait(0.2):  # 5 Hz
+            try:
+                self._lease("keepalive", self.lease_id, 1.0)
+            except LeaseRefused:
+                pass  # the status shows who holds the lease
+
+    # ---------------------------------------------------------------- commands
+    def velocity(self, vx: float, vy: float = 0.0, wz: float = 0.0, expiry_s: float = 0.5) -> None:
+        """Base velocity (base yaw frame); repeat it faster than ``expiry_s``."""
+        self._send("velocity", velocity=(vx, vy, wz), expiry_s=expiry_s)
+
+    def mode(self, mode: str) -> None:
+        """Autonomous | semi | teleop."""
+        self._send("mode", mode=mode)
+
+    def action(self, name: str, argument: str = "", value: float = 0.0) -> None:
+        """Gait (argument), mu (value), base_height (value), mission, pause, resume."""
+        self._send("action", name=name, argument=argument, value=value)
+
+    def estop(self, category: int = 1) -> None:
+        """Trigger a latched E-stop (needs no lease)."""
+        self._send("estop", category=category, reset=False)
+
+    def reset(self) -> None:
+        """Reset the E-stop (needs the lease and fresh keepalives)."""
+        self._send("estop", category=1, reset=True)
+
+    def _send(self, kind: str, **fields) -> None:
+        data = encode_command(kind, self.name, self.lease_id, self._next(), time.time(), **fields)
+        self._pubs[kind].put(data)
+
+    def _next(self) -> int:
+        with self._lock:
+            self._seq += 1
+            return self._seq
+
+    # ---------------------------------------------------------------- status
+    def _on_status(self, sample) -> None:
+        try:
+            status = decode_status(sample.payload.to_bytes())
+        except MessageError:
+            return
+        with self._lock:
+            self._status, self._status_t = status, time.time()
+
+    def status(self, timeout_s: float = 2.0) -> dict:
+        """The robot's latest status (waits up to ``timeout_s`` for a first one)."""
+        end = time.time() + timeout_s
+        while True:
+            with self._lock:
+                if self._status is not None:
+                    return dict(self._status)
+            if time.time() > end:
+                raise TimeoutError(f"no status from the robot on '{self.k['state/status']}'")
+            time.sleep(0.02)
+
+    def wait_for(self, predicate, timeout_s: float = 5.0) -> tuple[dict, float]:
+        """Wait until ``predicate(status)`` holds; returns (status, seconds waited)."""
+        t0 = time.time()
+        last_t = 0.0
+        while time.time() - t0 < timeout_s:
+            with self._lock:
+                status, t = self._status, self._status_t
+            if status is not None and t != last_t:
+                last_t = t
+                if predicate(status):
+                    return dict(status), time.time() - t0
+            time.sleep(0.005)
+        raise TimeoutError("condition not met within timeout")
+
+    def close(self) -> None:
+        """Release the lease if held and leave the network."""
+        try:
+            self.release()
+        except LeaseRefused:
+            pass
+        self._session.close()

@@ -1,0 +1,160 @@
+"""``pronghorn robot``: a ``RobotNode`` on Zenoh, paced to wall-clock time.
+
+Subscribes to ``<prefix>/cmd/{velocity,mode,action,estop}`` (``pronghorn_msgs``, CDR), answers
+lease requests on the queryable ``<prefix>/lease`` (the reply, to the requester only, carries
+the lease id), and publishes ``state/status`` (``pronghorn_msgs/Status``, 10 Hz),
+``state/joints`` (``sensor_msgs/JointState``, 100 Hz) and ``state/base``
+(``nav_msgs/Odometry`` of the estimate, 100 Hz). Received bytes go to the node's queue and are
+decoded and checked in its tick, never in the network thread.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+
+import numpy as np
+
+from pronghorn.comm.messages import encode_status, typestore
+from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, keys, open_session
+from pronghorn.robot.node import RobotNode
+
+__all__ = ["RobotServer"]
+
+JOINT_STATE = "sensor_msgs/msg/JointState"
+ODOMETRY = "nav_msgs/msg/Odometry"
+
+
+class RobotServer:
+    """Serve ``node`` under ``prefix`` until ``stop`` (or ``duration_s`` of robot time)."""
+
+    def __init__(
+        self,
+        node: RobotNode,
+        prefix: str = "pronghorn/anymal_c",
+        listen: list[str] | None = None,
+        connect: list[str] | None = None,
+        config: str | None = None,
+        realtime: float = 1.0,
+        recorder=None,
+    ) -> None:
+        if not (realtime >= 0.0 and np.isfinite(realtime)):
+            raise ValueError("realtime must be >= 0 (0: as fast as possible)")
+        if listen is None and connect is None and config is None:
+            listen = [DEFAULT_ROBOT_ENDPOINT]
+        self.node, self.realtime, self.recorder = node, realtime, recorder
+        self.k = keys(prefix)
+        self._session = open_session(listen, connect, config)
+        self._subs = [
+            self._session.declare_subscriber(self.k[f"cmd/{kind}"], self._on(kind))
+            for kind in ("velocity", "mode", "action", "estop")
+        ]
+        self._lease_q = self._session.declare_queryable(self.k["lease"], self._on_lease)
+        self._pub = {
+            name: self._session.declare_publisher(self.k[name])
+            for name in ("state/status", "state/joints", "state/base")
+        }
+        self._stop = threading.Event()
+        self.wall_start = 0.0
+
+    def _on(self, kind: str):
+        def callback(sample) -> None:
+            self.node.submit(kind, sample.payload.to_bytes())
+
+        return callback
+
+    def _on_lease(self, query) -> None:
+        payload = query.payload.to_bytes() if query.payload is not None else b""
+        ok, reply = self.node.lease(payload)
+        query.reply(self.k["lease"], (("ok:" if ok else "refused:") + reply).encode())
+
+    def stop(self) -> None:
+        """Make ``run`` return after the current tick."""
+        self._stop.set()
+
+    def run(self, duration_s: float | None = None) -> None:
+        """Tick, publish and pace until ``stop`` or ``duration_s`` of robot time."""
+        node = self.node
+        rate = node.cfg.control_rate
+        t0 = time.perf_counter()
+        self.wall_start = time.time()
+        n = 0
+        while not self._stop.is_set():
+            node.tick()
+            n += 1
+            if n % int(rate / 100) == 0:
+                self._publish_state()
+            if n % int(rate / 10) == 0:
+                self._pub["state/status"].put(_status_bytes(node))
+            if self.recorder is not None:
+                self.recorder.write_node(node)
+            if duration_s is not None and n / rate >= duration_s:
+                break
+            if self.realtime > 0.0:
+                ahead = t0 + n / (rate * self.realtime) - time.perf_counter()
+                if ahead > 0:
+                    time.sleep(ahead)
+
+    def _publish_state(self) -> None:
+        ts = typestore()
+        T = ts.types
+        q, v = self.node.ctx.sim.state()
+        stamp = self.node.clock()
+        header = _header(T, stamp, "world")
+        names = list(self.node.ctx.robot.joint_names)
+        js = T[JOINT_STATE](
+            header=header,
+            name=names,
+            position=q[7:].copy(),
+            velocity=v[6:].copy(),
+            effort=self.node.tau.copy(),
+        )
+        self._pub["state/joints"].put(bytes(ts.serialize_cdr(js, JOINT_STATE)))
+        pose = T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=float(q[0]), y=float(q[1]), z=float(q[2])),
+            orientation=T["geometry_msgs/msg/Quaternion"](
+                x=float(q[4]), y=float(q[5]), z=float(q[6]), w=float(q[3])
+            ),
+        )
+        V3 = T["geometry_msgs/msg/Vector3"]
+        twist = T["geometry_msgs/msg/Twist"](
+            linear=V3(x=v[0], y=v[1], z=v[2]), angular=V3(x=v[3], y=v[4], z=v[5])
+        )
+        odom = T[ODOMETRY](
+            header=header,
+            child_frame_id="base",
+            pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
+        )
+        self._pub["state/base"].put(bytes(ts.serialize_cdr(odom, ODOMETRY)))
+
+    def close(self) -> None:
+        """Leave the network."""
+        self._session.close()
+
+
+def _header(T, stamp: float, frame: str):
+    sec = int(np.floor(stamp))
+    return T["std_msgs/msg/Header"](
+        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int((stamp - sec) * 1e9) % 1_000_000_000),
+        frame_id=frame,
+    )
+
+
+def _status_bytes(node: RobotNode) -> bytes:
+    return encode_status(node.clock(), **node.status())
+
+
+def serve_forever(server: RobotServer, duration_s: float | None) -> None:
+    """Run until SIGINT/SIGTERM (or the duration), then close."""
+
+    def stop(*_):
+        server.stop()
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        server.run(duration_s)
+    finally:
+        server.close()

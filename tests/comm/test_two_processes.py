@@ -1,0 +1,103 @@
+"""``pronghorn robot`` and a console in two processes over Zenoh loopback (no router).
+
+Measured from the console's side: the lease, a second console refused, a trot commanded over the
+network, an E-stop's latency to zero torque on ``state/joints``, and the lost-link stop when the
+console goes silent.
+"""
+
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from pronghorn.comm.messages import typestore
+from pronghorn.console import ConsoleClient, LeaseRefused
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def robot():
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pronghorn.cli", "robot", "--listen", endpoint, "--duration", "40"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    line = proc.stdout.readline()  # "pronghorn robot: ... on ..." once it serves
+    while line and "pronghorn robot:" not in line:
+        line = proc.stdout.readline()
+    assert "pronghorn robot:" in line, line
+    yield endpoint
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def test_a_console_drives_the_robot_and_stops_it(robot):
+    op = ConsoleClient("op1", connect=[robot])
+    intruder = ConsoleClient("op2", connect=[robot])
+    try:
+        assert op.status(timeout_s=5.0)["safety"] == "ok"
+        op.acquire()
+        with pytest.raises(LeaseRefused, match="held by 'op1'"):
+            intruder.acquire()
+        op.action("gait", argument="trot")
+        x0 = op.status()["base_position"][0]
+        t0 = time.time()
+        while time.time() - t0 < 3.0:
+            op.velocity(0.3)
+            intruder.velocity(-0.3)  # without the lease: rejected
+            time.sleep(0.05)
+        s = op.status()
+        assert s["base_position"][0] - x0 > 0.4, s["base_position"]
+        assert s["lease_holder"] == "op1" and s["rejected"] >= 50
+
+        # E-stop category 0: the time until the torques on state/joints are zero
+        efforts = []
+        ts = typestore()
+
+        def on_joints(sample):
+            msg = ts.deserialize_cdr(sample.payload.to_bytes(), "sensor_msgs/msg/JointState")
+            efforts.append((time.time(), float(np.abs(msg.effort).max())))
+
+        sub = op._session.declare_subscriber(op.k["state/joints"], on_joints)
+        time.sleep(0.2)
+        t_stop = time.time()
+        op.estop(0)
+        deadline = time.time() + 2.0
+        while time.time() < deadline and not any(t > t_stop and e == 0.0 for t, e in efforts):
+            time.sleep(0.002)
+        zero = [t for t, e in efforts if t > t_stop and e == 0.0]
+        assert zero, "no zero-torque joint state after the E-stop"
+        latency = zero[0] - t_stop
+        print(f"E-stop category 0 to zero torque on state/joints: {latency * 1e3:.1f} ms")
+        assert latency < 0.1
+        s, _ = op.wait_for(lambda s: s["estop"] == "cat0", 2.0)
+        assert s["safety"] == "torque_off"
+        sub.undeclare()
+    finally:
+        intruder.close()
+        op.close()
+
+
+def test_a_silent_console_makes_the_robot_sit_and_cut_torque(robot):
+    op = ConsoleClient("op3", connect=[robot])
+    try:
+        op.acquire()
+        op.wait_for(lambda s: s["lease_holder"] == "op3", 2.0)
+        op._quit.set()  # the keepalives stop: the link is lost
+        t0 = time.time()
+        s, waited = op.wait_for(lambda s: s["safety"] == "torque_off", 9.0)
+        print(f"lost link to torque off: {waited:.2f} s (heartbeat timeout 2 s + stop 1 s + sit 2 s)")
+        assert waited <= 2.0 + 4.0 + 0.5
+        assert time.time() - t0 >= 2.0
+    finally:
+        op._session.close()
