@@ -1,3 +1,7 @@
+import socket
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -43,3 +47,28 @@ def planner(robot):
     q[2], q[6] = 0.54, 1.0
     q[7:] = robot.q_stand
     return LocomotionPlanner(robot, make_controller(robot), kin, q)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def robot_process():
+    """A ``pronghorn robot`` process on a free loopback port (40 s); yields its endpoint."""
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pronghorn.cli", "robot", "--listen", endpoint, "--duration", "40"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    line = proc.stdout.readline()  # "pronghorn robot: ... on ..." once it serves
+    while line and "pronghorn robot:" not in line:
+        line = proc.stdout.readline()
+    assert "pronghorn robot:" in line, line
+    yield endpoint
+    proc.terminate()
+    proc.wait(timeout=10)

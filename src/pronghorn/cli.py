@@ -53,7 +53,9 @@ def _parser() -> argparse.ArgumentParser:
     co.add_argument("--prefix", default="pronghorn/anymal_c")
     co.add_argument("--connect", action="append", default=None, metavar="ENDPOINT")
     co.add_argument("--zenoh-config", default=None, metavar="FILE")
-    co.add_argument("--token", default="")
+    co.add_argument("--token", default="", help="robot lease token; and the web page's (default: random)")
+    co.add_argument("--host", default="127.0.0.1", help="web console address")
+    co.add_argument("--port", type=int, default=8080, help="web console port")
     pl = sub.add_parser("plot", help="redraw the figures from a recording")
     pl.add_argument("file")
     pl.add_argument("--out", required=True)
@@ -203,14 +205,13 @@ def _cmd_console(args) -> int:
 
     from pronghorn.console import ConsoleClient, LeaseRefused
 
-    if not args.headless:
-        print("pronghorn: error: the web console is not built yet; use --headless", file=sys.stderr)
-        return 2
     try:
         c = ConsoleClient(args.name, args.prefix, args.connect, None, args.zenoh_config, args.token)
     except ValueError as e:
         print(f"pronghorn: error: {e}", file=sys.stderr)
         return 2
+    if not args.headless:
+        return _serve_web(c, args)
     print(CONSOLE_HELP, flush=True)
     code = 0
     try:
@@ -261,6 +262,31 @@ def _cmd_console(args) -> int:
     finally:
         c.close()
     return code
+
+
+def _serve_web(client, args) -> int:
+    import secrets
+    import signal
+    import threading
+
+    from pronghorn.console.web import WebConsole
+
+    token = args.token or secrets.token_urlsafe(12)
+    try:
+        web = WebConsole(client, token, args.host, args.port)
+    except (OSError, ValueError) as e:
+        print(f"pronghorn: error: web console on {args.host}:{args.port}: {e}", file=sys.stderr)
+        client.close()
+        return 2
+    done = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: done.set())
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    web.start()
+    print(f"pronghorn console: open {web.url}", flush=True)
+    done.wait()
+    web.stop()
+    client.close()
+    return 0
 
 
 def _cmd_plot(args) -> int:

@@ -5,9 +5,6 @@ network, an E-stop's latency to zero torque on ``state/joints``, and the lost-li
 console goes silent.
 """
 
-import socket
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -17,28 +14,9 @@ from pronghorn.comm.messages import typestore
 from pronghorn.console import ConsoleClient, LeaseRefused
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture
-def robot():
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "pronghorn.cli", "robot", "--listen", endpoint, "--duration", "40"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    line = proc.stdout.readline()  # "pronghorn robot: ... on ..." once it serves
-    while line and "pronghorn robot:" not in line:
-        line = proc.stdout.readline()
-    assert "pronghorn robot:" in line, line
-    yield endpoint
-    proc.terminate()
-    proc.wait(timeout=10)
+def robot(robot_process):
+    return robot_process
 
 
 def test_a_console_drives_the_robot_and_stops_it(robot):

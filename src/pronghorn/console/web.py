@@ -1,0 +1,157 @@
+"""The operator's web console: a page served by ``pronghorn console``, a JSON API behind it.
+
+The console process holds a ``ConsoleClient`` (the Zenoh link, the lease and its keepalives);
+the browser talks only to this process, over HTTP on ``host:port``: ``GET /`` (the page),
+``GET /api/status`` (the robot's latest status, and the base's recent path for the map),
+``POST /api/cmd`` (``{"cmd": "acquire" | "takeover" | "release" | "mode" | "gait" | "mu" |
+"base_height" | "velocity" | "estop" | "reset", ...}``). Every request needs the console's
+token (``?token=`` on the page, the ``X-Token`` header on the API); a wrong or missing token gets
+401 and nothing is sent to the robot. Bad requests get 400 with a one-line reason.
+"""
+
+from __future__ import annotations
+
+import collections
+import hmac
+import json
+import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from urllib.parse import parse_qs, urlparse
+
+import numpy as np
+
+from pronghorn.console.client import ConsoleClient, LeaseRefused
+from pronghorn.console.page import PAGE
+
+__all__ = ["WebConsole"]
+
+
+class WebConsole:
+    """Serve the console page for ``client`` on ``host:port`` (``port`` 0: any free one)."""
+
+    def __init__(self, client: ConsoleClient, token: str, host: str = "127.0.0.1", port: int = 8080) -> None:
+        if len(token) < 8:
+            raise ValueError("the web console's token must have at least 8 characters")
+        self.client, self.token = client, token
+        self.path: collections.deque[tuple[float, float]] = collections.deque(maxlen=600)
+        self.rejected = 0  # requests refused for a bad token
+        console = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, *args) -> None:  # quiet
+                pass
+
+            def _authorized(self, query: dict) -> bool:
+                given = self.headers.get("X-Token") or (query.get("token") or [""])[0]
+                ok = hmac.compare_digest(given.encode(), console.token.encode())
+                if not ok:
+                    console.rejected += 1
+                    self._send(401, {"error": "bad or missing token"})
+                return ok
+
+            def _send(self, code: int, body, kind: str = "application/json") -> None:
+                data = body.encode() if isinstance(body, str) else json.dumps(body).encode()
+                self.send_response(code)
+                self.send_header("Content-Type", kind)
+                self.send_header("Content-Length", str(len(data)))
+                self.send_header("Cache-Control", "no-store")
+                self.end_headers()
+                self.wfile.write(data)
+
+            def do_GET(self) -> None:
+                url = urlparse(self.path)
+                query = parse_qs(url.query)
+                if not self._authorized(query):
+                    return
+                if url.path == "/":
+                    self._send(200, PAGE, "text/html; charset=utf-8")
+                elif url.path == "/api/status":
+                    self._send(200, console.status())
+                else:
+                    self._send(404, {"error": f"no such page '{url.path}'"})
+
+            def do_POST(self) -> None:
+                url = urlparse(self.path)
+                if not self._authorized(parse_qs(url.query)):
+                    return
+                if url.path != "/api/cmd":
+                    self._send(404, {"error": f"no such endpoint '{url.path}'"})
+                    return
+                try:
+                    size = int(self.headers.get("Content-Length", "0"))
+                    if not 0 < size <= 4096:
+                        raise ValueError("request body must be 1 to 4096 bytes")
+                    body = json.loads(self.rfile.read(size))
+                    self._send(200, console.command(body))
+                except (ValueError, KeyError, TypeError, LeaseRefused, TimeoutError) as err:
+                    self._send(400, {"error": str(err)})
+
+        self.httpd = ThreadingHTTPServer((host, port), Handler)
+        self.port = self.httpd.server_address[1]
+        self.url = f"http://{host}:{self.port}/?token={token}"
+        self._thread: threading.Thread | None = None
+
+    # ---------------------------------------------------------------- API
+    def status(self) -> dict:
+        """The robot's status as JSON, with the base's recent path."""
+        try:
+            s = self.client.status(timeout_s=0.5)
+        except TimeoutError:
+            return {"connected": False, "lease": bool(self.client.lease_id)}
+        p = s["base_position"]
+        if not self.path or np.hypot(p[0] - self.path[-1][0], p[1] - self.path[-1][1]) > 0.01:
+            self.path.append((float(p[0]), float(p[1])))
+        out = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in s.items()}
+        out.update(
+            connected=True, lease=bool(self.client.lease_id), client=self.client.name, path=list(self.path)
+        )
+        return out
+
+    def command(self, body: dict) -> dict:
+        """Carry out one console request (ValueError with a reason when it is malformed)."""
+        if not isinstance(body, dict) or not isinstance(body.get("cmd"), str):
+            raise ValueError('expected {"cmd": ...}')
+        cmd, c = body["cmd"], self.client
+        if cmd in ("acquire", "takeover"):
+            return {"lease": c.acquire(takeover=cmd == "takeover")}
+        if cmd == "release":
+            c.release()
+        elif cmd == "mode":
+            c.mode(str(body["mode"]))
+        elif cmd == "gait":
+            c.action("gait", argument=str(body["gait"]))
+        elif cmd in ("mu", "base_height"):
+            c.action(cmd, value=_finite(body["value"]))
+        elif cmd == "velocity":
+            v = [_finite(x) for x in body["velocity"]]
+            if len(v) != 3:
+                raise ValueError("velocity needs three values (vx, vy, wz)")
+            c.velocity(*v)
+        elif cmd == "estop":
+            category = int(body["category"])
+            if category not in (0, 1):
+                raise ValueError("E-stop category must be 0 or 1")
+            c.estop(category)
+        elif cmd == "reset":
+            c.reset()
+        else:
+            raise ValueError(f"unknown command '{cmd}'")
+        return {"ok": True}
+
+    # ---------------------------------------------------------------- lifecycle
+    def start(self) -> None:
+        """Serve in a background thread."""
+        self._thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop serving."""
+        self.httpd.shutdown()
+        self.httpd.server_close()
+
+
+def _finite(x) -> float:
+    value = float(x)
+    if not np.isfinite(value):
+        raise ValueError("values must be finite")
+    return value

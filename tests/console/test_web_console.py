@@ -1,0 +1,94 @@
+"""The web console in a real headless Chromium (Debian's chromium + chromedriver, Selenium).
+
+Load the page, refuse a wrong token, take the lease, switch modes, drive with the keyboard and
+see the robot move, trigger and reset an E-stop, and save a screenshot.
+"""
+
+import os
+import shutil
+import time
+
+import pytest
+
+from pronghorn.console import ConsoleClient
+from pronghorn.console.web import WebConsole
+
+CHROMIUM, DRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
+
+
+@pytest.fixture
+def browser():
+    if not (os.path.exists(CHROMIUM) and os.path.exists(DRIVER)):
+        if os.environ.get("CI"):
+            pytest.fail("CI must install chromium and chromium-driver (.ci/run)")
+        pytest.skip("Debian's chromium and chromium-driver are not installed")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for flag in (
+        "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        "--window-size=1280,900",
+    ):  # fmt: skip
+        opts.add_argument(flag)
+    driver = webdriver.Chrome(service=Service(DRIVER), options=opts)
+    yield driver
+    driver.quit()
+
+
+def _wait_text(driver, element_id, predicate, timeout=8.0):
+    from selenium.webdriver.common.by import By
+
+    end = time.time() + timeout
+    text = ""
+    while time.time() < end:
+        text = driver.find_element(By.ID, element_id).text
+        if predicate(text):
+            return text
+        time.sleep(0.05)
+    raise AssertionError(f"#{element_id} is '{text}'")
+
+
+def test_the_console_page_drives_the_robot(robot_process, browser, tmp_path):
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.by import By
+
+    client = ConsoleClient("web-op", connect=[robot_process])
+    web = WebConsole(client, token="s3cret-token", port=0)
+    web.start()
+    try:
+        browser.get(web.url.replace("s3cret-token", "wrong-token"))
+        assert "bad or missing token" in browser.page_source
+        assert web.rejected >= 1
+        browser.get(web.url)
+        _wait_text(browser, "conn", lambda t: t == "connected")
+        browser.find_element(By.ID, "acquire").click()
+        _wait_text(browser, "holder", lambda t: t == "web-op")
+        browser.find_element(By.CSS_SELECTOR, '.mode[data-mode="teleop"]').click()
+        _wait_text(browser, "mode", lambda t: t == "teleop")
+        browser.find_element(By.CSS_SELECTOR, '.mode[data-mode="semi"]').click()
+        _wait_text(browser, "mode", lambda t: t == "semi")
+        browser.find_element(By.CSS_SELECTOR, '.gait[data-gait="trot"]').click()
+        x0 = float(_wait_text(browser, "pos", lambda t: "," in t).split(",")[0])
+        speed = browser.find_element(By.ID, "speed")
+        browser.execute_script("arguments[0].value = 0.3; arguments[0].oninput()", speed)
+        body = browser.find_element(By.TAG_NAME, "body")
+        ActionChains(browser).move_to_element(body).key_down("w").perform()
+        time.sleep(3.0)
+        ActionChains(browser).key_up("w").perform()
+        x1 = float(_wait_text(browser, "pos", lambda t: "," in t).split(",")[0])
+        assert x1 - x0 > 0.3, (x0, x1)
+        browser.save_screenshot(str(tmp_path / "console.png"))
+        browser.find_element(By.ID, "estop0").click()
+        _wait_text(browser, "estop-state", lambda t: t == "cat0")
+        _wait_text(browser, "safety", lambda t: t == "torque_off")
+        browser.find_element(By.ID, "reset").click()
+        _wait_text(browser, "estop-state", lambda t: t == "none")
+        browser.save_screenshot(str(tmp_path / "console_after_reset.png"))
+        if os.environ.get("PRONGHORN_SCREENSHOT"):
+            shutil.copy(tmp_path / "console.png", os.environ["PRONGHORN_SCREENSHOT"])
+    finally:
+        web.stop()
+        client.close()
