@@ -9,6 +9,7 @@ import pytest
 
 from pronghorn.comm.messages import decode_command, encode_command
 from pronghorn.robot import NodeConfig, RobotNode
+from pronghorn.scenarios.base import quat_matrix
 
 RATE = 400
 
@@ -50,9 +51,8 @@ def speed(node: RobotNode) -> float:
 
 
 def tilt(node: RobotNode) -> float:
-    q, _ = node.ctx.sim.state()
-    w, x, y, z = q[3:7]
-    return float(np.arccos(np.clip(1 - 2 * (x * x + y * y), -1, 1)))
+    R = quat_matrix(node.ctx.sim.state()[0][3:7])
+    return float(np.arccos(np.clip(R[2, 2], -1, 1)))
 
 
 @pytest.fixture
@@ -92,13 +92,17 @@ def test_watchdog_stops_the_robot_when_velocity_commands_stop(trotting):
 def test_lost_link_sits_down_and_turns_torque_off(trotting):
     node, op = trotting
     t_silent = node.clock()
-    tilts = []
-    run(node, 6.5, record=lambda n: tilts.append(tilt(n)))  # no more heartbeats
+    tilts = []  # while it sits down and after (the trot before rolls the body up to 0.6 rad)
+    run(
+        node,
+        6.5,
+        record=lambda n: tilts.append(tilt(n)) if n.safety.state in ("sitting", "torque_off") else None,
+    )
     assert node.safety.state == "torque_off"
     off = [e.time for e in node.safety.events if "torque off" in e.what]
     assert off and off[0] - t_silent <= 2.0 + 4.0
     assert np.abs(node.tau).max() == 0.0
-    assert max(tilts) < 0.3  # it sat down, it did not fall over
+    assert max(tilts) < 0.3 and node.safety.state != "fallen"  # it sat down, it did not fall over
     assert any("link lost" in e.what for e in node.safety.events)
 
 

@@ -334,7 +334,7 @@ def decode_command(kind: str, data: bytes) -> Command:
     if kind == "action":
         if msg.name not in ACTIONS:
             raise MessageError(f"unknown action '{msg.name}' (valid: {', '.join(ACTIONS)})")
-        if not np.isfinite(msg.value) or len(msg.argument) > 64:
+        if not np.isfinite(msg.value) or len(msg.argument) > 256:
             raise MessageError("action with a non-finite value or an oversized argument")
         return Command(**base, name=str(msg.name), argument=str(msg.argument), value=float(msg.value))
     if kind == "estop":

@@ -150,6 +150,7 @@ class RobotNode:
         self.ticks = 0
         self.last_tick_s = 0.0
         self.mission = None  # an autonomy.MissionExecutor in autonomous mode
+        self.estimated_q = self.ctx.sim.state()[0]
         # fault injection for the safety tests: torque_scale multiplies the controller's output
         # (a gain bug), stall_s sleeps inside the tick (a stuck computation)
         self.faults = {"torque_scale": 1.0, "stall_s": 0.0}
@@ -197,6 +198,7 @@ class RobotNode:
             p = self.planner.params
             p.base_height = min(self._base_height0, p.base_height + 0.1 / self.ctx.control_rate)
         q, v = self.source.read()
+        self.estimated_q = q
         t = sim.time
         self.behaviour.update(ctx, t, q, v)
         status = ctx.ctrl.compute(q, v)
@@ -254,6 +256,8 @@ class RobotNode:
                     self.mission.pause("operator took the lease")
             if ok and cmd.op == "release":
                 self._had_operator = False
+                if self.mode == "autonomous" and self.mission is not None:
+                    self.mission.resume("operator released the lease")
             if not ok:
                 self.warnings.append(why)
             self.last_lease_reply = (ok, why)
@@ -306,14 +310,31 @@ class RobotNode:
             elif cmd.name == "base_height":
                 self.planner.set(base_height=cmd.value)
                 self._base_height0 = cmd.value
+            elif cmd.name == "mission":
+                self.start_mission(cmd.argument)
             else:
                 self.ignored += 1
                 return False, f"action '{cmd.name}' not available yet"
-        except ValueError as err:
+        except (ValueError, OSError) as err:
             self.gate.rejected += 1
             self.warnings.append(str(err))
             return False, str(err)
         return True, ""
+
+    def start_mission(self, name: str) -> None:
+        """Load a mission: a name shipped in ``pronghorn/missions`` or a YAML file on the robot.
+
+        It runs while the mode is autonomous (paused otherwise). Raises MissionError/OSError.
+        """
+        from importlib.resources import files
+
+        from pronghorn.autonomy.mission import MissionExecutor, load_mission
+
+        shipped = files("pronghorn").joinpath("missions", f"{name}.yaml")
+        text = shipped.read_text() if shipped.is_file() else open(name).read()
+        self.mission = MissionExecutor(load_mission(text))
+        if self.mode != "autonomous":
+            self.mission.pause(f"mode {self.mode}")
 
     def _switch(self, mode: str) -> None:
         if mode == self.mode:

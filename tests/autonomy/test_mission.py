@@ -1,0 +1,75 @@
+"""Missions: validation with reasons, a full run, pause on takeover and resume, timeouts."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pronghorn.autonomy import MissionError, load_mission
+from pronghorn.robot import NodeConfig, RobotNode
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "safety"))
+from test_safety import Operator, run  # noqa: E402
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("steps: []", "non-empty"),
+        ("steps:\n  - fly: 3", "unknown step 'fly'"),
+        ("steps:\n  - walk: {distance: 100}", "not in"),
+        ("steps:\n  - walk: {distance: .nan}", "not in"),
+        ("steps:\n  - turn: {deg: abc}", "must be a number"),
+        ("steps:\n  - gait: gallop", "unknown gait"),
+        ("steps:\n  - {walk: {distance: 1}, turn: {deg: 9}}", "one kind per step"),
+        ("on_failure: panic\nsteps:\n  - wait: 1", "on_failure"),
+        ("steps: [", "not valid YAML"),
+    ],
+)
+def test_bad_missions_are_refused_with_a_reason(text, match):
+    with pytest.raises(MissionError, match=match):
+        load_mission(text)
+
+
+def _autonomous(node, mission="square"):
+    op = Operator(node)
+    op.acquire()
+    op.send("action", name="mission", argument=mission)
+    op.send("mode", mode="autonomous")
+    node.tick()
+    op.send("lease", op="release")  # the operator steps back: the mission runs
+    node.tick()
+    assert node.mission is not None and node.mission.state == "running", node.gate.last_reason
+    return op
+
+
+def test_the_square_mission_runs_pauses_on_takeover_and_resumes():
+    node = RobotNode(NodeConfig(seed=2))
+    op = _autonomous(node)
+    run(node, 6.0)  # into the second side
+    op.send("lease", op="acquire")  # an operator takes over: the mission pauses, the robot stops
+    node.tick()
+    op.lease = node.last_lease_reply[1]
+    assert node.mission.state == "paused"
+    step = node.mission.index
+    run(node, 2.0, op)
+    assert node.mission.index == step
+    assert np.linalg.norm(node.status()["base_velocity"][:2]) < 0.1
+    op.send("lease", op="release")  # handed back: the same step resumes
+    run(node, 40.0)
+    assert node.mission.state == "done", node.mission.log
+    end = node.ctx.sim.state()[0]
+    assert np.linalg.norm(end[0:2]) < 0.15, end[0:2]  # back to the start of the square
+    assert node.ctx.ctrl.mu == pytest.approx(0.3) and node.safety.state == "ok"
+    assert any("paused" in e for e in node.mission.log) and any("resumed" in e for e in node.mission.log)
+
+
+def test_a_step_that_times_out_aborts_the_mission(tmp_path):
+    path = tmp_path / "slow.yaml"
+    path.write_text("on_failure: abort\nsteps:\n  - walk: {distance: 5.0, speed: 0.3, }\n    timeout: 1.0\n")
+    node = RobotNode(NodeConfig(seed=0))
+    _autonomous(node, str(path))
+    run(node, 2.0)
+    assert node.mission.state == "aborted" and "timed out" in node.mission.log[-1]
+    assert np.all(node.mission.velocity == 0.0)
