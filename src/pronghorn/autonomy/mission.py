@@ -38,6 +38,8 @@ class MissionError(ValueError):
 
 @dataclass(frozen=True)
 class Step:
+    """One validated mission step."""
+
     kind: str
     args: dict
     timeout_s: float
@@ -45,6 +47,8 @@ class Step:
 
 @dataclass(frozen=True)
 class Mission:
+    """A validated mission: its steps and what a failed step does."""
+
     name: str
     steps: tuple[Step, ...]
     on_failure: str = "abort"
@@ -131,16 +135,19 @@ class MissionExecutor:
 
     @property
     def name(self) -> str:
+        """The mission's name."""
         return self.mission.name
 
     @property
     def step_name(self) -> str:
+        """The current step, e.g. ``3/10 turn (running)``."""
         if self.state in ("done", "aborted"):
             return self.state
         s = self.mission.steps[self.index]
         return f"{self.index + 1}/{len(self.mission.steps)} {s.kind} ({self.state})"
 
     def pause(self, why: str) -> None:
+        """Stop at a safe state (the robot stands); the step keeps its progress."""
         if self.state == "running":
             self.state = "paused"
             self._started = self._t_start is not None
@@ -148,6 +155,7 @@ class MissionExecutor:
             self.log.append(f"paused: {why}")
 
     def resume(self, why: str) -> None:
+        """Go on with the step that was paused."""
         if self.state == "paused":
             self.state = "running"
             # the step restarts its clock and measures from here, keeping what it had done
