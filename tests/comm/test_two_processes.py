@@ -79,3 +79,51 @@ def test_a_silent_console_makes_the_robot_sit_and_cut_torque(robot):
         assert time.time() - t0 >= 2.0
     finally:
         op._session.close()
+
+
+def test_a_console_teleoperates_a_foot_and_receives_the_force(robot):
+    op = ConsoleClient("op4", connect=[robot])
+    try:
+        op.acquire()
+        op.mode("teleop")
+        s, waited = op.wait_for(lambda s: s["teleop"] == "manipulate", 8.0)
+        print(f"teleop: stand to a lifted foot in {waited:.2f} s")
+        forces = []
+        t0 = time.time()
+        while time.time() - t0 < 2.0:
+            a = min(1.0, (time.time() - t0) / 1.5)
+            op.haptic([0.06 * a, 0.0, 0.04 * a], engaged=True)
+            forces.append(np.linalg.norm(op.force))
+            time.sleep(0.01)
+        s = op.status()
+        assert s["teleop"] == "manipulate" and s["safety"] == "ok"
+        assert max(forces) <= 12.0 + 1e-9  # the device's limit
+        assert np.any(np.asarray(forces) > 0.0)  # the force came back
+        op.velocity(0.3)  # not in teleop: ignored
+        time.sleep(0.2)
+        op.mode("semi")
+        s, waited = op.wait_for(lambda s: s["teleop"] == "stand", 10.0)
+        print(f"teleop: foot put down and back to a stand in {waited:.2f} s")
+        assert s["ignored"] >= 1
+    finally:
+        op.close()
+
+
+def test_a_console_starts_a_mission_and_hands_over(robot, tmp_path):
+    mission = tmp_path / "short.yaml"
+    mission.write_text(
+        "name: short\nsteps:\n  - gait: trot\n  - walk: {distance: 0.5, speed: 0.3}\n  - stand: {}\n"
+    )
+    op = ConsoleClient("op5", connect=[robot])
+    try:
+        op.acquire()
+        x0 = op.status()["base_position"][0]
+        op.action("mission", argument=str(mission))
+        op.mode("autonomous")
+        op.wait_for(lambda s: s["mission"] == "short" and s["mode"] == "autonomous", 3.0)
+        op.release()  # the operator steps back: the mission runs on its own
+        s, waited = op.wait_for(lambda s: s["mission_step"] == "done", 15.0)
+        print(f"mission 'short' (0.5 m at a trot) done {waited:.2f} s after the hand-over")
+        assert s["base_position"][0] - x0 > 0.45 and s["safety"] == "ok"
+    finally:
+        op.close()

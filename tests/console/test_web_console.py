@@ -66,10 +66,22 @@ def test_the_console_page_drives_the_robot(robot_process, browser, tmp_path):
         _wait_text(browser, "conn", lambda t: t == "connected")
         browser.find_element(By.ID, "acquire").click()
         _wait_text(browser, "holder", lambda t: t == "web-op")
+        # haptic teleoperation: the robot goes on three legs; drag the foot widget, feel the force
         browser.find_element(By.CSS_SELECTOR, '.mode[data-mode="teleop"]').click()
         _wait_text(browser, "mode", lambda t: t == "teleop")
+        _wait_text(browser, "teleop", lambda t: t == "manipulate", timeout=10.0)
+        browser.find_element(By.ID, "engage").click()
+        pad = browser.find_element(By.ID, "foot")
+        ActionChains(browser).move_to_element(pad).click_and_hold().move_by_offset(40, -30).pause(
+            1.5
+        ).perform()
+        ActionChains(browser).release().perform()
+        _wait_text(browser, "force", lambda t: t not in ("—", "0.0, 0.0, 0.0"))
+        browser.save_screenshot(str(tmp_path / "console_teleop.png"))
+        browser.find_element(By.ID, "engage").click()
         browser.find_element(By.CSS_SELECTOR, '.mode[data-mode="semi"]').click()
         _wait_text(browser, "mode", lambda t: t == "semi")
+        _wait_text(browser, "teleop", lambda t: t == "stand", timeout=12.0)
         browser.find_element(By.CSS_SELECTOR, '.gait[data-gait="trot"]').click()
         x0 = float(_wait_text(browser, "pos", lambda t: "," in t).split(",")[0])
         speed = browser.find_element(By.ID, "speed")
@@ -89,6 +101,7 @@ def test_the_console_page_drives_the_robot(robot_process, browser, tmp_path):
         browser.save_screenshot(str(tmp_path / "console_after_reset.png"))
         if os.environ.get("PRONGHORN_SCREENSHOT"):
             shutil.copy(tmp_path / "console.png", os.environ["PRONGHORN_SCREENSHOT"])
+            shutil.copy(tmp_path / "console_teleop.png", os.environ["PRONGHORN_SCREENSHOT"] + ".teleop.png")
     finally:
         web.stop()
         client.close()

@@ -116,6 +116,9 @@ float64[] base_position
 float64[] base_velocity
 float64 max_torque
 uint32 deadline_misses
+# the teleoperated foot: the manipulation mode's phase and its eq. 12 force estimate (world, N)
+string teleop
+float64[] foot_force
 """,
 }
 
@@ -369,10 +372,13 @@ def encode_status(stamp: float, **fields) -> bytes:
         base_velocity=np.zeros(3),
         max_torque=0.0,
         deadline_misses=0,
+        teleop="",
+        foot_force=np.zeros(3),
     )
     defaults.update(fields)
     defaults["base_position"] = np.asarray(defaults["base_position"], dtype=float)
     defaults["base_velocity"] = np.asarray(defaults["base_velocity"], dtype=float)
+    defaults["foot_force"] = np.asarray(defaults["foot_force"], dtype=float)
     defaults["warnings"] = [str(w) for w in defaults["warnings"]]
     for key in ("accepted", "rejected", "ignored", "deadline_misses"):
         defaults[key] = int(defaults[key])
@@ -395,4 +401,5 @@ def decode_status(data: bytes) -> dict:
     out["warnings"] = list(out["warnings"])
     out["base_position"] = np.asarray(out["base_position"], dtype=float)
     out["base_velocity"] = np.asarray(out["base_velocity"], dtype=float)
+    out["foot_force"] = np.asarray(out["foot_force"], dtype=float)
     return out

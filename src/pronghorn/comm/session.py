@@ -34,13 +34,17 @@ def keys(prefix: str) -> dict[str, str]:
     """Every key expression of a robot under ``prefix`` (e.g. ``pronghorn/anymal_c``)."""
     if not prefix or prefix.endswith("/") or any(c in prefix for c in "*$?# "):
         raise ValueError(f"bad key prefix '{prefix}'")
-    k = {f"cmd/{kind}": f"{prefix}/cmd/{kind}" for kind in ("velocity", "mode", "action", "estop")}
+    k = {
+        f"cmd/{kind}": f"{prefix}/cmd/{kind}"
+        for kind in ("velocity", "mode", "action", "estop", "haptic_pose")
+    }
     k.update(
         {
             "lease": f"{prefix}/lease",  # queryable: LeaseRequest in, the lease id (or why not) back
             "state/status": f"{prefix}/state/status",
             "state/joints": f"{prefix}/state/joints",
             "state/base": f"{prefix}/state/base",
+            "haptic/force": f"{prefix}/haptic/force",  # eq. 12 estimate to render (device frame)
         }
     )
     return k

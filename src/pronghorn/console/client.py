@@ -11,7 +11,15 @@ from __future__ import annotations
 import threading
 import time
 
-from pronghorn.comm.messages import MessageError, decode_status, encode_command
+import numpy as np
+
+from pronghorn.comm.messages import (
+    MessageError,
+    decode_status,
+    decode_wrench,
+    encode_command,
+    encode_haptic_command,
+)
 from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, keys, open_session
 
 __all__ = ["ConsoleClient", "LeaseRefused"]
@@ -48,6 +56,10 @@ class ConsoleClient:
         self.name, self.token, self.lease_id = name, token, ""
         self.k = keys(prefix)
         self._session = open_session(listen, connect, config)
+        self._haptic_pub = self._session.declare_publisher(self.k["cmd/haptic_pose"])
+        self._haptic_seq = 0
+        self.force = np.zeros(3)
+        self._force_sub = self._session.declare_subscriber(self.k["haptic/force"], self._on_force)
         self._pubs = {
             kind: self._session.declare_publisher(self.k[f"cmd/{kind}"])
             for kind in ("velocity", "mode", "action", "estop")
@@ -121,6 +133,20 @@ class ConsoleClient:
     def reset(self) -> None:
         """Reset the E-stop (needs the lease and fresh keepalives)."""
         self._send("estop", category=1, reset=True)
+
+    def haptic(self, position, quat_xyzw=(0.0, 0.0, 0.0, 1.0), engaged: bool = True) -> None:
+        """A haptic device sample (device frame; button 0 engages) for a teleoperated foot."""
+        self._haptic_seq += 1
+        self._haptic_pub.put(
+            encode_haptic_command(self._haptic_seq, time.time(), position, quat_xyzw, [engaged])
+        )
+
+    def _on_force(self, sample) -> None:
+        try:
+            _, force = decode_wrench(sample.payload.to_bytes())
+        except MessageError:
+            return
+        self.force = force
 
     def _send(self, kind: str, **fields) -> None:
         data = encode_command(kind, self.name, self.lease_id, self._next(), time.time(), **fields)

@@ -4,7 +4,7 @@ The console process holds a ``ConsoleClient`` (the Zenoh link, the lease and its
 the browser talks only to this process, over HTTP on ``host:port``: ``GET /`` (the page),
 ``GET /api/status`` (the robot's latest status, and the base's recent path for the map),
 ``POST /api/cmd`` (``{"cmd": "acquire" | "takeover" | "release" | "mode" | "gait" | "mu" |
-"base_height" | "velocity" | "estop" | "reset", ...}``). Every request needs the console's
+"base_height" | "velocity" | "estop" | "reset" | "haptic", ...}``). Every request needs the console's
 token (``?token=`` on the page, the ``X-Token`` header on the API); a wrong or missing token gets
 401 and nothing is sent to the robot. Bad requests get 400 with a one-line reason.
 """
@@ -105,6 +105,7 @@ class WebConsole:
         out.update(
             connected=True, lease=bool(self.client.lease_id), client=self.client.name, path=list(self.path)
         )
+        out["haptic_force"] = [float(x) for x in self.client.force]
         return out
 
     def command(self, body: dict) -> dict:
@@ -134,6 +135,15 @@ class WebConsole:
             c.estop(category)
         elif cmd == "reset":
             c.reset()
+        elif cmd == "mission":
+            c.action("mission", argument=str(body["name"]))
+        elif cmd in ("pause", "resume"):
+            c.action(cmd)
+        elif cmd == "haptic":  # the foot widget: a device pose [m] relative to where it engaged
+            p = [_finite(x) for x in body["position"]]
+            if len(p) != 3 or max(abs(x) for x in p) > 0.3:
+                raise ValueError("haptic position needs three values within ±0.3 m")
+            c.haptic(p, engaged=bool(body.get("engaged", True)))
         else:
             raise ValueError(f"unknown command '{cmd}'")
         return {"ok": True}

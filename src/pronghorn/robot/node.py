@@ -31,6 +31,7 @@ from pronghorn.comm.authority import CommandGate, GateParams
 from pronghorn.comm.messages import MessageError, decode_command
 from pronghorn.planning.footstep import VelocityLimits
 from pronghorn.planning.gait import GAITS
+from pronghorn.planning.manipulation import ManipulationRefused
 from pronghorn.runner import build, build_params
 from pronghorn.safety import SafetyLayer, SafetyParams
 from pronghorn.scenarios.base import Context, quat_matrix
@@ -111,6 +112,71 @@ class _Operated(Walk):
         self.sense()
 
 
+class _HapticInput:
+    """The operator's haptic device as the node sees it: validated samples in, force out."""
+
+    def __init__(self, max_force_n: float = 12.0) -> None:
+        self.max_force_n = max_force_n
+        self.latest = None
+        self.force = np.zeros(3)
+        self._seq = -1
+        self.rejected = 0
+
+    def offer(self, payload: bytes) -> str:
+        """Take a ``HapticCommand`` (CDR); returns the reason it was dropped, or ''."""
+        from pronghorn.comm.messages import decode_haptic_command
+        from pronghorn.haptics.device import DeviceState
+
+        try:
+            cmd = decode_haptic_command(payload)
+        except MessageError as err:
+            self.rejected += 1
+            return str(err)
+        if cmd.seq <= self._seq:
+            self.rejected += 1
+            return f"haptic sample seq {cmd.seq} not above {self._seq}: replayed or reordered"
+        self._seq = cmd.seq
+        self.latest = DeviceState(cmd.stamp, cmd.position, cmd.quat_xyzw, cmd.buttons or (False,))
+        return ""
+
+    def reset(self) -> None:
+        """Forget the sample numbering and the last sample (a new lease)."""
+        self._seq, self.latest = -1, None
+
+    def read(self):
+        out, self.latest = self.latest, None
+        return out
+
+    def send_force(self, force_n: np.ndarray) -> None:
+        self.force = np.asarray(force_n, dtype=float).copy()
+
+
+class _Teleop:
+    """Haptic teleoperation of a foot: the manipulation mode and the bounded mapping."""
+
+    def __init__(self, node: RobotNode, foot: str = "LF") -> None:
+        from pronghorn.haptics import MappingParams
+        from pronghorn.planning.manipulation import ManipulationMode, ManipulationParams
+        from pronghorn.scenarios.teleop import TeleopLink
+
+        ctx = node.ctx
+        self.mode = ManipulationMode(
+            ctx.robot,
+            ctx.ctrl,
+            ctx.kin,
+            node.planner.tasks,
+            foot,
+            ManipulationParams(mask=(True,) * 3 + (False,) * 3),
+        )
+        self.device = _HapticInput()
+        self.link = TeleopLink(self.device, MappingParams(force_scale=0.2), foot=foot, hip=f"{foot}_THIGH")
+        self.refusal = ""
+
+    @property
+    def active(self) -> bool:
+        return self.mode.state != "stand"
+
+
 class RobotNode:
     """One simulated robot under operator and safety control (see the module docstring)."""
 
@@ -150,6 +216,7 @@ class RobotNode:
         self.ticks = 0
         self.last_tick_s = 0.0
         self.mission = None  # an autonomy.MissionExecutor in autonomous mode
+        self.teleop = _Teleop(self)
         self.estimated_q = self.ctx.sim.state()[0]
         # fault injection for the safety tests: torque_scale multiplies the controller's output
         # (a gain bug), stall_s sleeps inside the tick (a stuck computation)
@@ -162,6 +229,11 @@ class RobotNode:
         """Queue a received command (CDR bytes) for the next tick."""
         with self._lock:
             self._queue.append((kind, bytes(payload)))
+
+    def submit_haptic(self, payload: bytes) -> None:
+        """Queue a haptic device sample (``pronghorn_msgs/HapticCommand``) for the next tick."""
+        with self._lock:
+            self._queue.append(("haptic", bytes(payload)))
 
     def lease(self, payload: bytes) -> tuple[bool, str]:
         """Handle a lease request now (the network's query callback): (granted, lease or reason)."""
@@ -200,7 +272,8 @@ class RobotNode:
         q, v = self.source.read()
         self.estimated_q = q
         t = sim.time
-        self.behaviour.update(ctx, t, q, v)
+        if not self._teleop_tick(t, q, v):
+            self.behaviour.update(ctx, t, q, v)
         status = ctx.ctrl.compute(q, v)
         if status.name == "QP_FAILED":  # the fallback torque runs this tick; a run of them stops
             self.qp_failures += 1
@@ -237,6 +310,13 @@ class RobotNode:
             self._queue.clear()
         with self._gate_lock:
             for kind, payload in items:
+                if kind == "haptic":  # only in teleop, under a live lease
+                    if self.mode != "teleop" or not self.gate.heartbeat_fresh(now):
+                        self.ignored += 1
+                    elif why := self.teleop.device.offer(payload):
+                        self.gate.rejected += 1
+                        self.warnings.append(why)
+                    continue
                 try:
                     cmd = decode_command(kind, payload)
                 except MessageError as err:
@@ -252,6 +332,7 @@ class RobotNode:
             ok, why = self.gate.lease_request(cmd, now)
             if ok and cmd.op in ("acquire", "takeover"):
                 self._had_operator = True
+                self.teleop.device.reset()  # a new operator session numbers its samples afresh
                 if self.mode == "autonomous" and self.mission is not None:
                     self.mission.pause("operator took the lease")
             if ok and cmd.op == "release":
@@ -344,6 +425,38 @@ class RobotNode:
             self.mission.pause(f"mode {mode}") if mode != "autonomous" else self.mission.resume("autonomous")
         self.mode = mode
 
+    def _teleop_tick(self, t: float, q: np.ndarray, v: np.ndarray) -> bool:
+        """Run the teleoperation mode this tick; False when the planner has the robot."""
+        tele = self.teleop
+        if self.mode == "teleop" and not tele.active and not self.safety.stopped:
+            sched = self.planner.sched
+            standing = (
+                sched.gait.name == "stand" and sched.pending is None and all(self.planner.stance.values())
+            )
+            if standing:
+                try:
+                    tele.mode.start(t, q, v, list(LEGS))
+                    tele.refusal = ""
+                except ManipulationRefused as why:  # retried each tick; the reason is reported
+                    if str(why) != tele.refusal:
+                        tele.refusal = str(why)
+                        self.warnings.append(tele.refusal)
+            else:
+                self.planner.request_gait(GAITS["stand"]())
+        if not tele.active:
+            return False
+        if (self.mode != "teleop" or self.safety.stopped) and not tele.mode._stop_requested:
+            if tele.mode.state not in ("unshift", "stand"):
+                tele.mode.stop()
+                tele.link.release()
+        tele.mode.update(t, 1.0 / self.ctx.control_rate, q, v)
+        if tele.mode.state == "manipulate" and self.mode == "teleop":
+            tele.link.step(self.ctx, tele.mode, t, q, 1.0 / self.ctx.control_rate)
+        if not tele.active:  # back on four feet: the planner takes over again
+            tele.link.mapping = None
+            self.planner.request_gait(GAITS["stand"]())
+        return True
+
     def _auto_gait(self, cmd: np.ndarray, now: float) -> None:
         """Walk when a velocity is commanded, stand after ``STAND_AFTER_S`` without one."""
         sched = self.planner.sched
@@ -406,4 +519,6 @@ class RobotNode:
             base_velocity=(quat_matrix(q[3:7]) @ v[0:3]).copy(),
             max_torque=float(np.abs(self._tau).max()),
             deadline_misses=self.safety.deadline_misses,
+            teleop=self.teleop.mode.state,
+            foot_force=self.teleop.mode.force_estimate(),
         )

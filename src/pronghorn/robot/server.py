@@ -1,10 +1,13 @@
 """``pronghorn robot``: a ``RobotNode`` on Zenoh, paced to wall-clock time.
 
-Subscribes to ``<prefix>/cmd/{velocity,mode,action,estop}`` (``pronghorn_msgs``, CDR), answers
+Subscribes to ``<prefix>/cmd/{velocity,mode,action,estop}`` (``pronghorn_msgs``, CDR) and
+``cmd/haptic_pose`` (``pronghorn_msgs/HapticCommand``, used in teleop mode only), answers
 lease requests on the queryable ``<prefix>/lease`` (the reply, to the requester only, carries
 the lease id), and publishes ``state/status`` (``pronghorn_msgs/Status``, 10 Hz),
 ``state/joints`` (``sensor_msgs/JointState``, 100 Hz) and ``state/base``
-(``nav_msgs/Odometry`` of the estimate, 100 Hz). Received bytes go to the node's queue and are
+(``nav_msgs/Odometry``, 100 Hz) and, while a foot is teleoperated, ``haptic/force``
+(``geometry_msgs/WrenchStamped``: the eq. 12 estimate, filtered, scaled and saturated for the
+device, 100 Hz). Received bytes go to the node's queue and are
 decoded and checked in its tick, never in the network thread.
 """
 
@@ -16,7 +19,7 @@ import time
 
 import numpy as np
 
-from pronghorn.comm.messages import encode_status, typestore
+from pronghorn.comm.messages import encode_status, encode_wrench, typestore
 from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, keys, open_session
 from pronghorn.robot.node import RobotNode
 
@@ -50,7 +53,11 @@ class RobotServer:
             self._session.declare_subscriber(self.k[f"cmd/{kind}"], self._on(kind))
             for kind in ("velocity", "mode", "action", "estop")
         ]
+        self._haptic_sub = self._session.declare_subscriber(
+            self.k["cmd/haptic_pose"], lambda sample: self.node.submit_haptic(sample.payload.to_bytes())
+        )
         self._lease_q = self._session.declare_queryable(self.k["lease"], self._on_lease)
+        self._force_pub = self._session.declare_publisher(self.k["haptic/force"])
         self._pub = {
             name: self._session.declare_publisher(self.k[name])
             for name in ("state/status", "state/joints", "state/base")
@@ -85,6 +92,8 @@ class RobotServer:
             n += 1
             if n % int(rate / 100) == 0:
                 self._publish_state()
+                if self.node.teleop.mode.state == "manipulate":
+                    self._force_pub.put(encode_wrench(self.node.clock(), self.node.teleop.device.force))
             if n % int(rate / 10) == 0:
                 self._pub["state/status"].put(_status_bytes(node))
             if self.recorder is not None:
