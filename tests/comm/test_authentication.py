@@ -1,0 +1,84 @@
+"""The robot link with Zenoh user/password authentication: unauthenticated peers get nothing in.
+
+The robot's Zenoh config holds a credentials dictionary; a console with the right user and
+password connects, one with none or a wrong password cannot open a link, so none of its commands
+(not even an E-stop) reaches the robot and it receives no status. (The web console's token is
+tested in ``tests/console``.)
+"""
+
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from pronghorn.console import ConsoleClient
+
+
+def _config(path, endpoint_kind, endpoint, auth):
+    path.write_text(
+        "{ mode: 'peer', %s: { endpoints: ['%s'] }, scouting: { multicast: { enabled: false } },"
+        " transport: { auth: { usrpwd: { %s } } } }" % (endpoint_kind, endpoint, auth)
+    )
+    return str(path)
+
+
+@pytest.fixture
+def secured(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    endpoint = f"tcp/127.0.0.1:{port}"
+    creds = tmp_path / "credentials.txt"
+    creds.write_text("operator:s3cret\n")
+    robot_cfg = _config(
+        tmp_path / "robot.json5",
+        "listen",
+        endpoint,
+        f"user: 'robot', password: 'r0bot', dictionary_file: '{creds}'",
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pronghorn.cli", "robot", "--zenoh-config", robot_cfg, "--duration", "30"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    line = proc.stdout.readline()
+    while line and "pronghorn robot:" not in line:
+        line = proc.stdout.readline()
+    assert "pronghorn robot:" in line
+    yield tmp_path, endpoint
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def test_only_authenticated_consoles_reach_the_robot(secured):
+    tmp, endpoint = secured
+    good = ConsoleClient(
+        "operator",
+        config=_config(tmp / "good.json5", "connect", endpoint, "user: 'operator', password: 's3cret'"),
+    )
+    wrong = ConsoleClient(
+        "wrong",
+        config=_config(tmp / "wrong.json5", "connect", endpoint, "user: 'operator', password: 'guess'"),
+    )
+    anonymous = ConsoleClient("anonymous", connect=[endpoint])
+    try:
+        assert good.status(timeout_s=5.0)["safety"] == "ok"
+        good.acquire()
+        before = good.status()
+        for intruder in (wrong, anonymous):
+            with pytest.raises(TimeoutError):
+                intruder.status(timeout_s=1.0)
+            for _ in range(5):
+                intruder.estop(0)
+                intruder.velocity(0.3)
+        time.sleep(0.5)
+        after = good.status()
+        assert after["estop"] == "none" and after["safety"] == "ok"
+        assert after["rejected"] == before["rejected"]  # nothing arrived to be rejected
+        assert after["lease_holder"] == "operator"
+    finally:
+        for c in (anonymous, wrong, good):
+            c.close()
