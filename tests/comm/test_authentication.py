@@ -18,8 +18,8 @@ from pronghorn.console import ConsoleClient
 
 def _config(path, endpoint_kind, endpoint, auth):
     path.write_text(
-        "{ mode: 'peer', %s: { endpoints: ['%s'] }, scouting: { multicast: { enabled: false } },"
-        " transport: { auth: { usrpwd: { %s } } } }" % (endpoint_kind, endpoint, auth)
+        f"{{ mode: 'peer', {endpoint_kind}: {{ endpoints: ['{endpoint}'] }},"
+        f" scouting: {{ multicast: {{ enabled: false }} }}, transport: {{ auth: {{ usrpwd: {{ {auth} }} }} }} }}"
     )
     return str(path)
 
