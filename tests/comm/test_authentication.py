@@ -19,7 +19,8 @@ from pronghorn.console import ConsoleClient
 def _config(path, endpoint_kind, endpoint, auth):
     path.write_text(
         f"{{ mode: 'peer', {endpoint_kind}: {{ endpoints: ['{endpoint}'] }},"
-        f" scouting: {{ multicast: {{ enabled: false }} }}, transport: {{ auth: {{ usrpwd: {{ {auth} }} }} }} }}"
+        f" scouting: {{ multicast: {{ enabled: false }} }},"
+        f" transport: {{ auth: {{ usrpwd: {{ {auth} }} }} }} }}"
     )
     return str(path)
 
