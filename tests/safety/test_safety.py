@@ -268,3 +268,33 @@ def test_a_fall_is_detected_within_50_ms_and_the_joints_are_only_damped(node):
     assert (detected - fell) / RATE <= 0.05, (detected - fell) / RATE
     # from then on τ = −d q̇ exactly, every tick (checked above): no controller torque spikes
     assert (states[detected:] == "fallen").all()  # latched
+
+
+def test_an_infeasible_friction_model_is_detected_every_tick_and_the_robot_stays_up(node):
+    op = Operator(node)
+    op.acquire()
+    op.send("action", name="mu", value=0.01)  # the controller believes the floor is ice
+    statuses = []
+    run(node, 2.0, op, record=lambda n: statuses.append(n.ctx.ctrl.status.name))
+    assert statuses.count("QP_RELAXED") > 0  # detected and solved relaxed in the same tick
+    assert node.safety.state in ("ok", "stopping", "sitting") and tilt(node) < 0.2
+
+
+def test_a_mode_switch_mid_stride_makes_no_torque_jump_beyond_the_gaits_own(node):
+    op = Operator(node)
+    op.acquire()
+    op.send("action", name="gait", argument="trot")
+    steps, last = [], [None]
+
+    def record(n):
+        if last[0] is not None:
+            steps.append(float(np.abs(n.tau - last[0]).max()))
+        last[0] = n.tau.copy()
+
+    run(node, 2.0, op, {"velocity": dict(velocity=(0.3, 0.0, 0.0))}, record=record)
+    trotting = max(steps[200:])  # the trot's own largest one-tick change (touchdowns)
+    steps.clear()
+    op.send("mode", mode="teleop")  # mid-stride: stop, stand, go on three legs, lift the foot
+    run(node, 6.0, op, record=record)
+    assert node.teleop.mode.state == "manipulate"
+    assert max(steps) <= trotting, (max(steps), trotting)

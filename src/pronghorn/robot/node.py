@@ -42,7 +42,7 @@ __all__ = ["RobotNode", "NodeConfig"]
 ACCEL = np.array([0.5, 0.5, 1.0])  # base acceleration limit of the commands [m/s², m/s², rad/s²]
 STAND_AFTER_S = 0.3  # no velocity command for this long: back to a stand
 DECEL = np.array([2.0, 2.0, 3.0])  # ... when slowing down (an expired command stops in < 0.5 s)
-MAX_QP_FAILURES = 20  # consecutive failed QPs (50 ms at 400 Hz) before a category 1 stop
+MAX_QP_FAILURES = 20  # consecutive failed QPs (50 ms at 400 Hz): a category 1 stop
 
 
 @dataclass
@@ -275,11 +275,14 @@ class RobotNode:
         if not self._teleop_tick(t, q, v):
             self.behaviour.update(ctx, t, q, v)
         status = ctx.ctrl.compute(q, v)
-        if status.name == "QP_FAILED":  # the fallback torque runs this tick; a run of them stops
+        # a failed QP runs its fallback torque (this tick's, never a stale one); a run of them
+        # stops the robot. Relaxed solves are not counted: the static walk relaxes for seconds
+        # on end in normal walking (measured: 2115 ticks in a row), so they would stop it.
+        if status.name == "QP_FAILED":
             self.qp_failures += 1
             self._qp_failed_run += 1
             if self._qp_failed_run == MAX_QP_FAILURES and not self.safety.stopped:
-                self.safety.trigger_estop(1, now, f"{MAX_QP_FAILURES} QP failures in a row")
+                self.safety.trigger_estop(1, now, f"{MAX_QP_FAILURES} failed QPs in a row")
         else:
             self._qp_failed_run = 0
         if self.faults["stall_s"] > 0.0:
