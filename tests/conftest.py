@@ -1,14 +1,18 @@
-import socket
-import subprocess
-import sys
+import os
 
-import numpy as np
-import pytest
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering (tests/sim/test_cameras.py), before MuJoCo
 
-from pronghorn import _core
-from pronghorn.control import core_model, make_controller
-from pronghorn.model import load_robot
-from pronghorn.planning.locomotion import LocomotionPlanner
+import socket  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from pronghorn import _core  # noqa: E402
+from pronghorn.control import core_model, make_controller  # noqa: E402
+from pronghorn.model import load_robot  # noqa: E402
+from pronghorn.planning.locomotion import LocomotionPlanner  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -47,6 +47,10 @@ def _parser() -> argparse.ArgumentParser:
     rb.add_argument("--token", action="append", default=[], help="access token(s) for the lease")
     rb.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     rb.add_argument("--seed", type=int, default=0)
+    rb.add_argument("--no-cameras", action="store_true", help="do not render the RGB and thermal feeds")
+    rb.add_argument(
+        "--record", metavar="FILE.mcap", help="record joint states, odometry and status (valid after a crash)"
+    )
     co = sub.add_parser("console", help="the operator console (--headless: commands from stdin)")
     co.add_argument("--headless", action="store_true")
     co.add_argument("--name", default="console")
@@ -167,6 +171,9 @@ def _overrides(items: list[str]) -> list[tuple[str, str]] | None:
 def _cmd_robot(args) -> int:
     import time
 
+    if not args.no_cameras:  # offscreen rendering; read by MuJoCo when it is first imported
+        os.environ.setdefault("MUJOCO_GL", "egl")
+
     from pronghorn.comm.authority import GateParams
     from pronghorn.robot import NodeConfig, RobotNode
     from pronghorn.robot.server import RobotServer, serve_forever
@@ -181,13 +188,33 @@ def _cmd_robot(args) -> int:
         )
         node = RobotNode(cfg, clock=time.time)
         prefix = args.prefix or f"pronghorn/{args.robot}"
-        server = RobotServer(node, prefix, args.listen, args.connect, args.zenoh_config, args.realtime)
+        recorder = None
+        if args.record:
+            from pronghorn.robot.recording import NodeRecorder
+
+            os.makedirs(os.path.dirname(args.record) or ".", exist_ok=True)
+            recorder = NodeRecorder(args.record, node)
+        server = RobotServer(
+            node,
+            prefix,
+            args.listen,
+            args.connect,
+            args.zenoh_config,
+            args.realtime,
+            recorder=recorder,
+            cameras=not args.no_cameras,
+        )
     except (BadParameter, ValueError, KeyError) as e:
         print(f"pronghorn: error: {e.args[0] if e.args else e}", file=sys.stderr)
         return 2
     where = args.listen or args.connect or [args.zenoh_config or "tcp/127.0.0.1:7447"]
     print(f"pronghorn robot: {prefix} on {', '.join(where)} (Ctrl-C stops)", flush=True)
-    serve_forever(server, args.duration)
+    try:
+        serve_forever(server, args.duration)
+    finally:
+        if recorder is not None:
+            recorder.close()
+            print(f"pronghorn robot: recorded {args.record}", flush=True)
     return 0
 
 

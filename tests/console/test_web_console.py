@@ -64,6 +64,15 @@ def test_the_console_page_drives_the_robot(robot_process, browser, tmp_path):
         assert web.rejected >= 1
         browser.get(web.url)
         _wait_text(browser, "conn", lambda t: t == "connected")
+        # the robot's camera feeds (rendered offscreen in its own thread) and the thermal maximum
+        end = time.time() + 10.0
+        both = "return ['cam-rgb', 'cam-thermal'].every(id => document.getElementById(id).naturalWidth > 0)"
+        while time.time() < end and not browser.execute_script(both):
+            time.sleep(0.1)
+        assert browser.execute_script("return document.getElementById('cam-rgb').naturalWidth") == 320
+        assert (
+            15.0 < float(_wait_text(browser, "thermal-max", lambda t: t != "—")) < 45.0
+        )  # no hot parts here
         browser.find_element(By.ID, "acquire").click()
         _wait_text(browser, "holder", lambda t: t == "web-op")
         # haptic teleoperation: the robot goes on three legs; drag the foot widget, feel the force

@@ -119,6 +119,8 @@ uint32 deadline_misses
 # the teleoperated foot: the manipulation mode's phase and its eq. 12 force estimate (world, N)
 string teleop
 float64[] foot_force
+# the thermal camera's hottest pixel (NaN: no frame yet) [°C]
+float64 thermal_max_c
 """,
 }
 
@@ -374,6 +376,7 @@ def encode_status(stamp: float, **fields) -> bytes:
         deadline_misses=0,
         teleop="",
         foot_force=np.zeros(3),
+        thermal_max_c=float("nan"),
     )
     defaults.update(fields)
     defaults["base_position"] = np.asarray(defaults["base_position"], dtype=float)
@@ -382,7 +385,7 @@ def encode_status(stamp: float, **fields) -> bytes:
     defaults["warnings"] = [str(w) for w in defaults["warnings"]]
     for key in ("accepted", "rejected", "ignored", "deadline_misses"):
         defaults[key] = int(defaults[key])
-    for key in ("mu", "max_torque"):
+    for key in ("mu", "max_torque", "thermal_max_c"):
         defaults[key] = float(defaults[key])
     msg = ts.types[STATUS](schema_version=SCHEMA_VERSION, header=_header(ts, stamp, "robot"), **defaults)
     return bytes(ts.serialize_cdr(msg, STATUS))

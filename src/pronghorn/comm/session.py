@@ -45,6 +45,8 @@ def keys(prefix: str) -> dict[str, str]:
             "state/joints": f"{prefix}/state/joints",
             "state/base": f"{prefix}/state/base",
             "haptic/force": f"{prefix}/haptic/force",  # eq. 12 estimate to render (device frame)
+            "camera/rgb": f"{prefix}/camera/rgb",
+            "camera/thermal": f"{prefix}/camera/thermal",
         }
     )
     return k

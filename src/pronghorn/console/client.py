@@ -19,6 +19,7 @@ from pronghorn.comm.messages import (
     decode_wrench,
     encode_command,
     encode_haptic_command,
+    typestore,
 )
 from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, keys, open_session
 
@@ -60,6 +61,11 @@ class ConsoleClient:
         self._haptic_seq = 0
         self.force = np.zeros(3)
         self._force_sub = self._session.declare_subscriber(self.k["haptic/force"], self._on_force)
+        self.frames: dict[str, bytes] = {}
+        self._cam_subs = [
+            self._session.declare_subscriber(self.k[f"camera/{name}"], self._on_frame(name))
+            for name in ("rgb", "thermal")
+        ]
         self._pubs = {
             kind: self._session.declare_publisher(self.k[f"cmd/{kind}"])
             for kind in ("velocity", "mode", "action", "estop")
@@ -136,10 +142,22 @@ class ConsoleClient:
 
     def haptic(self, position, quat_xyzw=(0.0, 0.0, 0.0, 1.0), engaged: bool = True) -> None:
         """A haptic device sample (device frame; button 0 engages) for a teleoperated foot."""
-        self._haptic_seq += 1
-        self._haptic_pub.put(
-            encode_haptic_command(self._haptic_seq, time.time(), position, quat_xyzw, [engaged])
-        )
+        with self._lock:  # numbered and sent in one step: the web console calls it from several threads
+            self._haptic_seq += 1
+            data = encode_haptic_command(self._haptic_seq, time.time(), position, quat_xyzw, [engaged])
+            self._haptic_pub.put(data)
+
+    def _on_frame(self, name: str):
+        def callback(sample) -> None:
+            try:
+                msg = typestore().deserialize_cdr(
+                    sample.payload.to_bytes(), "sensor_msgs/msg/CompressedImage"
+                )
+            except Exception:  # a malformed frame is dropped
+                return
+            self.frames[name] = bytes(msg.data)
+
+        return callback
 
     def _on_force(self, sample) -> None:
         try:

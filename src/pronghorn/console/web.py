@@ -50,7 +50,10 @@ class WebConsole:
                 return ok
 
             def _send(self, code: int, body, kind: str = "application/json") -> None:
-                data = body.encode() if isinstance(body, str) else json.dumps(body).encode()
+                if isinstance(body, bytes):
+                    data = body
+                else:
+                    data = body.encode() if isinstance(body, str) else json.dumps(body).encode()
                 self.send_response(code)
                 self.send_header("Content-Type", kind)
                 self.send_header("Content-Length", str(len(data)))
@@ -67,6 +70,12 @@ class WebConsole:
                     self._send(200, PAGE, "text/html; charset=utf-8")
                 elif url.path == "/api/status":
                     self._send(200, console.status())
+                elif url.path in ("/api/camera/rgb", "/api/camera/thermal"):
+                    frame = console.client.frames.get(url.path.rsplit("/", 1)[1])
+                    if frame is None:
+                        self._send(404, {"error": "no frame yet"})
+                    else:
+                        self._send(200, frame, "image/png")
                 else:
                     self._send(404, {"error": f"no such page '{url.path}'"})
 
@@ -106,6 +115,7 @@ class WebConsole:
             connected=True, lease=bool(self.client.lease_id), client=self.client.name, path=list(self.path)
         )
         out["haptic_force"] = [float(x) for x in self.client.force]
+        out["thermal_max_c"] = None if not np.isfinite(out["thermal_max_c"]) else out["thermal_max_c"]
         return out
 
     def command(self, body: dict) -> dict:

@@ -217,6 +217,7 @@ class RobotNode:
         self.last_tick_s = 0.0
         self.mission = None  # an autonomy.MissionExecutor in autonomous mode
         self.teleop = _Teleop(self)
+        self.thermal_max_c = float("nan")  # set by the cameras (pronghorn.sim.cameras)
         self.estimated_q = self.ctx.sim.state()[0]
         # fault injection for the safety tests: torque_scale multiplies the controller's output
         # (a gain bug), stall_s sleeps inside the tick (a stuck computation)
@@ -524,4 +525,5 @@ class RobotNode:
             deadline_misses=self.safety.deadline_misses,
             teleop=self.teleop.mode.state,
             foot_force=self.teleop.mode.force_estimate(),
+            thermal_max_c=self.thermal_max_c,
         )

@@ -7,7 +7,9 @@ the lease id), and publishes ``state/status`` (``pronghorn_msgs/Status``, 10 Hz)
 ``state/joints`` (``sensor_msgs/JointState``, 100 Hz) and ``state/base``
 (``nav_msgs/Odometry``, 100 Hz) and, while a foot is teleoperated, ``haptic/force``
 (``geometry_msgs/WrenchStamped``: the eq. 12 estimate, filtered, scaled and saturated for the
-device, 100 Hz). Received bytes go to the node's queue and are
+device, 100 Hz); with ``cameras``, ``camera/rgb`` and ``camera/thermal``
+(``sensor_msgs/CompressedImage``, PNG, 3 Hz, rendered in their own thread) and the thermal
+maximum in the status. Received bytes go to the node's queue and are
 decoded and checked in its tick, never in the network thread.
 """
 
@@ -27,6 +29,7 @@ __all__ = ["RobotServer"]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 ODOMETRY = "nav_msgs/msg/Odometry"
+COMPRESSED = "sensor_msgs/msg/CompressedImage"
 
 
 class RobotServer:
@@ -41,6 +44,7 @@ class RobotServer:
         config: str | None = None,
         realtime: float = 1.0,
         recorder=None,
+        cameras: bool = False,
     ) -> None:
         if not (realtime >= 0.0 and np.isfinite(realtime)):
             raise ValueError("realtime must be >= 0 (0: as fast as possible)")
@@ -64,6 +68,15 @@ class RobotServer:
         }
         self._stop = threading.Event()
         self.wall_start = 0.0
+        self.cameras = None
+        if cameras:
+            from pronghorn.sim.cameras import Cameras
+
+            self._cam_pub = {
+                name: self._session.declare_publisher(self.k[f"camera/{name}"]) for name in ("rgb", "thermal")
+            }
+            self.cameras = Cameras(node.ctx.sim, publish=self._publish_frame, seed=node.cfg.seed)
+            self.cameras.start()
 
     def _on(self, kind: str):
         def callback(sample) -> None:
@@ -98,6 +111,8 @@ class RobotServer:
                 self._pub["state/status"].put(_status_bytes(node))
             if self.recorder is not None:
                 self.recorder.write_node(node)
+            if self.cameras is not None and n % int(rate / self.cameras.params.rate_hz) == 0:
+                self.cameras.offer(node.ctx.sim.data.qpos)
             if duration_s is not None and n / rate >= duration_s:
                 break
             if self.realtime > 0.0:
@@ -123,7 +138,10 @@ class RobotServer:
         pose = T["geometry_msgs/msg/Pose"](
             position=T["geometry_msgs/msg/Point"](x=float(q[0]), y=float(q[1]), z=float(q[2])),
             orientation=T["geometry_msgs/msg/Quaternion"](
-                x=float(q[4]), y=float(q[5]), z=float(q[6]), w=float(q[3])
+                x=float(q[3]),
+                y=float(q[4]),
+                z=float(q[5]),
+                w=float(q[6]),  # Pinocchio's x, y, z, w
             ),
         )
         V3 = T["geometry_msgs/msg/Vector3"]
@@ -138,8 +156,22 @@ class RobotServer:
         )
         self._pub["state/base"].put(bytes(ts.serialize_cdr(odom, ODOMETRY)))
 
+    def _publish_frame(self, rgb_png: bytes, thermal_png: bytes, thermal_max_c: float) -> None:
+        ts = typestore()
+        T = ts.types
+        self.node.thermal_max_c = thermal_max_c
+        for name, data in (("rgb", rgb_png), ("thermal", thermal_png)):
+            msg = T[COMPRESSED](
+                header=_header(T, self.node.clock(), f"camera_{name}"),
+                format="png",
+                data=np.frombuffer(data, dtype=np.uint8),
+            )
+            self._cam_pub[name].put(bytes(ts.serialize_cdr(msg, COMPRESSED)))
+
     def close(self) -> None:
-        """Leave the network."""
+        """Stop the cameras and leave the network."""
+        if self.cameras is not None:
+            self.cameras.stop()
         self._session.close()
 
 

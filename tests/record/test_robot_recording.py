@@ -1,0 +1,414 @@
+"""Crash-safe MCAP recording: ``AlwaysValidMcapWriter`` and ``pronghorn.robot.recording.NodeRecorder``.
+
+A file left by a killed writer must open with the seeking ``mcap`` reader (+ ``mcap_ros2``)
+and with ``rosbags`` (which needs the footer, summary, chunk indexes and message indexes).
+"""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+import types
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from pronghorn.record import McapRecorder, read_log
+from pronghorn.record.mcap_log import AlwaysValidMcapWriter
+from pronghorn.robot.recording import NodeRecorder
+
+JOINTS = [f"{leg}_{j}" for leg in ("LF", "LH", "RF", "RH") for j in ("HAA", "HFE", "KFE")]
+TS = get_typestore(Stores.ROS2_HUMBLE)
+T = TS.types
+
+
+def read_mcap(path):
+    """{topic: [(log_time, decoded message)]} through the seeking mcap reader, CRCs checked."""
+    out = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None  # a finished, indexed file
+        assert reader.get_header().profile == "ros2"
+        for ch in summary.channels.values():
+            out[ch.topic] = []
+        for _, channel, message, msg in reader.iter_decoded_messages():
+            out[channel.topic].append((message.log_time, msg))
+        counts = {summary.channels[k].topic: n for k, n in summary.statistics.channel_message_counts.items()}
+    for topic, msgs in out.items():
+        assert counts.get(topic, 0) == len(msgs), topic
+    return out
+
+
+def read_rosbags(path):
+    """{topic: (msgtype, msgcount, [(timestamp, deserialized message)])} through rosbags."""
+    out = {}
+    with AnyReader([Path(path)]) as reader:
+        for topic, info in reader.topics.items():
+            conns = [c for c in reader.connections if c.topic == topic]
+            raw_msgs = reader.messages(connections=conns)
+            msgs = [(t, reader.deserialize(raw, c.msgtype)) for c, t, raw in raw_msgs]
+            out[topic] = (info.msgtype, info.msgcount, msgs)
+    return out
+
+
+def killed_copy(path, tmp_path, name="killed.mcap"):
+    """What ``kill -9`` leaves: the bytes on disk while the writer is still open."""
+    copy = tmp_path / name
+    shutil.copyfile(path, copy)
+    return copy
+
+
+# ---------------------------------------------------------------- the writer alone
+
+
+def fake_messages(seconds=4.0, rate=100.0, seed=0):
+    """(log_time ns, topic, CDR bytes, joint positions) at ``rate``; status at a tenth of it."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(int(seconds * rate)):
+        ns = 5_000_000 + round(k * 1e9 / rate)
+        stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+        pos = rng.standard_normal(12)
+        js = T["sensor_msgs/msg/JointState"](
+            header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=""),
+            name=JOINTS,
+            position=pos,
+            velocity=rng.standard_normal(12),
+            effort=rng.standard_normal(12),
+        )
+        out.append((ns, "/joint_states", bytes(TS.serialize_cdr(js, "sensor_msgs/msg/JointState")), pos))
+        if k % 10 == 0:
+            s = T["std_msgs/msg/String"](data=json.dumps({"k": k}))
+            out.append((ns, "/status", bytes(TS.serialize_cdr(s, "std_msgs/msg/String")), None))
+    return out
+
+
+def test_always_valid_writer_every_flush(tmp_path):
+    path = tmp_path / "live.mcap"
+    w = AlwaysValidMcapWriter(path)
+    # valid before anything is registered, and with channels but no message yet
+    assert read_mcap(killed_copy(path, tmp_path)) == {}
+    schema = {
+        typ: w.register_schema(typ, "ros2msg", TS.generate_msgdef(typ, ros_version=2)[0].encode())
+        for typ in ("sensor_msgs/msg/JointState", "std_msgs/msg/String")
+    }
+    ch = {
+        "/joint_states": w.register_channel("/joint_states", "cdr", schema["sensor_msgs/msg/JointState"]),
+        "/status": w.register_channel("/status", "cdr", schema["std_msgs/msg/String"]),
+    }
+    w.add_metadata("test", {"a": "1"})
+    w.flush()
+    copy = killed_copy(path, tmp_path)
+    assert read_mcap(copy) == {"/joint_states": [], "/status": []}
+    assert {k: v[1] for k, v in read_rosbags(copy).items()} == {"/joint_states": 0, "/status": 0}
+
+    msgs = fake_messages()
+    flushed = 0  # messages in the file after the last flush
+    checks = 0
+    next_flush = msgs[0][0] + 10**9
+    for i, (ns, topic, data, _) in enumerate(msgs):
+        if ns >= next_flush:  # flush every second of log time, then "kill" a bit later
+            w.flush()
+            flushed, next_flush = i, next_flush + 10**9
+        w.add_message(ch[topic], log_time=ns, data=data, publish_time=ns)
+        if flushed == i - 5:  # 5 messages added since the flush: lost by a kill now
+            copy = killed_copy(path, tmp_path)
+            got = read_mcap(copy)
+            want = {t: [m for m in msgs[:flushed] if m[1] == t] for t in ch}
+            for topic in ch:
+                assert [t for t, _ in got[topic]] == [m[0] for m in want[topic]]
+            np.testing.assert_array_equal(
+                [m.position for _, m in got["/joint_states"]], [m[3] for m in want["/joint_states"]]
+            )
+            bag = read_rosbags(copy)
+            assert bag["/joint_states"][0] == "sensor_msgs/msg/JointState"
+            for topic in ch:
+                assert bag[topic][1] == len(want[topic])  # msgcount from the summary
+                assert [t for t, _ in bag[topic][2]] == [m[0] for m in want[topic]]
+            assert [json.loads(m.data)["k"] for _, m in bag["/status"][2]] == [
+                json.loads(TS.deserialize_cdr(m[2], "std_msgs/msg/String").data)["k"] for m in want["/status"]
+            ]
+            with open(copy, "rb") as f:  # metadata survives too
+                assert [m.name for m in make_reader(f).iter_metadata()] == ["test"]
+            checks += 1
+    assert checks == 4  # before the first timed flush (no message yet), and after each of 3
+
+    w.finish()
+    w.finish()  # idempotent
+    with pytest.raises(ValueError, match="closed"):
+        w.add_message(ch["/status"], log_time=0, data=b"", publish_time=0)
+    got, bag = read_mcap(path), read_rosbags(path)
+    for topic in ch:
+        n = sum(m[1] == topic for m in msgs)
+        assert len(got[topic]) == n and bag[topic][1] == n == len(bag[topic][2])
+    assert w.flush_count == 3 + 3  # construction, channels, 3 timed flushes, finish
+
+
+def test_writer_rejects_unknown_ids(tmp_path):
+    with AlwaysValidMcapWriter(tmp_path / "x.mcap", compression="") as w:
+        with pytest.raises(ValueError, match="schema"):
+            w.register_channel("/a", "cdr", 7)
+        with pytest.raises(ValueError, match="channel"):
+            w.add_message(3, log_time=0, data=b"", publish_time=0)
+    with pytest.raises(ValueError, match="compression"):
+        AlwaysValidMcapWriter(tmp_path / "y.mcap", compression="gzip")
+
+
+# ---------------------------------------------------------------- McapRecorder(always_valid=True)
+
+
+def recorder_ticks(n=150, seed=1):
+    rng = np.random.default_rng(seed)
+    ticks = []
+    for k in range(n):
+        q = rng.standard_normal(19)
+        q[3:7] /= np.linalg.norm(q[3:7])
+        ticks.append(
+            dict(
+                t=k * 0.0025,
+                q=q,
+                v=rng.standard_normal(18),
+                tau=rng.standard_normal(12),
+                contact_cmd={"LF_FOOT": rng.standard_normal(3)},
+                contact_sim={},
+                task_error={},
+            )
+        )
+    return ticks
+
+
+def test_mcap_recorder_always_valid(tmp_path):
+    ticks = recorder_ticks()
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path, JOINTS, ["LF_FOOT"], [], flush_every_s=0.1, always_valid=True)
+    for tk in ticks:
+        rec.write(**tk)
+    copy = killed_copy(path, tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a finished file: no "no footer" warning
+        log = read_log(copy)
+    n = len(log["t"])
+    t_last, last_flushed = ticks[0]["t"], -1  # flushed after each tick with t - t_last >= 0.1 s
+    for k, tk in enumerate(ticks):
+        if tk["t"] - t_last >= 0.1:
+            t_last, last_flushed = tk["t"], k
+    assert last_flushed > 100 and n == last_flushed + 1
+    np.testing.assert_array_equal(log["q"], [tk["q"] for tk in ticks[:n]])
+    assert len(read_mcap(copy)["/joint_states"]) == n
+    bag = read_rosbags(copy)
+    assert bag["/joint_states"][1] == bag["/base/pose"][1] == bag["/contacts/LF_FOOT/commanded"][1] == n
+    rec.close()
+    assert len(read_log(path)["t"]) == len(ticks)
+    assert len(read_rosbags(path)["/base/twist"][2]) == len(ticks)
+
+
+def test_kill_during_flush_write_keeps_previous_flush(tmp_path):
+    """A kill inside a flush's pwrite leaves new bytes up to some offset and the old ones after.
+
+    Such a file may have no valid footer, but ``read_log`` still gets every tick up to the
+    previous flush.
+    """
+    ticks = recorder_ticks(n=200, seed=2)
+    path = tmp_path / "run.mcap"
+    rec = McapRecorder(path, JOINTS, ["LF_FOOT"], [], flush_every_s=0.1, always_valid=True)
+    states = []  # (file bytes, ticks written) after each flush
+    for k, tk in enumerate(ticks):
+        before = rec._writer.flush_count
+        rec.write(**tk)
+        if rec._writer.flush_count != before:
+            states.append((path.read_bytes(), k + 1))
+    rec.close()
+    assert len(states) >= 3
+    torn = tmp_path / "torn.mcap"
+    for (old, n_old), (new, _) in zip(states[-3:], states[-2:], strict=False):
+        start = next(i for i, (a, b) in enumerate(zip(old, new, strict=False)) if a != b)
+        for cut in np.linspace(start, len(new) - 1, 12).astype(int):
+            torn.write_bytes(new[:cut] + old[cut:])
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # "no footer", when it has none
+                log = read_log(torn)
+            assert len(log["t"]) >= n_old
+            np.testing.assert_array_equal(log["q"], [tk["q"] for tk in ticks[: len(log["t"])]])
+
+
+# ---------------------------------------------------------------- NodeRecorder
+
+
+class FakeNode:
+    """What NodeRecorder reads of a RobotNode: clock, ctx.sim.state(), tau, status(), joint names."""
+
+    def __init__(self):
+        self.t = 0.0
+        self.cfg = types.SimpleNamespace(robot="fake", control_rate=400.0)
+        self.ctx = types.SimpleNamespace(robot=types.SimpleNamespace(joint_names=tuple(JOINTS)), sim=self)
+        self.tau = np.zeros(12)
+
+    def clock(self):
+        return self.t
+
+    def state(self):
+        t = self.t
+        q = np.concatenate([[t, 0.1, 0.5], [0.1, 0.2, 0.3, np.sqrt(1 - 0.14)], t + np.arange(12)])
+        v = np.concatenate([[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], -t - np.arange(12)])
+        return q, v
+
+    def status(self):
+        return dict(mode="semi", base_position=np.array([self.t, 0.0, 0.5]), n=np.int64(3), bad=float("nan"))
+
+
+def test_node_recorder(tmp_path):
+    path = tmp_path / "robot.mcap"
+    node = FakeNode()
+    rec = NodeRecorder(path, node, rate_hz=100.0)
+    empty = {"/joint_states": [], "/base/odometry": [], "/status": []}
+    assert read_mcap(killed_copy(path, tmp_path)) == empty
+    for k in range(1, 1201):  # 3 s of 400 Hz ticks
+        node.t = k / 400
+        node.tau = np.full(12, float(k))
+        rec.write_node(node)
+        if k == 1000:  # 2.5 s: flushed at 1.0025 s and 2.0025 s
+            killed = killed_copy(path, tmp_path)
+    rec.close()
+    rec.close()
+    rec.write_node(node)  # a no-op once closed
+    assert rec.error is None
+
+    got = read_mcap(path)
+    js, odom, status = got["/joint_states"], got["/base/odometry"], got["/status"]
+    # sampled on the grid of the first tick (2.5 ms), every 10 ms / 100 ms
+    want_ns = [2_500_000 + 10_000_000 * i for i in range(300)]
+    assert [t for t, _ in js] == want_ns == [t for t, _ in odom]
+    assert [t for t, _ in status] == want_ns[::10]
+    t, m = js[7]
+    assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == t
+    assert list(m.name) == JOINTS
+    np.testing.assert_allclose(m.position, t * 1e-9 + np.arange(12))
+    np.testing.assert_allclose(m.velocity, -t * 1e-9 - np.arange(12))
+    np.testing.assert_array_equal(m.effort, np.full(12, 29.0))  # tick 29 = 72.5 ms
+    _, o = odom[7]
+    assert o.header.frame_id == "world" and o.child_frame_id == "base"
+    p, q = o.pose.pose.position, o.pose.pose.orientation
+    want_pose = [0.0725, 0.1, 0.5, 0.1, 0.2, 0.3, np.sqrt(0.86)]  # q[3:7] is x y z w
+    np.testing.assert_allclose([p.x, p.y, p.z, q.x, q.y, q.z, q.w], want_pose)
+    lin, ang = o.twist.twist.linear, o.twist.twist.angular
+    assert [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z] == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    doc = json.loads(status[1][1].data)
+    assert doc == {"mode": "semi", "base_position": [0.1025, 0.0, 0.5], "n": 3, "bad": None}
+
+    bag = read_rosbags(path)
+    assert bag["/base/odometry"][0] == "nav_msgs/msg/Odometry" and bag["/status"][0] == "std_msgs/msg/String"
+    assert [bag[k][1] for k in ("/joint_states", "/base/odometry", "/status")] == [300, 300, 30]
+    positions = [m.position for _, m in js]
+    np.testing.assert_array_equal([m.position for _, m in bag["/joint_states"][2]], positions)
+
+    # the copy taken at 2.5 s without closing: everything up to the flush at 2.0025 s
+    got = read_mcap(killed)
+    assert [t for t, _ in got["/joint_states"]] == want_ns[:201]
+    assert read_rosbags(killed)["/status"][1] == 21
+
+    with pytest.raises(ValueError):
+        NodeRecorder(tmp_path / "x.mcap", node, rate_hz=0.0)
+    with pytest.raises(ValueError):
+        NodeRecorder(tmp_path / "x.mcap", node, flush_every_s=float("inf"))
+
+
+def test_node_recorder_write_error_stops_recording(tmp_path, monkeypatch):
+    node = FakeNode()
+    rec = NodeRecorder(tmp_path / "robot.mcap", node, flush_every_s=0.1)
+
+    def full_disk(*args):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "pwrite", full_disk)
+    with pytest.warns(RuntimeWarning, match="recording stopped"):
+        for k in range(1, 100):
+            node.t = k / 400
+            rec.write_node(node)
+    assert rec.closed and rec.error is not None and rec.error.errno == 28
+    monkeypatch.undo()
+    rec.close()
+    assert read_mcap(tmp_path / "robot.mcap") == {"/joint_states": [], "/base/odometry": [], "/status": []}
+
+
+# ---------------------------------------------------------------- kill -9 of a real RobotNode
+
+CHILD = textwrap.dedent(
+    """
+    import sys
+    from pronghorn.robot import RobotNode
+    from pronghorn.robot.recording import NodeRecorder
+
+    node = RobotNode()
+    rec = NodeRecorder(sys.argv[1], node, rate_hz=100.0)
+    # printed at 0.25 s + k * 0.5 s, away from the flushes (every 1 s after the first tick),
+    # so that the kill does not land inside a flush's write (that case: the test above)
+    next_print = 0.25
+    while True:
+        node.tick()
+        rec.write_node(node)
+        if node.clock() >= next_print - 1e-9:
+            print(f"{node.clock():.4f}", flush=True)
+            next_print += 0.5
+    """
+)
+
+
+def test_kill9_robot_node(tmp_path):
+    path = tmp_path / "robot.mcap"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    watchdog = threading.Timer(60.0, proc.kill)  # a hung child: readline() sees EOF
+    watchdog.start()
+    t0 = time.monotonic()
+    last = None
+    try:
+        for line in proc.stdout:
+            last = float(line)
+            if last >= 3.0:
+                os.kill(proc.pid, signal.SIGKILL)
+                break
+    finally:
+        watchdog.cancel()
+        proc.kill()
+        proc.wait(timeout=10)
+        proc.stdout.close()
+    assert last is not None and last >= 3.0, "the child did not reach 3 s of sim time"
+    assert proc.returncode == -signal.SIGKILL
+    elapsed = time.monotonic() - t0
+
+    got = read_mcap(path)
+    js = got["/joint_states"]
+    times = np.array([t for t, _ in js]) * 1e-9
+    assert times[0] < 0.01
+    assert times[-1] - times[0] >= last - 1.5, (times[-1], last)
+    assert np.all(np.diff(times) > 0.0099) and np.all(np.diff(times) < 0.0101)  # 100 Hz
+    for _, m in js:
+        assert len(m.name) == 12 and len(m.position) == len(m.velocity) == len(m.effort) == 12
+        assert np.all(np.isfinite(m.position))
+    odom = got["/base/odometry"]
+    assert len(odom) == len(js)
+    z = np.array([m.pose.pose.position.z for _, m in odom])
+    assert np.all((z > 0.3) & (z < 0.7))  # standing
+    status = [json.loads(m.data) for _, m in got["/status"]]
+    assert abs(len(status) - len(js) / 10) <= 1 and status[-1]["safety"] == "ok"
+
+    bag = read_rosbags(path)
+    assert bag["/joint_states"][1] == len(js) == len(bag["/joint_states"][2])
+    assert bag["/base/odometry"][1] == len(odom) and bag["/status"][1] == len(status)
+    print(f"kill -9 at sim {last:.2f} s after {elapsed:.1f} s: {times[-1]:.2f} s of joint states kept")
