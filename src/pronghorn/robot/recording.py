@@ -23,13 +23,11 @@ import json
 import math
 import os
 import warnings
-from functools import cache
 from typing import Any
 
 import numpy as np
-from rosbags.typesys import Stores, get_typestore
 
-from pronghorn.record.mcap_log import AlwaysValidMcapWriter
+from pronghorn.record.mcap_log import _OFFERED_QOS, AlwaysValidMcapWriter, _typestore
 
 __all__ = ["NodeRecorder"]
 
@@ -43,19 +41,6 @@ _STRING = "std_msgs/msg/String"
 _METADATA_NAME = "pronghorn_robot"
 _FORMAT_VERSION = "1"
 _CHUNK_BYTES = 1 << 20  # flush early when the open chunk grows past this (uncompressed)
-
-# rosbag2 (Humble) QoS YAML: reliable, volatile, keep last 10 (as pronghorn.record.mcap_log).
-_OFFERED_QOS = (
-    "- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n"
-    "  deadline:\n    sec: 0\n    nsec: 0\n  lifespan:\n    sec: 0\n    nsec: 0\n"
-    "  liveliness: 1\n  liveliness_lease_duration:\n    sec: 0\n    nsec: 0\n"
-    "  avoid_ros_namespace_conventions: false"
-)
-
-
-@cache
-def _typestore() -> Any:
-    return get_typestore(Stores.ROS2_HUMBLE)
 
 
 def _jsonable(x: Any) -> Any:
