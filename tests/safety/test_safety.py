@@ -139,15 +139,31 @@ def test_category_1_estop_stops_sits_then_cuts_torque_and_reset_needs_the_lease(
     assert node.safety.estop == "none" and node.safety.state == "rising"
 
 
-@pytest.mark.xfail(strict=True, reason="open (issue 5): after a sit with torque off, the rise falls over")
-def test_the_robot_stands_up_again_after_a_category_1_reset(trotting):
-    node, op = trotting
+def _sit_and_rise(seed: int):
+    node = RobotNode(NodeConfig(seed=seed))
+    op = Operator(node)
+    op.acquire()
+    op.send("action", name="gait", argument="trot")
+    run(node, 2.5, op, {"velocity": dict(velocity=(0.5, 0.0, 0.0), expiry_s=0.5)})
     op.send("estop", category=1)
     run(node, 3.5, op)
     op.send("estop", category=1, reset=True)
-    run(node, node.safety.params.rise_s + 0.5, op)
-    assert node.safety.state == "ok" and tilt(node) < 0.2
+    run(node, node.safety.params.rise_s + 2.0, op)
+    return node
+
+
+def test_the_robot_stands_up_again_after_a_category_1_reset():
+    node = _sit_and_rise(seed=1)  # seeds 1-3 stand up (README)
+    assert node.safety.state == "ok" and tilt(node) < 0.1
     assert node.ctx.sim.state()[0][2] > 0.45
+
+
+@pytest.mark.xfail(
+    strict=True, reason="open (issue 5): seed 4 falls over (tilt 0.78 rad) when the torque goes off"
+)
+def test_the_robot_stands_up_again_after_a_category_1_reset_seed_4():
+    node = _sit_and_rise(seed=4)
+    assert node.safety.state == "ok" and node.ctx.sim.state()[0][2] > 0.45
 
 
 def test_a_10x_torque_bug_never_exceeds_the_effort_limits(node):

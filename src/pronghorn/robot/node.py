@@ -267,8 +267,8 @@ class RobotNode:
             self.planner.request_gait(GAITS["stand"]())
         if state == "sitting":
             self._lower_base()
-        elif state == "rising":
-            p = self.planner.params
+        elif state in ("rising", "ok") and self.planner.params.base_height < self._base_height0:
+            p = self.planner.params  # back up to the standing height (after a reset), 0.1 m/s
             p.base_height = min(self._base_height0, p.base_height + 0.1 / self.ctx.control_rate)
         q, v = self.source.read()
         self.estimated_q = q
@@ -492,7 +492,7 @@ class RobotNode:
     def _lower_base(self) -> None:
         p = self.planner.params
         target = self.safety.params.sit_height_m
-        step = 0.1 / self.ctx.control_rate  # 0.1 m/s
+        step = 0.15 / self.ctx.control_rate  # 0.15 m/s: down in 1.5 s, then still until torque off
         if p.base_height > target:
             p.base_height = max(target, p.base_height - step)
 

@@ -38,7 +38,7 @@ class SafetyParams:
     link_timeout_s: float = 2.0  # operator heartbeats older than this: lost link
     stop_s: float = 1.0  # category 1: time to come to a stand
     sit_s: float = 2.0  # ... then to lower the base
-    sit_height_m: float = 0.30
+    sit_height_m: float = 0.27  # the prongs are 0.26 m below the base origin
     rise_s: float = 3.0  # after a reset from a stop: back up to the standing height
     fall_tilt_rad: float = 0.8
     fall_height_m: float = 0.18
