@@ -73,6 +73,11 @@ def test_the_console_page_drives_the_robot(robot_process, browser, tmp_path):
         assert (
             15.0 < float(_wait_text(browser, "thermal-max", lambda t: t != "—")) < 45.0
         )  # no hot parts here
+        # the 3D view: the robot's skeleton from its joint states and odometry (4 legs of 4 points)
+        skeleton = web.status()["skeleton"]
+        assert skeleton is not None and all(len(chain) == 4 for chain in skeleton["legs"].values())
+        feet_z = [chain[-1][2] for chain in skeleton["legs"].values()]
+        assert max(abs(z - 0.03) for z in feet_z) < 0.02  # the foot spheres' centres rest on the ground
         browser.find_element(By.ID, "acquire").click()
         _wait_text(browser, "holder", lambda t: t == "web-op")
         # haptic teleoperation: the robot goes on three legs; drag the foot widget, feel the force

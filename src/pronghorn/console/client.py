@@ -62,6 +62,12 @@ class ConsoleClient:
         self.force = np.zeros(3)
         self._force_sub = self._session.declare_subscriber(self.k["haptic/force"], self._on_force)
         self.frames: dict[str, bytes] = {}
+        self.joints: tuple[list[str], np.ndarray] | None = None  # state/joints: names, positions
+        self.base_pose: np.ndarray | None = None  # state/base: x y z qx qy qz qw
+        self._state_subs = [
+            self._session.declare_subscriber(self.k["state/joints"], self._on_joints),
+            self._session.declare_subscriber(self.k["state/base"], self._on_base),
+        ]
         self._cam_subs = [
             self._session.declare_subscriber(self.k[f"camera/{name}"], self._on_frame(name))
             for name in ("rgb", "thermal")
@@ -158,6 +164,21 @@ class ConsoleClient:
             self.frames[name] = bytes(msg.data)
 
         return callback
+
+    def _on_joints(self, sample) -> None:
+        try:
+            msg = typestore().deserialize_cdr(sample.payload.to_bytes(), "sensor_msgs/msg/JointState")
+        except Exception:  # a malformed message is dropped
+            return
+        self.joints = (list(msg.name), np.asarray(msg.position, dtype=float))
+
+    def _on_base(self, sample) -> None:
+        try:
+            msg = typestore().deserialize_cdr(sample.payload.to_bytes(), "nav_msgs/msg/Odometry")
+        except Exception:
+            return
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        self.base_pose = np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w])
 
     def _on_force(self, sample) -> None:
         try:

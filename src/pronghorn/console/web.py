@@ -33,6 +33,8 @@ class WebConsole:
         if len(token) < 8:
             raise ValueError("the web console's token must have at least 8 characters")
         self.client, self.token = client, token
+        self.robot_name = client.k["state/status"].split("/")[1]
+        self._kin = None
         self.path: collections.deque[tuple[float, float]] = collections.deque(maxlen=600)
         self.rejected = 0  # requests refused for a bad token
         console = self
@@ -115,8 +117,54 @@ class WebConsole:
             connected=True, lease=bool(self.client.lease_id), client=self.client.name, path=list(self.path)
         )
         out["haptic_force"] = [float(x) for x in self.client.force]
+        out["skeleton"] = self.skeleton()
         out["thermal_max_c"] = None if not np.isfinite(out["thermal_max_c"]) else out["thermal_max_c"]
         return out
+
+    def skeleton(self) -> dict | None:
+        """The robot in 3D for the page (world): torso corners and each leg's chain.
+
+        Hip, thigh, shank and foot from the joint states and odometry by the robot model's
+        forward kinematics; None until both have arrived.
+        """
+        joints, pose = self.client.joints, self.client.base_pose
+        if joints is None or pose is None:
+            return None
+        if self._kin is None:
+            from pronghorn import _core
+            from pronghorn.control import core_model
+            from pronghorn.model import load_robot
+
+            self._robot = load_robot(self.robot_name)
+            self._kin = _core.Kinematics(core_model(self._robot))
+        names, positions = joints
+        q = np.zeros(7 + len(self._robot.joint_names))
+        q[0:7] = pose
+        index = {n: i for i, n in enumerate(names)}
+        for k, n in enumerate(self._robot.joint_names):
+            if n in index:
+                q[7 + k] = positions[index[n]]
+        self._kin.compute_motion(q, np.zeros(len(q) - 1))
+        legs = {
+            leg: [self._kin.frame_pose(f"{leg}_{part}")[0].tolist() for part in ("HIP", "THIGH", "SHANK")]
+            + [self._kin.frame_pose(leg)[0].tolist()]
+            for leg in ("LF", "RF", "RH", "LH")
+        }
+        p, R = self._kin.frame_pose("base")
+        corners = [
+            (np.asarray(p) + np.asarray(R) @ np.array([sx * 0.3, sy * 0.12, sz * 0.1])).tolist()
+            for sx, sy, sz in (
+                (1, 1, 1),
+                (1, -1, 1),
+                (-1, -1, 1),
+                (-1, 1, 1),
+                (1, 1, -1),
+                (1, -1, -1),
+                (-1, -1, -1),
+                (-1, 1, -1),
+            )
+        ]
+        return {"legs": legs, "torso": corners}
 
     def command(self, body: dict) -> dict:
         """Carry out one console request (ValueError with a reason when it is malformed)."""
