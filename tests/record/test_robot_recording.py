@@ -24,6 +24,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from pronghorn.comm.messages import encode_command, encode_haptic_command
 from pronghorn.record import McapRecorder, read_log
 from pronghorn.record.mcap_log import AlwaysValidMcapWriter
 from pronghorn.robot.recording import NodeRecorder
@@ -268,12 +269,16 @@ class FakeNode:
         return dict(mode="semi", base_position=np.array([self.t, 0.0, 0.5]), n=np.int64(3), bad=float("nan"))
 
 
+# the channels a NodeRecorder file has from the start (camera channels come with the first frame)
+RECEIVED_TOPICS = ["/cmd/velocity", "/cmd/mode", "/cmd/action", "/cmd/estop", "/lease", "/cmd/haptic_pose"]
+EMPTY = {t: [] for t in ["/joint_states", "/base/odometry", "/status", *RECEIVED_TOPICS, "/cmd/undecoded"]}
+
+
 def test_node_recorder(tmp_path):
     path = tmp_path / "robot.mcap"
     node = FakeNode()
     rec = NodeRecorder(path, node, rate_hz=100.0)
-    empty = {"/joint_states": [], "/base/odometry": [], "/status": []}
-    assert read_mcap(killed_copy(path, tmp_path)) == empty
+    assert read_mcap(killed_copy(path, tmp_path)) == EMPTY
     for k in range(1, 1201):  # 3 s of 400 Hz ticks
         node.t = k / 400
         node.tau = np.full(12, float(k))
@@ -339,7 +344,269 @@ def test_node_recorder_write_error_stops_recording(tmp_path, monkeypatch):
     assert rec.closed and rec.error is not None and rec.error.errno == 28
     monkeypatch.undo()
     rec.close()
-    assert read_mcap(tmp_path / "robot.mcap") == {"/joint_states": [], "/base/odometry": [], "/status": []}
+    assert read_mcap(tmp_path / "robot.mcap") == EMPTY
+
+
+# ---------------------------------------------------------------- NodeRecorder: what the robot receives
+
+
+def topic_types(path):
+    """{topic: schema name} from the file's summary."""
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+    return {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
+
+
+def raw_messages(path):
+    """{topic: [(log_time, sequence, bytes as stored)]}."""
+    out = {}
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            out.setdefault(channel.topic, []).append((message.log_time, message.sequence, message.data))
+    return out
+
+
+def sent_commands(t, seq=1):
+    """(kind, CDR bytes) of a valid message of every kind a robot receives, stamped ``t``."""
+    return [
+        ("velocity", encode_command("velocity", "op", "L1", seq, t, velocity=(0.2, 0.0, 0.1), expiry_s=0.4)),
+        ("mode", encode_command("mode", "op", "L1", seq, t, mode="teleop")),
+        ("action", encode_command("action", "op", "L1", seq, t, name="mu", value=0.7)),
+        ("estop", encode_command("estop", "op", "L1", seq, t, category=0)),
+        ("lease", encode_command("lease", "op", "", seq, t, op="acquire")),
+        ("haptic", encode_haptic_command(seq, t, [0.1, 0.2, 0.3], [0.0, 0.0, 0.0, 1.0], [True, False])),
+    ]
+
+
+def topic_of(kind):
+    return {"lease": "/lease", "haptic": "/cmd/haptic_pose"}.get(kind, f"/cmd/{kind}")
+
+
+TYPES = {
+    "/cmd/velocity": "pronghorn_msgs/msg/VelocityCommand",
+    "/cmd/mode": "pronghorn_msgs/msg/ModeCommand",
+    "/cmd/action": "pronghorn_msgs/msg/ActionCommand",
+    "/cmd/estop": "pronghorn_msgs/msg/EStop",
+    "/lease": "pronghorn_msgs/msg/LeaseRequest",
+    "/cmd/haptic_pose": "pronghorn_msgs/msg/HapticCommand",
+}
+
+
+def check_decoded(msgs):
+    """The messages of ``sent_commands(t, seq=1)``, decoded, in its order."""
+    vel, mode, action, estop, lease, haptic = msgs
+    assert (vel.client, vel.lease, vel.seq, vel.expiry_s) == ("op", "L1", 1, 0.4)
+    assert (vel.twist.linear.x, vel.twist.angular.z) == (0.2, 0.1)
+    assert mode.mode == "teleop" and (action.name, action.value) == ("mu", 0.7)
+    assert (estop.category, estop.reset) == (0, False) and lease.op == "acquire"
+    assert haptic.seq == 1 and list(haptic.buttons) == [True, False] and haptic.pose.orientation.w == 1.0
+
+
+def test_node_recorder_received_messages(tmp_path):
+    path = tmp_path / "robot.mcap"
+    node = FakeNode()
+    earlier = []
+    node.on_received = lambda kind, payload: earlier.append(kind)  # a hook set before the recorder
+    prev_hook = node.on_received
+    rec = NodeRecorder(path, node, max_payload_bytes=1000)
+    good = sent_commands(0.0)
+    velocity = good[0][1]
+    bad = [  # (kind, payload, what the error says)
+        ("mode", velocity, "SerdeError"),  # a valid message of another type
+        ("velocity", velocity[:-5], "SerdeError"),  # truncated
+        ("estop", b"", "SerdeError"),
+        ("action", bytes(range(256)) * 2, "SerdeError"),
+        ("haptic", b"\xff" * 2000, "over max_payload_bytes"),  # oversized: cut to 1000 bytes
+        ("bogus", velocity, "unknown kind"),
+    ]
+    arrivals = good + [(k, d) for k, d, _ in bad]
+    for k in range(1, 601):  # 1.5 s at 400 Hz; a message arrives every 50 ticks, between ticks
+        node.t = k / 400
+        if k % 50 == 0 and k // 50 <= len(arrivals):
+            node.on_received(*arrivals[k // 50 - 1])
+        rec.write_node(node)
+    rec.offer_received("mode", good[1][1], stamp=1.6)  # an explicit arrival time
+    rec.close()
+    assert node.on_received is prev_hook  # given back
+    assert earlier == [k for k, _ in arrivals]  # the earlier hook is still called
+    arrived_ns = [round(i * 0.125 * 1e9) for i in range(1, len(arrivals) + 1)]
+
+    types_ = topic_types(path)
+    assert {t: types_[t] for t in TYPES} == TYPES
+    assert types_["/cmd/undecoded"] == "pronghorn_msgs/msg/UndecodedMessage"
+    with open(path, "rb") as f:  # schema text: the type's definition, then each nested type's once
+        schemas = {s.name: s.data.decode() for s in make_reader(f).get_summary().schemas.values()}
+    text = schemas["pronghorn_msgs/msg/HapticCommand"]
+    assert text.startswith("uint32 schema_version\nuint32 seq\nstd_msgs/Header header\n")
+    sections = [part.split("\n", 1)[0] for part in text.split("=" * 80 + "\n")[1:]]
+    assert sections == [
+        "MSG: std_msgs/Header",
+        "MSG: builtin_interfaces/Time",
+        "MSG: geometry_msgs/Pose",
+        "MSG: geometry_msgs/Point",
+        "MSG: geometry_msgs/Quaternion",
+    ]
+
+    # the bytes as they arrived, logged at their arrival time (node.clock() when the hook ran)
+    raw = raw_messages(path)
+    for (kind, data), ns in zip(good, arrived_ns, strict=False):
+        want = [(ns, 0, data)] + ([(1_600_000_000, 1, data)] if kind == "mode" else [])
+        assert raw[topic_of(kind)] == want, kind
+
+    got = read_mcap(path)  # mcap + mcap_ros2 from the file's schemas
+    bag = read_rosbags(path)  # AnyReader builds its type store from the file's schemas
+    check_decoded([got[t][0][1] for t in TYPES])
+    check_decoded([bag[t][2][0][1] for t in TYPES])
+    assert {t: bag[t][0] for t in TYPES} == TYPES and bag["/cmd/mode"][1] == 2
+
+    und, bag_und = got["/cmd/undecoded"], bag["/cmd/undecoded"][2]
+    assert [t for t, _ in und] == arrived_ns[len(good) :] == [t for t, _ in bag_und]
+    for (t, m), (_, bm), (kind, data, error) in zip(und, bag_und, bad, strict=True):
+        assert m.kind == kind and error in m.error and m.size == len(data)
+        assert bytes(m.data) == data[:1000] == bytes(bm.data)
+        assert m.expected_type == TYPES.get(topic_of(kind), "")
+        assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == t
+    assert rec.dropped == 0
+
+
+def test_node_recorder_received_from_threads(tmp_path):
+    """Zenoh threads call the hook while the control thread writes: nothing lost, in order."""
+    path = tmp_path / "robot.mcap"
+    node = FakeNode()
+    rec = NodeRecorder(path, node)
+    n_threads, n_each = 4, 300
+    stop = threading.Event()
+
+    def sender(i):
+        for k in range(n_each):
+            node.on_received("velocity", encode_command("velocity", f"op{i}", "L", k, 0.0))
+            if k % 10 == 0:
+                node.on_received("estop", b"junk")
+                time.sleep(0.0005)
+
+    def control():
+        k = 0
+        while not stop.is_set():
+            k += 1
+            node.t = k / 400
+            rec.write_node(node)
+
+    loop = threading.Thread(target=control)
+    loop.start()
+    senders = [threading.Thread(target=sender, args=(i,)) for i in range(n_threads)]
+    for s in senders:
+        s.start()
+    for s in senders:
+        s.join()
+    stop.set()
+    loop.join()
+    rec.close()
+    got = read_mcap(path)
+    seqs = {}
+    for _, m in got["/cmd/velocity"]:
+        seqs.setdefault(m.client, []).append(m.seq)
+    assert seqs == {f"op{i}": list(range(n_each)) for i in range(n_threads)}  # each sender's order kept
+    assert len(got["/cmd/undecoded"]) == n_threads * n_each // 10
+    assert [s for _, s, _ in raw_messages(path)["/cmd/velocity"]] == list(range(n_threads * n_each))
+    assert rec.dropped == 0
+
+
+def test_node_recorder_queue_bound(tmp_path):
+    node = FakeNode()
+    rec = NodeRecorder(tmp_path / "robot.mcap", node, max_queued_bytes=1000)
+    data = encode_command("mode", "op", "L", 1, 0.0, mode="semi")  # ~60 bytes
+    for _ in range(100):  # the control loop stalls: no write_node
+        node.on_received("mode", data)
+    assert rec.dropped == 100 - 1000 // len(data)
+    node.t = 0.1
+    rec.write_node(node)
+    for _ in range(5):
+        node.on_received("mode", data)
+    rec.close()
+    assert len(read_mcap(tmp_path / "robot.mcap")["/cmd/mode"]) == 1000 // len(data) + 5  # the last at close
+    node.on_received = None
+    rec.offer_received("mode", data)  # a no-op once closed
+    rec.offer_frame("rgb", b"png")
+
+
+def test_robot_node_hook(tmp_path):
+    """A real RobotNode: every received message is recorded, and handled as before."""
+    from pronghorn.robot import RobotNode
+
+    node = RobotNode()
+    path = tmp_path / "robot.mcap"
+    rec = NodeRecorder(path, node)
+    now = node.clock()
+    ok, lease = node.lease(encode_command("lease", "op", "", 1, now, op="acquire"))
+    assert ok
+    node.submit("mode", encode_command("mode", "op", lease, 2, now, mode="teleop"))
+    node.submit("velocity", b"\x00\x01\x00\x00garbage")
+    node.submit_haptic(encode_haptic_command(1, now, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], [False]))
+    refused, why = node.lease(b"not a lease")
+    node.tick()
+    rec.write_node(node)
+    assert node.mode == "teleop" and node.gate.rejected == 2 and not refused and "malformed" in why
+    rec.close()
+    assert node.on_received is None and node.hook_errors == 0
+    got = read_mcap(path)
+    assert [m.op for _, m in got["/lease"]] == ["acquire"]
+    assert [(m.mode, m.lease) for _, m in got["/cmd/mode"]] == [("teleop", lease)]
+    assert len(got["/cmd/haptic_pose"]) == 1
+    assert [(m.kind, bytes(m.data)) for _, m in got["/cmd/undecoded"]] == [
+        ("velocity", b"\x00\x01\x00\x00garbage"),
+        ("lease", b"not a lease"),
+    ]
+
+    def broken(kind, payload):
+        raise RuntimeError("observer bug")
+
+    node.on_received = broken  # an observer's failure never costs a command
+    node.submit("estop", encode_command("estop", "op", lease, 3, node.clock(), category=0))
+    node.tick()
+    assert node.hook_errors == 1 and node.safety.estop == "cat0"
+
+
+def test_node_recorder_camera_frames(tmp_path):
+    from pronghorn.robot.server import RobotServer
+    from pronghorn.sim.cameras import _png
+
+    path = tmp_path / "robot.mcap"
+    node = FakeNode()
+    rec = NodeRecorder(path, node)
+    rgb = _png(np.full((24, 32, 3), 200, dtype=np.uint8))
+    thermal = _png(np.random.default_rng(0).integers(0, 255, (24, 32, 3), dtype=np.uint8))
+    assert rgb.startswith(b"\x89PNG") and thermal.startswith(b"\x89PNG")
+    # RobotServer._publish_frame (the camera thread) publishes each frame and offers it to the recorder
+    sent = []
+    server = types.SimpleNamespace(
+        node=types.SimpleNamespace(clock=lambda: 0.25, thermal_max_c=float("nan")),
+        recorder=rec,
+        _cam_pub={n: types.SimpleNamespace(put=sent.append) for n in ("rgb", "thermal")},
+    )
+    node.t = 0.1
+    rec.write_node(node)
+    assert "/camera/rgb" not in read_mcap(killed_copy(path, tmp_path))  # registered with the first frame
+    RobotServer._publish_frame(server, rgb, thermal, 42.0)
+    assert len(sent) == 2 and server.node.thermal_max_c == 42.0
+    rec.offer_frame("rgb", rgb, stamp=0.5)
+    with pytest.raises(ValueError):
+        rec.offer_frame("../rgb", rgb)
+    for k in range(1, 5):
+        node.t = 0.1 + k / 400
+        rec.write_node(node)
+    rec.close()
+
+    assert topic_types(path)["/camera/thermal"] == "sensor_msgs/msg/CompressedImage"
+    got, bag = read_mcap(path), read_rosbags(path)
+    assert [t for t, _ in got["/camera/rgb"]] == [250_000_000, 500_000_000]
+    assert bag["/camera/rgb"][0] == bag["/camera/thermal"][0] == "sensor_msgs/msg/CompressedImage"
+    for name, png in (("rgb", rgb), ("thermal", thermal)):
+        topic = f"/camera/{name}"
+        for (t, m), (bt, bm) in zip(got[topic], bag[topic][2], strict=True):
+            assert t == bt and m.format == bm.format == "png" and m.header.frame_id == f"camera_{name}"
+            assert bytes(m.data) == bytes(bm.data) == png
+            assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == t
+    assert sent[0] == raw_messages(path)["/camera/rgb"][0][2]  # as published, byte for byte
 
 
 # ---------------------------------------------------------------- kill -9 of a real RobotNode
@@ -347,6 +614,7 @@ def test_node_recorder_write_error_stops_recording(tmp_path, monkeypatch):
 CHILD = textwrap.dedent(
     """
     import sys
+    from pronghorn.comm.messages import encode_command
     from pronghorn.robot import RobotNode
     from pronghorn.robot.recording import NodeRecorder
 
@@ -354,11 +622,13 @@ CHILD = textwrap.dedent(
     rec = NodeRecorder(sys.argv[1], node, rate_hz=100.0)
     # printed at 0.25 s + k * 0.5 s, away from the flushes (every 1 s after the first tick),
     # so that the kill does not land inside a flush's write (that case: the test above)
-    next_print = 0.25
+    next_print, seq = 0.25, 0
     while True:
         node.tick()
         rec.write_node(node)
         if node.clock() >= next_print - 1e-9:
+            seq += 1  # a command received with each print (refused: no lease), recorded all the same
+            node.submit("velocity", encode_command("velocity", "op", "", seq, node.clock()))
             print(f"{node.clock():.4f}", flush=True)
             next_print += 0.5
     """
@@ -408,7 +678,16 @@ def test_kill9_robot_node(tmp_path):
     status = [json.loads(m.data) for _, m in got["/status"]]
     assert abs(len(status) - len(js) / 10) <= 1 and status[-1]["safety"] == "ok"
 
+    cmds = got["/cmd/velocity"]  # every command that arrived before the last flush
+    assert len(cmds) >= 4 and [m.seq for _, m in cmds] == list(range(1, len(cmds) + 1))
+    arrived = np.array([t for t, _ in cmds]) * 1e-9
+    np.testing.assert_allclose(arrived, 0.25 + 0.5 * np.arange(len(cmds)), atol=0.003)
+    assert arrived[-1] <= times[-1] + 0.01
+
     bag = read_rosbags(path)
     assert bag["/joint_states"][1] == len(js) == len(bag["/joint_states"][2])
+    assert bag["/cmd/velocity"][0] == "pronghorn_msgs/msg/VelocityCommand" and bag["/cmd/velocity"][1] == len(
+        cmds
+    )
     assert bag["/base/odometry"][1] == len(odom) and bag["/status"][1] == len(status)
     print(f"kill -9 at sim {last:.2f} s after {elapsed:.1f} s: {times[-1]:.2f} s of joint states kept")

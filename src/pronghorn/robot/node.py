@@ -224,20 +224,39 @@ class RobotNode:
         self.faults = {"torque_scale": 1.0, "stall_s": 0.0}
         self.qp_failures = 0
         self._qp_failed_run = 0
+        # observer of every received message, e.g. a recorder: on_received(kind, payload) with kind
+        # velocity | mode | action | estop | lease | haptic and the raw bytes, before any check, from
+        # the receiving thread; an exception it raises is counted in hook_errors, never propagated
+        self.on_received = None
+        self.hook_errors = 0
 
     # ---------------------------------------------------------------- input (any thread)
+    def _received(self, kind: str, payload: bytes) -> None:
+        hook = self.on_received
+        if hook is not None:
+            try:
+                hook(kind, payload)
+            except Exception:  # an observer's failure must never cost a command (an E-stop among them)
+                self.hook_errors += 1
+
     def submit(self, kind: str, payload: bytes) -> None:
         """Queue a received command (CDR bytes) for the next tick."""
+        payload = bytes(payload)
         with self._lock:
-            self._queue.append((kind, bytes(payload)))
+            self._queue.append((kind, payload))
+        self._received(kind, payload)
 
     def submit_haptic(self, payload: bytes) -> None:
         """Queue a haptic device sample (``pronghorn_msgs/HapticCommand``) for the next tick."""
+        payload = bytes(payload)
         with self._lock:
-            self._queue.append(("haptic", bytes(payload)))
+            self._queue.append(("haptic", payload))
+        self._received("haptic", payload)
 
     def lease(self, payload: bytes) -> tuple[bool, str]:
         """Handle a lease request now (the network's query callback): (granted, lease or reason)."""
+        payload = bytes(payload)
+        self._received("lease", payload)
         try:
             cmd = decode_command("lease", payload)
         except MessageError as err:

@@ -161,12 +161,15 @@ class RobotServer:
         T = ts.types
         self.node.thermal_max_c = thermal_max_c
         for name, data in (("rgb", rgb_png), ("thermal", thermal_png)):
+            stamp = self.node.clock()
             msg = T[COMPRESSED](
-                header=_header(T, self.node.clock(), f"camera_{name}"),
+                header=_header(T, stamp, f"camera_{name}"),
                 format="png",
                 data=np.frombuffer(data, dtype=np.uint8),
             )
             self._cam_pub[name].put(bytes(ts.serialize_cdr(msg, COMPRESSED)))
+            if self.recorder is not None:  # buffered; written by the control loop's write_node
+                self.recorder.offer_frame(name, data, stamp)
 
     def close(self) -> None:
         """Stop the cameras and leave the network."""
