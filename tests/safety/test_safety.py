@@ -253,7 +253,8 @@ def test_stale_commands_are_rejected(node):
     assert node.ctx.ctrl.mu == pytest.approx(0.6) and "old" in node.gate.last_reason
 
 
-def test_stalls_are_counted_and_repeated_misses_stop_the_robot(node):
+def test_stalls_are_counted_and_repeated_misses_stop_the_robot():
+    node = RobotNode(NodeConfig(seed=1, deadline_stop=True))  # as on wall time
     node.faults["stall_s"] = 0.005  # 5 ms: twice the 2.5 ms control period
     run(node, 0.01)  # 4 ticks: counted, no stop yet
     assert node.safety.deadline_misses == 4 and node.safety.state == "ok"

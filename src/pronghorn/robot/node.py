@@ -40,7 +40,7 @@ from pronghorn.scenarios.walk import LEGS, Walk
 __all__ = ["RobotNode", "NodeConfig"]
 
 ACCEL = np.array([0.5, 0.5, 1.0])  # base acceleration limit of the commands [m/s², m/s², rad/s²]
-STAND_AFTER_S = 0.3  # no velocity command for this long: back to a stand
+STAND_AFTER_S = 1.0  # no velocity command this long: stand (watchdog settling: 1.18 s; at 0.3 s, 1.42 s)
 DECEL = np.array([2.0, 2.0, 3.0])  # ... when slowing down (an expired command stops in < 0.5 s)
 MAX_QP_FAILURES = 20  # consecutive failed QPs (50 ms at 400 Hz): a category 1 stop
 
@@ -56,6 +56,10 @@ class NodeConfig:
     gate: GateParams = field(default_factory=GateParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
     mode: str = "semi"
+    # whether repeated deadline misses stop the robot; None: only when the node runs on wall time
+    # (``pronghorn robot``). On simulated time the wall-clock duration of a tick says nothing about
+    # the robot (measured: a CI build beside the in-process tests made them stop at random).
+    deadline_stop: bool | None = None
 
 
 # per gait: the tuned timing of the walk and trot scenarios, their swing gains, and the
@@ -199,6 +203,7 @@ class RobotNode:
         # the robot's clock: simulated time by default (commands are stamped with it in process);
         # ``pronghorn robot`` paces the simulation to wall time and uses that
         self.clock = clock or (lambda: self.ctx.sim.time)
+        self._deadline_stop = cfg.deadline_stop if cfg.deadline_stop is not None else clock is not None
         self.mode = cfg.mode
         self.ignored = 0
         self.warnings: collections.deque[str] = collections.deque(maxlen=8)
@@ -318,7 +323,7 @@ class RobotNode:
         tau = self.safety.filter(tau, q_true[7:], v_true[6:])
         self._tau = tau
         self.last_tick_s = time.perf_counter() - t0  # the control tick (the physics is the robot's)
-        self.safety.deadline(self.last_tick_s if tick_s is None else tick_s, now)
+        self.safety.deadline(self.last_tick_s if tick_s is None else tick_s, now, stop=self._deadline_stop)
         sim.apply(tau)
         sim.step(self._n_sub)
         self.behaviour.observe(ctx, sim.time)

@@ -158,12 +158,12 @@ class SafetyLayer:
             return True
         return False
 
-    def deadline(self, tick_s: float, now: float) -> None:
-        """Count a tick that took ``tick_s``; repeated misses stop the robot."""
+    def deadline(self, tick_s: float, now: float, stop: bool = True) -> None:
+        """Count a tick that took ``tick_s``; repeated misses stop the robot (when ``stop``)."""
         if tick_s > self.params.deadline_s:
             self.deadline_misses += 1
             self._misses_in_row += 1
-            if self._misses_in_row == self.params.max_misses and self.state == "ok":
+            if stop and self._misses_in_row == self.params.max_misses and self.state == "ok":
                 self.events.append(SafetyEvent(now, f"{self._misses_in_row} deadline misses in a row"))
                 self._begin_stop(now)
         else:
