@@ -25,6 +25,8 @@ from test_safety import Operator, run  # noqa: E402
         ("steps:\n  - {walk: {distance: 1}, turn: {deg: 9}}", "one kind per step"),
         ("on_failure: panic\nsteps:\n  - wait: 1", "on_failure"),
         ("steps: [", "not valid YAML"),
+        ("geofence: {x: [1, 0], y: [0, 1]}\nsteps:\n  - wait: 1", "increasing"),
+        ("geofence: {x: [0, 1]}\nsteps:\n  - wait: 1", "geofence needs"),
     ],
 )
 def test_bad_missions_are_refused_with_a_reason(text, match):
@@ -73,3 +75,17 @@ def test_a_step_that_times_out_aborts_the_mission(tmp_path):
     run(node, 2.0)
     assert node.mission.state == "aborted" and "timed out" in node.mission.log[-1]
     assert np.all(node.mission.velocity == 0.0)
+
+
+def test_leaving_the_geofence_aborts_the_mission_with_a_stop(tmp_path):
+    path = tmp_path / "fenced.yaml"
+    path.write_text(
+        "geofence: {x: [-0.5, 0.4], y: [-0.5, 0.5]}\n"
+        "steps:\n  - gait: trot\n  - walk: {distance: 2.0, speed: 0.3}\n"
+    )
+    node = RobotNode(NodeConfig(seed=0))
+    _autonomous(node, str(path))
+    run(node, 5.0)
+    assert node.mission.state == "aborted" and "geofence" in node.mission.log[-1]
+    assert node.safety.estop == "cat1"
+    assert node.ctx.sim.state()[0][0] < 0.4 + 0.25  # stopped soon after the fence

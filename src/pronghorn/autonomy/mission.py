@@ -3,6 +3,7 @@
 ```yaml
 name: square
 on_failure: abort        # abort (stand and stop the mission) | skip (go on with the next step)
+geofence: {x: [-1, 2], y: [-1, 2]}   # optional (world, m): leaving it aborts with a category 1 stop
 steps:
   - gait: trot
   - walk: {distance: 1.0, speed: 0.3}     # forward, in the base's yaw frame [m, m/s]
@@ -52,6 +53,7 @@ class Mission:
     name: str
     steps: tuple[Step, ...]
     on_failure: str = "abort"
+    geofence: tuple[float, float, float, float] | None = None  # x_min, x_max, y_min, y_max (world)
 
 
 def _number(step: int, kind: str, args: dict, key: str, lo: float, hi: float, default=None) -> float:
@@ -78,6 +80,18 @@ def load_mission(text: str) -> Mission:
     policy = doc.get("on_failure", "abort")
     if policy not in ("abort", "skip"):
         raise MissionError(f"on_failure must be abort or skip, got '{policy}'")
+    fence = doc.get("geofence")
+    if fence is not None:
+        if not isinstance(fence, dict) or set(fence) != {"x", "y"}:
+            raise MissionError("geofence needs x: [min, max] and y: [min, max] (world, m)")
+        try:
+            x0, x1 = (float(v) for v in fence["x"])
+            y0, y1 = (float(v) for v in fence["y"])
+        except (TypeError, ValueError):
+            raise MissionError("geofence bounds must be two numbers each") from None
+        if not (np.all(np.isfinite([x0, x1, y0, y1])) and x0 < x1 and y0 < y1):
+            raise MissionError("geofence bounds must be finite and increasing")
+        fence = (x0, x1, y0, y1)
     steps = []
     for i, raw in enumerate(doc["steps"], 1):
         if not isinstance(raw, dict) or len([k for k in raw if k != "timeout"]) != 1:
@@ -113,7 +127,7 @@ def load_mission(text: str) -> Mission:
         timeout = raw.get("timeout", 2.0 * nominal + 5.0)
         timeout = _number(i, kind, {"timeout": timeout}, "timeout", 0.1, 3600.0)
         steps.append(Step(kind, args, timeout))
-    return Mission(str(doc.get("name", "mission")), tuple(steps), policy)
+    return Mission(str(doc.get("name", "mission")), tuple(steps), policy, fence)
 
 
 @dataclass
@@ -169,6 +183,12 @@ class MissionExecutor:
             return
         s = self.mission.steps[self.index]
         q = node.estimated_q
+        fence = self.mission.geofence
+        if fence is not None and not (fence[0] <= q[0] <= fence[1] and fence[2] <= q[1] <= fence[3]):
+            self.state, self.velocity = "aborted", np.zeros(3)
+            self.log.append(f"left the geofence at ({q[0]:.2f}, {q[1]:.2f}) m: aborted, category 1 stop")
+            node.safety.trigger_estop(1, now, f"mission '{self.name}' left its geofence")
+            return
         yaw = _yaw(q)
         if self._t_start is None:
             self._t_start = now
