@@ -73,7 +73,9 @@ def test_the_console_page_drives_the_robot(robot_process, browser, tmp_path):
         assert (
             15.0 < float(_wait_text(browser, "thermal-max", lambda t: t != "—")) < 45.0
         )  # no hot parts here
-        # the 3D view: the robot's skeleton from its joint states and odometry (4 legs of 4 points)
+        # the 3D view: the world's geometry (flat ground: nothing but the floor, which is left out) and
+        # the robot's skeleton from its joint states and odometry (4 legs of 4 points)
+        assert client.scene() == []
         skeleton = web.status()["skeleton"]
         assert skeleton is not None and all(len(chain) == 4 for chain in skeleton["legs"].values())
         feet_z = [chain[-1][2] for chain in skeleton["legs"].values()]

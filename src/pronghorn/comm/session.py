@@ -41,6 +41,7 @@ def keys(prefix: str) -> dict[str, str]:
     k.update(
         {
             "lease": f"{prefix}/lease",  # queryable: LeaseRequest in, the lease id (or why not) back
+            "scene": f"{prefix}/scene",  # queryable: the world's static geometry (JSON) for the 3D view
             "state/status": f"{prefix}/state/status",
             "state/joints": f"{prefix}/state/joints",
             "state/base": f"{prefix}/state/base",

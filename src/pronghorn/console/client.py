@@ -205,6 +205,15 @@ class ConsoleClient:
         with self._lock:
             self._status, self._status_t = status, time.time()
 
+    def scene(self, timeout_s: float = 2.0) -> list[dict]:
+        """The robot's world geometry (``scene`` queryable): boxes, cylinders, spheres (JSON)."""
+        import json
+
+        for reply in self._session.get(self.k["scene"], timeout=timeout_s):
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_bytes())
+        raise TimeoutError(f"no reply from the robot on '{self.k['scene']}' within {timeout_s} s")
+
     def status(self, timeout_s: float = 2.0) -> dict:
         """The robot's latest status (waits up to ``timeout_s`` for a first one)."""
         end = time.time() + timeout_s

@@ -72,6 +72,11 @@ class WebConsole:
                     self._send(200, PAGE, "text/html; charset=utf-8")
                 elif url.path == "/api/status":
                     self._send(200, console.status())
+                elif url.path == "/api/scene":
+                    try:
+                        self._send(200, console.client.scene(timeout_s=1.0))
+                    except TimeoutError as err:
+                        self._send(503, {"error": str(err)})
                 elif url.path in ("/api/camera/rgb", "/api/camera/thermal"):
                     frame = console.client.frames.get(url.path.rsplit("/", 1)[1])
                     if frame is None:

@@ -15,6 +15,7 @@ decoded and checked in its tick, never in the network thread.
 
 from __future__ import annotations
 
+import json
 import signal
 import threading
 import time
@@ -61,6 +62,10 @@ class RobotServer:
             self.k["cmd/haptic_pose"], lambda sample: self.node.submit_haptic(sample.payload.to_bytes())
         )
         self._lease_q = self._session.declare_queryable(self.k["lease"], self._on_lease)
+        self._scene = json.dumps(scene_geometry(node.ctx.sim)).encode()
+        self._scene_q = self._session.declare_queryable(
+            self.k["scene"], lambda q: q.reply(self.k["scene"], self._scene)
+        )
         self._force_pub = self._session.declare_publisher(self.k["haptic/force"])
         self._pub = {
             name: self._session.declare_publisher(self.k[name])
@@ -176,6 +181,40 @@ class RobotServer:
         if self.cameras is not None:
             self.cameras.stop()
         self._session.close()
+
+
+def scene_geometry(sim) -> list[dict]:
+    """The world's geometry that is not the robot, for the console's 3D view.
+
+    Boxes, cylinders and spheres (the floor plane left out) as {type, name, size (MuJoCo's half
+    extents, or radius and half length), pos, quat (w x y z), rgba} at the simulator's pose now.
+    """
+    import mujoco
+
+    m = sim.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = sim.data.qpos
+    mujoco.mj_kinematics(m, d)
+    root = m.body_rootid[sim.base_body]
+    kinds = {int(mujoco.mjtGeom.mjGEOM_BOX): "box", int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
+             int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere"}  # fmt: skip
+    out = []
+    for g in range(m.ngeom):
+        if m.body_rootid[m.geom_bodyid[g]] == root or int(m.geom_type[g]) not in kinds:
+            continue
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, d.geom_xmat[g])
+        out.append(
+            {
+                "type": kinds[int(m.geom_type[g])],
+                "name": m.geom(g).name or "",
+                "size": m.geom_size[g].tolist(),
+                "pos": d.geom_xpos[g].tolist(),
+                "quat": quat.tolist(),
+                "rgba": m.geom_rgba[g].tolist(),
+            }
+        )
+    return out
 
 
 def _header(T, stamp: float, frame: str):

@@ -1,0 +1,22 @@
+"""The world geometry the robot serves on ``scene`` for the console's 3D view."""
+
+import numpy as np
+
+from pronghorn.robot.server import scene_geometry
+from pronghorn.runner import build, build_params
+from pronghorn.scenarios import get_scenario
+
+
+def test_the_estop_panel_and_button_are_described_where_the_scene_puts_them():
+    scenario = get_scenario("estop")
+    params = build_params(scenario, [])
+    ctx, _ = build(scenario, params, "anymal_c", 400.0)
+    geoms = {g["name"]: g for g in scene_geometry(ctx.sim)}
+    assert set(geoms) == {"panel", "estop_button"}  # the floor and the robot are left out
+    x_face = params["estop.distance"] + params["estop.standoff"]
+    panel = geoms["panel"]
+    assert panel["type"] == "box" and np.allclose(panel["size"], [0.05, 0.5, 0.5])
+    assert np.allclose(panel["pos"], [x_face + 0.05, 0.1, 0.5])
+    button = geoms["estop_button"]
+    assert button["type"] == "cylinder" and np.isclose(button["pos"][2], params["estop.height"])
+    assert abs(np.linalg.norm(button["quat"]) - 1.0) < 1e-9
