@@ -33,15 +33,26 @@ from pronghorn.comm.messages import (
 from pronghorn.comm.session import open_session
 from pronghorn.haptics.device import DeviceState
 
-__all__ = ["NetworkDevice", "DeviceLink", "DEFAULT_ENDPOINT"]
+__all__ = ["NetworkDevice", "DeviceLink", "DEFAULT_ENDPOINT", "accept_sample"]
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7448"
 POSE_KEY = "cmd/haptic_pose"
 FORCE_KEY = "haptic/force"
 
 
-def _session(listen: list[str] | None, connect: list[str] | None, config: str | None):
-    return open_session(listen, connect, config)
+def accept_sample(payload: bytes, last_seq: int) -> tuple[DeviceState, int]:
+    """Decode a ``HapticCommand`` and check its sequence number against the last accepted one.
+
+    Returns the device state and its sequence number.
+
+    Raises:
+        MessageError: Malformed, NaN/Inf, a non-unit quaternion, or not numbered above
+            ``last_seq`` (replayed or reordered).
+    """
+    cmd = decode_haptic_command(payload)
+    if cmd.seq <= last_seq:
+        raise MessageError(f"sequence number {cmd.seq} not above {last_seq}: replayed or reordered")
+    return DeviceState(cmd.stamp, cmd.position, cmd.quat_xyzw, cmd.buttons or (False,)), cmd.seq
 
 
 class NetworkDevice:
@@ -77,20 +88,14 @@ class NetworkDevice:
         self._seq = -1
         if listen is None and connect is None and config is None:
             listen = [DEFAULT_ENDPOINT]
-        self._session = _session(listen, connect, config)
+        self._session = open_session(listen, connect, config)
         self._pub = self._session.declare_publisher(f"{prefix}/{FORCE_KEY}")
         self._sub = self._session.declare_subscriber(f"{prefix}/{POSE_KEY}", self._on_sample)
 
     def _on_sample(self, sample) -> None:
         try:
-            cmd = decode_haptic_command(sample.payload.to_bytes())
             with self._lock:
-                if cmd.seq <= self._seq:
-                    raise MessageError(
-                        f"sequence number {cmd.seq} not above {self._seq}: replayed or reordered"
-                    )
-                self._seq = cmd.seq
-                self._latest = DeviceState(cmd.stamp, cmd.position, cmd.quat_xyzw, cmd.buttons or (False,))
+                self._latest, self._seq = accept_sample(sample.payload.to_bytes(), self._seq)
         except MessageError as err:
             with self._lock:
                 self.rejected += 1
@@ -128,7 +133,7 @@ class DeviceLink:
     ) -> None:
         if listen is None and connect is None and config is None:
             connect = [DEFAULT_ENDPOINT]
-        self._session = _session(listen, connect, config)
+        self._session = open_session(listen, connect, config)
         self._pub = self._session.declare_publisher(f"{prefix}/{POSE_KEY}")
         self._sub = self._session.declare_subscriber(f"{prefix}/{FORCE_KEY}", self._on_force)
         self._lock = threading.Lock()
