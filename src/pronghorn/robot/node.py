@@ -24,18 +24,20 @@ import collections
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from pronghorn.comm.authority import CommandGate, GateParams
 from pronghorn.comm.messages import MessageError, decode_command
+from pronghorn.haptics.network import accept_sample
 from pronghorn.planning.footstep import VelocityLimits
 from pronghorn.planning.gait import GAITS
 from pronghorn.planning.manipulation import ManipulationRefused
 from pronghorn.runner import build, build_params
 from pronghorn.safety import SafetyLayer, SafetyParams
 from pronghorn.scenarios.base import Context, quat_matrix
-from pronghorn.scenarios.walk import LEGS, Walk
+from pronghorn.scenarios.walk import LEGS, Trot, Walk
 
 __all__ = ["RobotNode", "NodeConfig"]
 
@@ -62,19 +64,20 @@ class NodeConfig:
     deadline_stop: bool | None = None
 
 
-# per gait: the tuned timing of the walk and trot scenarios, their swing gains, and the
-# velocity the gait is good for (measured: a static walk commanded 0.3 m/s fell after 3 s)
+def _tuned(scenario, limits: VelocityLimits) -> dict:
+    """A gait's timing and swing gains as its scenario tuned them, and the velocity it is good for."""
+    p = scenario.default_params()[scenario.group]
+    keys = ("period", "duty", "step_height", "horizontal_end")
+    return dict({k: p[k] for k in keys}, kp=p["swing_kp"], kd=p["swing_kd"], limits=limits)
+
+
+# per gait: the walk and trot scenarios' tuning, and the velocity the gait is good for
+# (measured: a static walk commanded 0.3 m/s fell after 3 s)
 GAIT_SETUP = {
     "stand": dict(limits=VelocityLimits(vx=0.0, vy=0.0, wz=0.0)),
-    "static_walk": dict(
-        period=2.4, duty=0.9, step_height=0.06, kp=400.0, kd=40.0, horizontal_end=0.85,
-        limits=VelocityLimits(vx=0.15, vy=0.08, wz=0.3),
-    ),
-    "trot": dict(
-        period=0.5, duty=0.55, step_height=0.08, kp=1600.0, kd=80.0, horizontal_end=0.7,
-        limits=VelocityLimits(vx=0.5, vy=0.2, wz=0.5),
-    ),
-}  # fmt: skip
+    "static_walk": _tuned(Walk(), VelocityLimits(vx=0.15, vy=0.08, wz=0.3)),
+    "trot": _tuned(Trot(), VelocityLimits(vx=0.5, vy=0.2, wz=0.5)),
+}
 
 
 def make_gait(name: str):
@@ -124,23 +127,13 @@ class _HapticInput:
         self.latest = None
         self.force = np.zeros(3)
         self._seq = -1
-        self.rejected = 0
 
     def offer(self, payload: bytes) -> str:
         """Take a ``HapticCommand`` (CDR); returns the reason it was dropped, or ''."""
-        from pronghorn.comm.messages import decode_haptic_command
-        from pronghorn.haptics.device import DeviceState
-
         try:
-            cmd = decode_haptic_command(payload)
+            self.latest, self._seq = accept_sample(payload, self._seq)
         except MessageError as err:
-            self.rejected += 1
             return str(err)
-        if cmd.seq <= self._seq:
-            self.rejected += 1
-            return f"haptic sample seq {cmd.seq} not above {self._seq}: replayed or reordered"
-        self._seq = cmd.seq
-        self.latest = DeviceState(cmd.stamp, cmd.position, cmd.quat_xyzw, cmd.buttons or (False,))
         return ""
 
     def reset(self) -> None:
@@ -205,6 +198,7 @@ class RobotNode:
         self.clock = clock or (lambda: self.ctx.sim.time)
         self._deadline_stop = cfg.deadline_stop if cfg.deadline_stop is not None else clock is not None
         self.mode = cfg.mode
+        self._had_operator = False  # an operator held the lease and has not released it
         self.ignored = 0
         self.warnings: collections.deque[str] = collections.deque(maxlen=8)
         self._queue: collections.deque[tuple[str, bytes]] = collections.deque(maxlen=256)
@@ -215,7 +209,7 @@ class RobotNode:
         self._vel_ramped = np.zeros(3)
         self.walk_gait = "static_walk"  # what a velocity command walks with (action gait)
         self._t_moving = -np.inf
-        self._tau = np.zeros(robot.nj if hasattr(robot, "nj") else len(robot.joint_names))
+        self._tau = np.zeros(len(robot.joint_names))
         self._base_height0 = float(self.planner.params.base_height)
         self._height_now = self._base_height0
         self.ticks = 0
@@ -279,9 +273,8 @@ class RobotNode:
         now = self.clock()
         self._drain(now)
         sim, ctx = self.ctx.sim, self.ctx
-        if self.mode != "autonomous" and self.gate.holder and not self.gate.heartbeat_fresh(now):
-            self.safety.link_lost(now)
-        elif self.mode != "autonomous" and not self.gate.holder and self._had_operator:
+        # the operator's keepalives stopped, or its lease expired (a mission runs without one)
+        if self.mode != "autonomous" and self._had_operator and not self.gate.heartbeat_fresh(now):
             self.safety.link_lost(now)
         if self.mission is not None and self.mode == "autonomous" and not self.safety.stopped:
             self.mission.step(self, now)
@@ -328,8 +321,6 @@ class RobotNode:
         sim.step(self._n_sub)
         self.behaviour.observe(ctx, sim.time)
         self.ticks += 1
-
-    _had_operator = False
 
     # ---------------------------------------------------------------- commands
     def _drain(self, now: float) -> None:
@@ -440,7 +431,7 @@ class RobotNode:
         from pronghorn.autonomy.mission import MissionExecutor, load_mission
 
         shipped = files("pronghorn").joinpath("missions", f"{name}.yaml")
-        text = shipped.read_text() if shipped.is_file() else open(name).read()
+        text = shipped.read_text() if shipped.is_file() else Path(name).read_text()
         self.mission = MissionExecutor(load_mission(text))
         if self.mode != "autonomous":
             self.mission.pause(f"mode {self.mode}")
@@ -449,8 +440,10 @@ class RobotNode:
         if mode == self.mode:
             return
         self._vel_until = -np.inf  # the velocity ramps to zero through the planner
-        if self.mission is not None:
-            self.mission.pause(f"mode {mode}") if mode != "autonomous" else self.mission.resume("autonomous")
+        if self.mission is not None and mode == "autonomous":
+            self.mission.resume("autonomous")
+        elif self.mission is not None:
+            self.mission.pause(f"mode {mode}")
         self.mode = mode
 
     def _teleop_tick(self, t: float, q: np.ndarray, v: np.ndarray) -> bool:

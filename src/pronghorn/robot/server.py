@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from pronghorn.comm.messages import encode_status, encode_wrench, typestore
+from pronghorn.comm.messages import _header, encode_status, encode_wrench, typestore
 from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, keys, open_session
 from pronghorn.robot.node import RobotNode
 
@@ -130,7 +130,7 @@ class RobotServer:
         T = ts.types
         q, v = self.node.ctx.sim.state()
         stamp = self.node.clock()
-        header = _header(T, stamp, "world")
+        header = _header(ts, stamp, "world")
         names = list(self.node.ctx.robot.joint_names)
         js = T[JOINT_STATE](
             header=header,
@@ -168,7 +168,7 @@ class RobotServer:
         for name, data in (("rgb", rgb_png), ("thermal", thermal_png)):
             stamp = self.node.clock()
             msg = T[COMPRESSED](
-                header=_header(T, stamp, f"camera_{name}"),
+                header=_header(ts, stamp, f"camera_{name}"),
                 format="png",
                 data=np.frombuffer(data, dtype=np.uint8),
             )
@@ -215,14 +215,6 @@ def scene_geometry(sim) -> list[dict]:
             }
         )
     return out
-
-
-def _header(T, stamp: float, frame: str):
-    sec = int(np.floor(stamp))
-    return T["std_msgs/msg/Header"](
-        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=int((stamp - sec) * 1e9) % 1_000_000_000),
-        frame_id=frame,
-    )
 
 
 def _status_bytes(node: RobotNode) -> bytes:
