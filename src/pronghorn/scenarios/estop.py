@@ -147,7 +147,8 @@ class EStop(Walk):
         self._sim_t = 0.0
         self.device = ScriptedDevice(self._script, lambda: self._sim_t, float(self._p(p, "device_limit_n")))
         self._fk = _LegFK(ctx.robot, "LF")
-        self._kfe_straight, reach = _full_stretch(ctx)
+        k0 = ctx.robot.joint_names.index("LF_HAA")
+        self._kfe_straight, reach = _full_stretch(self._fk, ctx.robot.q_stand[k0 : k0 + 3])
         self.link = TeleopLink(
             self.device,
             MappingParams(
@@ -411,17 +412,13 @@ def _leg_sigma_ratio(ctx: Context, joints: np.ndarray) -> np.ndarray:
     return np.array([sigma(j) for j in joints]) / stand
 
 
-def _full_stretch(ctx: Context) -> tuple[float, float]:
-    """(knee angle, hip-to-foot distance) of the fully stretched LF leg, from the model."""
-    robot = ctx.robot
-    k = robot.joint_names.index("LF_KFE")
-    q = np.zeros(19)
-    q[6], q[7:] = 1.0, robot.q_stand
+def _full_stretch(fk: _LegFK, j_stand: np.ndarray) -> tuple[float, float]:
+    """(knee angle, hip-to-foot distance) of the fully stretched leg, from the model."""
     best = (0.0, 0.0)
+    j = np.array(j_stand, dtype=float)
     for kfe in np.linspace(-0.5, 0.7, 1201):
-        q[7 + k] = kfe
-        ctx.kin.compute(q, np.zeros(18))
-        d = float(np.linalg.norm(np.asarray(ctx.kin.frame_pose(FOOT)[0]) - ctx.kin.frame_pose("LF_THIGH")[0]))
+        j[2] = kfe
+        d = float(np.linalg.norm(fk(j)))
         if d > best[1]:
             best = (float(kfe), d)
     return best
@@ -442,7 +439,7 @@ class _LegFK:
 
     def __call__(self, j: np.ndarray) -> np.ndarray:
         self._q[7 + self._k : 10 + self._k] = j
-        self._kin.compute(self._q, np.zeros(18))
+        self._kin.compute_motion(self._q, np.zeros(18))  # placements only
         foot = np.asarray(self._kin.frame_pose(self._leg)[0])
         return foot - np.asarray(self._kin.frame_pose(f"{self._leg}_THIGH")[0])
 
