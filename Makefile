@@ -38,10 +38,15 @@ py-test: build
 
 test: lint cpp-test py-test
 
+# The main job: the ORCA course. HEADLESS=1: the autonomous mission on simulated time, no browser;
+# it prints the stage times and the inspection report (metrics and the path plot in $(OUT)/).
+# Otherwise: the robot node runs the mission paced to wall time and the web console serves it.
 demo: build
-	$(VENV)/bin/pronghorn run circle --plots $(OUT)/circle --metrics $(OUT)/circle.json --record $(OUT)/circle.mcap
-	$(VENV)/bin/pronghorn run prong --plots $(OUT)/prong --metrics $(OUT)/prong.json
-	@echo "plots and metrics in $(OUT)/"
+ifeq ($(HEADLESS),1)
+	$(VENV)/bin/pronghorn run orca --seed $(or $(SEED),0) --plots $(OUT)/orca --metrics $(OUT)/orca.json
+else
+	VENV=$(VENV) OUT=$(OUT) bash scripts/demo.sh
+endif
 
 bench: build
 	$(VENV)/bin/pronghorn bench controller --json $(OUT)/bench.json

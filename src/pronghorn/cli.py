@@ -49,6 +49,15 @@ def _parser() -> argparse.ArgumentParser:
     rb.add_argument("--seed", type=int, default=0)
     rb.add_argument("--no-cameras", action="store_true", help="do not render the RGB and thermal feeds")
     rb.add_argument(
+        "--world", choices=["flat", "orca"], default="flat", help="flat ground or the ORCA course"
+    )
+    rb.add_argument("--mode", choices=["semi", "autonomous", "teleop"], default="semi", help="starting mode")
+    rb.add_argument(
+        "--mission",
+        default=None,
+        help="load a mission: a shipped name, a YAML file, or 'orca' (the course's)",
+    )
+    rb.add_argument(
         "--record", metavar="FILE.mcap", help="record joint states, odometry and status (valid after a crash)"
     )
     co = sub.add_parser("console", help="the operator console (--headless: commands from stdin)")
@@ -71,6 +80,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args) -> int:
+    if not args.viewer:  # offscreen rendering (the orca mission's thermal inspection), read at import
+        os.environ.setdefault("MUJOCO_GL", "egl")
     from pronghorn.runner import RunConfig, run
     from pronghorn.scenarios.base import BadParameter
 
@@ -184,9 +195,20 @@ def _cmd_robot(args) -> int:
         return 2
     try:
         cfg = NodeConfig(
-            robot=args.robot, seed=args.seed, overrides=overrides, gate=GateParams(tokens=tuple(args.token))
+            robot=args.robot,
+            seed=args.seed,
+            overrides=overrides,
+            gate=GateParams(tokens=tuple(args.token)),
+            world=args.world,
+            mode=args.mode,
         )
         node = RobotNode(cfg, clock=time.time)
+        if args.mission == "orca" and args.world == "orca":
+            from pronghorn.scenarios.orca import course_mission
+
+            node.load_mission(course_mission(node.ctx.params))
+        elif args.mission:
+            node.start_mission(args.mission)
         prefix = args.prefix or f"pronghorn/{args.robot}"
         recorder = None
         if args.record:
@@ -204,7 +226,7 @@ def _cmd_robot(args) -> int:
             recorder=recorder,
             cameras=not args.no_cameras,
         )
-    except (BadParameter, ValueError, KeyError) as e:
+    except (BadParameter, ValueError, KeyError, OSError) as e:
         print(f"pronghorn: error: {e.args[0] if e.args else e}", file=sys.stderr)
         return 2
     where = args.listen or args.connect or [args.zenoh_config or "tcp/127.0.0.1:7447"]

@@ -112,6 +112,8 @@ def run(cfg: RunConfig) -> RunResult:
     scenario = get_scenario(cfg.scenario)
     params = build_params(scenario, cfg.overrides)
     np.random.seed(cfg.seed)
+    if hasattr(scenario, "run_node"):  # a scenario that runs the robot node (orca: a mission)
+        return scenario.run_node(cfg, params)
     ctx, n_sub = build(scenario, params, cfg.robot, cfg.control_rate)
     sim, ctrl, robot = ctx.sim, ctx.ctrl, ctx.robot
     source = scenario.state_source(ctx) or TrueStateSource(sim)
@@ -176,30 +178,38 @@ def run(cfg: RunConfig) -> RunResult:
     torques = ctx.series("tau")
     metrics["max_torque_ratio"] = float(np.max(np.abs(torques) / robot.effort_limit)) if len(torques) else 0.0
     success = bool(success and not fell and done == n_ticks)
-    ticks = tick_us[:done]
-    doc = {
+    doc = document(cfg, params, sim.time, success, fell, tick_us[:done], part_us[:done], wall, metrics)
+    return RunResult(doc, ctx, scenario)
+
+
+def document(cfg: RunConfig, params: Params, sim_time, success, fell, ticks, part_us, wall, metrics) -> dict:
+    """The metrics document of SCENARIOS.md (``part_us``: estimate, plan, control per tick, or None)."""
+    done = len(ticks)
+    parts = {}
+    if part_us is not None:
+        # the tick's parts: state estimate (EKF or true state), plan (the scenario's update:
+        # planner and commands), control (the whole-body controller)
+        parts = {
+            f"{part}_us_median": float(np.median(part_us[:, k])) if done else 0.0
+            for k, part in enumerate(("estimate", "plan", "control"))
+        }
+    return {
         "scenario": cfg.scenario,
         "robot": cfg.robot,
-        "success": success,
-        "fell": fell,
-        "sim_time_s": round(sim.time, 6),
+        "success": bool(success),
+        "fell": bool(fell),
+        "sim_time_s": round(sim_time, 6),
         "control_rate_hz": cfg.control_rate,
         "seed": cfg.seed,
         "params": params.as_dict(),
         "timing": {
             "tick_us_median": float(np.median(ticks)) if done else 0.0,
             "tick_us_p99": float(np.percentile(ticks, 99)) if done else 0.0,
-            # the tick's parts: state estimate (EKF or true state), plan (the scenario's
-            # update: planner and commands), control (the whole-body controller)
-            **{
-                f"{part}_us_median": float(np.median(part_us[:done, k])) if done else 0.0
-                for k, part in enumerate(("estimate", "plan", "control"))
-            },
-            "real_time_factor": float(sim.time / wall) if wall > 0 else 0.0,
+            **parts,
+            "real_time_factor": float(sim_time / wall) if wall > 0 else 0.0,
         },
         "metrics": metrics,
     }
-    return RunResult(doc, ctx, scenario)
 
 
 def _fallen(sim: Simulator) -> bool:

@@ -27,6 +27,11 @@ from test_safety import Operator, run  # noqa: E402
         ("steps: [", "not valid YAML"),
         ("geofence: {x: [1, 0], y: [0, 1]}\nsteps:\n  - wait: 1", "increasing"),
         ("geofence: {x: [0, 1]}\nsteps:\n  - wait: 1", "geofence needs"),
+        ("on_link_lost: continue\nsteps:\n  - wait: 1", "needs a geofence"),
+        ("on_link_lost: maybe\nsteps:\n  - wait: 1", "on_link_lost"),
+        ("steps:\n  - prone_push: {strokes: 1.5}", "whole number"),
+        ("steps:\n  - press: {}", "'marker'"),
+        ("steps:\n  - approach: {marker: b}", "'standoff' must be a number"),
     ],
 )
 def test_bad_missions_are_refused_with_a_reason(text, match):
@@ -46,10 +51,18 @@ def _autonomous(node, mission="square"):
     return op
 
 
+def watch(node, seconds: float, op: Operator) -> None:
+    """Tick with the console watching (presence beats at 5 Hz, no lease)."""
+    for i in range(int(round(seconds * 400))):
+        if i % 80 == 0:
+            op.send("lease", op="watch")
+        node.tick()
+
+
 def test_the_square_mission_runs_pauses_on_takeover_and_resumes():
     node = RobotNode(NodeConfig(seed=2))
     op = _autonomous(node)
-    run(node, 6.0)  # into the second side
+    watch(node, 6.0, op)  # into the second side
     op.send("lease", op="acquire")  # an operator takes over: the mission pauses, the robot stops
     node.tick()
     op.lease = node.last_lease_reply[1]
@@ -59,7 +72,8 @@ def test_the_square_mission_runs_pauses_on_takeover_and_resumes():
     assert node.mission.index == step
     assert np.linalg.norm(node.status()["base_velocity"][:2]) < 0.1
     op.send("lease", op="release")  # handed back: the same step resumes
-    run(node, 40.0)
+    op.lease = ""
+    watch(node, 40.0, op)
     assert node.mission.state == "done", node.mission.log
     end = node.ctx.sim.state()[0]
     assert np.linalg.norm(end[0:2]) < 0.15, end[0:2]  # back to the start of the square
@@ -71,8 +85,8 @@ def test_a_step_that_times_out_aborts_the_mission(tmp_path):
     path = tmp_path / "slow.yaml"
     path.write_text("on_failure: abort\nsteps:\n  - walk: {distance: 5.0, speed: 0.3, }\n    timeout: 1.0\n")
     node = RobotNode(NodeConfig(seed=0))
-    _autonomous(node, str(path))
-    run(node, 2.0)
+    op = _autonomous(node, str(path))
+    watch(node, 2.0, op)
     assert node.mission.state == "aborted" and "timed out" in node.mission.log[-1]
     assert np.all(node.mission.velocity == 0.0)
 
@@ -84,8 +98,33 @@ def test_leaving_the_geofence_aborts_the_mission_with_a_stop(tmp_path):
         "steps:\n  - gait: trot\n  - walk: {distance: 2.0, speed: 0.3}\n"
     )
     node = RobotNode(NodeConfig(seed=0))
-    _autonomous(node, str(path))
-    run(node, 5.0)
+    op = _autonomous(node, str(path))
+    watch(node, 5.0, op)
     assert node.mission.state == "aborted" and "geofence" in node.mission.log[-1]
     assert node.safety.estop == "cat1"
     assert node.ctx.sim.state()[0][0] < 0.4 + 0.25  # stopped soon after the fence
+
+
+@pytest.mark.parametrize("policy", ["stop", "continue"])
+def test_a_mission_whose_console_goes_silent_follows_its_link_policy(tmp_path, policy):
+    path = tmp_path / "walk.yaml"
+    path.write_text(
+        f"on_link_lost: {policy}\ngeofence: {{x: [-1, 3], y: [-1, 1]}}\n"
+        "steps:\n  - gait: trot\n  - walk: {distance: 1.5, speed: 0.3}\n"
+    )
+    node = RobotNode(NodeConfig(seed=0))
+    op = _autonomous(node, str(path))
+    watch(node, 1.0, op)  # watched, then silent
+    run(node, 2.0 + 1.0)  # past safety.link_timeout_s (2 s)
+    if policy == "stop":
+        assert node.mission.state == "aborted" and "link lost" in node.mission.log[-1]
+        assert node.safety.state in ("stopping", "sitting") and node.safety.estop == "none"
+    else:
+        assert node.mission.state == "running" and node.safety.state == "ok"
+        assert any("continuing inside the geofence" in e for e in node.mission.log)
+
+
+def test_an_unknown_marker_is_refused_and_a_press_needs_a_world_with_one():
+    node = RobotNode(NodeConfig(seed=0))
+    with pytest.raises(ValueError, match="unknown marker"):
+        node.start_press("estop_button")

@@ -15,7 +15,7 @@ constexpr int kMaxContacts = 8;
 /// Largest stacked task dimension of one priority level.
 constexpr int kMaxTaskDim = 24;
 /// Largest number of tasks.
-constexpr int kMaxTasks = 8;
+constexpr int kMaxTasks = 16;
 /// Largest number of task rows over all levels (kMaxTasks tasks of 6 axes).
 constexpr int kMaxStackDim = 6 * kMaxTasks;
 constexpr int kMaxContactDim = 3 * kMaxContacts;

@@ -3,22 +3,31 @@
 ```yaml
 name: square
 on_failure: abort        # abort (stand and stop the mission) | skip (go on with the next step)
+on_link_lost: stop       # stop (category 1) | continue (needs a geofence): a watching console went silent
 geofence: {x: [-1, 2], y: [-1, 2]}   # optional (world, m): leaving it aborts with a category 1 stop
 steps:
   - gait: trot
-  - walk: {distance: 1.0, speed: 0.3}     # forward, in the base's yaw frame [m, m/s]
+  - walk: {distance: 1.0, speed: 0.3}     # along the heading held at the step's start [m, m/s]
+  - walk: {distance: 0.5, direction: -90} # ... or at an angle to it (-90: to the right) [deg]
   - turn: {deg: 90, rate: 0.4}            # in place [deg, rad/s]
-  - mu: 0.2                               # the controller's friction coefficient
+  - mu: {value: 0.2, shift_omega: 4.0}    # the controller's friction coefficient (and base shift)
   - wait: 1.0                             # [s]
+  - prone_push: {strokes: 1}              # lie on the prongs, push with both fore legs, stand up
+  - inspect: {}                           # the thermal camera's maximum, into the report
+  - approach: {marker: estop_button, standoff: 0.75, lateral: 0.25}   # a base pose seen from a marker
+  - press: {marker: estop_button}         # on three legs, the LF foot presses the marker's target
   - stand: {}
 ```
 
-Each step has a success check computed from the estimated state (distance walked, yaw turned)
-and a timeout (``timeout: s`` on the step, default twice its nominal time plus 5 s). A step
-that times out fails and the mission's ``on_failure`` policy applies. The executor pauses when
-an operator takes the lease or leaves autonomous mode (the robot stands, the step's progress is
-kept) and resumes the same step when told to. Steps the node cannot do yet (prone push, press a
-target, inspect) are refused when the mission is loaded, not half-way through it.
+Each step has a success check computed from the estimated state (distance walked, yaw turned,
+the marker's pose as the cameras see it, the eq. 12 force of the press) and a timeout
+(``timeout: s`` on the step, default twice its nominal time plus 5 s). A step that times out or
+fails fails and the mission's ``on_failure`` policy applies. The executor pauses when an operator
+takes the lease or leaves autonomous mode (the robot stands, the step's progress is kept) and
+resumes the same step when told to. A console that handed the robot over keeps *watching*
+(presence beats without the lease); when it goes silent for ``safety.link_timeout_s`` the
+mission's ``on_link_lost`` policy applies: ``stop`` (the default) aborts with a category 1 stop,
+``continue`` goes on, and is only accepted together with a geofence.
 """
 
 from __future__ import annotations
@@ -30,7 +39,7 @@ import numpy as np
 
 __all__ = ["Mission", "MissionExecutor", "MissionError", "load_mission"]
 
-STEP_KINDS = ("walk", "turn", "mu", "gait", "wait", "stand")
+STEP_KINDS = ("walk", "turn", "mu", "gait", "wait", "stand", "prone_push", "inspect", "approach", "press")
 
 
 class MissionError(ValueError):
@@ -54,6 +63,7 @@ class Mission:
     steps: tuple[Step, ...]
     on_failure: str = "abort"
     geofence: tuple[float, float, float, float] | None = None  # x_min, x_max, y_min, y_max (world)
+    on_link_lost: str = "stop"
 
 
 def _number(step: int, kind: str, args: dict, key: str, lo: float, hi: float, default=None) -> float:
@@ -80,6 +90,11 @@ def load_mission(text: str) -> Mission:
     policy = doc.get("on_failure", "abort")
     if policy not in ("abort", "skip"):
         raise MissionError(f"on_failure must be abort or skip, got '{policy}'")
+    link = doc.get("on_link_lost", "stop")
+    if link not in ("stop", "continue"):
+        raise MissionError(f"on_link_lost must be stop or continue, got '{link}'")
+    if link == "continue" and doc.get("geofence") is None:
+        raise MissionError("on_link_lost: continue needs a geofence")
     fence = doc.get("geofence")
     if fence is not None:
         if not isinstance(fence, dict) or set(fence) != {"x", "y"}:
@@ -104,16 +119,43 @@ def load_mission(text: str) -> Mission:
         if kind == "walk":
             d = _number(i, kind, args, "distance", -20.0, 20.0)
             v = _number(i, kind, args, "speed", 0.05, 0.6, 0.15)
+            direction = _number(i, kind, args, "direction", -180.0, 180.0, 0.0)
             nominal = abs(d) / v
-            args = {"distance": d, "speed": v}
+            args = {"distance": d, "speed": v, "direction": direction}
         elif kind == "turn":
             deg = _number(i, kind, args, "deg", -720.0, 720.0)
             rate = _number(i, kind, args, "rate", 0.1, 1.0, 0.3)
             nominal = math.radians(abs(deg)) / rate
             args = {"deg": deg, "rate": rate}
         elif kind == "mu":
-            args = {"value": _number(i, kind, args, "value", 0.05, 2.0)}
+            mu = _number(i, kind, args, "value", 0.05, 2.0)
+            omega = args.get("shift_omega")
+            args = {"value": mu}
+            if omega is not None:
+                args["shift_omega"] = _number(i, kind, {"shift_omega": omega}, "shift_omega", 1.0, 20.0)
             nominal = 0.0
+        elif kind == "prone_push":
+            strokes = _number(i, kind, args, "strokes", 1, 5, 1)
+            if strokes != int(strokes):
+                raise MissionError(f"step {i} (prone_push): 'strokes' must be a whole number")
+            args, nominal = {"strokes": int(strokes)}, 30.0 + 14.0 * strokes
+        elif kind == "inspect":
+            args, nominal = {}, 1.0
+        elif kind in ("approach", "press"):
+            marker = args.get("marker")
+            if not isinstance(marker, str) or not marker:
+                raise MissionError(f"step {i} ({kind}): 'marker' names the target (e.g. estop_button)")
+            if kind == "approach":
+                args = {
+                    "marker": marker,
+                    "standoff": _number(i, kind, args, "standoff", 0.3, 3.0),
+                    "lateral": _number(i, kind, args, "lateral", -1.0, 1.0, 0.0),
+                    "speed": _number(i, kind, args, "speed", 0.02, 0.3, 0.08),
+                }
+                nominal = 60.0  # its distance is only known when the marker is seen: timeout 125 s
+            else:
+                args = {"marker": marker, "depth": _number(i, kind, args, "depth", 0.0, 0.1, 0.04)}
+                nominal = 15.0
         elif kind == "gait":
             name = args.get("value", args.get("name"))
             if name not in ("stand", "static_walk", "trot"):
@@ -127,7 +169,7 @@ def load_mission(text: str) -> Mission:
         timeout = raw.get("timeout", 2.0 * nominal + 5.0)
         timeout = _number(i, kind, {"timeout": timeout}, "timeout", 0.1, 3600.0)
         steps.append(Step(kind, args, timeout))
-    return Mission(str(doc.get("name", "mission")), tuple(steps), policy, fence)
+    return Mission(str(doc.get("name", "mission")), tuple(steps), policy, fence, link)
 
 
 @dataclass
@@ -146,6 +188,10 @@ class MissionExecutor:
     _measured: float = 0.0
     _resuming: bool = False
     _started: bool = False
+    report: dict = field(default_factory=dict)  # what steps found (e.g. thermal_max_c), per step
+    _link_noted: bool = False
+    _press = None
+    _strokes0: int = 0
 
     @property
     def name(self) -> str:
@@ -197,38 +243,114 @@ class MissionExecutor:
                 self._on_start(node, s)
             self._resuming = False
         elapsed = now - self._t_start
-        done = False
+        done, failed = False, ""
         if s.kind == "walk":
-            walked = self._measured = self._progress + float(np.linalg.norm(q[0:2] - self._origin))
+            heading = self._yaw0 + math.radians(s.args["direction"])
+            line = np.array([math.cos(heading), math.sin(heading)])
+            off = q[0:2] - self._origin
+            walked = self._measured = self._progress + float(line @ off) * math.copysign(
+                1.0, s.args["distance"]
+            )
             done = walked >= abs(s.args["distance"])
-            self.velocity = np.array([math.copysign(s.args["speed"], s.args["distance"]), 0.0, 0.0])
+            drift = float(line[0] * off[1] - line[1] * off[0])  # left of the line [m]
+            v_W = math.copysign(s.args["speed"], s.args["distance"]) * line - np.clip(
+                drift, -0.05, 0.05
+            ) * np.array([-line[1], line[0]])
+            self.velocity = _base_velocity(v_W, yaw, self._yaw0)
         elif s.kind == "turn":
             turned = self._measured = self._progress + abs(_wrap(yaw - self._yaw0))
             done = turned >= math.radians(abs(s.args["deg"])) - 0.02
             self.velocity = np.array([0.0, 0.0, math.copysign(s.args["rate"], s.args["deg"])])
         elif s.kind == "wait":
             done = elapsed >= s.args["value"]
+        elif s.kind == "gait":
+            sched = node.planner.sched
+            done = sched.pending is None and sched.gait.name in (s.args["name"], "stand")
+        elif s.kind == "prone_push":
+            prone = node.prone
+            done = (
+                not prone.active
+                and not prone.pending
+                and prone.strokes_done >= self._strokes0 + s.args["strokes"]
+            )
+        elif s.kind == "inspect":
+            reading = node.thermal_reading()
+            self.report[f"step {self.index + 1} inspect"] = {"thermal_max_c": reading}
+            self.report["thermal_max_c"] = reading
+            done = math.isfinite(reading)
+            failed = "" if done else "no thermal image"
+        elif s.kind == "approach":
+            done, failed = self._approach(node, s, q, yaw)
+        elif s.kind == "press":
+            press = self._press
+            done = press.state == "done"
+            failed = f"press: {press.reason}" if press.state == "failed" else ""
+            self.report[f"step {self.index + 1} press"] = {
+                "pressed": press.pressed,
+                "peak_force_n": round(press.peak_force_n, 1),
+            }
         else:
             done = True
         if done:
             self.log.append(f"step {self.index + 1} {s.kind}: done in {elapsed:.2f} s")
             self._next()
-        elif elapsed > s.timeout_s:
-            self.log.append(f"step {self.index + 1} {s.kind}: timed out after {s.timeout_s:.1f} s")
+        elif failed or elapsed > s.timeout_s:
+            why = failed or f"timed out after {s.timeout_s:.1f} s"
+            self.log.append(f"step {self.index + 1} {s.kind}: {why}")
             if self.mission.on_failure == "abort":
                 self.state, self.velocity = "aborted", np.zeros(3)
             else:
                 self._next()
+
+    def link_lost(self, node, now: float) -> None:
+        """The console that watched the mission went silent: the mission's ``on_link_lost`` policy."""
+        if self.mission.on_link_lost == "continue":
+            if not self._link_noted:
+                self._link_noted = True
+                self.log.append("console link lost: continuing inside the geofence (on_link_lost: continue)")
+            return
+        self.state, self.velocity = "aborted", np.zeros(3)
+        self.log.append("console link lost: aborted, category 1 stop (on_link_lost: stop)")
+        node.safety.link_lost(now)
+
+    def _approach(self, node, s: Step, q: np.ndarray, yaw: float) -> tuple[bool, str]:
+        seen = node.perceive(s.args["marker"])
+        if seen is None:
+            self.velocity = np.zeros(3)
+            return False, f"marker '{s.args['marker']}' not in view"
+        face, axis = seen
+        want_yaw = math.atan2(axis[1], axis[0])  # facing the target
+        c, si = math.cos(want_yaw), math.sin(want_yaw)
+        goal = face[0:2] - s.args["standoff"] * np.array([c, si]) - s.args["lateral"] * np.array([-si, c])
+        err = goal - q[0:2]
+        yaw_err = _wrap(want_yaw - yaw)
+        if np.linalg.norm(err) < 0.015 and abs(yaw_err) < 0.03:
+            self.velocity = np.zeros(3)
+            return True, ""
+        v_W = err * 1.0
+        n = float(np.linalg.norm(v_W))
+        if n > s.args["speed"]:
+            v_W *= s.args["speed"] / n
+        self.velocity = _base_velocity(v_W, yaw, want_yaw)
+        return False, ""
 
     def _on_start(self, node, s: Step) -> None:
         from pronghorn.robot.node import make_gait
 
         if s.kind == "mu":
             node.planner.set(mu=s.args["value"])
-        elif s.kind == "gait":
+            if "shift_omega" in s.args:
+                node.planner.params.shift_omega = s.args["shift_omega"]
+        elif s.kind == "prone_push":
+            self._strokes0 = node.prone.strokes_done
+            node.prone.request(s.args["strokes"], stand_after=True)
+        elif s.kind == "press":
+            self._press = node.start_press(s.args["marker"], s.args["depth"])
+        elif s.kind == "gait":  # now if walking (at the next all-feet-down instant), else at the next walk
             node.walk_gait = s.args["name"]
-            if s.args["name"] == "stand":
-                node.planner.request_gait(make_gait("stand"))
+            sched = node.planner.sched
+            if s.args["name"] == "stand" or (sched.pending or sched.gait).name != "stand":
+                node.planner.request_gait(make_gait(s.args["name"]))
         elif s.kind == "stand":
             self.velocity = np.zeros(3)
 
@@ -238,6 +360,14 @@ class MissionExecutor:
         self._t_start, self._progress, self._measured = None, 0.0, 0.0
         if self.index >= len(self.mission.steps):
             self.state = "done"
+
+
+def _base_velocity(v_W: np.ndarray, yaw: float, yaw_ref: float) -> np.ndarray:
+    """(v_x, v_y, ω_z) in the base's yaw frame for a world velocity, steering the yaw to ``yaw_ref``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    vx, vy = c * v_W[0] + s * v_W[1], -s * v_W[0] + c * v_W[1]
+    wz = float(np.clip(1.5 * _wrap(yaw_ref - yaw), -0.3, 0.3))
+    return np.array([vx, vy, wz])
 
 
 def _yaw(q: np.ndarray) -> float:

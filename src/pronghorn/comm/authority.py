@@ -65,6 +65,7 @@ class CommandGate:
     holder: str = ""
     lease: str = ""
     last_heartbeat: float = -1e9
+    last_watch: float = -1e9  # a console's presence beat without the lease (``watch``)
     accepted: int = 0
     rejected: int = 0
     last_reason: str = ""
@@ -90,6 +91,12 @@ class CommandGate:
             return self._grant(cmd.client, now, "acquire")
         if op == "takeover":
             return self._grant(cmd.client, now, "takeover")
+        if op == "watch":  # presence of a console that watches a mission: no authority
+            if self.params.tokens and cmd.lease not in self.params.tokens:
+                return self._reject(f"watch by '{cmd.client}' refused: bad access token")
+            self.last_watch = now
+            self.accepted += 1
+            return True, ""
         if cmd.lease != self.lease or cmd.client != self.holder or not self.lease:
             return self._reject(f"{op} by '{cmd.client}' without the current lease")
         if op == "keepalive":
@@ -107,6 +114,10 @@ class CommandGate:
         if self.holder and self.holder != client:
             raise PermissionError(f"lease held by '{self.holder}'")
         return self._grant(client, now, "acquire")[1]
+
+    def operator_present(self, now: float) -> bool:
+        """A console is there: the lease holder's keepalives or a watcher's beats are fresh."""
+        return now - max(self.last_heartbeat, self.last_watch) <= self.params.lease_timeout_s
 
     def heartbeat_fresh(self, now: float) -> bool:
         """The lease holder's keepalives are fresh (the operator link is alive)."""

@@ -92,7 +92,8 @@ bool reset
 """,
     LEASE: _COMMAND_FIELDS
     + """\
-# acquire | keepalive | release | takeover (lease: the current one, for keepalive/release)
+# acquire | keepalive | release | takeover (lease: the current one, for keepalive/release) | watch
+# (a console watching a mission without the lease: presence only, lease: the access token)
 string op
 """,
     STATUS: """\
@@ -128,8 +129,8 @@ float64 thermal_max_c
 COMMANDS = {"velocity": VELOCITY, "mode": MODE, "action": ACTION, "estop": ESTOP, "lease": LEASE}
 MAX_MESSAGE_BYTES = 4096
 MODES = ("autonomous", "semi", "teleop")
-ACTIONS = ("gait", "mu", "base_height", "mission", "pause", "resume", "lie_down", "stand_up")
-LEASE_OPS = ("acquire", "keepalive", "release", "takeover")
+ACTIONS = ("gait", "mu", "base_height", "mission", "pause", "resume", "lie_down", "stand_up", "push", "press")
+LEASE_OPS = ("acquire", "keepalive", "release", "takeover", "watch")
 
 
 class MessageError(ValueError):

@@ -95,17 +95,20 @@ class ConsoleClient:
             self._keeper.start()
         return reply
 
-    def release(self) -> None:
-        """Give the lease back (and stop the keepalives)."""
-        self._quit.set()
-        if self._keeper is not None:
-            self._keeper.join(timeout=1.0)
-            self._keeper = None
-        if self.lease_id:
-            try:
-                self._lease("release", self.lease_id, 2.0)
-            finally:
-                self.lease_id = ""
+    def release(self, watch: bool = True) -> None:
+        """Give the lease back; keep *watching* (presence beats, no authority) unless ``watch`` is False.
+
+        A mission handed over this way goes on while the beats arrive, and applies its
+        ``on_link_lost`` policy when they stop.
+        """
+        if not watch:
+            self._quit.set()
+            if self._keeper is not None:
+                self._keeper.join(timeout=1.0)
+                self._keeper = None
+        lease, self.lease_id = self.lease_id, ""
+        if lease:
+            self._lease("release", lease, 2.0)
 
     def _lease(self, op: str, lease: str, timeout_s: float) -> str:
         data = encode_command("lease", self.name, lease, self._next(), time.time(), op=op)
@@ -119,9 +122,12 @@ class ConsoleClient:
         raise LeaseRefused(f"no reply from the robot on '{self.k['lease']}' within {timeout_s} s")
 
     def _keepalive(self) -> None:
-        while not self._quit.wait(0.2):  # 5 Hz
+        while not self._quit.wait(0.2):  # 5 Hz: keepalives with the lease, watch beats without
             try:
-                self._lease("keepalive", self.lease_id, 1.0)
+                if self.lease_id:
+                    self._lease("keepalive", self.lease_id, 1.0)
+                else:
+                    self._lease("watch", self.token, 1.0)
             except LeaseRefused:
                 pass  # the status shows who holds the lease
 
@@ -242,7 +248,7 @@ class ConsoleClient:
     def close(self) -> None:
         """Release the lease if held and leave the network."""
         try:
-            self.release()
+            self.release(watch=False)
         except LeaseRefused:
             pass
         self._session.close()

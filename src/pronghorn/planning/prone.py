@@ -22,7 +22,7 @@ import numpy as np
 
 from pronghorn.scenarios.base import min_jerk, quat_matrix, quat_xyzw, rot_exp, rot_log
 
-__all__ = ["ProneMode", "ProneParams", "ProneRefused"]
+__all__ = ["ProneMode", "ProneParams", "ProneRefused", "PushStroke"]
 
 LEGS = ("LF", "LH", "RF", "RH")
 FORE = ("LF", "RF")
@@ -100,7 +100,11 @@ class ProneMode:
         self.kin.compute(q, v)
         self.weight = float(np.asarray(self.kin.mass_matrix())[0, 0]) * 9.81  # m g, for the load ramps
         self._stand_p = q[0:3].copy()
-        self._stand_R = quat_matrix(q[3:7])
+        # level, at the stand's heading: a torso left rolled by the walk before (measured: 0.08 rad
+        # after a trot) put one prong on the ground and kept the other 1.7 cm above it
+        R0 = quat_matrix(q[3:7])
+        yaw = math.atan2(R0[1, 0], R0[0, 0])
+        self._stand_R = rot_exp(np.array([0.0, 0.0, yaw]))
         self._footholds = {leg: self._pos(leg) for leg in LEGS}
         R = rot_exp(np.array([0.0, self.params.pitch, 0.0])) @ self._stand_R
         # base height at which the prongs are clearance_m above the ground with the torso pitched
@@ -287,3 +291,61 @@ class ProneMode:
 
 _QID = np.array([0.0, 0.0, 0.0, 1.0])
 _Z6 = np.zeros(6)
+
+
+class PushStroke:
+    """One push of both fore legs while prone, in joint space (LF; RF mirrors HAA).
+
+    Over the top to the knees-in-front posture, down in front of the box, out to push it (the
+    feet reach ~0.97 m ahead of the base origin), hold, and back the same way: a box whose near
+    face is ~0.68 m ahead of the standing robot's base moves ~0.3 m. Call ``step`` each tick
+    while the mode is prone; it returns True once the stroke is over.
+    """
+
+    OVER = (0.30, 4.90, -2.28)
+    READY = (0.45, 5.60, -1.90)
+    PUSH = (0.35, 4.75, -0.10)
+    LEGS_T = (
+        ("over", 2.5),
+        ("ready", 1.5),
+        ("push", 3.0),
+        ("hold", 0.5),
+        ("ready", 2.0),
+        ("over", 1.5),
+        ("start", 2.5),
+    )
+    DURATION_S = sum(T for _, T in LEGS_T) + 0.3
+
+    def __init__(self, mode: ProneMode) -> None:
+        self.mode = mode
+        self._t0: float | None = None
+        self._start: dict[str, np.ndarray] = {}
+
+    def step(self, t: float) -> bool:
+        """Set the fore legs' references for time t; True when the stroke has ended."""
+        mode = self.mode
+        if self._t0 is None:
+            self._t0 = t
+            self._start = {f: mode.joint_targets[f][0].copy() for f in FORE}
+        e = t - self._t0
+        for f in FORE:
+            sign = 1.0 if f[0] == "L" else -1.0
+            pose = {
+                "start": self._start[f],
+                "over": np.array([sign * self.OVER[0], *self.OVER[1:]]),
+                "ready": np.array([sign * self.READY[0], *self.READY[1:]]),
+                "push": np.array([sign * self.PUSH[0], *self.PUSH[1:]]),
+            }
+            prev, s_ = self._start[f], e
+            target, vel, acc = prev, np.zeros(3), np.zeros(3)
+            for name, T in self.LEGS_T:
+                goal = prev if name == "hold" else pose[name]
+                if s_ <= T:
+                    a, da, dda = min_jerk(s_, 0.0, T)
+                    target, vel, acc = prev + a * (goal - prev), da * (goal - prev), dda * (goal - prev)
+                    break
+                s_ -= T
+                prev = goal
+                target, vel, acc = prev, np.zeros(3), np.zeros(3)
+            mode.set_fore_joints(f, target, vel, acc)
+        return e >= self.DURATION_S

@@ -36,7 +36,7 @@ from pronghorn.planning.gait import GAITS
 from pronghorn.planning.manipulation import ManipulationRefused
 from pronghorn.runner import build, build_params
 from pronghorn.safety import SafetyLayer, SafetyParams
-from pronghorn.scenarios.base import Context, quat_matrix
+from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
 from pronghorn.scenarios.walk import LEGS, Trot, Walk
 
 __all__ = ["RobotNode", "NodeConfig"]
@@ -58,6 +58,7 @@ class NodeConfig:
     gate: GateParams = field(default_factory=GateParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
     mode: str = "semi"
+    world: str = "flat"  # flat | orca (the industrial course, ``pronghorn.scenarios.orca``)
     # whether repeated deadline misses stop the robot; None: only when the node runs on wall time
     # (``pronghorn robot``). On simulated time the wall-clock duration of a tick says nothing about
     # the robot (measured: a CI build beside the in-process tests made them stop at random).
@@ -95,12 +96,37 @@ class _Operated(Walk):
 
     name = "operated"
 
-    def __init__(self, node: RobotNode) -> None:
+    def __init__(self, node: RobotNode, world: str = "flat") -> None:
         self.node = node
         self._gait = ""
+        self.world = None
+        if world == "orca":
+            from pronghorn.scenarios.orca import Course
+
+            self.world = Course()
+        elif world != "flat":
+            raise ValueError(f"unknown world '{world}' (valid: flat, orca)")
+
+    def default_params(self):
+        d = super().default_params()
+        if self.world is not None:
+            d.update(self.world.default_params())
+        return d
+
+    def scene(self, params):
+        return self.world.scene(params) if self.world is not None else super().scene(params)
 
     def duration(self, params):
         return 3600.0
+
+    def estimator_contacts(self) -> list[bool]:
+        """The feet the EKF may trust: those of whichever mode moves the legs now."""
+        node = self.node
+        if node.prone.active:
+            return node.prone.mode.estimator_contacts()
+        if node.teleop.active:
+            return node.teleop.mode.estimator_contacts()
+        return self.planner.estimator_contacts()
 
     def update(self, ctx: Context, t, q, v) -> None:
         gait = self.planner.sched.gait.name
@@ -174,6 +200,200 @@ class _Teleop:
         return self.mode.state != "stand"
 
 
+class _Prone:
+    """Lying on the prongs: lie down, push strokes with both fore legs, stand up (``ProneMode``)."""
+
+    def __init__(self, node: RobotNode) -> None:
+        from pronghorn.planning.prone import ProneMode
+
+        ctx = node.ctx
+        self.mode = ProneMode(ctx.robot, ctx.ctrl, ctx.kin, node.planner.tasks)
+        self.strokes_left = 0
+        self.stand_after = False  # stand up once the strokes are done
+        self._stroke = None
+        self.pending = False  # lie down once standing still
+        self.strokes_done = 0
+        self.refusal = ""
+        self.failed = ""  # why the last request ended without its strokes
+        self._lay = False
+
+    @property
+    def active(self) -> bool:
+        return self.mode.state != "stand"
+
+    def request(self, strokes: int, stand_after: bool) -> None:
+        """Lie down (when standing still), push ``strokes`` times, then stand up if asked."""
+        self.pending = not self.active
+        self.strokes_left += strokes
+        self.stand_after = stand_after
+
+    def update(self, node: RobotNode, t: float, q: np.ndarray, v: np.ndarray) -> bool:
+        """Run the prone mode this tick; False when the planner has the robot."""
+        from pronghorn.planning.prone import ProneRefused, PushStroke
+
+        if self.pending and not self.active:
+            if node.safety.stopped:
+                self.pending = False
+            elif node._standing_still(v):
+                try:
+                    self.mode.lie_down(t, q, v, list(LEGS))
+                    self.pending, self.refusal, self.failed, self._lay = False, "", "", False
+                except ProneRefused as why:  # retried each tick; the reason is reported
+                    if str(why) != self.refusal:
+                        self.refusal = str(why)
+                        node.warnings.append(self.refusal)
+            else:
+                node.planner.request_gait(GAITS["stand"]())
+        if not self.active:
+            return False
+        mode = self.mode
+        mode.update(t, 1.0 / node.ctx.control_rate, q, v)
+        self._lay = self._lay or mode.state == "prone"
+        if mode.state == "rise" and not self._lay and self.strokes_left:
+            self.failed, self.strokes_left = "the prongs never touched the ground: stood up again", 0
+        if mode.state == "prone":
+            if node.safety.stopped:
+                self.strokes_left, self._stroke, self.stand_after = 0, None, True
+            if self._stroke is not None or self.strokes_left > 0:
+                self._stroke = self._stroke or PushStroke(mode)
+                if self._stroke.step(t):
+                    self._stroke, self.strokes_left = None, self.strokes_left - 1
+                    self.strokes_done += 1
+            elif self.stand_after:
+                mode.stand_up()
+                self.stand_after = False
+        if not self.active:  # standing again: the planner takes over
+            node.planner.request_gait(GAITS["stand"]())
+        return True
+
+
+class _Press:
+    """Press a target seen by the cameras (a marker) with the LF foot, on three legs.
+
+    The foot goes on straight min-jerk lines: to 5 cm in front of the target, in along the
+    target's axis ``depth`` beyond its face, holds until the eq. 12 force along the axis has been
+    over ``force_n`` for 0.2 s (or ``hold_s``), and back the same way; then the foot is put down.
+    """
+
+    RADIUS = 0.03  # the foot sphere [m]
+
+    def __init__(self, node: RobotNode, marker: str, depth: float = 0.04, force_n: float = 15.0) -> None:
+        self.node, self.marker, self.depth, self.force_n = node, marker, depth, force_n
+        self.state = "waiting"  # waiting | lifting | pressing | returning | done | failed
+        self.pressed = False
+        self.peak_force_n = 0.0
+        self.reason = ""
+        self._t_still = None
+        self._plan = None
+
+    @property
+    def mode(self):
+        return self.node.teleop.mode
+
+    def update(self, t: float, q: np.ndarray, v: np.ndarray) -> bool:
+        """Run the press this tick; False when the planner has the robot."""
+        node, mode = self.node, self.mode
+        if self.state == "waiting":
+            if node.safety.stopped:
+                self.state, self.reason = "failed", "stopped"
+                return False
+            if not node._standing_still(v):
+                node.planner.request_gait(GAITS["stand"]())
+                self._t_still = None
+                return False
+            self._t_still = t if self._t_still is None else self._t_still
+            if t - self._t_still < 0.8:  # settle on four feet first
+                return False
+            try:
+                mode.start(t, q, v, list(LEGS))
+                self.state = "lifting"
+            except ManipulationRefused as why:
+                self.reason = str(why)
+                return False
+        if self.state in ("done", "failed"):
+            return False
+        mode.update(t, 1.0 / node.ctx.control_rate, q, v)
+        if node.safety.stopped and not mode._stop_requested:
+            mode.stop()
+        if mode.state == "manipulate" and self.state == "lifting":
+            self._plan = self._make_plan(t, q)
+            if self._plan is None:
+                self.state, self.reason = "returning", f"marker '{self.marker}' not in view"
+                mode.stop()
+            else:
+                self.state = "pressing"
+        if mode.state == "manipulate" and self.state == "pressing":
+            self._follow(t)
+        if mode.state == "stand" and self.state in ("pressing", "returning", "lifting"):
+            self.state = "done" if self.pressed else "failed"
+            self.reason = self.reason or ("" if self.pressed else "no press force felt")
+            node.planner.request_gait(GAITS["stand"]())
+        return True
+
+    def _make_plan(self, t: float, q: np.ndarray):
+        seen = self.node.perceive(self.marker)
+        if seen is None:
+            return None
+        face, axis = seen
+        touch = face - axis * self.RADIUS  # the sphere's centre touching the target's face
+        start = self.mode.target_p.copy()
+        front = touch - axis * 0.05
+        press = touch + axis * self.depth
+        return dict(
+            phase="in",
+            t0=t,
+            axis=axis,
+            press=press,
+            over=None,
+            legs={
+                "in": [(2.0, start, front), (0.3, front, front), (1.5, front, press)],
+                "back": [(1.2, press, front), (0.3, front, front), (2.0, front, start), (0.3, start, start)],
+            },
+        )
+
+    def _follow(self, t: float) -> None:
+        plan, mode = self._plan, self.mode
+        # eq. 12 is the force on the foot: the target pushes back against the axis
+        raw = -float(np.dot(mode.force_estimate(), plan["axis"]))
+        # eq. 12 is noisy sample by sample (the estop scenario measured 50-70 % at the press):
+        # the press is judged on the estimate low-passed over 0.1 s
+        plan["f"] = f = plan.get("f", 0.0) + (raw - plan.get("f", 0.0)) / (0.1 * self.node.ctx.control_rate)
+        self.peak_force_n = max(self.peak_force_n, f)
+        s = t - plan["t0"]
+        if plan["phase"] == "hold":  # held in until the force says it is pressed (or hold_s)
+            target = plan["press"]
+            if f >= self.force_n:
+                plan["over"] = t if plan["over"] is None else plan["over"]
+                self.pressed = self.pressed or t - plan["over"] >= 0.2
+            else:
+                plan["over"] = None
+            if self.pressed or s >= 2.5:
+                plan["phase"], plan["t0"] = "back", t
+        else:
+            target, finished = _along(plan["legs"][plan["phase"]], s)
+            if finished and plan["phase"] == "in":
+                plan["phase"], plan["t0"] = "hold", t
+            elif finished:
+                mode.stop()
+                self.state = "returning"
+        try:
+            mode.set_target(target, mode.target_R)
+        except ValueError as why:
+            self.reason = str(why)
+            mode.stop()
+            self.state = "returning"
+
+
+def _along(legs, s: float) -> tuple[np.ndarray, bool]:
+    """The point at time s along min-jerk straight lines [(duration, from, to), ...]; and if past them."""
+    for duration, a, b in legs:
+        if s <= duration:
+            x, _, _ = min_jerk(s, 0.0, duration)
+            return a + x * (b - a), False
+        s -= duration
+    return legs[-1][2], True
+
+
 class RobotNode:
     """One simulated robot under operator and safety control (see the module docstring)."""
 
@@ -181,7 +401,7 @@ class RobotNode:
         self.cfg = cfg = cfg or NodeConfig()
         if cfg.mode not in ("semi", "autonomous", "teleop"):
             raise ValueError(f"unknown mode '{cfg.mode}'")
-        self.behaviour = _Operated(self)
+        self.behaviour = _Operated(self, cfg.world)
         params = build_params(self.behaviour, cfg.overrides)
         np.random.seed(cfg.seed)
         self.ctx, self._n_sub = build(self.behaviour, params, cfg.robot, cfg.control_rate)
@@ -216,7 +436,13 @@ class RobotNode:
         self.last_tick_s = 0.0
         self.mission = None  # an autonomy.MissionExecutor in autonomous mode
         self.teleop = _Teleop(self)
+        self.prone = _Prone(self)
+        self.press: _Press | None = None  # an autonomous press (action or mission step)
+        self._watched = False  # a console has held the lease or watched: its link can be lost
+        self._rng = np.random.default_rng(cfg.seed + 7)
         self.thermal_max_c = float("nan")  # set by the cameras (pronghorn.sim.cameras)
+        self.thermal_stamp = -np.inf  # ... at this time (the node's clock)
+        self._inspector = None  # cameras rendered on demand when no camera thread runs
         self.estimated_q = self.ctx.sim.state()[0]
         # fault injection for the safety tests: torque_scale multiplies the controller's output
         # (a gain bug), stall_s sleeps inside the tick (a stuck computation)
@@ -276,6 +502,10 @@ class RobotNode:
         # the operator's keepalives stopped, or its lease expired (a mission runs without one)
         if self.mode != "autonomous" and self._had_operator and not self.gate.heartbeat_fresh(now):
             self.safety.link_lost(now)
+        # a mission that a console watched: its policy says whether it goes on without one
+        running = self.mission is not None and self.mission.state == "running"
+        if self.mode == "autonomous" and running and self._watched and not self.gate.operator_present(now):
+            self.mission.link_lost(self, now)
         if self.mission is not None and self.mode == "autonomous" and not self.safety.stopped:
             self.mission.step(self, now)
         state = self.safety.phase(now)
@@ -290,7 +520,7 @@ class RobotNode:
         q, v = self.source.read()
         self.estimated_q = q
         t = sim.time
-        if not self._teleop_tick(t, q, v):
+        if not (self.prone.update(self, t, q, v) or self._press_tick(t, q, v) or self._teleop_tick(t, q, v)):
             self.behaviour.update(ctx, t, q, v)
         status = ctx.ctrl.compute(q, v)
         # a failed QP runs its fallback torque (this tick's, never a stale one); a run of them
@@ -309,8 +539,8 @@ class RobotNode:
         R = quat_matrix(q[3:7])
         # estimated (a robot has no ground truth): the IMU-driven orientation, and the base's height
         # over its feet from the leg kinematics (the EKF's own height drifts when feet slide)
-        feet = [ctx.kin.frame_pose(leg)[0][2] for leg in LEGS]
-        self._height_now = float(q[2] - np.mean(feet))
+        support = [ctx.kin.frame_pose(name)[0][2] for name in self._support()]
+        self._height_now = float(q[2] - np.mean(support))
         self.safety.check_fall(now, R, self._height_now)
         tau = self.faults["torque_scale"] * np.asarray(ctx.ctrl.tau)
         tau = self.safety.filter(tau, q_true[7:], v_true[6:])
@@ -349,6 +579,7 @@ class RobotNode:
         """Apply one decoded command (also the in-process API)."""
         if cmd.kind == "lease":
             ok, why = self.gate.lease_request(cmd, now)
+            self._watched = self._watched or ok
             if ok and cmd.op in ("acquire", "takeover"):
                 self._had_operator = True
                 self.teleop.device.reset()  # a new operator session numbers its samples afresh
@@ -412,6 +643,14 @@ class RobotNode:
                 self._base_height0 = cmd.value
             elif cmd.name == "mission":
                 self.start_mission(cmd.argument)
+            elif cmd.name == "lie_down":
+                self.prone.request(0, stand_after=False)
+            elif cmd.name == "stand_up":
+                self.prone.stand_after = True
+            elif cmd.name == "push":  # lie down if needed, push with both fore legs, stay down
+                self.prone.request(max(1, int(round(cmd.value))), stand_after=False)
+            elif cmd.name == "press":  # the target at a marker the cameras see
+                self.start_press(cmd.argument or "estop_button")
             else:
                 self.ignored += 1
                 return False, f"action '{cmd.name}' not available yet"
@@ -428,18 +667,118 @@ class RobotNode:
         """
         from importlib.resources import files
 
-        from pronghorn.autonomy.mission import MissionExecutor, load_mission
-
         shipped = files("pronghorn").joinpath("missions", f"{name}.yaml")
         text = shipped.read_text() if shipped.is_file() else Path(name).read_text()
+        self.load_mission(text)
+
+    def load_mission(self, text: str) -> None:
+        """Load a mission from its YAML text (MissionError when it is not valid)."""
+        from pronghorn.autonomy.mission import MissionExecutor, load_mission
+
         self.mission = MissionExecutor(load_mission(text))
         if self.mode != "autonomous":
             self.mission.pause(f"mode {self.mode}")
+
+    def start_press(self, marker: str, depth: float = 0.04) -> _Press:
+        """Press the target at ``marker`` with the LF foot (ValueError when busy or unknown)."""
+        if self.prone.active or self.teleop.active:
+            raise ValueError("busy: prone or manipulating already")
+        if marker not in self.markers():
+            raise ValueError(
+                f"unknown marker '{marker}' (in this world: {', '.join(self.markers()) or 'none'})"
+            )
+        self.press = _Press(self, marker, depth)
+        return self.press
+
+    def markers(self) -> list[str]:
+        """The targets a (simulated) marker detector can find in this world."""
+        w = self.behaviour.world
+        return list(w.markers) if w is not None else []
+
+    def perceive(self, marker: str, max_range_m: float = 6.0, noise_m: float = 0.002):
+        """A marker's face point and axis in the estimated world frame, as the cameras would see it.
+
+        Simulated perception: the marker's true pose relative to the true base, with Gaussian
+        position noise (``noise_m`` plus 0.5 % of the range), put into the estimated frame (a
+        robot knows its targets relative to itself, not in the world). None when it is behind
+        the robot or out of range.
+        """
+        sim = self.ctx.sim
+        m, d = sim.model, sim.data
+        body = m.body(marker).id
+        q_true, _ = sim.state()
+        R_true = quat_matrix(q_true[3:7])
+        R_body = d.xmat[body].reshape(3, 3)
+        face_W = d.xpos[body] + R_body @ np.asarray(self.behaviour.world.marker_face(marker))
+        rel = R_true.T @ (face_W - q_true[0:3])
+        if rel[0] <= 0.0 or np.linalg.norm(rel) > max_range_m:
+            return None
+        rel = rel + self._rng.normal(0.0, noise_m + 0.005 * float(np.linalg.norm(rel)), 3)
+        q = self.estimated_q
+        R_est = quat_matrix(q[3:7])
+        axis = R_est @ (R_true.T @ (R_body @ np.array([1.0, 0.0, 0.0])))
+        return q[0:3] + R_est @ rel, axis / np.linalg.norm(axis)
+
+    def camera_params(self):
+        """The cameras' settings for this world (its hot component's temperature)."""
+        from pronghorn.sim.cameras import CameraParams
+
+        w = self.behaviour.world
+        return w.camera_params(self.ctx.params) if w is not None else CameraParams()
+
+    def thermal_reading(self) -> float:
+        """The thermal image's maximum now [°C]: the camera thread's (≤ 1 s old), else rendered here.
+
+        Without a camera thread (a run on simulated time) one frame is rendered in the calling
+        tick: an inspection pauses the robot standing, so its tick's duration does not matter.
+        """
+        if self.clock() - self.thermal_stamp <= 1.0:
+            return self.thermal_max_c
+        try:
+            if self._inspector is None:
+                from pronghorn.sim.cameras import Cameras
+
+                self._inspector = Cameras(self.ctx.sim, self.camera_params(), seed=self.cfg.seed)
+            _, _, temp = self._inspector.render(self.ctx.sim.data.qpos)
+        except Exception as err:  # no OpenGL here: the inspection fails with the reason
+            self.warnings.append(f"thermal camera: {err}")
+            return float("nan")
+        self.thermal_max_c, self.thermal_stamp = float(np.max(temp)), self.clock()
+        return self.thermal_max_c
+
+    def _support(self) -> list[str]:
+        """The contact points the robot stands (or lies) on now: the fall check's ground."""
+        if self.prone.active:
+            return list(self.prone.mode.contacts)
+        if self.teleop.active:
+            return list(self.teleop.mode.feet_down())
+        down = [leg for leg in LEGS if self.planner.stance[leg]]
+        return down or list(LEGS)
+
+    def _standing_still(self, v: np.ndarray) -> bool:
+        sched = self.planner.sched
+        return (
+            sched.gait.name == "stand"
+            and sched.pending is None
+            and all(self.planner.stance.values())
+            and float(np.linalg.norm(v[0:3])) < 0.05
+        )
+
+    def _press_tick(self, t: float, q: np.ndarray, v: np.ndarray) -> bool:
+        press = self.press
+        if press is None or press.state in ("done", "failed"):
+            return False
+        if self.mode == "teleop" and press.state == "waiting":
+            press.state, press.reason = "failed", "cancelled: teleop"
+            return False
+        return press.update(t, q, v)
 
     def _switch(self, mode: str) -> None:
         if mode == self.mode:
             return
         self._vel_until = -np.inf  # the velocity ramps to zero through the planner
+        if self.press is not None and self.press.state not in ("waiting", "done", "failed"):
+            self.press.mode.stop()  # the foot goes back down; the new mode starts from a stand
         if self.mission is not None and mode == "autonomous":
             self.mission.resume("autonomous")
         elif self.mission is not None:

@@ -80,7 +80,9 @@ class RobotServer:
             self._cam_pub = {
                 name: self._session.declare_publisher(self.k[f"camera/{name}"]) for name in ("rgb", "thermal")
             }
-            self.cameras = Cameras(node.ctx.sim, publish=self._publish_frame, seed=node.cfg.seed)
+            self.cameras = Cameras(
+                node.ctx.sim, node.camera_params(), publish=self._publish_frame, seed=node.cfg.seed
+            )
             self.cameras.start()
 
     def _on(self, kind: str):
@@ -165,6 +167,7 @@ class RobotServer:
         ts = typestore()
         T = ts.types
         self.node.thermal_max_c = thermal_max_c
+        self.node.thermal_stamp = self.node.clock()
         for name, data in (("rgb", rgb_png), ("thermal", thermal_png)):
             stamp = self.node.clock()
             msg = T[COMPRESSED](

@@ -8,6 +8,7 @@ from pronghorn.scenarios.base import Scenario
 def _registry() -> dict[str, type[Scenario]]:
     from pronghorn.scenarios.circle import Circle
     from pronghorn.scenarios.estop import EStop
+    from pronghorn.scenarios.orca import Orca
     from pronghorn.scenarios.prong import Prong, Prong2
     from pronghorn.scenarios.push_box import PushBox
     from pronghorn.scenarios.stand import Stand
@@ -16,7 +17,8 @@ def _registry() -> dict[str, type[Scenario]]:
     from pronghorn.scenarios.walk import Trot, Walk
 
     return {
-        s.name: s for s in (Stand, Circle, Prong, Prong2, Walk, Trot, Slope, Bridge, Haptic, EStop, PushBox)
+        s.name: s
+        for s in (Stand, Circle, Prong, Prong2, Walk, Trot, Slope, Bridge, Haptic, EStop, PushBox, Orca)
     }
 
 

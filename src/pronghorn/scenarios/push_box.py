@@ -20,8 +20,8 @@ import mujoco
 import numpy as np
 
 from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
-from pronghorn.planning.prone import FORE, LEGS, PRONGS, ProneMode, ProneParams, ProneRefused
-from pronghorn.scenarios.base import Context, min_jerk
+from pronghorn.planning.prone import LEGS, PRONGS, ProneMode, ProneParams, ProneRefused, PushStroke
+from pronghorn.scenarios.base import Context
 from pronghorn.scenarios.common import hold_stand, standing_state
 from pronghorn.scenarios.walk import EstimatedScenario
 from pronghorn.sim.world import flat_ground
@@ -46,7 +46,7 @@ class PushBox(EstimatedScenario):
 
     def duration(self, params):
         p = ProneParams()
-        stroke = sum(T for _, T in PushBox.LEGS_T) + 0.5
+        stroke = PushStroke.DURATION_S + 0.2
         down = 1.0 + p.lower_s + 2.5 + p.load_s  # until prone (the last descent is by contact)
         up = p.place_s + 3.0 + p.load_s + p.rise_s + 2.0  # until standing again
         return down + int(params["push_box.strokes"]) * stroke + up
@@ -109,7 +109,7 @@ class PushBox(EstimatedScenario):
         self._box0 = ctx.sim.data.qpos[self._box_q : self._box_q + 3].copy()
         self._phase_seen: set[str] = set()
         self._strokes_done = 0
-        self._t_stroke = None
+        self._stroke = None
         self._asked_up = False
         self.refusal = ""
         self._last_tau = None
@@ -117,52 +117,6 @@ class PushBox(EstimatedScenario):
 
     def estimator_contacts(self):
         return self.mode.estimator_contacts()
-
-    # fore-leg joint waypoints (LF; RF mirrors HAA): over the top to the knee-in-front posture, to
-    # the front of the box at 0.37 m, push out to 0.955 m, and back the same way (joint space: the
-    # over-the-top swing passes a singular leg)
-    OVER = (0.30, 4.90, -2.28)
-    READY = (0.45, 5.60, -1.90)
-    PUSH = (0.35, 4.75, -0.10)
-    LEGS_T = (
-        ("over", 2.5),
-        ("ready", 1.5),
-        ("push", 3.0),
-        ("hold", 0.5),
-        ("ready", 2.0),
-        ("over", 1.5),
-        ("start", 2.5),
-    )
-
-    def _stroke(self, ctx: Context, t: float, q) -> None:
-        mode = self.mode
-        if self._t_stroke is None:
-            self._t_stroke = t
-            self._start = {f: mode.joint_targets[f][0].copy() for f in FORE}
-        e = t - self._t_stroke
-        for f in FORE:
-            sign = 1.0 if f[0] == "L" else -1.0
-            pose = {
-                "start": self._start[f],
-                "over": np.array([sign * self.OVER[0], *self.OVER[1:]]),
-                "ready": np.array([sign * self.READY[0], *self.READY[1:]]),
-                "push": np.array([sign * self.PUSH[0], *self.PUSH[1:]]),
-            }
-            prev, s_ = self._start[f], e
-            target, vel, acc = prev, np.zeros(3), np.zeros(3)
-            for name, T in self.LEGS_T:
-                goal = prev if name == "hold" else pose[name]
-                if s_ <= T:
-                    a, da, dda = min_jerk(s_, 0.0, T)
-                    target, vel, acc = prev + a * (goal - prev), da * (goal - prev), dda * (goal - prev)
-                    break
-                s_ -= T
-                prev = goal
-                target, vel, acc = prev, np.zeros(3), np.zeros(3)
-            mode.set_fore_joints(f, target, vel, acc)
-        if e >= sum(T for _, T in self.LEGS_T) + 0.3:
-            self._strokes_done += 1
-            self._t_stroke = None
 
     def update(self, ctx: Context, t, q, v) -> None:
         p = ctx.params
@@ -177,7 +131,10 @@ class PushBox(EstimatedScenario):
         self._phase_seen.add(mode.state)
         if mode.state == "prone":
             if self._strokes_done < int(p["push_box.strokes"]):
-                self._stroke(ctx, t, q)
+                self._stroke = self._stroke or PushStroke(mode)
+                if self._stroke.step(t):
+                    self._strokes_done += 1
+                    self._stroke = None
             elif not self._asked_up:
                 mode.stand_up()
                 self._asked_up = True

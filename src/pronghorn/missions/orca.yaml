@@ -1,0 +1,26 @@
+# The ORCA course (pronghorn.scenarios.orca), written by course_mission() for its parameters.
+# (*) the paper's robot trotted there; after a trot the feet stand off their nominal places and
+# a fore foot slid when it was put down after the push (measured: the torso yawed 13°), so the
+# approach is a static walk.
+name: orca
+on_failure: abort
+on_link_lost: stop
+steps:
+  - gait: static_walk                        # to the side of the box (*)
+  - walk: {distance: 0.600, speed: 0.15}
+  - gait: stand
+  - prone_push: {strokes: 1}               # lie on the prongs, push the box out of the way
+  - gait: trot
+  - turn: {deg: 90, rate: 0.5}              # to the corridor
+  - gait: static_walk
+  - walk: {distance: 0.580, speed: 0.08, direction: -90}   # onto its centre line
+  - walk: {distance: 3.110, speed: 0.1}   # up the slope onto the platform
+  - gait: trot
+  - turn: {deg: -90, rate: 0.5}             # in place at a trot
+  - gait: static_walk
+  - mu: {value: 0.20, shift_omega: 4.0}   # before the ice
+  - approach: {marker: estop_button, standoff: 0.850, lateral: 0.250, speed: 0.1}
+  - inspect: {}                             # the electrical box's hot component
+  - approach: {marker: estop_button, standoff: 0.720, lateral: 0.250}
+  - press: {marker: estop_button}           # on three legs, with the left-fore foot
+  - stand: {}

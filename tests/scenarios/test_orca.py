@@ -1,0 +1,102 @@
+"""The ORCA course: its geometry, its stage detection, its mission, and a shortened run."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from importlib.resources import files
+
+import numpy as np
+import pytest
+
+from pronghorn.runner import RunConfig, build_params, run
+from pronghorn.scenarios.orca import STAGES, Course, Orca, StageTracker, course_mission, layout
+
+ROBOT_WIDTH = 0.56  # ANYmal C, across its feet [m]
+
+
+def _params(**over):
+    return build_params(Orca(), [(f"orca.{k}", str(v)) for k, v in over.items()])
+
+
+def test_the_box_blocks_the_corridor_and_a_push_of_0_3_m_clears_it():
+    g = layout(_params())
+    lo = g["corridor_x"] - g["corridor_half_width"]
+    box_near = g["box_centre"][0] - g["box_x"] / 2
+    assert box_near - lo < ROBOT_WIDTH  # what the box leaves of the corridor is too narrow
+    assert box_near + 0.3 > g["corridor_x"] + g["corridor_half_width"]  # push_box moves it 0.306 m
+
+
+def test_the_shipped_mission_is_the_default_course_s():
+    shipped = files("pronghorn").joinpath("missions", "orca.yaml").read_text()
+    assert shipped == course_mission(_params())
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("slope_deg", 40), ("turn_deg", 45), ("box_mass", 0.1), ("bridge_friction", 0), ("button_height", 0.9)],
+)
+def test_impossible_course_parameters_are_refused(key, value):
+    with pytest.raises(ValueError, match=key):
+        layout(_params(**{key: value}))
+
+
+def test_stages_follow_the_simulation():
+    from pronghorn.robot.node import NodeConfig, RobotNode
+
+    node = RobotNode(NodeConfig(world="orca"))
+    sim = node.ctx.sim
+    tracker = StageTracker(sim, node.ctx.params, node.ctx.robot)
+    tracker.update(0.0)
+    assert not any(v is not None for v in tracker.times.values())
+    m = sim.model
+    box = m.jnt_qposadr[m.joint("box").id]
+    sim.data.qpos[box] += 0.4  # pushed 0.4 m along x: out of the corridor
+    button = m.jnt_qposadr[m.joint("estop_button").id]
+    sim.data.qpos[button] = 0.011  # in past its 10 mm latch
+    tracker.update(1.0)
+    assert tracker.times["box_cleared"] == 1.0 and tracker.times["button_pressed"] == 1.0
+    assert tracker.times["slope_climbed"] is None  # the robot is still at the start
+
+
+def test_the_electrical_box_is_hot_on_the_thermal_camera():
+    from pronghorn.robot.node import NodeConfig, RobotNode
+
+    node = RobotNode(NodeConfig(world="orca"))
+    assert node.camera_params().hot_c == 85.0
+    assert "hot_breaker" in [node.ctx.sim.model.geom(i).name for i in range(node.ctx.sim.model.ngeom)]
+    assert Course().markers == ("estop_button",)
+
+
+SHORT = [
+    ("orca.slope_length", "0.6"),
+    ("orca.bridge_length", "0.8"),
+    ("orca.deck_length", "1.5"),
+]
+
+
+def test_a_shortened_course_completes_all_five_stages(tmp_path):
+    res = run(RunConfig(scenario="orca", overrides=SHORT, seed=1))
+    doc = res.document
+    m = doc["metrics"]
+    assert m["stages"] == dict.fromkeys(STAGES, True), m["mission_log"]
+    times = [m["stage_times_s"][s] for s in STAGES]
+    assert times == sorted(times)  # in the course's order
+    assert doc["success"] and not doc["fell"] and m["qp_failures"] == 0
+    assert m["thermal_max_c"] > 80.0  # the hot breaker (85 °C) seen by the inspection
+    assert m["press"]["pressed"] and m["max_button_travel_m"] >= 0.010
+    assert np.isfinite(doc["timing"]["real_time_factor"])
+
+
+def test_the_cli_refuses_a_bad_course_parameter_with_one_line():
+    out = subprocess.run(
+        [sys.executable, "-m", "pronghorn.cli", "run", "orca", "--set", "orca.turn_deg=45"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines()[-1].startswith("pronghorn: error:") and "turn_deg" in out.stderr
+    assert "Traceback" not in out.stderr
+    json.dumps(out.stderr)  # printable
