@@ -53,6 +53,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     rb.add_argument("--mode", choices=["semi", "autonomous", "teleop"], default="semi", help="starting mode")
     rb.add_argument(
+        "--stages",
+        metavar="FILE.json",
+        help="with --world orca: write the course's stages (from the simulation) at exit",
+    )
+    rb.add_argument(
         "--mission",
         default=None,
         help="load a mission: a shipped name, a YAML file, or 'orca' (the course's)",
@@ -193,6 +198,10 @@ def _cmd_robot(args) -> int:
     overrides = _overrides(args.set)
     if overrides is None:
         return 2
+    # the control loop shares the interpreter with the Zenoh callbacks: at Python's default 5 ms
+    # GIL switch interval a callback could hold the tick past its 2.5 ms deadline (measured: 1229
+    # misses in a driven course run, and a deadline stop)
+    sys.setswitchinterval(0.0005)
     try:
         cfg = NodeConfig(
             robot=args.robot,
@@ -209,6 +218,14 @@ def _cmd_robot(args) -> int:
             node.load_mission(course_mission(node.ctx.params))
         elif args.mission:
             node.start_mission(args.mission)
+        tracker = None
+        if args.stages:
+            if args.world != "orca":
+                raise ValueError("--stages needs --world orca")
+            from pronghorn.scenarios.orca import StageTracker
+
+            tracker = StageTracker(node.ctx.sim, node.ctx.params, node.ctx.robot)
+            node.after_tick = tracker.update
         prefix = args.prefix or f"pronghorn/{args.robot}"
         recorder = None
         if args.record:
@@ -237,6 +254,23 @@ def _cmd_robot(args) -> int:
         if recorder is not None:
             recorder.close()
             print(f"pronghorn robot: recorded {args.record}", flush=True)
+        if tracker is not None:
+            import json
+
+            doc = {
+                "stages": {k: v is not None for k, v in tracker.times.items()},
+                "stage_times_s": tracker.times,
+                "max_button_travel_m": tracker.button_max_m,
+                "safety": node.safety.state,
+                "qp_failures": node.qp_failures,
+                "sim_time_s": node.ctx.sim.time,
+                "safety_events": [f"{e.time:.2f}: {e.what}" for e in node.safety.events],
+                "deadline_misses": node.safety.deadline_misses,
+                "box_xyz": [round(float(c), 3) for c in tracker.box_position()],
+            }
+            with open(args.stages, "w") as f:
+                json.dump(doc, f, indent=1)
+            print(f"pronghorn robot: stages in {args.stages}", flush=True)
     return 0
 
 

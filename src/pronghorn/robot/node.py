@@ -454,6 +454,9 @@ class RobotNode:
         # the receiving thread; an exception it raises is counted in hook_errors, never propagated
         self.on_received = None
         self.hook_errors = 0
+        # called with the simulated time after each tick (e.g. the course's stage tracker); its
+        # exceptions are counted in hook_errors, never propagated
+        self.after_tick = None
 
     # ---------------------------------------------------------------- input (any thread)
     def _received(self, kind: str, payload: bytes) -> None:
@@ -551,6 +554,11 @@ class RobotNode:
         sim.step(self._n_sub)
         self.behaviour.observe(ctx, sim.time)
         self.ticks += 1
+        if self.after_tick is not None:
+            try:
+                self.after_tick(sim.time)
+            except Exception:
+                self.hook_errors += 1
 
     # ---------------------------------------------------------------- commands
     def _drain(self, now: float) -> None:

@@ -28,16 +28,14 @@ failure; device force within its limit; back to a stand.
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 
 from pronghorn import _core
 from pronghorn.haptics import MappingParams, ScriptedDevice
-from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
 from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
 from pronghorn.scenarios.teleop import FOOT, TeleopLink, axes_mask, force_errors, force_plots
-from pronghorn.scenarios.terrain import _box
+from pronghorn.scenarios.terrain import _box, estop_button
 from pronghorn.scenarios.walk import Walk
 from pronghorn.sim.world import flat_ground
 
@@ -96,31 +94,7 @@ class EStop(Walk):
             _box(
                 spec, "panel", (x_face + 0.05, 0.1, 0.5), (0.05, 0.5, 0.5), friction, rgba=(0.75, 0.7, 0.2, 1)
             )
-            body = spec.worldbody.add_body(
-                name="estop_button", pos=[x_face, BUTTON_Y, h], mass=0.05, inertia=[2e-5, 2e-5, 2e-5]
-            )
-            body.explicitinertial = True
-            body.ipos = [0.0, 0.0, 0.0]  # (add_body copies pos into the centre of mass offset)
-            body.add_joint(
-                name="estop_button",
-                type=mujoco.mjtJoint.mjJNT_SLIDE,
-                axis=[1.0, 0.0, 0.0],  # pushed into the panel
-                stiffness=k,
-                damping=3.0,
-                range=[0.0, travel],
-                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-            )
-            body.add_geom(  # 2 cm proud of the panel face, 4 cm radius; touches only the robot
-                name="estop_button",
-                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                size=[0.04, 0.01, 0.0],
-                pos=[-0.01, 0.0, 0.0],
-                quat=[np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0],
-                contype=WORLD_CONTYPE,
-                conaffinity=WORLD_CONAFFINITY,
-                friction=[friction, 0.005, 0.0001],
-                rgba=[0.85, 0.1, 0.1, 1],
-            )
+            estop_button(spec, (x_face, BUTTON_Y, h), friction, stiffness=k, travel=travel)
 
         return [build]
 

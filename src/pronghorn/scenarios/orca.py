@@ -35,7 +35,7 @@ import numpy as np
 
 from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
 from pronghorn.scenarios.base import Scenario, quat_matrix
-from pronghorn.scenarios.terrain import _box
+from pronghorn.scenarios.terrain import _box, estop_button, pushable_box
 from pronghorn.sim.world import flat_ground
 
 __all__ = ["Course", "Orca", "course_mission", "STAGES"]
@@ -205,34 +205,8 @@ class Course:
 
 
 def _add_box(spec, g) -> None:
-    a, b, c, mass, mu = g["box_x"], g["box_y"], g["box_z"], g["box_mass"], g["box_friction"]
-    inertia = [mass * (b * b + c * c) / 12, mass * (a * a + c * c) / 12, mass * (a * a + b * b) / 12]
-    x, y = g["box_centre"]
-    body = spec.worldbody.add_body(name="box", pos=[x, y, c / 2 + 0.001], mass=mass, inertia=inertia)
-    body.explicitinertial = True
-    body.ipos = [0.0, 0.0, 0.0]
-    body.add_freejoint(name="box")
-    body.add_geom(
-        name="box",
-        type=mujoco.mjtGeom.mjGEOM_BOX,
-        size=[a / 2, b / 2, c / 2],
-        contype=WORLD_CONTYPE,
-        conaffinity=WORLD_CONAFFINITY,
-        friction=[mu, 0.005, 0.0001],
-        rgba=[0.6, 0.45, 0.25, 1],
-    )
-    for sx in (-1, 1):  # four small feet at its corners (as in push_box: a box-plane contact tips it)
-        for sy in (-1, 1):
-            body.add_geom(
-                type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                size=[0.01, 0.0, 0.0],
-                pos=[sx * (a / 2 - 0.01), sy * (b / 2 - 0.01), -c / 2 + 0.01],
-                contype=WORLD_CONTYPE,
-                conaffinity=WORLD_CONAFFINITY | WORLD_CONTYPE,
-                friction=[mu, 0.005, 0.0001],
-                priority=1,
-                rgba=[0.3, 0.3, 0.3, 1],
-            )
+    size = (g["box_x"], g["box_y"], g["box_z"])
+    pushable_box(spec, g["box_centre"], size, g["box_mass"], g["box_friction"])
 
 
 def _add_panel(spec, g, mu, deck_z) -> None:
@@ -242,35 +216,8 @@ def _add_panel(spec, g, mu, deck_z) -> None:
     _box(spec, "panel", (x_face + d * 0.05, py, deck_z + 0.5), (0.05, 0.5, 0.5), mu, rgba=(0.75, 0.7, 0.2, 1))
     yaw = 0.0 if d > 0 else math.pi  # the button's axis points into the panel
     qz = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
-    body = spec.worldbody.add_body(
-        name="estop_button",
-        pos=[x_face, py + d * g["button_lateral"], deck_z + g["button_height"]],
-        quat=qz,
-        mass=0.05,
-        inertia=[2e-5, 2e-5, 2e-5],
-    )
-    body.explicitinertial = True
-    body.ipos = [0.0, 0.0, 0.0]
-    body.add_joint(
-        name="estop_button",
-        type=mujoco.mjtJoint.mjJNT_SLIDE,
-        axis=[1.0, 0.0, 0.0],
-        stiffness=1600.0,  # 16 N at the latch, as in the estop scenario
-        damping=3.0,
-        range=[0.0, 0.03],
-        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-    )
-    body.add_geom(
-        name="estop_button",
-        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-        size=[0.04, 0.01, 0.0],
-        pos=[-0.01, 0.0, 0.0],
-        quat=[math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0],
-        contype=WORLD_CONTYPE,
-        conaffinity=WORLD_CONAFFINITY,
-        friction=[mu, 0.005, 0.0001],
-        rgba=[0.85, 0.1, 0.1, 1],
-    )
+    pos = (x_face, py + d * g["button_lateral"], deck_z + g["button_height"])
+    estop_button(spec, pos, mu, quat=qz)  # 16 N at the 10 mm latch, as in the estop scenario
     spec.worldbody.add_geom(  # a breaker that runs hot (the thermal camera's target)
         name="hot_breaker",
         type=mujoco.mjtGeom.mjGEOM_CYLINDER,
@@ -294,6 +241,10 @@ class StageTracker:
         self.radius = {leg: robot.contact(leg).radius for leg in LEGS}
         self.times: dict[str, float | None] = dict.fromkeys(STAGES)
         self.button_max_m = 0.0
+
+    def box_position(self) -> np.ndarray:
+        """The box's centre now (world) [m]."""
+        return self.sim.data.qpos[self._box_q : self._box_q + 3].copy()
 
     def _feet_on(self, x_range, y_range, z) -> bool:
         for leg in LEGS:

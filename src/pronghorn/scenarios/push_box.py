@@ -16,13 +16,12 @@ other than the feet and prongs touching the world), ``max_torque_step_nm``.
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 
-from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
 from pronghorn.planning.prone import LEGS, PRONGS, ProneMode, ProneParams, ProneRefused, PushStroke
 from pronghorn.scenarios.base import Context
 from pronghorn.scenarios.common import hold_stand, standing_state
+from pronghorn.scenarios.terrain import pushable_box
 from pronghorn.scenarios.walk import EstimatedScenario
 from pronghorn.sim.world import flat_ground
 
@@ -62,37 +61,7 @@ class PushBox(EstimatedScenario):
 
         def build(spec):
             flat_ground(spec, params["sim.friction"])
-            a, b, c = BOX
-            inertia = [mass * (b * b + c * c) / 12, mass * (a * a + c * c) / 12, mass * (a * a + b * b) / 12]
-            body = spec.worldbody.add_body(
-                name="box", pos=[x0 + a / 2, 0.0, c / 2 + 0.001], mass=mass, inertia=inertia
-            )
-            body.explicitinertial = True
-            body.ipos = [0.0, 0.0, 0.0]  # (add_body copies pos into the centre of mass offset)
-            body.add_freejoint(name="box")
-            body.add_geom(
-                name="box",
-                type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=[BOX[0] / 2, BOX[1] / 2, BOX[2] / 2],
-                contype=WORLD_CONTYPE,  # touches the robot only
-                conaffinity=WORLD_CONAFFINITY,
-                friction=[mu, 0.005, 0.0001],
-                rgba=[0.6, 0.45, 0.25, 1],
-            )
-            # it stands on four small spheres at its bottom corners: MuJoCo's box-plane contact
-            # gave this box two contact points, and it sank 2.6 cm and tipped over at rest
-            for sx in (-1, 1):
-                for sy in (-1, 1):
-                    body.add_geom(
-                        type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                        size=[0.01, 0.0, 0.0],
-                        pos=[sx * (a / 2 - 0.01), sy * (b / 2 - 0.01), -c / 2 + 0.01],
-                        contype=WORLD_CONTYPE,
-                        conaffinity=WORLD_CONAFFINITY | WORLD_CONTYPE,  # the floor
-                        friction=[mu, 0.005, 0.0001],
-                        priority=1,  # its friction, not the floor's
-                        rgba=[0.3, 0.3, 0.3, 1],
-                    )
+            pushable_box(spec, (x0 + BOX[0] / 2, 0.0), BOX, mass, mu)
 
         return [build]
 

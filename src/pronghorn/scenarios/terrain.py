@@ -24,7 +24,7 @@ from pronghorn.scenarios.base import Context
 from pronghorn.scenarios.walk import LEGS, Walk
 from pronghorn.sim.world import flat_ground
 
-__all__ = ["Slope", "Bridge"]
+__all__ = ["Slope", "Bridge", "pushable_box", "estop_button"]
 
 HIND_BEHIND = 0.45  # the hind feet are about this far behind the base origin [m]
 
@@ -41,6 +41,78 @@ def _box(spec, name, centre, half, friction, quat=(1, 0, 0, 0), priority=0, rgba
         friction=[friction, 0.005, 0.0001],
         priority=priority,
         rgba=list(rgba),
+    )
+
+
+def pushable_box(spec, centre_xy, size, mass: float, friction: float, name: str = "box") -> None:
+    """A free box standing on the floor (``size``: x, y, z [m]), to be pushed by the robot.
+
+    It stands on four small spheres at its bottom corners: MuJoCo's box-plane contact gave a box
+    two contact points, and it sank 2.6 cm and tipped over at rest.
+    """
+    a, b, c = size
+    inertia = [mass * (b * b + c * c) / 12, mass * (a * a + c * c) / 12, mass * (a * a + b * b) / 12]
+    body = spec.worldbody.add_body(
+        name=name, pos=[centre_xy[0], centre_xy[1], c / 2 + 0.001], mass=mass, inertia=inertia
+    )
+    body.explicitinertial = True
+    body.ipos = [0.0, 0.0, 0.0]  # (add_body copies pos into the centre of mass offset)
+    body.add_freejoint(name=name)
+    body.add_geom(
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[a / 2, b / 2, c / 2],
+        contype=WORLD_CONTYPE,  # touches the robot only
+        conaffinity=WORLD_CONAFFINITY,
+        friction=[friction, 0.005, 0.0001],
+        rgba=[0.6, 0.45, 0.25, 1],
+    )
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            body.add_geom(
+                type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                size=[0.01, 0.0, 0.0],
+                pos=[sx * (a / 2 - 0.01), sy * (b / 2 - 0.01), -c / 2 + 0.01],
+                contype=WORLD_CONTYPE,
+                conaffinity=WORLD_CONAFFINITY | WORLD_CONTYPE,  # the floor
+                friction=[friction, 0.005, 0.0001],
+                priority=1,  # its friction, not the floor's
+                rgba=[0.3, 0.3, 0.3, 1],
+            )
+
+
+def estop_button(
+    spec, pos, friction: float, stiffness: float = 1600.0, travel: float = 0.03, quat=(1, 0, 0, 0)
+):
+    """A spring-loaded E-stop button whose face is 2 cm proud of a panel face at ``pos``.
+
+    Body ``estop_button`` with a slide joint of the same name along its x axis (into the panel),
+    ``stiffness`` [N/m], stopped at ``travel``; a 4 cm radius cap that touches only the robot.
+    """
+    body = spec.worldbody.add_body(
+        name="estop_button", pos=list(pos), quat=list(quat), mass=0.05, inertia=[2e-5, 2e-5, 2e-5]
+    )
+    body.explicitinertial = True
+    body.ipos = [0.0, 0.0, 0.0]  # (add_body copies pos into the centre of mass offset)
+    body.add_joint(
+        name="estop_button",
+        type=mujoco.mjtJoint.mjJNT_SLIDE,
+        axis=[1.0, 0.0, 0.0],  # pushed into the panel
+        stiffness=stiffness,
+        damping=3.0,
+        range=[0.0, travel],
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+    )
+    body.add_geom(
+        name="estop_button",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[0.04, 0.01, 0.0],
+        pos=[-0.01, 0.0, 0.0],
+        quat=[np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0],
+        contype=WORLD_CONTYPE,
+        conaffinity=WORLD_CONAFFINITY,
+        friction=[friction, 0.005, 0.0001],
+        rgba=[0.85, 0.1, 0.1, 1],
     )
 
 

@@ -1,0 +1,221 @@
+"""The ORCA course driven by a scripted operator over the real console link (the paper's way).
+
+``pronghorn robot --world orca`` runs in its own process, paced to twice wall time; the operator is a
+``ConsoleClient`` on Zenoh loopback that steers by the published odometry (``state/base``) and the
+course map, as the paper's operator steered by the camera: velocity commands, gait and μ changes,
+the prone push (actions ``push`` and ``stand_up``), and the E-stop press by haptic teleoperation
+of the LF foot with the force fed back. The stages are the robot's, from its simulation
+(``--stages``), never the operator's view.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from pronghorn.console import ConsoleClient
+from pronghorn.runner import build_params
+from pronghorn.scenarios.orca import STAGES, Orca, layout
+
+sys.path.insert(0, __file__.rsplit("/", 2)[0] + "/scenarios")
+from test_orca import SHORT  # noqa: E402
+
+TOKEN = "operator-course"
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def course_robot(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    stages = tmp_path / "stages.json"
+    sets = [a for k, v in SHORT for a in ("--set", f"{k}={v}")]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pronghorn.cli", "robot", "--world", "orca", "--listen", endpoint]
+        + ["--realtime", "2", "--duration", "600", "--no-cameras", "--token", TOKEN, "--stages", str(stages)]
+        + sets,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    line = proc.stdout.readline()
+    while line and "pronghorn robot:" not in line:
+        line = proc.stdout.readline()
+    assert "pronghorn robot:" in line, line
+    yield endpoint, proc, stages
+    if proc.poll() is None:
+        proc.terminate()
+        proc.wait(timeout=20)
+    if stages.exists():
+        print("robot:", stages.read_text())
+
+
+def _yaw(pose) -> float:
+    x, y, z, w = pose[3:7]
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class Operator:
+    """Steers by the odometry: velocity commands at 20 Hz until a condition holds."""
+
+    def __init__(self, op: ConsoleClient) -> None:
+        self.op = op
+
+    def pose(self) -> np.ndarray:
+        while self.op.base_pose is None:
+            time.sleep(0.05)
+        return self.op.base_pose.copy()
+
+    def until(self, done, command, timeout_s: float, what: str) -> None:
+        t0 = time.time()
+        while time.time() - t0 < timeout_s:
+            pose = self.pose()
+            if done(pose):
+                self.op.velocity(0.0, 0.0, 0.0)  # stop now (a dropped command would coast 0.5 s)
+                return
+            self.op.velocity(*command(pose))
+            time.sleep(0.05)
+        st = self.op.status()
+        summary = {
+            k: st[k] for k in ("mode", "gait", "safety", "accepted", "rejected", "ignored", "warnings")
+        }
+        raise AssertionError(
+            f"{what}: not done in {timeout_s} s (pose {np.round(self.pose()[:3], 3)}, {summary})"
+        )
+
+    def along(self, heading: float, through, speed: float, done, timeout_s: float, what: str) -> None:
+        """Walk along the line through ``through`` at ``heading`` (world), holding it."""
+        d = np.array([math.cos(heading), math.sin(heading)])
+
+        def command(pose):
+            off = pose[0:2] - np.asarray(through)
+            lateral = float(d[0] * off[1] - d[1] * off[0])  # left of the line
+            return speed, float(np.clip(-1.0 * lateral, -0.05, 0.05)), _hold(pose, heading)
+
+        self.until(done, command, timeout_s, what)
+
+    def turn_to(self, heading: float, rate: float, timeout_s: float) -> None:
+        self.until(
+            lambda p: abs(_wrap(heading - _yaw(p))) < math.radians(3.0),
+            lambda p: (0.0, 0.0, math.copysign(rate, _wrap(heading - _yaw(p)))),
+            timeout_s,
+            f"turn to {math.degrees(heading):.0f}°",
+        )
+
+    def settle(self, seconds: float) -> None:
+        time.sleep(seconds)  # no commands: the robot stops and stands
+
+
+def _hold(pose, heading: float) -> float:
+    return float(np.clip(1.5 * _wrap(heading - _yaw(pose)), -0.3, 0.3))
+
+
+def test_an_operator_drives_the_whole_course_over_the_console_link(course_robot):
+    endpoint, proc, stages_file = course_robot
+    g = layout(build_params(Orca(), SHORT))
+    op = ConsoleClient("operator", token=TOKEN, connect=[endpoint])
+    drive = Operator(op)
+    try:
+        assert op.status(timeout_s=10.0)["safety"] == "ok"
+        op.acquire()
+        # 1. to the side of the box, static walk
+        op.action("gait", argument="static_walk")
+        drive.along(0.0, (0, 0), 0.15, lambda p: p[0] >= g["approach"], 60, "to the box")
+        drive.settle(3.0)
+        print("operator: pushing from", np.round(drive.pose()[:3], 3))
+        # 2. lie on the prongs, push the box away with the fore legs, stand up
+        op.action("push", value=1)
+        op.action("stand_up")
+        op.wait_for(lambda s: s["base_position"][2] < 0.35, timeout_s=30)
+        op.wait_for(lambda s: s["base_position"][2] > 0.48, timeout_s=60)
+        drive.settle(1.0)
+        # 3. turn to the corridor at a trot, step onto its centre line, climb the slope
+        op.action("gait", argument="trot")
+        drive.turn_to(math.pi / 2, 0.5, 30)
+        drive.settle(2.0)
+        op.action("gait", argument="static_walk")
+        xc = g["corridor_x"]
+        drive.until(
+            lambda p: abs(xc - p[0]) < 0.02,
+            lambda p: (0.0, float(np.clip(-(xc - p[0]), -0.08, 0.08)), _hold(p, math.pi / 2)),
+            60,
+            "onto the corridor",
+        )
+        top = g["platform_centre"][1]
+        drive.along(math.pi / 2, (xc, 0.0), 0.1, lambda p: p[1] >= top, 120, "up the slope")
+        drive.settle(2.0)
+        # 4. turn at a trot on the platform, lower μ, cross the ice
+        op.action("gait", argument="trot")
+        drive.turn_to(0.0, 0.5, 30)
+        drive.settle(2.0)
+        op.action("gait", argument="static_walk")
+        op.action("mu", value=g["controller_mu"])
+        stop_x = g["panel_face"] - g["press_standoff"]
+        drive.along(0.0, (xc, top), 0.1, lambda p: p[0] >= stop_x, 120, "across the bridge")
+        drive.settle(3.0)
+        # 5. haptic teleoperation of the LF foot: up to the button's height, then in until the
+        # force comes back, hold, out; the operator knows the button is straight ahead
+        op.mode("teleop")
+        op.wait_for(lambda s: s["teleop"] == "manipulate", timeout_s=30)
+        up = g["button_height"] - 0.11  # the lifted foot is ~0.11 m above the deck
+        felt = _press(op, up)
+        op.mode("semi")
+        op.wait_for(lambda s: s["teleop"] == "stand", timeout_s=30)
+        assert felt >= 1.0, felt  # the device felt the button (N, scaled 0.2)
+    finally:
+        op.close()
+    proc.terminate()
+    proc.wait(timeout=30)
+    doc = json.loads(stages_file.read_text())
+    print(
+        "operator-driven course:", doc["stage_times_s"], f"button {doc['max_button_travel_m'] * 1e3:.1f} mm"
+    )
+    assert doc["stages"] == dict.fromkeys(STAGES, True), doc
+    assert doc["safety"] == "ok" and doc["qp_failures"] == 0
+
+
+def _press(op: ConsoleClient, up: float) -> float:
+    """Move the device (base frame = foot displacement): up, forward until felt, hold, back."""
+
+    def path(points, seconds):
+        t0 = time.time()
+        while (e := time.time() - t0) < seconds:
+            a = min(e / seconds, 1.0)
+            op.haptic(points[0] + a * (points[1] - points[0]))
+            time.sleep(0.02)
+
+    zero = np.zeros(3)
+    raised = np.array([0.0, 0.0, up])
+    path((zero, zero), 0.5)
+    path((zero, raised), 3.0)
+    x, felt = raised.copy(), 0.0
+    t0 = time.time()
+    while x[0] < 0.5 and time.time() - t0 < 30:  # 4 cm/s forward until the button pushes back
+        x[0] += 0.04 * 0.02
+        op.haptic(x)
+        felt = max(felt, float(np.linalg.norm(op.force)))
+        if felt >= 2.0:
+            break
+        time.sleep(0.02)
+    hold = x + np.array([0.02, 0.0, 0.0])
+    path((x, hold), 1.0)
+    path((hold, hold), 1.5)
+    path((hold, zero), 3.0)
+    op.haptic(zero, engaged=False)
+    return felt
