@@ -7,11 +7,12 @@ VENV=${VENV:-.venv}
 PORT=${PORT:-8080}
 TOKEN=${TOKEN:-$(head -c 8 /dev/urandom | od -An -tx1 | tr -d ' \n')}
 OUT=${OUT:-out}
+ENDPOINT=${ENDPOINT:-tcp/127.0.0.1:7447}  # where the robot listens and the console connects
 mkdir -p "$OUT"
-"$VENV/bin/pronghorn" robot --world orca --mode autonomous --mission orca --token "$TOKEN" \
-  --record "$OUT/orca_demo.mcap" --duration 900 &
+"$VENV/bin/pronghorn" robot --world orca --mode autonomous --mission orca --token "$TOKEN" --listen "$ENDPOINT" \
+  --record "$OUT/orca_demo.mcap" --duration "${DURATION:-900}" &
 ROBOT=$!
 trap 'kill $ROBOT 2>/dev/null || true; wait $ROBOT 2>/dev/null || true' EXIT INT TERM
 sleep 3
 echo "pronghorn demo: open http://127.0.0.1:$PORT/?token=$TOKEN  (the console's own line below has the same URL)"
-"$VENV/bin/pronghorn" console --token "$TOKEN" --port "$PORT"
+"$VENV/bin/pronghorn" console --token "$TOKEN" --port "$PORT" --connect "$ENDPOINT"

@@ -200,8 +200,12 @@ class WebConsole:
             c.reset()
         elif cmd == "mission":
             c.action("mission", argument=str(body["name"]))
-        elif cmd in ("pause", "resume"):
+        elif cmd in ("pause", "resume", "lie_down", "stand_up"):
             c.action(cmd)
+        elif cmd == "push":  # lie down if standing, then push once with both fore legs
+            c.action("push", value=1.0)
+        elif cmd == "press":  # the target at a marker the robot's cameras see
+            c.action("press", argument=str(body.get("marker", "estop_button")))
         elif cmd == "haptic":  # the foot widget: a device pose [m] relative to where it engaged
             p = [_finite(x) for x in body["position"]]
             if len(p) != 3 or max(abs(x) for x in p) > 0.3:
