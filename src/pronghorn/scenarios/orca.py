@@ -333,12 +333,16 @@ class Orca(Scenario):
         n_max = int(round(duration * cfg.control_rate))
         tick_us, path, stance, slide, step_at = [], [], [], [], []
         peak = np.zeros(len(robot.joint_names))
+        saturated = [0.0, 0.0, ""]  # the largest torque / effort limit, when, in which step
         fell, end_t, wall0, last = False, None, time.perf_counter(), time.perf_counter()
         for i in range(n_max):
             node.tick()
             tick_us.append(node.last_tick_s * 1e6)
             t = sim.time
             peak = np.maximum(peak, np.abs(node.tau))
+            ratio = float(np.max(np.abs(node.tau) / robot.effort_limit))
+            if ratio > saturated[0] + 1e-9:
+                saturated[:] = [ratio, t, node.mission.step_name]
             stages.update(t)
             walking = not (node.prone.active or node.teleop.active)
             stance.append([walking and node.planner.stance[leg] for leg in LEGS])
@@ -383,6 +387,7 @@ class Orca(Scenario):
             "qp_failures": node.qp_failures,
             "peak_torque_nm": {n: round(float(x), 1) for n, x in zip(robot.joint_names, peak, strict=True)},
             "max_torque_ratio": float(np.max(peak / robot.effort_limit)),
+            "max_torque_ratio_at": f"{saturated[1]:.2f} s, step {saturated[2]}",
             "safety_state": node.safety.state,
         }
         success = bool(all(metrics["stages"].values()) and not fell and node.mission.state == "done")
