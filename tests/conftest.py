@@ -2,9 +2,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering (tests/sim/test_cameras.py), before MuJoCo
 
-import socket  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -13,6 +10,7 @@ from pronghorn import _core  # noqa: E402
 from pronghorn.control import core_model, make_controller  # noqa: E402
 from pronghorn.model import load_robot  # noqa: E402
 from pronghorn.planning.locomotion import LocomotionPlanner  # noqa: E402
+from robot_process import free_port, start_robot  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -53,26 +51,11 @@ def planner(robot):
     return LocomotionPlanner(robot, make_controller(robot), kin, q)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture
 def robot_process():
     """A ``pronghorn robot`` process on a free loopback port (40 s); yields its endpoint."""
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "pronghorn.cli", "robot", "--listen", endpoint, "--duration", "40"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    line = proc.stdout.readline()  # "pronghorn robot: ... on ..." once it serves
-    while line and "pronghorn robot:" not in line:
-        line = proc.stdout.readline()
-    assert "pronghorn robot:" in line, line
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = start_robot("--listen", endpoint, "--duration", "40")
     yield endpoint
     proc.terminate()
     proc.wait(timeout=10)

@@ -6,14 +6,12 @@ password connects, one with none or a wrong password cannot open a link, so none
 tested in ``tests/console``.)
 """
 
-import socket
-import subprocess
-import sys
 import time
 
 import pytest
 
 from pronghorn.console import ConsoleClient
+from robot_process import free_port, start_robot
 
 
 def _config(path, endpoint_kind, endpoint, auth):
@@ -27,10 +25,7 @@ def _config(path, endpoint_kind, endpoint, auth):
 
 @pytest.fixture
 def secured(tmp_path):
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    endpoint = f"tcp/127.0.0.1:{port}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     creds = tmp_path / "credentials.txt"
     creds.write_text("operator:s3cret\n")
     robot_cfg = _config(
@@ -39,16 +34,7 @@ def secured(tmp_path):
         endpoint,
         f"user: 'robot', password: 'r0bot', dictionary_file: '{creds}'",
     )
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "pronghorn.cli", "robot", "--zenoh-config", robot_cfg, "--duration", "30"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    line = proc.stdout.readline()
-    while line and "pronghorn robot:" not in line:
-        line = proc.stdout.readline()
-    assert "pronghorn robot:" in line
+    proc = start_robot("--zenoh-config", robot_cfg, "--duration", "30")
     yield tmp_path, endpoint
     proc.terminate()
     proc.wait(timeout=10)

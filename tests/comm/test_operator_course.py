@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 import sys
 import time
 
@@ -22,6 +21,7 @@ import pytest
 from pronghorn.console import ConsoleClient
 from pronghorn.runner import build_params
 from pronghorn.scenarios.orca import STAGES, Orca, layout
+from robot_process import free_port, start_robot
 
 sys.path.insert(0, __file__.rsplit("/", 2)[0] + "/scenarios")
 from test_orca import SHORT  # noqa: E402
@@ -29,31 +29,15 @@ from test_orca import SHORT  # noqa: E402
 TOKEN = "operator-course"
 
 
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture
 def course_robot(tmp_path):
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     stages = tmp_path / "stages.json"
     sets = [a for k, v in SHORT for a in ("--set", f"{k}={v}")]
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "pronghorn.cli", "robot", "--world", "orca", "--listen", endpoint]
-        + ["--realtime", "2", "--duration", "600", "--no-cameras", "--token", TOKEN, "--stages", str(stages)]
-        + sets,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    proc = start_robot(
+        *("--world", "orca", "--listen", endpoint, "--realtime", "2", "--duration", "600", "--no-cameras"),
+        *("--token", TOKEN, "--stages", str(stages), *sets),
     )
-    line = proc.stdout.readline()
-    while line and "pronghorn robot:" not in line:
-        line = proc.stdout.readline()
-    assert "pronghorn robot:" in line, line
     yield endpoint, proc, stages
     if proc.poll() is None:
         proc.terminate()

@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -16,26 +15,22 @@ from pathlib import Path
 
 import pytest
 
+from robot_process import free_port
+
 ROOT = Path(__file__).resolve().parents[2]
 TOKEN = "demo-token-123"
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture
 def demo(tmp_path):
-    port = _free_port()
+    port = free_port()
     env = dict(
         os.environ,
         VENV=str(Path(sys.executable).parents[1]),
         PORT=str(port),
         TOKEN=TOKEN,
         OUT=str(tmp_path),
-        ENDPOINT=f"tcp/127.0.0.1:{_free_port()}",
+        ENDPOINT=f"tcp/127.0.0.1:{free_port()}",
         DURATION="90",
     )
     proc = subprocess.Popen(
