@@ -415,6 +415,17 @@ void LocomotionCore::base_reference(double dt) {  // _base_reference
   // second-order filter makes the reference smooth (velocity and acceleration).
   Eigen::Vector2d v_path = (waiting_ || holding_) ? Eigen::Vector2d::Zero() : Eigen::Vector2d(v_cmd_W_.head<2>());
   path_xy_ += v_path * dt;
+  // Stopping at a trot: the base runs past the point where the command stopped; pulling it back
+  // there made it walk backwards (measured: -0.14 m/s 0.4 s after the command reached zero). While
+  // the command is zero the path point follows the base along the last direction of motion.
+  if (gait_.kind == GaitKind::kTrot) {
+    if (v_cmd_W_.head<2>().norm() > 1e-6) {
+      stop_dir_ = v_cmd_W_.head<2>().normalized();
+    } else {
+      const double ahead = (base_W_.head<2>() - path_xy_).dot(stop_dir_);
+      if (ahead > 0.0) path_xy_ += ahead * stop_dir_;
+    }
+  }
   Eigen::Vector2d target = path_xy_;
   if (gait_.kind == GaitKind::kStaticWalk) {
     std::size_t next = 0;  // the next leg to swing: in the air, or the soonest to lift off

@@ -71,22 +71,41 @@ def trotting(node):
     return node, op
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open (issue 5): measured 1.18 s to < 0.05 m/s against expiry + 0.5 s = 1.0 s; the command "
-    "is zero 0.7 s after the last one, then the trot-to-stand transition sways the base at up to 0.1 m/s",
-)
-def test_watchdog_stops_the_robot_when_velocity_commands_stop(trotting):
-    node, op = trotting
+def _settling_time(node, op) -> float:
+    """Seconds after the last velocity command until the base's speed stays < 0.05 m/s."""
     t_last = node.clock()
     speeds = []
     run(node, 2.0, op, record=lambda n: speeds.append((n.clock() - t_last, speed(n))))
     t, s = np.array(speeds).T
     # the base's speed, averaged over 0.1 s (a trot's speed oscillates within a stride)
     avg = np.convolve(s, np.ones(40) / 40, mode="same")
-    settled = t[np.flatnonzero(avg >= 0.05)[-1]] if (avg >= 0.05).any() else 0.0
+    return float(t[np.flatnonzero(avg >= 0.05)[-1]]) if (avg >= 0.05).any() else 0.0
+
+
+def test_watchdog_stops_the_robot_when_velocity_commands_stop(trotting):
+    node, op = trotting
+    settled = _settling_time(node, op)
     assert settled <= 0.5 + 0.5, settled  # within expiry + 0.5 s
     assert node.safety.state == "ok" and tilt(node) < 0.2
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open (issue 5): 4 of 10 seeds settle in 0.87-0.88 s, the others in 1.09-1.96 s (target 1.0 s): "
+    "the trot's roll (up to 0.6 rad) sways the base while it stops and stands",
+)
+def test_watchdog_stops_the_robot_for_every_seed():
+    late = {}
+    for seed in range(10):
+        node = RobotNode(NodeConfig(seed=seed))
+        op = Operator(node)
+        op.acquire()
+        op.send("action", name="gait", argument="trot")
+        run(node, 2.5, op, {"velocity": dict(velocity=(0.5, 0.0, 0.0), expiry_s=0.5)})
+        settled = _settling_time(node, op)
+        if settled > 1.0:
+            late[seed] = round(settled, 2)
+    assert not late, late
 
 
 def test_lost_link_sits_down_and_turns_torque_off(trotting):

@@ -193,6 +193,7 @@ class LocomotionCore {
   std::array<double, kLegs> swing_T_{};
   Vec3 base_W_ = Vec3::Zero(), v_W_ = Vec3::Zero(), v_cmd_W_ = Vec3::Zero(), c_B_ = Vec3::Zero();
   Eigen::Vector2d com_offset_xy_ = Eigen::Vector2d::Zero(), ref_xy_, ref_vel_ = Eigen::Vector2d::Zero(), path_xy_;
+  Eigen::Vector2d stop_dir_ = Eigen::Vector2d::Zero();  // the last commanded direction of motion
 };
 
 }  // namespace pronghorn

@@ -42,7 +42,9 @@ from pronghorn.scenarios.walk import LEGS, Trot, Walk
 __all__ = ["RobotNode", "NodeConfig"]
 
 ACCEL = np.array([0.5, 0.5, 1.0])  # base acceleration limit of the commands [m/s², m/s², rad/s²]
-STAND_AFTER_S = 1.0  # no velocity command this long: stand (watchdog settling: 1.18 s; at 0.3 s, 1.42 s)
+STAND_AFTER_S = (
+    1.0  # no velocity command this long: stand (at 0.3 s the watchdog settled later: 1.42 s vs 1.18 s)
+)
 DECEL = np.array([2.0, 2.0, 3.0])  # ... when slowing down (an expired command stops in < 0.5 s)
 MAX_QP_FAILURES = 20  # consecutive failed QPs (50 ms at 400 Hz): a category 1 stop
 
