@@ -258,7 +258,7 @@ def _cmd_robot(args) -> int:
             import json
 
             doc = {
-                "stages": {k: v is not None for k, v in tracker.times.items()},
+                "stages": tracker.reached,
                 "stage_times_s": tracker.times,
                 "max_button_travel_m": tracker.button_max_m,
                 "safety": node.safety.state,

@@ -154,7 +154,7 @@ def run(cfg: RunConfig) -> RunResult:
             if recorder is not None:
                 _record_tick(recorder, ctx, sim, q, v, tau)
             done = i + 1
-            if _fallen(sim):
+            if fallen(sim):
                 fell = True
                 break
             if cfg.progress and time.perf_counter() - last_progress > 0.5:
@@ -212,7 +212,8 @@ def document(cfg: RunConfig, params: Params, sim_time, success, fell, ticks, par
     }
 
 
-def _fallen(sim: Simulator) -> bool:
+def fallen(sim: Simulator) -> bool:
+    """The base is down (below 8 cm) or tipped past 72° (the run ends as fallen)."""
     R = sim.base_rotation()
     return bool(sim.data.qpos[2] < 0.08 or R[2, 2] < 0.3)
 

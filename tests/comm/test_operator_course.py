@@ -18,6 +18,7 @@ import time
 import numpy as np
 import pytest
 
+from pronghorn.autonomy.mission import _wrap, _yaw  # the pose is (x, y, z, qx, qy, qz, qw)
 from pronghorn.console import ConsoleClient
 from pronghorn.runner import build_params
 from pronghorn.scenarios.orca import STAGES, Orca, layout
@@ -44,15 +45,6 @@ def course_robot(tmp_path):
         proc.wait(timeout=20)
     if stages.exists():
         print("robot:", stages.read_text())
-
-
-def _yaw(pose) -> float:
-    x, y, z, w = pose[3:7]
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class Operator:

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Mission", "MissionExecutor", "MissionError", "load_mission"]
+__all__ = ["Mission", "MissionExecutor", "MissionError", "load_mission", "mission_text"]
 
 STEP_KINDS = ("walk", "turn", "mu", "gait", "wait", "stand", "prone_push", "inspect", "approach", "press")
 
@@ -75,6 +75,15 @@ def _number(step: int, kind: str, args: dict, key: str, lo: float, hi: float, de
     if not (math.isfinite(value) and lo <= value <= hi):
         raise MissionError(f"step {step} ({kind}): '{key}' = {value} not in [{lo}, {hi}]")
     return value
+
+
+def mission_text(name: str) -> str:
+    """A mission's YAML: a name shipped in ``pronghorn/missions``, else a file path (OSError if neither)."""
+    from importlib.resources import files
+    from pathlib import Path
+
+    shipped = files("pronghorn").joinpath("missions", f"{name}.yaml")
+    return shipped.read_text() if shipped.is_file() else Path(name).read_text()
 
 
 def load_mission(text: str) -> Mission:
@@ -285,22 +294,29 @@ class MissionExecutor:
             press = self._press
             done = press.state == "done"
             failed = f"press: {press.reason}" if press.state == "failed" else ""
-            self.report[f"step {self.index + 1} press"] = {
-                "pressed": press.pressed,
-                "peak_force_n": round(press.peak_force_n, 1),
-            }
         else:
             done = True
         if done:
             self.log.append(f"step {self.index + 1} {s.kind}: done in {elapsed:.2f} s")
+            self._report_press(s)
             self._next()
         elif failed or elapsed > s.timeout_s:
             why = failed or f"timed out after {s.timeout_s:.1f} s"
             self.log.append(f"step {self.index + 1} {s.kind}: {why}")
+            self._report_press(s)
             if self.mission.on_failure == "abort":
                 self.state, self.velocity = "aborted", np.zeros(3)
             else:
                 self._next()
+
+    def _report_press(self, s: Step) -> None:
+        """A press step's outcome into the report, when the step ends."""
+        if s.kind == "press":
+            press = self._press
+            self.report[f"step {self.index + 1} press"] = {
+                "pressed": press.pressed,
+                "peak_force_n": round(press.peak_force_n, 1),
+            }
 
     def link_lost(self, node, now: float) -> None:
         """The console that watched the mission went silent: the mission's ``on_link_lost`` policy."""

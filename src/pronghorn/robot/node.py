@@ -24,7 +24,6 @@ import collections
 import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -236,14 +235,12 @@ class _Prone:
         if self.pending and not self.active:
             if node.safety.stopped:
                 self.pending = False
-            elif node._standing_still(v):
+            elif node._standing(v):
                 try:
                     self.mode.lie_down(t, q, v, list(LEGS))
                     self.pending, self.refusal, self.failed, self._lay = False, "", "", False
                 except ProneRefused as why:  # retried each tick; the reason is reported
-                    if str(why) != self.refusal:
-                        self.refusal = str(why)
-                        node.warnings.append(self.refusal)
+                    node._refused(self, why)
             else:
                 node.planner.request_gait(GAITS["stand"]())
         if not self.active:
@@ -299,7 +296,7 @@ class _Press:
             if node.safety.stopped:
                 self.state, self.reason = "failed", "stopped"
                 return False
-            if not node._standing_still(v):
+            if not node._standing(v):
                 node.planner.request_gait(GAITS["stand"]())
                 self._t_still = None
                 return False
@@ -318,7 +315,7 @@ class _Press:
         if node.safety.stopped and not mode._stop_requested:
             mode.stop()
         if mode.state == "manipulate" and self.state == "lifting":
-            self._plan = self._make_plan(t, q)
+            self._plan = self._make_plan(t)
             if self._plan is None:
                 self.state, self.reason = "returning", f"marker '{self.marker}' not in view"
                 mode.stop()
@@ -332,7 +329,7 @@ class _Press:
             node.planner.request_gait(GAITS["stand"]())
         return True
 
-    def _make_plan(self, t: float, q: np.ndarray):
+    def _make_plan(self, t: float):
         seen = self.node.perceive(self.marker)
         if seen is None:
             return None
@@ -675,11 +672,9 @@ class RobotNode:
 
         It runs while the mode is autonomous (paused otherwise). Raises MissionError/OSError.
         """
-        from importlib.resources import files
+        from pronghorn.autonomy.mission import mission_text
 
-        shipped = files("pronghorn").joinpath("missions", f"{name}.yaml")
-        text = shipped.read_text() if shipped.is_file() else Path(name).read_text()
-        self.load_mission(text)
+        self.load_mission(mission_text(name))
 
     def load_mission(self, text: str) -> None:
         """Load a mission from its YAML text (MissionError when it is not valid)."""
@@ -765,14 +760,22 @@ class RobotNode:
         down = [leg for leg in LEGS if self.planner.stance[leg]]
         return down or list(LEGS)
 
-    def _standing_still(self, v: np.ndarray) -> bool:
+    def _standing(self, v: np.ndarray | None = None) -> bool:
+        """On four feet in the stand gait (and, given the velocity v, with the base still)."""
         sched = self.planner.sched
+        still = v is None or float(np.linalg.norm(v[0:3])) < 0.05
         return (
             sched.gait.name == "stand"
             and sched.pending is None
             and all(self.planner.stance.values())
-            and float(np.linalg.norm(v[0:3])) < 0.05
+            and still
         )
+
+    def _refused(self, owner, why: Exception) -> None:
+        """A mode's start was refused: report the reason once (the start is retried each tick)."""
+        if str(why) != owner.refusal:
+            owner.refusal = str(why)
+            self.warnings.append(owner.refusal)
 
     def _press_tick(self, t: float, q: np.ndarray, v: np.ndarray) -> bool:
         press = self.press
@@ -799,18 +802,12 @@ class RobotNode:
         """Run the teleoperation mode this tick; False when the planner has the robot."""
         tele = self.teleop
         if self.mode == "teleop" and not tele.active and not self.safety.stopped:
-            sched = self.planner.sched
-            standing = (
-                sched.gait.name == "stand" and sched.pending is None and all(self.planner.stance.values())
-            )
-            if standing:
+            if self._standing():
                 try:
                     tele.mode.start(t, q, v, list(LEGS))
                     tele.refusal = ""
                 except ManipulationRefused as why:  # retried each tick; the reason is reported
-                    if str(why) != tele.refusal:
-                        tele.refusal = str(why)
-                        self.warnings.append(tele.refusal)
+                    self._refused(tele, why)
             else:
                 self.planner.request_gait(GAITS["stand"]())
         if not tele.active:

@@ -35,15 +35,14 @@ import numpy as np
 
 from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
 from pronghorn.scenarios.base import Scenario, quat_matrix
-from pronghorn.scenarios.terrain import _box, estop_button, pushable_box
+from pronghorn.scenarios.terrain import HIND_BEHIND, _box, estop_button, pushable_box
+from pronghorn.scenarios.walk import LEGS
 from pronghorn.sim.world import flat_ground
 
 __all__ = ["Course", "Orca", "course_mission", "STAGES"]
 
 STAGES = ("box_cleared", "slope_climbed", "turned", "bridge_crossed", "button_pressed")
-LEGS = ("LF", "LH", "RF", "RH")
 FACE_X = 0.68  # the box's near face ahead of the base when prone pushing (push_box.face_x) [m]
-HIND_BEHIND = 0.45  # the hind feet are about this far behind the base origin [m]
 LATCH_M = 0.010  # the button latches pushed in this far [m]
 
 DEFAULTS = {
@@ -242,6 +241,11 @@ class StageTracker:
         self.times: dict[str, float | None] = dict.fromkeys(STAGES)
         self.button_max_m = 0.0
 
+    @property
+    def reached(self) -> dict[str, bool]:
+        """Whether each stage has been reached."""
+        return {k: v is not None for k, v in self.times.items()}
+
     def box_position(self) -> np.ndarray:
         """The box's centre now (world) [m]."""
         return self.sim.data.qpos[self._box_q : self._box_q + 3].copy()
@@ -273,10 +277,8 @@ class StageTracker:
         px, py = g["platform_centre"]
         plat_x = (px - g["platform_width"] / 2, px + g["platform_width"] / 2)
         plat_y = (g["y_top"], g["y_top"] + g["platform_length"])
-        on_platform = None
         if T["slope_climbed"] is None:
-            on_platform = self._feet_on(plat_x, plat_y, g["rise"])
-            if on_platform:
+            if self._feet_on(plat_x, plat_y, g["rise"]):
                 T["slope_climbed"] = t
         elif T["turned"] is None:
             R = sim.base_rotation()
@@ -310,7 +312,7 @@ class Orca(Scenario):
     def run_node(self, cfg, params):
         """Run the course with the robot node and its mission executor, on simulated time."""
         from pronghorn.robot.node import NodeConfig, RobotNode
-        from pronghorn.runner import RunResult, document
+        from pronghorn.runner import RunResult, document, fallen
         from pronghorn.scenarios.walk import stance_slip
 
         text = _mission_text(params)
@@ -345,12 +347,13 @@ class Orca(Scenario):
                 saturated[:] = [ratio, t, node.mission.step_name]
             stages.update(t)
             walking = not (node.prone.active or node.teleop.active)
-            stance.append([walking and node.planner.stance[leg] for leg in LEGS])
+            down = node.planner.stance
+            stance.append([walking and down[leg] for leg in LEGS])
             slide.append([_nan3(sim.sliding_velocity(leg)) for leg in LEGS])
             if i % 40 == 0:
                 path.append(sim.state()[0][0:3].copy())
                 step_at.append((t, node.mission.step_name))
-            if node.safety.state == "fallen" or _fallen(sim):
+            if node.safety.state == "fallen" or fallen(sim):
                 fell = True
                 break
             if node.mission.state in ("done", "aborted"):
@@ -372,7 +375,7 @@ class Orca(Scenario):
         stance_a, slide_a = np.array(stance, dtype=bool), np.array(slide)
         times = stages.times
         metrics = {
-            "stages": {k: v is not None for k, v in times.items()},
+            "stages": stages.reached,
             "stage_times_s": {k: (round(v, 2) if v is not None else None) for k, v in times.items()},
             "total_time_s": round(end_t if end_t is not None else sim.time, 2),
             "mission_state": node.mission.state,
@@ -475,20 +478,11 @@ def _draw_course(ax, g) -> None:
 
 
 def _mission_text(params) -> str:
-    from importlib.resources import files
-    from pathlib import Path
+    from pronghorn.autonomy.mission import mission_text
 
     name = str(params["orca.mission"])
-    if not name:
-        return course_mission(params)
-    shipped = files("pronghorn").joinpath("missions", f"{name}.yaml")
-    return shipped.read_text() if shipped.is_file() else Path(name).read_text()
+    return mission_text(name) if name else course_mission(params)
 
 
 def _nan3(v):
     return v if v is not None else np.full(3, np.nan)
-
-
-def _fallen(sim) -> bool:
-    R = sim.base_rotation()
-    return bool(sim.data.qpos[2] < 0.08 or R[2, 2] < 0.3)

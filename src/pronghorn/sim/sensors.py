@@ -82,7 +82,8 @@ class SensorSuite:
         dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
         self._last_t = t
         d = sim.data
-        nj = len(sim._idx.qpos)
+        q_j, qd_j = sim.joint_state()
+        nj = len(q_j)
         if self._scale is None or len(self._scale) != 12 + 3 * nj:
             self._scale = np.concatenate(
                 [
@@ -104,7 +105,7 @@ class SensorSuite:
             t=t,
             acc=d.sensordata[a : a + 3] + self.acc_bias + w[6:9],
             gyro=d.sensordata[g : g + 3] + self.gyro_bias + w[9:12],
-            q_j=d.qpos[sim._idx.qpos] + w[12 : 12 + nj],
-            qd_j=d.qvel[sim._idx.dof] + w[12 + nj : 12 + 2 * nj],
+            q_j=q_j + w[12 : 12 + nj],
+            qd_j=qd_j + w[12 + nj : 12 + 2 * nj],
             tau_j=sim.applied_torque() + w[12 + 2 * nj :],
         )

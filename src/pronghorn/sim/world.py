@@ -115,12 +115,15 @@ class Simulator:
         w, x, y, z = d.qpos[3:7]
         quat = np.array([x, y, z, w])
         q[3:7] = quat / np.linalg.norm(quat)
-        q[7:] = d.qpos[self._idx.qpos]
         v = np.empty(6 + len(self._idx.dof))
+        q[7:], v[6:] = self.joint_state()
         v[0:3] = self.base_rotation().T @ d.qvel[0:3]
         v[3:6] = d.qvel[3:6]
-        v[6:] = d.qvel[self._idx.dof]
         return q, v
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """The joints' positions and velocities (the robot's joint order)."""
+        return self.data.qpos[self._idx.qpos], self.data.qvel[self._idx.dof]
 
     # ---------------------------------------------------------------- actuation
     def apply(self, tau: np.ndarray) -> None:
