@@ -128,3 +128,18 @@ def test_an_unknown_marker_is_refused_and_a_press_needs_a_world_with_one():
     node = RobotNode(NodeConfig(seed=0))
     with pytest.raises(ValueError, match="unknown marker"):
         node.start_press("estop_button")
+
+
+def test_a_prone_push_whose_prongs_never_touch_fails_its_step_at_once():
+    from types import SimpleNamespace
+
+    from pronghorn.autonomy import MissionExecutor
+
+    node = RobotNode(NodeConfig(seed=0))
+    ex = MissionExecutor(load_mission("steps:\n  - prone_push: {strokes: 1}\n  - wait: 1"))
+    ex.step(node, 0.0)  # the step starts: the node is asked to lie down and push
+    assert node.prone.pending and node.prone.strokes_left == 1
+    # the prone mode gave up (it stood up again without ever lying on the prongs)
+    node.prone = SimpleNamespace(active=False, pending=False, strokes_done=0, failed="prongs never touched")
+    ex.step(node, 0.1)
+    assert ex.state == "aborted" and "prongs never touched" in ex.log[-1]

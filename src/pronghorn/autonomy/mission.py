@@ -277,11 +277,9 @@ class MissionExecutor:
             done = sched.pending is None and sched.gait.name in (s.args["name"], "stand")
         elif s.kind == "prone_push":
             prone = node.prone
-            done = (
-                not prone.active
-                and not prone.pending
-                and prone.strokes_done >= self._strokes0 + s.args["strokes"]
-            )
+            idle = not prone.active and not prone.pending
+            done = idle and prone.strokes_done >= self._strokes0 + s.args["strokes"]
+            failed = f"prone push: {prone.failed}" if idle and not done and prone.failed else ""
         elif s.kind == "inspect":
             reading = node.thermal_reading()
             self.report[f"step {self.index + 1} inspect"] = {"thermal_max_c": reading}
