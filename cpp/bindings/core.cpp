@@ -421,6 +421,11 @@ NB_MODULE(_core, m) {
       .def_prop_rw(
           "prioritized_base", [](WholeBodyController& c) { return c.options().prioritized_base; },
           [](WholeBodyController& c, bool b) { c.options().prioritized_base = b; })
+      .def_prop_rw(
+          "actuated_hierarchy", [](WholeBodyController& c) { return c.options().actuated_hierarchy; },
+          [](WholeBodyController& c, bool b) { c.options().actuated_hierarchy = b; },
+          "Run the hierarchy on the accelerations the joints can produce (False: least-squares τ_m).")
+      .def_prop_ro("passive_dim", &WholeBodyController::passive_dim)
       .def(
           "compute",
           [](WholeBodyController& c, const Eigen::Ref<const Eigen::VectorXd>& q,
@@ -606,6 +611,18 @@ NB_MODULE(_core, m) {
           },
           "plane_normal"_a, "plane_offset"_a, "normal"_a)
       .def("contacts_reset", &LocomotionCore::contacts_reset)
+      .def(
+          "reanchor",
+          [](LocomotionCore& c, const Eigen::Matrix<double, kLegs, 3>& anchors, double yaw,
+             const Eigen::Vector2d& base_xy) {
+            if (!anchors.allFinite() || !std::isfinite(yaw) || !base_xy.allFinite())
+              throw nb::value_error("reanchor: anchors, yaw and base position must be finite");
+            std::array<Vec3, kLegs> a;
+            for (int i = 0; i < kLegs; ++i) a[static_cast<std::size_t>(i)] = anchors.row(i).transpose();
+            c.reanchor(a, yaw, base_xy);
+          },
+          "anchors"_a, "yaw"_a, "base_xy"_a,
+          "All four feet down at anchors (4 × 3, world), standing, heading yaw, the base reference at base_xy.")
       .def(
           "begin",
           [](LocomotionCore& c, const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v,

@@ -185,6 +185,30 @@ LocomotionCore::LocomotionCore(std::shared_ptr<const RobotModel> model, WholeBod
   contacts_reset();
 }
 
+void LocomotionCore::reanchor(const std::array<Vec3, kLegs>& anchors, double yaw, const Eigen::Vector2d& base_xy) {
+  std::string err;
+  for (std::size_t i = 0; i < kLegs; ++i) ctrl_->set_task_active(setup_.foot_tasks[i], false, &err);
+  stance_.fill(true);
+  sched_stance_.fill(true);
+  lifted_.fill(false);
+  has_reach_.fill(false);
+  t_down_.fill(-kInf);  // loaded: no ramp, and the estimator may trust every foot
+  late_time_.fill(0.0);
+  anchor_ = p0_ = p1_ = anchors;
+  detector_ = ContactDetector(detector_.params());
+  gait_ = GaitSpec{};  // stand
+  t0_ = clock_;
+  has_pending_ = has_phases_ = false;
+  waiting_ = holding_ = false;
+  yaw_ = tick_yaw_ = yaw;
+  cmd_.setZero();
+  v_cmd_W_.setZero();
+  ref_xy_ = path_xy_ = base_xy;
+  ref_vel_.setZero();
+  stop_dir_.setZero();
+  contacts_reset();
+}
+
 void LocomotionCore::set_gait(const GaitSpec& g, double t0) {
   gait_ = g;
   t0_ = t0;

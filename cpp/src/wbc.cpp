@@ -608,6 +608,39 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   ym_.noalias() = Y_ * tmp_;
   qdd0_ = Pdot_v_;
   qdd0_.noalias() -= Y_.transpose() * ym_;
+  // 3b. Underactuated constrained space. Joint torques act on the constrained coordinates z
+  // (q̈ = s + W z̈, H z̈ = G τ + b, H = Wᵀ M W, G = Wᵀ B) only in range(G); along u ⊥ range(G)
+  // (a trot's diagonal pair: a rigid rotation about the line through the two feet) the motion
+  // is passive, uᵀ H z̈ = uᵀ b, which q̈₀ already holds. The reachable accelerations are then
+  // q̈₀ + W z with uᵀ H z = 0, whose inverse inertia is A − (W u)(uᵀ H u)⁻¹(W u)ᵀ = Yᵀ(I − ê êᵀ)Y,
+  // ê = Lᵀu/‖Lᵀu‖: the hierarchy runs on Yh = (I − Ê Êᵀ) Y, so each level gets exactly the
+  // acceleration it is given (measured before: the least-squares τ_m dropped that component of
+  // every level's force, and a 0.5 m/s trot rolled the base ±0.65 rad).
+  G_ = W.bottomRows(nj_).transpose();  // m × nj
+  GGt_.noalias() = G_ * G_.transpose();
+  ggt_llt_.compute(GGt_);
+  bool full_rank = false;
+  if (m <= nj_ && ggt_llt_.info() == Eigen::Success) {
+    const auto dl = ggt_llt_.matrixLLT().diagonal();
+    full_rank = dl.minCoeff() > 1e-6 * dl.maxCoeff();
+  }
+  Yh_ = Y_;
+  passive_dim_ = 0;
+  if (!full_rank && m > 0) {
+    ggt_eig_.compute(GGt_);
+    const auto& ev = ggt_eig_.eigenvalues();  // ascending
+    const double tol = 1e-10 * std::max(ev(m - 1), 1e-300);
+    int p = std::max(0, m - nj_);
+    while (p < m && ev(p) <= tol) ++p;
+    passive_dim_ = p;
+    if (p > 0 && opt_.actuated_hierarchy) {
+      // Ê: orthonormal basis of Lᵀ U (U: the first p eigenvectors)
+      E_passive_ = wtmw_llt_.matrixU() * ggt_eig_.eigenvectors().leftCols(p);
+      passive_qr_.compute(E_passive_);
+      E_passive_ = passive_qr_.householderQ() * BMat<kMaxNv, kMaxNv>::Identity(m, p);
+      Yh_.noalias() -= E_passive_ * (E_passive_.transpose() * Y_);
+    }
+  }
   // 4. tasks and the strict hierarchy (level 0 = swing feet > level 1 = base > ...).
   // The recursion runs on Ā_k = M_c⁻¹ P N_k (symmetric): level k sees Φ_k = J_k Ā_k J_kᵀ,
   // its force F_k acts through N_k J_kᵀ and adds the acceleration y += Ā_k J_kᵀ F_k, and
@@ -625,7 +658,7 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   // c = Σ C_k F_k: one product with Y for the Gram matrix and two matrix-vector products
   // for y, instead of nv × nv work per level.
   const int D = static_cast<int>(Jall_.rows());
-  YJt_.noalias() = Y_ * Jall_.transpose();  // m × D
+  YJt_.noalias() = Yh_ * Jall_.transpose();  // m × D
   Gram_.noalias() = YJt_.transpose() * YJt_;
   c_.setZero(D);
   ds_ = 0;
@@ -637,7 +670,15 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     if (l == 0) {  // C_0 = E_0: Φ_0 = G_00, and c = E_0 F_0
       Phi_ = Gram_.block(o, o, d, d);
       inv_b_.compute(Phi_, opt_.damping, scale, Lambda_b_);
-      Lambda_u_ = Lambda_b_;
+      Lambda_u_ = Lambda_h_ = Lambda_b_;
+      if (passive_dim_ > 0 && opt_.actuated_hierarchy) {
+        // eq. 12: an external force moves the passive direction too, so the estimate uses the
+        // full constrained inverse inertia, J A Jᵀ = (Y Jᵀ)ᵀ (Y Jᵀ)
+        YJs_.noalias() = Y_ * Jall_.middleRows(o, d).transpose();
+        Phi_.noalias() = YJs_.transpose() * YJs_;
+        const double s_u = Phi_.trace() / d;
+        inv_u_.compute(Phi_, opt_.damping, s_u, Lambda_u_);
+      }
       xdd_s_ = xdd_b_;
       if (chain_filter(S_)) Lambda_b_ = (S_ * Lambda_u_ * S_).eval();
       Fb_.noalias() = Lambda_b_ * xdd_b_;
@@ -675,21 +716,15 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     }
   }
   ym_.noalias() = YJt_ * c_;
-  y_.noalias() = Y_.transpose() * ym_;  // y = A Jᵀ c
-  // τ_m = (Wᵀ B)⁺ Wᵀ Γ (minimum-norm, least squares when underactuated)
-  G_ = W.bottomRows(nj_).transpose();  // m × nj
+  y_.noalias() = Yh_.transpose() * ym_;  // y = A Jᵀ c
+  // τ_m = (Wᵀ B)⁺ Wᵀ Γ (minimum-norm; Wᵀ Γ ∈ range(G) with the actuated hierarchy, so exact)
   tmp_.noalias() = M_ * y_;
   wt_gamma_.noalias() = W.transpose() * tmp_;  // Wᵀ Γ = Wᵀ M y
   bool done = false;
-  if (G_.rows() <= nj_) {  // fully actuated constrained space: τ_m = Gᵀ (G Gᵀ)⁻¹ Wᵀ Γ
-    GGt_.noalias() = G_ * G_.transpose();
-    ggt_llt_.compute(GGt_);
-    const auto dl = ggt_llt_.matrixLLT().diagonal();
-    if (ggt_llt_.info() == Eigen::Success && dl.minCoeff() > 1e-6 * dl.maxCoeff()) {
-      tmp_ = ggt_llt_.solve(wt_gamma_);
-      tau_m_.noalias() = G_.transpose() * tmp_;
-      done = true;
-    }
+  if (full_rank) {  // fully actuated constrained space: τ_m = Gᵀ (G Gᵀ)⁻¹ Wᵀ Γ
+    tmp_ = ggt_llt_.solve(wt_gamma_);
+    tau_m_.noalias() = G_.transpose() * tmp_;
+    done = true;
   }
   if (!done) {  // underactuated or rank-deficient: minimum-norm least squares
     g_cod_.setThreshold(1e-10);
@@ -825,7 +860,7 @@ void WholeBodyController::update_force_estimates() {
   // F̂ = Λ (ẍ − ẍ_des) + (Λ − Λ_f) ẍ_rest: with the chain filter the level applies Λ_f ẍ_rest
   // instead of Λ ẍ_rest, and the acceleration it then leaves out is not an external force
   BVec<kMaxTaskDim> f = Lambda_u_ * diff;
-  f.noalias() += (Lambda_u_ - Lambda_s_) * xdd_s_;
+  f.noalias() += (Lambda_h_ - Lambda_s_) * xdd_s_;
   row = 0;
   for (auto& t : tasks_) {
     if (!t.active || t.priority != swing_level_) continue;

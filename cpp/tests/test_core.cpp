@@ -186,6 +186,61 @@ TEST_F(Fixture, SwingTaskIsUnaffectedByTheBaseTask) {
   EXPECT_GT((ctrl->qdd()).norm(), 1e-3);
 }
 
+TEST_F(Fixture, TrotPairRealizesTheSwingLevelExactly) {
+  // Two diagonal feet: a rigid rotation about the line through them moves no joint, so the
+  // constrained space (12) has one passive direction. The swing level must still get exactly
+  // its acceleration, whatever the base asks, and the output must close the full dynamics;
+  // the least-squares torque (actuated_hierarchy off) realizes neither level, which is what
+  // this test tells apart.
+  std::string err;
+  ASSERT_TRUE(ctrl->set_contacts({"LF", "RH"}, &err)) << err;
+  const std::array<std::string, 2> swing = {"RF", "LH"};
+  std::array<int, 2> feet{};
+  auto d = model->make_data();
+  model->compute(q, v, *d);
+  for (std::size_t i = 0; i < 2; ++i) {
+    feet[i] = ctrl->add_task(swing[i], {true, true, true, false, false, false}, 0, &err);
+    ASSERT_GE(feet[i], 0) << err;
+    Vec3 p;
+    Mat3 R;
+    model->frame_pose(model->frame_id(swing[i]), *d, p, R);
+    ASSERT_TRUE(ctrl->set_task_reference(feet[i], p + Vec3(0.02, 0.0, 0.04), Mat3::Identity(), Vec6::Zero(),
+                                         Vec6::Zero(), &err));
+  }
+  const auto Jc = contact_jacobian(*model, {"LF", "RH"}, q, v);
+  auto swing_error = [&]() {  // realized minus commanded swing acceleration [m/s²]
+    double e = 0.0;
+    for (std::size_t i = 0; i < 2; ++i) {
+      BMat<6, kMaxNv> J(6, 18);
+      const int fid = model->frame_id(swing[i]);
+      model->frame_jacobian(fid, *d, J);
+      const Vec3 acc = (J * ctrl->qdd()).head<3>() + model->frame_drift(fid, *d).head<3>();
+      e = std::max(e, (acc - ctrl->task(feet[i]).acc_des.head<3>()).norm());
+    }
+    return e;
+  };
+  ASSERT_NE(ctrl->compute(q, v), Status::kQpFailed);
+  EXPECT_EQ(ctrl->passive_dim(), 1);
+  ASSERT_FALSE(ctrl->saturated());
+  EXPECT_LT(swing_error(), 1e-6) << "swing acceleration error";
+  Eigen::VectorXd Btau = Eigen::VectorXd::Zero(18);
+  Btau.tail(12) = ctrl->tau();
+  const Eigen::VectorXd residual =
+      model->mass_matrix(*d) * ctrl->qdd() + model->nonlinear_effects(*d) - Btau - Jc.transpose() * ctrl->lambda();
+  EXPECT_LT(residual.norm(), 1e-6);
+  // a different base reference leaves the swing acceleration alone
+  const Vec6 acc_des0 = ctrl->task(feet[0]).acc_des;
+  ASSERT_TRUE(ctrl->set_task_reference(base, Vec3(-0.03, 0.04, 0.50), Eigen::AngleAxisd(0.1, Vec3::UnitX()).matrix(),
+                                       Vec6::Zero(), Vec6::Zero(), &err));
+  ASSERT_NE(ctrl->compute(q, v), Status::kQpFailed);
+  EXPECT_LT(swing_error(), 1e-6);
+  EXPECT_LT((ctrl->task(feet[0]).acc_des - acc_des0).norm(), 1e-12);
+  // the least-squares torque misses the swing level
+  ctrl->options().actuated_hierarchy = false;
+  ctrl->compute(q, v);
+  EXPECT_GT(swing_error(), 1e-2);
+}
+
 TEST_F(Fixture, EmptyContactSetIsAFlightPhase) {
   std::string err;
   ASSERT_TRUE(ctrl->set_contacts({}, &err));
@@ -215,11 +270,13 @@ TEST_F(Fixture, TickAllocatesNoHeapMemoryAfterWarmUp) {
   std::string err;
   const int foot = ctrl->add_task("LF_FOOT", {true, true, true, true, true, false}, 0, &err);
   ASSERT_GE(foot, 0);
-  const std::vector<std::vector<std::string>> sets = {
-      {"LF", "LH", "RF", "RH"}, {"LH", "RF", "RH"}, {"prong_left", "prong_right", "LH", "RH"}};
+  const std::vector<std::vector<std::string>> sets = {{"LF", "LH", "RF", "RH"},
+                                                      {"LH", "RF", "RH"},
+                                                      {"prong_left", "prong_right", "LH", "RH"},
+                                                      {"LH", "RF"}};  // a trot pair: one passive direction
   for (const auto& names : sets) {
     ASSERT_TRUE(ctrl->set_contacts(names, &err));
-    ctrl->set_task_active(foot, names.size() == 3, &err);
+    ctrl->set_task_active(foot, names.size() <= 3, &err);
     for (int i = 0; i < 3; ++i) ctrl->compute(q, v);  // warm-up
     g_allocations = 0;
     g_counting = true;

@@ -89,11 +89,6 @@ def test_watchdog_stops_the_robot_when_velocity_commands_stop(trotting):
     assert node.safety.state == "ok" and tilt(node) < 0.2
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open (issue 5): 4 of 10 seeds settle in 0.87-0.88 s, the others in 1.09-1.96 s (target 1.0 s): "
-    "the trot's roll (up to 0.6 rad) sways the base while it stops and stands",
-)
 def test_watchdog_stops_the_robot_for_every_seed():
     late = {}
     for seed in range(10):
@@ -172,17 +167,14 @@ def _sit_and_rise(seed: int):
 
 
 def test_the_robot_stands_up_again_after_a_category_1_reset():
-    node = _sit_and_rise(seed=1)  # seeds 1-3 stand up (README)
-    assert node.safety.state == "ok" and tilt(node) < 0.1
-    assert node.ctx.sim.state()[0][2] > 0.45
-
-
-@pytest.mark.xfail(
-    strict=True, reason="open (issue 5): seed 4 falls over (tilt 0.78 rad) when the torque goes off"
-)
-def test_the_robot_stands_up_again_after_a_category_1_reset_seed_4():
-    node = _sit_and_rise(seed=4)
-    assert node.safety.state == "ok" and node.ctx.sim.state()[0][2] > 0.45
+    # limp after the sit, it slumps onto its prongs and knees (pitched 0.25-0.27 rad, feet in the
+    # air); the reset unfolds the legs in joint space and rises on the whole-body controller
+    fell = {}
+    for seed in range(10):
+        node = _sit_and_rise(seed)
+        if not (node.safety.state == "ok" and tilt(node) < 0.1 and node.ctx.sim.state()[0][2] > 0.45):
+            fell[seed] = (node.safety.state, round(tilt(node), 2))
+    assert not fell, fell
 
 
 def test_a_10x_torque_bug_never_exceeds_the_effort_limits(node):

@@ -109,6 +109,9 @@ def test_trot_shortened_and_turn_in_place_with_the_estimator_in_the_loop():
     doc = run(RunConfig("trot", overrides=[("trot.distance", "1.5")])).document
     m = _locomotion_targets(doc, 1.5)
     assert abs(m["yaw_err_rad"]) <= np.deg2rad(5.0)
+    # the torso stays level: on two feet the hierarchy runs on what the joints can produce (the
+    # least-squares torque before rolled it 0.61 rad at 0.5 m/s)
+    assert m["max_base_tilt_rad"] <= 0.1
 
 
 def test_slope_shortened_climbs_onto_the_platform():

@@ -22,6 +22,8 @@
 //      from the measured task velocity, low-pass filtered.
 #pragma once
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
 #include <array>
 #include <memory>
 #include <string>
@@ -44,7 +46,12 @@ struct ControllerOptions {
   /// Singular value [m/rad] of a swing point's own joint chain at which the swing level keeps
   /// half its authority along that direction (see WholeBodyController::chain_filter); 0: off.
   double chain_sigma = 0.005;
-  bool prioritized_base = true;   ///< false: eq. 10 as printed ("paper" mode)
+  bool prioritized_base = true;  ///< false: eq. 10 as printed ("paper" mode)
+  /// Where the constrained space is underactuated (a trot's two feet: a rigid rotation about the
+  /// line through them moves no joint), the hierarchy runs on the accelerations the joints can
+  /// produce, and that direction keeps its passive acceleration; false: every task asks for it
+  /// too and the torque is a least-squares fit that realizes no level exactly.
+  bool actuated_hierarchy = true;
   double force_filter_hz = 30.0;  ///< eq. 12 estimate low-pass cut-off
   ContactQp::Settings qp;
 };
@@ -115,6 +122,8 @@ class WholeBodyController {
   const BVec<kMaxContactDim>& lambda() const { return lambda_; }  ///< 3k, world axes
   const VecNv& qdd() const { return qdd_; }                       ///< nv, commanded acceleration
   int contact_rank() const { return proj_.rank(); }
+  /// Directions of the constrained space no joint drives at the last tick (a trot's two feet: 1).
+  int passive_dim() const { return passive_dim_; }
   int num_contacts() const { return k_; }
   const std::vector<int>& contacts() const { return contacts_; }
   const Task& task(int i) const { return tasks_[static_cast<std::size_t>(i)]; }
@@ -152,7 +161,8 @@ class WholeBodyController {
   BMat<kMaxContactDim, kMaxNv> Jc_;
   BVec<kMaxContactDim> dJc_v_;
   ContactProjection proj_;
-  MatNv M_, A_, Y_;
+  MatNv M_, A_, Y_, Yh_;  // Y = L⁻¹ Wᵀ; Yh: its rows the joints can drive (the hierarchy's)
+  int passive_dim_ = 0;   // directions of the constrained space no joint drives
   VecNv h_, Pdot_v_, qdd0_, qdd_, r0_, tmp_;
   BMat<kMaxNv, kMaxNv> WtMW_;
   Eigen::LLT<BMat<kMaxNv, kMaxNv>> wtmw_llt_;
@@ -170,14 +180,19 @@ class WholeBodyController {
   VecNv y_, ym_;
   BVec<kMaxTaskDim> xdd_b_, Fb_;
   MatTask Phi_, Lambda_s_, Lambda_b_;
-  DampedInverse inv_b_;
-  MatTask S_, Lambda_u_;     // chain filter of the swing level, its unfiltered Λ
+  DampedInverse inv_b_, inv_u_;
+  MatTask S_, Lambda_u_;     // chain filter of the swing level, its unfiltered Λ (physical)
+  MatTask Lambda_h_;         // ... its unfiltered Λ in the hierarchy (Λ_u unless underactuated)
   BVec<kMaxTaskDim> xdd_s_;  // the swing level's ẍ still to produce (for eq. 12)
   int ds_ = 0, swing_level_ = 0;
   BMat<kMaxNv, kMaxNv> G_;  // Wᵀ B (m × nj)
   Eigen::CompleteOrthogonalDecomposition<BMat<kMaxNv, kMaxNv>> g_cod_;
   BMat<kMaxNv, kMaxNv> GGt_;
   Eigen::LLT<BMat<kMaxNv, kMaxNv>> ggt_llt_;
+  Eigen::SelfAdjointEigenSolver<BMat<kMaxNv, kMaxNv>> ggt_eig_;
+  BMat<kMaxNv, kMaxNv> E_passive_;  // Ê (m × p)
+  Eigen::HouseholderQR<BMat<kMaxNv, kMaxNv>> passive_qr_;
+  BMat<kMaxNv, kMaxTaskDim> YJs_;
   VecNv wt_gamma_;
   BVec<kMaxNv> tau_m_, tau_c_, tau_;
   BVec<kMaxContactDim> lambda_;

@@ -121,6 +121,10 @@ class LocomotionCore {
   void set_terrain(const Vec3& plane_normal, double plane_offset, const Vec3& normal);
   /// The controller's contact set was replaced (its normal-force bounds were lifted).
   void contacts_reset() { f_max_sent_.fill(std::numeric_limits<double>::quiet_NaN()); }
+  /// Start again from where the robot is: all four feet down at `anchors` (world), heading
+  /// `yaw`, the base reference at `base_xy` and at rest, no swing, no pending gait, standing.
+  /// For a robot that was moved by other means (a stand-up after torque off).
+  void reanchor(const std::array<Vec3, kLegs>& anchors, double yaw, const Eigen::Vector2d& base_xy);
 
   // ---- the tick ----
   /// Returns the lift-off legs as bits 0–3, bit 4 when a requested gait took effect.

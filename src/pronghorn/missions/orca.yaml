@@ -19,7 +19,7 @@ steps:
   - turn: {deg: -90, rate: 0.5}             # in place at a trot
   - gait: static_walk
   - mu: {value: 0.20, shift_omega: 4.0}   # before the ice
-  - approach: {marker: estop_button, standoff: 0.850, lateral: 0.250, speed: 0.1}
+  - approach: {marker: estop_button, standoff: 0.950, lateral: 0.250, speed: 0.1}
   - inspect: {}                             # the electrical box's hot component
   - approach: {marker: estop_button, standoff: 0.720, lateral: 0.250}
   - press: {marker: estop_button}           # on three legs, with the left-fore foot

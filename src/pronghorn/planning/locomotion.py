@@ -105,8 +105,13 @@ class LocomotionPlanner:
         self.weight = float(np.asarray(kin.mass_matrix())[0, 0]) * 9.81
         self.tasks = {}
         kp, kd = np.full(6, 100.0), np.full(6, 20.0)
-        self.tasks["base"] = ctrl.add_task("base", [True, True, True, False, False, False], 1)
-        self.tasks["base_rot"] = ctrl.add_task("base", [False, False, False, True, True, True], 2)
+        # The base's orientation above its position: on a trot's two feet the constrained space
+        # has one direction no joint drives (a rigid rotation about the line through the feet),
+        # and the lower level takes it. With the position below, the base sways sideways like an
+        # inverted pendulum over the support line and the footholds catch it; with the
+        # orientation below, the base rolled ±0.1 rad (measured, 0.5 m/s, seeds 0-9).
+        self.tasks["base_rot"] = ctrl.add_task("base", [False, False, False, True, True, True], 1)
+        self.tasks["base"] = ctrl.add_task("base", [True, True, True, False, False, False], 2)
         for name in ("base", "base_rot"):
             ctrl.set_task_gains(self.tasks[name], kp, kd)
         for leg in LEGS:
@@ -157,6 +162,32 @@ class LocomotionPlanner:
     def request_gait(self, gait: Gait) -> None:
         """Change gait at the next all-feet-down instant."""
         self.sched.request(gait)
+
+    def reanchor(self, q: np.ndarray) -> None:
+        """Start again from the robot's pose ``q``: standing, all four feet down where they are.
+
+        For a robot that other means than this planner put on its feet (a stand-up after its
+        torque was off): footholds, terrain, heading and the base reference are taken from ``q``,
+        and the schedule forgets its swings and any gait request.
+        """
+        q = np.asarray(q, dtype=float)
+        self.kin.compute_motion(q, np.zeros(self.kin.model.nv))
+        feet = {leg: np.array(self.kin.frame_pose(leg)[0]) for leg in LEGS}
+        R = np.array(self.kin.frame_pose("base")[1])
+        yaw = float(np.arctan2(R[1, 0], R[0, 0]))
+        self.terrain = TerrainEstimator(history=1)
+        for leg in LEGS:
+            self.anchor[leg] = feet[leg]
+            self.terrain.add_foothold(leg, feet[leg] - np.array([0.0, 0.0, self._radius[leg]]))
+        self._normal = np.asarray(self.terrain.plane.normal, dtype=float)
+        self.foot_normal = {leg: self._normal.copy() for leg in LEGS}
+        self._core.reanchor(np.array([feet[leg] for leg in LEGS]), yaw, q[0:2].copy())
+        self.sched = GaitScheduler(GAITS["stand"](), t0=self._core.clock)
+        self.cmd = np.zeros(3)
+        self._core.set_command(self.cmd)
+        self._push_gait()
+        self._push_terrain()
+        self._apply_contacts()
 
     def set(self, **changes) -> None:
         """The runtime-parameter interface (console, missions): one call, validated, atomic.

@@ -41,9 +41,12 @@ from pronghorn.scenarios.walk import LEGS, Trot, Walk
 __all__ = ["RobotNode", "NodeConfig"]
 
 ACCEL = np.array([0.5, 0.5, 1.0])  # base acceleration limit of the commands [m/s², m/s², rad/s²]
-STAND_AFTER_S = (
-    1.0  # no velocity command this long: stand (at 0.3 s the watchdog settled later: 1.42 s vs 1.18 s)
-)
+# the command and its ramp at zero this long: stand, at the gait's next four-feet phase. A trot in
+# place sways the base (0.05-0.1 m/s): the watchdog settled in 0.86-0.91 s (seeds 0-9) with 0.05 s,
+# 1.22-1.3 s with 0.2 s, 1.5-1.8 s with 1.0 s after the unramped command. A static walk keeps
+# stepping for 1 s, which brings the feet back under the base (standing at once left them where
+# the walk stopped, and the operator's three-legged press on the course missed the button).
+STAND_AFTER_S = {"trot": 0.05, "static_walk": 1.0}
 DECEL = np.array([2.0, 2.0, 3.0])  # ... when slowing down (an expired command stops in < 0.5 s)
 MAX_QP_FAILURES = 20  # consecutive failed QPs (50 ms at 400 Hz): a category 1 stop
 
@@ -266,6 +269,32 @@ class _Prone:
         return True
 
 
+class _Unfold:
+    """Back onto the feet after the torque was off: the joints to the sit posture, in joint space.
+
+    Limp, the robot slumps onto its prongs and knees with its feet in the air (measured after a
+    category 1 sit: pitched 0.25 rad, resting on six points, none of them a foot), where the
+    whole-body controller's four stance feet are not. A joint PD on a min-jerk reference folds the
+    legs back under the body to the posture it sat with; the planner then starts again from
+    where the feet are, and the base rises from there.
+    """
+
+    KP, KD = 200.0, 5.0  # [N m/rad], [N m s/rad]
+    MOVE_S, HOLD_S = 1.0, 0.3
+
+    def __init__(self, t0: float, q_from: np.ndarray, q_to: np.ndarray) -> None:
+        self.t0, self.q_from, self.q_to = t0, np.array(q_from, dtype=float), np.array(q_to, dtype=float)
+
+    def torque(self, t: float, qj: np.ndarray, vj: np.ndarray) -> np.ndarray:
+        s, ds, _ = min_jerk(t, self.t0, self.t0 + self.MOVE_S)
+        ref = self.q_from + s * (self.q_to - self.q_from)
+        vref = ds * (self.q_to - self.q_from)
+        return self.KP * (ref - qj) + self.KD * (vref - vj)
+
+    def done(self, t: float) -> bool:
+        return t - self.t0 >= self.MOVE_S + self.HOLD_S
+
+
 class _Press:
     """Press a target seen by the cameras (a marker) with the LF foot, on three legs.
 
@@ -443,6 +472,9 @@ class RobotNode:
         self.thermal_stamp = -np.inf  # ... at this time (the node's clock)
         self._inspector = None  # cameras rendered on demand when no camera thread runs
         self.estimated_q = self.ctx.sim.state()[0]
+        self._sit_joints = self.behaviour.q0[7:].copy()  # the posture of the last sit (stand: none yet)
+        self._unfold: _Unfold | None = None
+        self._last_state = "ok"
         # fault injection for the safety tests: torque_scale multiplies the controller's output
         # (a gain bug), stall_s sleeps inside the tick (a stuck computation)
         self.faults = {"torque_scale": 1.0, "stall_s": 0.0}
@@ -522,13 +554,23 @@ class RobotNode:
         q, v = self.source.read()
         self.estimated_q = q
         t = sim.time
-        if not (self.prone.update(self, t, q, v) or self._press_tick(t, q, v) or self._teleop_tick(t, q, v)):
-            self.behaviour.update(ctx, t, q, v)
-        status = ctx.ctrl.compute(q, v)
+        if state == "sitting":
+            self._sit_joints = q[7:].copy()
+        if state == "rising" and self._last_state in ("torque_off", "fallen"):
+            self._unfold = _Unfold(now, q[7:], self._sit_joints)  # reset after the torque was off
+        elif state not in ("rising", "ok"):
+            self._unfold = None
+        self._last_state = state
+        unfold_tau = self._unfold_tick(now, q, v)
+        if unfold_tau is None:
+            by_mode = self.prone.update(self, t, q, v) or self._press_tick(t, q, v)
+            if not (by_mode or self._teleop_tick(t, q, v)):
+                self.behaviour.update(ctx, t, q, v)
+            status = ctx.ctrl.compute(q, v)
         # a failed QP runs its fallback torque (this tick's, never a stale one); a run of them
         # stops the robot. Relaxed solves are not counted: the static walk relaxes for seconds
         # on end in normal walking (measured: 2115 ticks in a row), so they would stop it.
-        if status.name == "QP_FAILED":
+        if unfold_tau is None and status.name == "QP_FAILED":
             self.qp_failures += 1
             self._qp_failed_run += 1
             if self._qp_failed_run == MAX_QP_FAILURES and not self.safety.stopped:
@@ -544,7 +586,7 @@ class RobotNode:
         support = [ctx.kin.frame_pose(name)[0][2] for name in self._support()]
         self._height_now = float(q[2] - np.mean(support))
         self.safety.check_fall(now, R, self._height_now)
-        tau = self.faults["torque_scale"] * np.asarray(ctx.ctrl.tau)
+        tau = self.faults["torque_scale"] * (np.asarray(ctx.ctrl.tau) if unfold_tau is None else unfold_tau)
         tau = self.safety.filter(tau, q_true[7:], v_true[6:])
         self._tau = tau
         self.last_tick_s = time.perf_counter() - t0  # the control tick (the physics is the robot's)
@@ -824,15 +866,20 @@ class RobotNode:
             self.planner.request_gait(GAITS["stand"]())
         return True
 
-    def _auto_gait(self, cmd: np.ndarray, now: float) -> None:
-        """Walk when a velocity is commanded, stand after ``STAND_AFTER_S`` without one."""
+    def _auto_gait(self, cmd: np.ndarray, moving: np.ndarray, now: float) -> None:
+        """Walk when a velocity is commanded, stand once idle.
+
+        Idle: neither ``cmd`` nor the ramped command the planner follows (``moving``) has been
+        non-zero for ``STAND_AFTER_S``.
+        """
         sched = self.planner.sched
         current = (sched.pending or sched.gait).name
-        if np.any(cmd != 0.0):
+        if np.any(cmd != 0.0) or np.any(moving != 0.0):
             self._t_moving = now
+        if np.any(cmd != 0.0):
             if current == "stand" and self.walk_gait != "stand":
                 self.planner.request_gait(make_gait(self.walk_gait))
-        elif current != "stand" and now - self._t_moving > STAND_AFTER_S:
+        elif current != "stand" and now - self._t_moving > STAND_AFTER_S.get(current, 1.0):
             self.planner.request_gait(GAITS["stand"]())
 
     def _velocity(self, t: float) -> np.ndarray:
@@ -845,12 +892,26 @@ class RobotNode:
             target = np.asarray(self.mission.velocity, dtype=float)
         else:
             target = self._vel if self.clock() <= self._vel_until else np.zeros(3)
-        if not self.safety.stopped:
-            self._auto_gait(target, self.clock())
         slowing = np.abs(target) < np.abs(self._vel_ramped)
         step = np.where(slowing, DECEL, ACCEL) / self.ctx.control_rate
-        self._vel_ramped = self._vel_ramped + np.clip(target - self._vel_ramped, -step, step)
+        ramped = self._vel_ramped + np.clip(target - self._vel_ramped, -step, step)
+        if not self.safety.stopped:
+            self._auto_gait(target, ramped, self.clock())
+        self._vel_ramped = ramped
         return self._vel_ramped
+
+    def _unfold_tick(self, now: float, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
+        """The joint torque of a stand-up in progress (``_Unfold``), or None: the controller's."""
+        if self._unfold is None:
+            return None
+        if not self._unfold.done(now):
+            return self._unfold.torque(now, q[7:], v[6:])
+        self._unfold = None  # the feet are under the body: the planner starts from there
+        self.planner.reanchor(q)
+        support = [self.ctx.kin.frame_pose(leg)[0][2] for leg in LEGS]
+        p = self.planner.params
+        p.base_height = float(np.clip(q[2] - np.mean(support), 0.25, self._base_height0))
+        return None
 
     def _lower_base(self) -> None:
         p = self.planner.params

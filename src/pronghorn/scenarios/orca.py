@@ -113,8 +113,10 @@ def course_mission(params) -> str:
     lateral = g["corridor_x"] - g["approach"]  # from the pushing pose onto the corridor's line
     climb = g["platform_centre"][1]  # from the corridor's start to the platform's centre
     # across the bridge, steered by the button's marker (the estimate drifts over the course; the
-    # bridge is 1 m wide): to where all four feet are on the end deck
-    standoff = g["deck_length"] - 0.1 - HIND_BEHIND - 0.2
+    # bridge is 1 m wide): to where all four feet are on the end deck, 0.1 m past its edge, as far
+    # from the box as that allows: the head camera (58° wide) sits 0.53 m ahead of the base, and
+    # the hot breaker 0.2 m beside the robot's line left its view at 0.75 m (measured: 21 °C)
+    standoff = g["deck_length"] - 0.1 - HIND_BEHIND - 0.1
     side = g["button_lateral"]
     return f"""\
 # The ORCA course (pronghorn.scenarios.orca), written by course_mission() for its parameters.

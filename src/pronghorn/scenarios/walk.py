@@ -212,6 +212,7 @@ class Walk(EstimatedScenario):
         ctx.record("slide_vel", slide)
         R = sim.base_rotation()
         ctx.record("yaw", float(np.arctan2(R[1, 0], R[0, 0])))
+        ctx.record("tilt", float(np.arccos(np.clip(R[2, 2], -1.0, 1.0))))
         ctx.record("stance", np.array([self.planner.stance[leg] for leg in LEGS]))
         ctx.record("cmd", self.planner.cmd.copy())
         ctx.record("est_vel_W", self.ekf.v_W.copy())
@@ -240,6 +241,7 @@ class Walk(EstimatedScenario):
             "est_rot_err_max_rad": float(np.abs(rot[:, 0:2]).max()),
             "est_yaw_drift_rad": float(abs(rot[-1, 2])),
             "estimator_in_loop": bool(self._p(p, "estimator_in_loop")),
+            "max_base_tilt_rad": float(ctx.series("tilt").max()),  # the true base's, from the vertical
         }
         # the walk stops where the estimator says the distance is covered, so the true distance
         # may fall short by the estimator's drift, which may be up to 5 % of it
