@@ -103,6 +103,15 @@ def test_watchdog_stops_the_robot_for_every_seed():
     assert not late, late
 
 
+def test_the_fall_check_measures_the_height_over_the_feet_where_they_are_now(trotting):
+    node, _ = trotting  # 2.5 s at a trot: every foot has moved ~1 m from where it started
+    q_true = node.ctx.sim.state()[0]
+    for leg in ("LF", "LH", "RF", "RH"):  # the kinematics the fall check reads follow the estimate
+        assert np.linalg.norm(node.ctx.kin.frame_pose(leg)[0] - node.ctx.sim.site_position(leg)) < 0.05
+    feet_z = np.mean([node.ctx.sim.site_position(leg)[2] for leg in ("LF", "LH", "RF", "RH")])
+    assert node._height_now == pytest.approx(q_true[2] - feet_z, abs=0.03)
+
+
 def test_lost_link_sits_down_and_turns_torque_off(trotting):
     node, op = trotting
     t_silent = node.clock()

@@ -582,7 +582,11 @@ class RobotNode:
         q_true, v_true = sim.state()
         R = quat_matrix(q[3:7])
         # estimated (a robot has no ground truth): the IMU-driven orientation, and the base's height
-        # over its feet from the leg kinematics (the EKF's own height drifts when feet slide)
+        # over its feet from the leg kinematics (the EKF's own height drifts when feet slide), at
+        # this tick's estimate (walking, nothing else updates these kinematics: the feet stood
+        # where the robot started, and on the course's 0.5 m platform a body on the ground would
+        # have read as 1 m high)
+        ctx.kin.compute_motion(q, v)
         support = [ctx.kin.frame_pose(name)[0][2] for name in self._support()]
         self._height_now = float(q[2] - np.mean(support))
         self.safety.check_fall(now, R, self._height_now)
