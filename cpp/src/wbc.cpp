@@ -680,7 +680,7 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
         inv_u_.compute(Phi_, opt_.damping, s_u, Lambda_u_);
       }
       xdd_s_ = xdd_b_;
-      if (chain_filter(S_)) Lambda_b_ = (S_ * Lambda_u_ * S_).eval();
+      if (chain_filter(S_)) Lambda_b_ = (S_ * Lambda_h_ * S_).eval();  // the hierarchy's Λ, filtered
       Fb_.noalias() = Lambda_b_ * xdd_b_;
       c_.segment(o, d) = Fb_;
       if (n_levels_ > 1) {

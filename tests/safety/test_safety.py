@@ -186,6 +186,17 @@ def test_the_robot_stands_up_again_after_a_category_1_reset():
     assert not fell, fell
 
 
+def test_the_robot_stands_up_again_after_a_category_0_reset(trotting):
+    node, op = trotting
+    op.send("estop", category=0)  # torque off mid-stride: it drops onto its prongs and knees
+    run(node, 2.0, op)
+    assert node.ctx.sim.state()[0][2] < 0.3 and tilt(node) > 0.1
+    op.send("estop", category=0, reset=True)
+    run(node, node.safety.params.rise_s + 2.0, op)
+    assert node.safety.state == "ok" and tilt(node) < 0.1  # unfolded to the standing posture, then rose
+    assert node.ctx.sim.state()[0][2] > 0.45
+
+
 def test_a_10x_torque_bug_never_exceeds_the_effort_limits(node):
     node.faults["torque_scale"] = 10.0
     limit = node.ctx.robot.effort_limit
