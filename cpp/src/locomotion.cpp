@@ -163,26 +163,9 @@ ContactState ContactDetector::update(int foot, bool scheduled_stance, double swi
 LocomotionCore::LocomotionCore(std::shared_ptr<const RobotModel> model, WholeBodyController* ctrl,
                                const LocomotionSetup& setup, const DetectorParams& detector,
                                const std::array<Vec3, kLegs>& anchors, double yaw, const Eigen::Vector2d& base_xy)
-    : model_(std::move(model)),
-      data_(model_->make_data()),
-      ctrl_(ctrl),
-      setup_(setup),
-      detector_(detector),
-      yaw_(yaw),
-      tick_yaw_(yaw),
-      ref_xy_(base_xy),
-      path_xy_(base_xy) {
-  stance_.fill(true);
-  sched_stance_.fill(true);
-  lifted_.fill(false);
-  has_reach_.fill(false);
-  t_down_.fill(-kInf);
-  late_time_.fill(0.0);
+    : model_(std::move(model)), data_(model_->make_data()), ctrl_(ctrl), setup_(setup), detector_(detector) {
   swing_T_.fill(0.0);
-  anchor_ = anchors;
-  p0_ = anchors;
-  p1_ = anchors;
-  contacts_reset();
+  reanchor(anchors, yaw, base_xy);
 }
 
 void LocomotionCore::reanchor(const std::array<Vec3, kLegs>& anchors, double yaw, const Eigen::Vector2d& base_xy) {

@@ -618,14 +618,14 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   // every level's force, and a 0.5 m/s trot rolled the base ±0.65 rad).
   G_ = W.bottomRows(nj_).transpose();  // m × nj
   GGt_.noalias() = G_ * G_.transpose();
-  ggt_llt_.compute(GGt_);
   bool full_rank = false;
-  if (m <= nj_ && ggt_llt_.info() == Eigen::Success) {
+  if (m <= nj_) {  // more directions than joints (flight: 18 > 12) is never full rank
+    ggt_llt_.compute(GGt_);
     const auto dl = ggt_llt_.matrixLLT().diagonal();
-    full_rank = dl.minCoeff() > 1e-6 * dl.maxCoeff();
+    full_rank = ggt_llt_.info() == Eigen::Success && dl.minCoeff() > 1e-6 * dl.maxCoeff();
   }
-  Yh_ = Y_;
   passive_dim_ = 0;
+  bool reduced = false;  // the hierarchy's Y is Yh_, not Y_
   if (!full_rank && m > 0) {
     ggt_eig_.compute(GGt_);
     const auto& ev = ggt_eig_.eigenvalues();  // ascending
@@ -638,9 +638,12 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
       E_passive_ = wtmw_llt_.matrixU() * ggt_eig_.eigenvectors().leftCols(p);
       passive_qr_.compute(E_passive_);
       E_passive_ = passive_qr_.householderQ() * BMat<kMaxNv, kMaxNv>::Identity(m, p);
+      Yh_ = Y_;
       Yh_.noalias() -= E_passive_ * (E_passive_.transpose() * Y_);
+      reduced = true;
     }
   }
+  const MatNv& Yh = reduced ? Yh_ : Y_;
   // 4. tasks and the strict hierarchy (level 0 = swing feet > level 1 = base > ...).
   // The recursion runs on Ā_k = M_c⁻¹ P N_k (symmetric): level k sees Φ_k = J_k Ā_k J_kᵀ,
   // its force F_k acts through N_k J_kᵀ and adds the acceleration y += Ā_k J_kᵀ F_k, and
@@ -658,7 +661,7 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
   // c = Σ C_k F_k: one product with Y for the Gram matrix and two matrix-vector products
   // for y, instead of nv × nv work per level.
   const int D = static_cast<int>(Jall_.rows());
-  YJt_.noalias() = Yh_ * Jall_.transpose();  // m × D
+  YJt_.noalias() = Yh * Jall_.transpose();  // m × D
   Gram_.noalias() = YJt_.transpose() * YJt_;
   c_.setZero(D);
   ds_ = 0;
@@ -671,7 +674,7 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
       Phi_ = Gram_.block(o, o, d, d);
       inv_b_.compute(Phi_, opt_.damping, scale, Lambda_b_);
       Lambda_u_ = Lambda_h_ = Lambda_b_;
-      if (passive_dim_ > 0 && opt_.actuated_hierarchy) {
+      if (reduced) {
         // eq. 12: an external force moves the passive direction too, so the estimate uses the
         // full constrained inverse inertia, J A Jᵀ = (Y Jᵀ)ᵀ (Y Jᵀ)
         YJs_.noalias() = Y_ * Jall_.middleRows(o, d).transpose();
@@ -716,7 +719,7 @@ Status WholeBodyController::compute(const Eigen::Ref<const Eigen::VectorXd>& q,
     }
   }
   ym_.noalias() = YJt_ * c_;
-  y_.noalias() = Yh_.transpose() * ym_;  // y = A Jᵀ c
+  y_.noalias() = Yh.transpose() * ym_;  // y = A Jᵀ c
   // τ_m = (Wᵀ B)⁺ Wᵀ Γ (minimum-norm; Wᵀ Γ ∈ range(G) with the actuated hierarchy, so exact)
   tmp_.noalias() = M_ * y_;
   wt_gamma_.noalias() = W.transpose() * tmp_;  // Wᵀ Γ = Wᵀ M y

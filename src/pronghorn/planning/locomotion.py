@@ -79,27 +79,22 @@ class LocomotionPlanner:
         self.robot, self.ctrl, self.kin = robot, ctrl, kin
         self.params = LocomotionParams()
         self.sched = GaitScheduler(gait or GAITS["stand"]())
-        self.terrain = TerrainEstimator(history=1)  # the latest foothold of each foot
         self.cmd = np.zeros(3)
         self.cmd_clamped = False
         self._last_raw = None
         self.limits = VelocityLimits(vx=0.2, vy=0.1, wz=0.3)
+        self._radius = {leg: robot.contact(leg).radius for leg in LEGS}
         kin.compute(q0, np.zeros(18))
-        self.base_p = np.array(kin.frame_pose("base")[0])
-        R0 = np.array(kin.frame_pose("base")[1])
-        yaw = float(np.arctan2(R0[1, 0], R0[0, 0]))
-        self.anchor = {leg: np.array(kin.frame_pose(leg)[0]) for leg in LEGS}
+        self.base_p, yaw, self.anchor = self._stance_now()
         # nominal stance points relative to the base, in the base's yaw frame
         c, sn = math.cos(yaw), math.sin(yaw)
         R_yaw = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
         self.nominal_B = {leg: R_yaw.T @ (self.anchor[leg] - self.base_p) for leg in LEGS}
-        for leg in LEGS:  # footholds are the ground points under the sphere centres
-            self.terrain.add_foothold(leg, self.anchor[leg] - np.array([0.0, 0.0, robot.contact(leg).radius]))
+        self.terrain = self._terrain_under(self.anchor)
         # an on-time arrival needs 25 N: the eq. 12 estimate of a foot decelerating in the air
         # reached 18 N over 3 ticks above a mis-estimated platform, 4 cm up (measured)
         self.detector_params = detector or DetectorParams(confirm_ticks=3, arrive_force=25.0)
         ContactDetector(list(LEGS), self.detector_params)  # validates the thresholds
-        self._radius = {leg: robot.contact(leg).radius for leg in LEGS}
         self._normal = np.array([0.0, 0.0, 1.0])
         self.foot_normal = {leg: self._normal.copy() for leg in LEGS}
         self.weight = float(np.asarray(kin.mass_matrix())[0, 0]) * 9.81
@@ -172,13 +167,9 @@ class LocomotionPlanner:
         """
         q = np.asarray(q, dtype=float)
         self.kin.compute_motion(q, np.zeros(self.kin.model.nv))
-        feet = {leg: np.array(self.kin.frame_pose(leg)[0]) for leg in LEGS}
-        R = np.array(self.kin.frame_pose("base")[1])
-        yaw = float(np.arctan2(R[1, 0], R[0, 0]))
-        self.terrain = TerrainEstimator(history=1)
-        for leg in LEGS:
-            self.anchor[leg] = feet[leg]
-            self.terrain.add_foothold(leg, feet[leg] - np.array([0.0, 0.0, self._radius[leg]]))
+        _, yaw, feet = self._stance_now()
+        self.anchor.update(feet)
+        self.terrain = self._terrain_under(feet)
         self._normal = np.asarray(self.terrain.plane.normal, dtype=float)
         self.foot_normal = {leg: self._normal.copy() for leg in LEGS}
         self._core.reanchor(np.array([feet[leg] for leg in LEGS]), yaw, q[0:2].copy())
@@ -230,6 +221,19 @@ class LocomotionPlanner:
             self.set_command(*velocity)
         if height is not None:
             self.params.base_height = float(height)
+
+    def _stance_now(self) -> tuple[np.ndarray, float, dict[str, np.ndarray]]:
+        """Base position, yaw and foot-sphere centres (world) from the kinematics as last computed."""
+        base_p, R = (np.array(x) for x in self.kin.frame_pose("base"))
+        feet = {leg: np.array(self.kin.frame_pose(leg)[0]) for leg in LEGS}
+        return base_p, float(np.arctan2(R[1, 0], R[0, 0])), feet
+
+    def _terrain_under(self, feet: dict[str, np.ndarray]) -> TerrainEstimator:
+        """A terrain estimate (the latest foothold of each foot) from the ground points under the spheres."""
+        terrain = TerrainEstimator(history=1)
+        for leg in LEGS:
+            terrain.add_foothold(leg, feet[leg] - np.array([0.0, 0.0, self._radius[leg]]))
+        return terrain
 
     # ---------------------------------------------------------------- tick
     def update(self, t: float, dt: float, q: np.ndarray, v: np.ndarray) -> None:

@@ -582,13 +582,8 @@ class RobotNode:
         q_true, v_true = sim.state()
         R = quat_matrix(q[3:7])
         # estimated (a robot has no ground truth): the IMU-driven orientation, and the base's height
-        # over its feet from the leg kinematics (the EKF's own height drifts when feet slide), at
-        # this tick's estimate (walking, nothing else updates these kinematics: the feet stood
-        # where the robot started, and on the course's 0.5 m platform a body on the ground would
-        # have read as 1 m high)
-        ctx.kin.compute_motion(q, v)
-        support = [ctx.kin.frame_pose(name)[0][2] for name in self._support()]
-        self._height_now = float(q[2] - np.mean(support))
+        # over its feet from the leg kinematics (the EKF's own height drifts when feet slide)
+        self._height_now = self._height_over(q, v, self._support())
         self.safety.check_fall(now, R, self._height_now)
         tau = self.faults["torque_scale"] * (np.asarray(ctx.ctrl.tau) if unfold_tau is None else unfold_tau)
         tau = self.safety.filter(tau, q_true[7:], v_true[6:])
@@ -912,10 +907,19 @@ class RobotNode:
             return self._unfold.torque(now, q[7:], v[6:])
         self._unfold = None  # the feet are under the body: the planner starts from there
         self.planner.reanchor(q)
-        support = [self.ctx.kin.frame_pose(leg)[0][2] for leg in LEGS]
         p = self.planner.params
-        p.base_height = float(np.clip(q[2] - np.mean(support), 0.25, self._base_height0))
+        p.base_height = float(np.clip(self._height_over(q, v, LEGS), 0.25, self._base_height0))
         return None
+
+    def _height_over(self, q: np.ndarray, v: np.ndarray, points) -> float:
+        """The base's height over the mean of these contact points, by the leg kinematics at (q, v).
+
+        Computed here: while walking nothing else updates these kinematics (the feet stood where
+        the robot started, and on the course's 0.5 m platform a body on the ground read 1 m high).
+        """
+        kin = self.ctx.kin
+        kin.compute_motion(q, v)
+        return float(q[2] - np.mean([kin.frame_pose(name)[0][2] for name in points]))
 
     def _lower_base(self) -> None:
         p = self.planner.params
