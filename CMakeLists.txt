@@ -22,10 +22,20 @@ list(APPEND CMAKE_PREFIX_PATH "${CMEEL_PREFIX}")
 find_package(pinocchio REQUIRED)
 find_package(proxsuite REQUIRED)
 
-# The core: five translation units (Pinocchio, Eigen-only maths, proxsuite, the EKF, the
-# planner's per-tick path).
-add_library(pronghorn_core STATIC cpp/src/robot_model.cpp cpp/src/wbc.cpp cpp/src/contact_qp.cpp cpp/src/ekf.cpp
-                                  cpp/src/locomotion.cpp)
+# The core: one source per header of cpp/include/pronghorn. Only robot_model.cpp includes
+# Pinocchio and only contact_qp.cpp proxsuite; the others are Eigen only (controller.cpp: the
+# tick; projection.cpp, impedance.cpp: its maths; types.cpp: status messages; ekf.cpp; the
+# planner's per-tick path in locomotion.cpp).
+add_library(
+  pronghorn_core STATIC
+  cpp/src/types.cpp
+  cpp/src/robot_model.cpp
+  cpp/src/projection.cpp
+  cpp/src/impedance.cpp
+  cpp/src/controller.cpp
+  cpp/src/contact_qp.cpp
+  cpp/src/ekf.cpp
+  cpp/src/locomotion.cpp)
 target_include_directories(pronghorn_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
 target_link_libraries(pronghorn_core PUBLIC pinocchio::pinocchio_default pinocchio::pinocchio_parsers
                                             proxsuite::proxsuite)

@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.deps-stamp
 OUT    ?= out
 
-.PHONY: demo test build lint format cpp-test py-test bench clean
+.PHONY: demo test build lint format cpp-test py-test bench results clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,7 @@ build: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests bench
 	$(VENV)/bin/ruff format --check src tests bench
+	PYTHONPATH=src $(VENV)/bin/lint-imports
 	$(VENV)/bin/clang-format --dry-run --Werror cpp/include/pronghorn/*.hpp cpp/src/*.cpp cpp/bindings/*.cpp cpp/tests/*.cpp
 
 format: $(STAMP)
@@ -50,6 +51,11 @@ endif
 
 bench: build
 	$(VENV)/bin/pronghorn bench controller --json $(OUT)/bench.json
+
+# The README's scenario table rerun: every scenario, seeds 0-9, 2 runs at a time; metrics in
+# out/results/, the table in docs/results.md (scripts/results.py --help for a subset).
+results: build
+	$(PY) scripts/results.py
 
 clean:
 	rm -rf build $(OUT)

@@ -87,8 +87,8 @@ def _parser() -> argparse.ArgumentParser:
 def _cmd_run(args) -> int:
     if not args.viewer:  # offscreen rendering (the orca mission's thermal inspection), read at import
         os.environ.setdefault("MUJOCO_GL", "egl")
+    from pronghorn.params import BadParameter
     from pronghorn.runner import RunConfig, run
-    from pronghorn.scenarios.base import BadParameter
 
     overrides = []
     for item in args.set:
@@ -184,16 +184,41 @@ def _overrides(items: list[str]) -> list[tuple[str, str]] | None:
     return out
 
 
-def _cmd_robot(args) -> int:
+def _robot_node(args, cfg):
+    """The robot program on the simulated robot in process: (node, plant, cameras or None)."""
     import time
+
+    from pronghorn.scenarios.worlds import plant_of, simulated_node
+
+    node = simulated_node(cfg, world=args.world, clock=time.time)
+    plant = plant_of(node)
+    plant.io.clock = time.time  # frames stamped on the wall clock, as a robot's drivers do
+    cameras = None
+    if not args.no_cameras:
+        from pronghorn.sim.cameras import Cameras
+
+        cameras = Cameras(plant.sim, plant.world.camera_params(plant.params), seed=cfg.seed)
+    return node, plant, cameras
+
+
+def _scene(plant) -> list[dict]:
+    """The world's geometry for the console's 3D view (empty without a simulated world)."""
+    if plant is None:
+        return []
+    from pronghorn.sim.world import scene_geometry
+
+    return scene_geometry(plant.sim)
+
+
+def _cmd_robot(args) -> int:
 
     if not args.no_cameras:  # offscreen rendering; read by MuJoCo when it is first imported
         os.environ.setdefault("MUJOCO_GL", "egl")
 
     from pronghorn.comm.authority import GateParams
-    from pronghorn.robot import NodeConfig, RobotNode
+    from pronghorn.params import BadParameter
+    from pronghorn.robot.node import NodeConfig
     from pronghorn.robot.server import RobotServer, serve_forever
-    from pronghorn.scenarios.base import BadParameter
 
     overrides = _overrides(args.set)
     if overrides is None:
@@ -208,24 +233,23 @@ def _cmd_robot(args) -> int:
             seed=args.seed,
             overrides=overrides,
             gate=GateParams(tokens=tuple(args.token)),
-            world=args.world,
             mode=args.mode,
         )
-        node = RobotNode(cfg, clock=time.time)
+        node, plant, cameras = _robot_node(args, cfg)
         if args.mission == "orca" and args.world == "orca":
-            from pronghorn.scenarios.orca import course_mission
+            from pronghorn.scenarios.course import course_mission
 
-            node.load_mission(course_mission(node.ctx.params))
+            node.load_mission(course_mission(plant.params))
         elif args.mission:
             node.start_mission(args.mission)
         tracker = None
         if args.stages:
-            if args.world != "orca":
-                raise ValueError("--stages needs --world orca")
+            if args.world != "orca" or plant is None:
+                raise ValueError("--stages needs --world orca (in process)")
             from pronghorn.scenarios.orca import StageTracker
 
-            tracker = StageTracker(node.ctx.sim, node.ctx.params, node.ctx.robot)
-            node.after_tick = tracker.update
+            tracker = StageTracker(plant.sim, plant.params, node.robot)
+            node.after_tick = lambda now: tracker.update(plant.sim.time)
         prefix = args.prefix or f"pronghorn/{args.robot}"
         recorder = None
         if args.record:
@@ -241,7 +265,8 @@ def _cmd_robot(args) -> int:
             args.zenoh_config,
             args.realtime,
             recorder=recorder,
-            cameras=not args.no_cameras,
+            cameras=cameras,
+            scene=_scene(plant),
         )
     except (BadParameter, ValueError, KeyError, OSError) as e:
         print(f"pronghorn: error: {e.args[0] if e.args else e}", file=sys.stderr)
@@ -263,7 +288,7 @@ def _cmd_robot(args) -> int:
                 "max_button_travel_m": tracker.button_max_m,
                 "safety": node.safety.state,
                 "qp_failures": node.qp_failures,
-                "sim_time_s": node.ctx.sim.time,
+                "sim_time_s": plant.sim.time,
                 "safety_events": [f"{e.time:.2f}: {e.what}" for e in node.safety.events],
                 "deadline_misses": node.safety.deadline_misses,
                 "box_xyz": [round(float(c), 3) for c in tracker.box_position()],
@@ -373,7 +398,7 @@ def _serve_web(client, args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from pronghorn.record.plots import plot_recording
+    from pronghorn.scenarios.replot import plot_recording
 
     if not os.path.exists(args.file):
         print(f"pronghorn: error: no such file: {args.file}", file=sys.stderr)

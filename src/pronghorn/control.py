@@ -3,11 +3,32 @@
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Any
 
 from pronghorn import _core
 from pronghorn.model.description import RobotDescription, load_robot
 
-__all__ = ["core_model", "make_controller"]
+__all__ = ["CONTROLLER_DEFAULTS", "core_model", "make_controller", "controller_from_params"]
+
+# Acceleration-level impedance gains (ẍ_des = ẍ_d − kd ė − kp e), per axis [x y z roll pitch yaw].
+CONTROLLER_DEFAULTS: dict[str, Any] = {
+    "mu": 0.6,
+    "mode": "prioritized",
+    "rolling_contacts": False,
+    "tangential_weight": 2.0,
+    "damping": 1e-3,  # relative damping of the task-space inverses near singularities
+    # [m/rad] a swing leg's singular value at which its task keeps half its authority (estop:
+    # 0.005-0.01 cross smoothly; at 0.002 the knee did not cross, at 0.02 the crossing made
+    # 77-97 N m torque steps)
+    "chain_sigma": 0.005,
+    "base_split": True,
+    "base_kp": 100.0,
+    "base_kd": 20.0,
+    "base_rot_kp": 100.0,
+    "base_rot_kd": 20.0,
+    "foot_kp": 400.0,
+    "foot_kd": 40.0,
+}
 
 
 @lru_cache(maxsize=8)
@@ -75,3 +96,17 @@ def make_controller(
     )
     ctrl.tangential_weight = tangential_weight
     return ctrl
+
+
+def controller_from_params(robot: RobotDescription, control_rate: float, params) -> _core.WholeBodyController:
+    """A whole-body controller set up from the ``controller.*`` parameters."""
+    return make_controller(
+        robot,
+        control_rate,
+        mode=params["controller.mode"],
+        mu=params["controller.mu"],
+        rolling=params["controller.rolling_contacts"],
+        tangential_weight=params["controller.tangential_weight"],
+        damping=params["controller.damping"],
+        chain_sigma=params["controller.chain_sigma"],
+    )

@@ -5,20 +5,21 @@ from pathlib import Path
 
 import numpy as np
 
-from pronghorn.robot import NodeConfig, RobotNode
+from pronghorn.robot.node import NodeConfig
+from pronghorn.scenarios.worlds import plant_of, simulated_node
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "safety"))
 from test_safety import Operator, run, tilt  # noqa: E402
 
 
 def test_push_then_stand_up_lies_down_pushes_and_stands_again():
-    node = RobotNode(NodeConfig(seed=0))
+    node = simulated_node(NodeConfig(seed=0))
     op = Operator(node)
     op.acquire()
     op.send("action", name="push", value=1.0)  # lie down (standing still), push once
     op.send("action", name="stand_up")  # ... then stand up again
     heights = []
-    run(node, 32.0, op, record=lambda n: heights.append(n.ctx.sim.state()[0][2]))
+    run(node, 32.0, op, record=lambda n: heights.append(plant_of(n).sim.state()[0][2]))
     assert node.prone.strokes_done == 1 and not node.prone.active
     assert min(heights) < 0.33  # it lay on its prongs
     assert heights[-1] > 0.48 and tilt(node) < 0.05 and node.safety.state == "ok"
@@ -26,19 +27,19 @@ def test_push_then_stand_up_lies_down_pushes_and_stands_again():
 
 
 def test_lie_down_stays_down_until_stand_up():
-    node = RobotNode(NodeConfig(seed=1))
+    node = simulated_node(NodeConfig(seed=1))
     op = Operator(node)
     op.acquire()
     op.send("action", name="lie_down")
     run(node, 10.0, op)
-    assert node.prone.mode.state == "prone" and node.ctx.sim.state()[0][2] < 0.33
+    assert node.prone.mode.state == "prone" and plant_of(node).sim.state()[0][2] < 0.33
     op.send("action", name="stand_up")
     run(node, 12.0, op)
-    assert node.prone.mode.state == "stand" and node.ctx.sim.state()[0][2] > 0.48
+    assert node.prone.mode.state == "stand" and plant_of(node).sim.state()[0][2] > 0.48
 
 
 def test_press_needs_a_marker_the_world_has():
-    node = RobotNode(NodeConfig(seed=0))  # flat ground: no E-stop button anywhere
+    node = simulated_node(NodeConfig(seed=0))  # flat ground: no E-stop button anywhere
     op = Operator(node)
     op.acquire()
     op.send("action", name="press", argument="estop_button")

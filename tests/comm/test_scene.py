@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from pronghorn.robot.server import scene_geometry
 from pronghorn.runner import build, build_params
 from pronghorn.scenarios import get_scenario
+from pronghorn.sim.world import scene_geometry
 
 
 def test_the_estop_panel_and_button_are_described_where_the_scene_puts_them():

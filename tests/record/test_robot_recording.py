@@ -248,18 +248,18 @@ def test_kill_during_flush_write_keeps_previous_flush(tmp_path):
 
 
 class FakeNode:
-    """What NodeRecorder reads of a RobotNode: clock, ctx.sim.state(), tau, status(), joint names."""
+    """What NodeRecorder reads of a RobotNode: clock, estimated_state(), tau, status(), joint names."""
 
     def __init__(self):
         self.t = 0.0
         self.cfg = types.SimpleNamespace(robot="fake", control_rate=400.0)
-        self.ctx = types.SimpleNamespace(robot=types.SimpleNamespace(joint_names=tuple(JOINTS)), sim=self)
+        self.robot = types.SimpleNamespace(joint_names=tuple(JOINTS))
         self.tau = np.zeros(12)
 
     def clock(self):
         return self.t
 
-    def state(self):
+    def estimated_state(self):
         t = self.t
         q = np.concatenate([[t, 0.1, 0.5], [0.1, 0.2, 0.3, np.sqrt(1 - 0.14)], t + np.arange(12)])
         v = np.concatenate([[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], -t - np.arange(12)])
@@ -531,9 +531,9 @@ def test_node_recorder_queue_bound(tmp_path):
 
 def test_robot_node_hook(tmp_path):
     """A real RobotNode: every received message is recorded, and handled as before."""
-    from pronghorn.robot import RobotNode
+    from pronghorn.scenarios.worlds import simulated_node
 
-    node = RobotNode()
+    node = simulated_node()
     path = tmp_path / "robot.mcap"
     rec = NodeRecorder(path, node)
     now = node.clock()
@@ -615,10 +615,10 @@ CHILD = textwrap.dedent(
     """
     import sys
     from pronghorn.comm.messages import encode_command
-    from pronghorn.robot import RobotNode
+    from pronghorn.scenarios.worlds import simulated_node
     from pronghorn.robot.recording import NodeRecorder
 
-    node = RobotNode()
+    node = simulated_node()
     rec = NodeRecorder(sys.argv[1], node, rate_hz=100.0)
     # printed at 0.25 s + k * 0.5 s, away from the flushes (every 1 s after the first tick),
     # so that the kill does not land inside a flush's write (that case: the test above)

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from pronghorn.comm.messages import decode_command, encode_command
-from pronghorn.robot import NodeConfig, RobotNode
+from pronghorn.robot.node import NodeConfig, RobotNode
 from pronghorn.scenarios.base import quat_matrix
+from pronghorn.scenarios.worlds import plant_of, simulated_node
 
 RATE = 400
 
@@ -51,13 +52,13 @@ def speed(node: RobotNode) -> float:
 
 
 def tilt(node: RobotNode) -> float:
-    R = quat_matrix(node.ctx.sim.state()[0][3:7])
+    R = quat_matrix(plant_of(node).sim.state()[0][3:7])
     return float(np.arccos(np.clip(R[2, 2], -1, 1)))
 
 
 @pytest.fixture
 def node():
-    return RobotNode(NodeConfig(seed=1))
+    return simulated_node(NodeConfig(seed=1))
 
 
 @pytest.fixture
@@ -92,7 +93,7 @@ def test_watchdog_stops_the_robot_when_velocity_commands_stop(trotting):
 def test_watchdog_stops_the_robot_for_every_seed():
     late = {}
     for seed in range(10):
-        node = RobotNode(NodeConfig(seed=seed))
+        node = simulated_node(NodeConfig(seed=seed))
         op = Operator(node)
         op.acquire()
         op.send("action", name="gait", argument="trot")
@@ -105,10 +106,10 @@ def test_watchdog_stops_the_robot_for_every_seed():
 
 def test_the_fall_check_measures_the_height_over_the_feet_where_they_are_now(trotting):
     node, _ = trotting  # 2.5 s at a trot: every foot has moved ~1 m from where it started
-    q_true = node.ctx.sim.state()[0]
+    q_true = plant_of(node).sim.state()[0]
     for leg in ("LF", "LH", "RF", "RH"):  # the kinematics the fall check reads follow the estimate
-        assert np.linalg.norm(node.ctx.kin.frame_pose(leg)[0] - node.ctx.sim.site_position(leg)) < 0.05
-    feet_z = np.mean([node.ctx.sim.site_position(leg)[2] for leg in ("LF", "LH", "RF", "RH")])
+        assert np.linalg.norm(node.body.kin.frame_pose(leg)[0] - plant_of(node).sim.site_position(leg)) < 0.05
+    feet_z = np.mean([plant_of(node).sim.site_position(leg)[2] for leg in ("LF", "LH", "RF", "RH")])
     assert node._height_now == pytest.approx(q_true[2] - feet_z, abs=0.03)
 
 
@@ -163,7 +164,7 @@ def test_category_1_estop_stops_sits_then_cuts_torque_and_reset_needs_the_lease(
 
 
 def _sit_and_rise(seed: int):
-    node = RobotNode(NodeConfig(seed=seed))
+    node = simulated_node(NodeConfig(seed=seed))
     op = Operator(node)
     op.acquire()
     op.send("action", name="gait", argument="trot")
@@ -181,7 +182,7 @@ def test_the_robot_stands_up_again_after_a_category_1_reset():
     fell = {}
     for seed in range(10):
         node = _sit_and_rise(seed)
-        if not (node.safety.state == "ok" and tilt(node) < 0.1 and node.ctx.sim.state()[0][2] > 0.45):
+        if not (node.safety.state == "ok" and tilt(node) < 0.1 and plant_of(node).sim.state()[0][2] > 0.45):
             fell[seed] = (node.safety.state, round(tilt(node), 2))
     assert not fell, fell
 
@@ -190,16 +191,16 @@ def test_the_robot_stands_up_again_after_a_category_0_reset(trotting):
     node, op = trotting
     op.send("estop", category=0)  # torque off mid-stride: it drops onto its prongs and knees
     run(node, 2.0, op)
-    assert node.ctx.sim.state()[0][2] < 0.3 and tilt(node) > 0.1
+    assert plant_of(node).sim.state()[0][2] < 0.3 and tilt(node) > 0.1
     op.send("estop", category=0, reset=True)
     run(node, node.safety.params.rise_s + 2.0, op)
     assert node.safety.state == "ok" and tilt(node) < 0.1  # unfolded to the standing posture, then rose
-    assert node.ctx.sim.state()[0][2] > 0.45
+    assert plant_of(node).sim.state()[0][2] > 0.45
 
 
 def test_a_10x_torque_bug_never_exceeds_the_effort_limits(node):
     node.faults["torque_scale"] = 10.0
-    limit = node.ctx.robot.effort_limit
+    limit = node.robot.effort_limit
     worst = []
     run(node, 0.5, record=lambda n: worst.append(np.max(np.abs(n.tau) / limit)))
     assert max(worst) <= 1.0 + 1e-12
@@ -229,11 +230,11 @@ def test_malformed_and_out_of_range_commands_are_rejected_and_move_nothing(node)
     for kind, data in [("mode", bad[7]), ("action", bad[8]), ("action", bad[9]), ("estop", bad[10])]:
         node.submit(kind, data)
     rejected0 = node.gate.rejected
-    q0 = node.ctx.sim.state()[0][0:2].copy()
+    q0 = plant_of(node).sim.state()[0][0:2].copy()
     run(node, 1.0, op)
     assert node.gate.rejected - rejected0 >= len(bad) + 3
-    assert np.linalg.norm(node.ctx.sim.state()[0][0:2] - q0) < 0.01  # no motion
-    assert node.planner.sched.gait.name == "stand" and node.ctx.ctrl.mu == pytest.approx(0.6)
+    assert np.linalg.norm(plant_of(node).sim.state()[0][0:2] - q0) < 0.01  # no motion
+    assert node.planner.sched.gait.name == "stand" and node.ctrl.mu == pytest.approx(0.6)
     assert np.all(np.isfinite(node.tau)) and node.safety.state == "ok"
 
 
@@ -250,7 +251,7 @@ def test_a_second_console_without_the_lease_gets_nothing_accepted(node):
         other.send("mode", mode="teleop")
     run(node, 0.2, op)
     assert node.gate.accepted - accepted0 == 4  # op1's own keepalives (20 Hz for 0.2 s) only
-    assert node.mode == "semi" and node.ctx.ctrl.mu == pytest.approx(0.6)
+    assert node.mode == "semi" and node.ctrl.mu == pytest.approx(0.6)
     # an explicit takeover is granted and logged; op1's commands stop counting
     other.send("lease", op="takeover")
     node.tick()
@@ -265,12 +266,12 @@ def test_a_replayed_command_is_rejected(node):
     op.acquire()
     data = op.send("action", name="mu", value=0.4)
     node.tick()
-    assert node.ctx.ctrl.mu == pytest.approx(0.4)
+    assert node.ctrl.mu == pytest.approx(0.4)
     op.send("action", name="mu", value=0.5)
     node.tick()
     node.submit("action", data)  # the captured mu = 0.4 again
     node.tick()
-    assert node.ctx.ctrl.mu == pytest.approx(0.5)
+    assert node.ctrl.mu == pytest.approx(0.5)
     assert "replayed" in node.gate.last_reason
 
 
@@ -281,11 +282,11 @@ def test_stale_commands_are_rejected(node):
     stale = encode_command("action", "op1", op.lease, op.seq, node.clock() - 5.0, name="mu", value=0.3)
     node.submit("action", stale)
     node.tick()
-    assert node.ctx.ctrl.mu == pytest.approx(0.6) and "old" in node.gate.last_reason
+    assert node.ctrl.mu == pytest.approx(0.6) and "old" in node.gate.last_reason
 
 
 def test_stalls_are_counted_and_repeated_misses_stop_the_robot():
-    node = RobotNode(NodeConfig(seed=1, deadline_stop=True))  # as on wall time
+    node = simulated_node(NodeConfig(seed=1, deadline_stop=True))  # as on wall time
     node.faults["stall_s"] = 0.005  # 5 ms: twice the 2.5 ms control period
     run(node, 0.01)  # 4 ticks: counted, no stop yet
     assert node.safety.deadline_misses == 4 and node.safety.state == "ok"
@@ -300,10 +301,10 @@ def test_a_fall_is_detected_within_50_ms_and_the_joints_are_only_damped(node):
     p = node.safety.params
     for i in range(int(2.5 * RATE)):
         # 300 N for 1 s: the robot slides 0.3 rad and stays up; for 2 s it topples
-        node.ctx.sim.push_base(np.array([0.0, 300.0, 0.0]) if i < int(2.0 * RATE) else np.zeros(3))
-        v_before = node.ctx.sim.state()[1][6:].copy()
+        plant_of(node).sim.push_base(np.array([0.0, 300.0, 0.0]) if i < int(2.0 * RATE) else np.zeros(3))
+        v_before = plant_of(node).sim.state()[1][6:].copy()
         node.tick()
-        q = node.ctx.sim.state()[0]
+        q = plant_of(node).sim.state()[0]
         truth.append(tilt(node) > p.fall_tilt_rad or q[2] < p.fall_height_m)
         states.append(node.safety.state)
         taus.append(node.tau.copy())
@@ -323,7 +324,7 @@ def test_an_infeasible_friction_model_is_detected_every_tick_and_the_robot_stays
     op.acquire()
     op.send("action", name="mu", value=0.01)  # the controller believes the floor is ice
     statuses = []
-    run(node, 2.0, op, record=lambda n: statuses.append(n.ctx.ctrl.status.name))
+    run(node, 2.0, op, record=lambda n: statuses.append(n.ctrl.status.name))
     assert statuses.count("QP_RELAXED") > 0  # detected and solved relaxed in the same tick
     assert node.safety.state in ("ok", "stopping", "sitting") and tilt(node) < 0.2
 

@@ -10,8 +10,10 @@ from importlib.resources import files
 import numpy as np
 import pytest
 
+from pronghorn.robot.node import NodeConfig
 from pronghorn.runner import RunConfig, build_params, run
 from pronghorn.scenarios.orca import STAGES, Course, Orca, StageTracker, course_mission, layout
+from pronghorn.scenarios.worlds import plant_of, simulated_node
 
 ROBOT_WIDTH = 0.56  # ANYmal C, across its feet [m]
 
@@ -43,11 +45,9 @@ def test_impossible_course_parameters_are_refused(key, value):
 
 
 def test_stages_follow_the_simulation():
-    from pronghorn.robot.node import NodeConfig, RobotNode
-
-    node = RobotNode(NodeConfig(world="orca"))
-    sim = node.ctx.sim
-    tracker = StageTracker(sim, node.ctx.params, node.ctx.robot)
+    node = simulated_node(NodeConfig(), world="orca")
+    sim = plant_of(node).sim
+    tracker = StageTracker(sim, plant_of(node).params, node.robot)
     tracker.update(0.0)
     assert not any(v is not None for v in tracker.times.values())
     m = sim.model
@@ -61,11 +61,10 @@ def test_stages_follow_the_simulation():
 
 
 def test_the_electrical_box_is_hot_on_the_thermal_camera():
-    from pronghorn.robot.node import NodeConfig, RobotNode
-
-    node = RobotNode(NodeConfig(world="orca"))
-    assert node.camera_params().hot_c == 85.0
-    assert "hot_breaker" in [node.ctx.sim.model.geom(i).name for i in range(node.ctx.sim.model.ngeom)]
+    plant = plant_of(simulated_node(NodeConfig(), world="orca"))
+    assert plant.world.camera_params(plant.params).hot_c == 85.0
+    assert plant.perception.thermal.params.hot_c == 85.0
+    assert "hot_breaker" in [plant.sim.model.geom(i).name for i in range(plant.sim.model.ngeom)]
     assert Course().markers == ("estop_button",)
 
 

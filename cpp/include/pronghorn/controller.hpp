@@ -141,8 +141,29 @@ class WholeBodyController {
  private:
   bool check_index(int i, std::string* error) const;
   Status check_inputs(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v) const;
+  // The stages of compute(), in order (each one's equation is at its definition in controller.cpp).
+  /// 1. M, h, J_c and J̇_c v (rolling spheres: J_c = J_lin + r [n]× J_ang).
+  void contact_kinematics(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v);
+  /// 2.–3. W, Y = L⁻¹ Wᵀ (A = M_c⁻¹ P = Yᵀ Y) and q̈₀ = s − A (h + M s), J_c s = −J̇_c v.
+  void constrained_dynamics();
+  /// 3b. G = Wᵀ B, whether G Gᵀ is invertible, the passive directions and Yh = (I − Ê Êᵀ) Y.
+  void actuated_subspace();
+  /// 4a. Task errors and ẍ_des = ẍ_d − K_d ė − K_p e.
   void evaluate_tasks(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v);
+  /// 4b. J and ẍ_des − J q̈₀ − J̇ v, level by level; false when a level overflows.
   bool stack_tasks();
+  /// 4c. The strict hierarchy in task space: F_k, c = Σ C_k F_k and y = A Jᵀ c.
+  void task_hierarchy();
+  void top_level();         ///< F_0 = Λ_0 (ẍ_des,0 − J_0 q̈₀ − J̇_0 v), Λ_0 = (J_0 A J_0ᵀ)⁻¹
+  void lower_level(int l);  ///< prioritized: F_k = Λ_k (ẍ_des,k − J_k (q̈₀ + y) − J̇_k v), Λ_k = (J_k Ā_k J_kᵀ)⁻¹
+  /// 4d. τ_m = (P B)⁺ P Γ = (Wᵀ B)⁺ Wᵀ M y   (eq. 9).
+  void motor_torque();
+  /// 5. q̈ = q̈₀ + A B τ_m and the contact QP for λ*, τ_c* (eqs. 6–7); the relaxed QP where it fails.
+  void solve_contact_qp();
+  void solve_relaxed_qp();
+  /// 6. τ = τ_m + τ_c* (eq. 8), saturated at the effort limits.
+  void saturate_torque();
+  /// 7. F̂ = Λ_s (ẍ_s − ẍ_des,s) at the swing level (eq. 12), low-pass filtered.
   void update_force_estimates();
   bool chain_filter(MatTask& S) const;
 
@@ -203,6 +224,8 @@ class WholeBodyController {
   Status status_ = Status::kNotReady;
   bool saturated_ = false;
   bool contacts_changed_ = true;
+  bool full_rank_ = false;  // actuated_subspace(): G Gᵀ invertible (ggt_llt_ holds its factor)
+  bool reduced_ = false;    // actuated_subspace(): the hierarchy runs on Yh_, not Y_
 };
 
 }  // namespace pronghorn

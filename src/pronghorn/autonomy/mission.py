@@ -19,6 +19,9 @@ steps:
   - stand: {}
 ```
 
+A key the loader does not know (at the top level, beside a step's kind, or among its arguments)
+is refused, naming the key, the step and the valid keys: a misspelt key is never ignored.
+
 Each step has a success check computed from the estimated state (distance walked, yaw turned,
 the marker's pose as the cameras see it, the eq. 12 force of the press) and a timeout
 (``timeout: s`` on the step, default twice its nominal time plus 5 s). A step that times out or
@@ -34,12 +37,65 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
-__all__ = ["Mission", "MissionExecutor", "MissionError", "load_mission", "mission_text"]
+__all__ = ["Mission", "MissionExecutor", "MissionError", "MissionRobot", "load_mission", "mission_text"]
+
+
+class MissionRobot(Protocol):
+    """What a mission asks of the robot (``RobotNode`` implements it)."""
+
+    def pose(self) -> np.ndarray:
+        """The estimated configuration q (base position, quaternion x y z w, joints)."""
+
+    def stop(self, category: int, now: float, reason: str) -> None:
+        """A category 0 or 1 stop."""
+
+    def link_lost(self, now: float) -> None:
+        """The operator link is lost: a category 1 stop."""
+
+    def set_gait(self, name: str) -> None:
+        """The gait to walk with (now if walking, at its next all-feet-down instant)."""
+
+    def gait_settled(self, name: str) -> bool:
+        """No gait change pending, and the gait is ``name`` or the stand it waits in."""
+
+    def set_mu(self, mu: float, shift_omega: float | None = None) -> None:
+        """The controller's friction coefficient (and the base shift filter's bandwidth)."""
+
+    def push(self, strokes: int) -> None:
+        """Lie on the prongs, push ``strokes`` times with both fore legs, stand up."""
+
+    def push_state(self) -> tuple[bool, int, str]:
+        """(idle: standing with no push pending, strokes done so far, why the last push failed)."""
+
+    def start_press(self, marker: str, depth: float):
+        """Press the target at ``marker``; a handle with state, reason, pressed, peak_force_n."""
+
+    def perceive(self, marker: str):
+        """The marker's target point and axis in the estimated world frame, or None."""
+
+    def thermal_reading(self) -> float:
+        """The thermal camera's maximum now [°C] (NaN: no image)."""
+
 
 STEP_KINDS = ("walk", "turn", "mu", "gait", "wait", "stand", "prone_push", "inspect", "approach", "press")
+# the argument keys each step kind knows (a bare value, e.g. ``wait: 1.0``, is its 'value')
+STEP_KEYS = {
+    "walk": ("distance", "speed", "direction"),
+    "turn": ("deg", "rate"),
+    "mu": ("value", "shift_omega"),
+    "gait": ("name", "value"),
+    "wait": ("value",),
+    "stand": (),
+    "prone_push": ("strokes",),
+    "inspect": (),
+    "approach": ("marker", "standoff", "lateral", "speed"),
+    "press": ("marker", "depth"),
+}
+MISSION_KEYS = ("name", "on_failure", "on_link_lost", "geofence", "steps")
 
 
 class MissionError(ValueError):
@@ -77,6 +133,27 @@ def _number(step: int, kind: str, args: dict, key: str, lo: float, hi: float, de
     return value
 
 
+def _args(step: int, kind: str, value) -> dict:
+    """A step's arguments (a bare value is its 'value'); ``MissionError`` for a key it does not know."""
+    known = STEP_KEYS[kind]
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        if "value" in known:
+            return {"value": value}
+        if not known:
+            raise MissionError(f"step {step} ({kind}): takes no arguments ('- {kind}: {{}}'), got '{value}'")
+        raise MissionError(
+            f"step {step} ({kind}): arguments are a mapping of {', '.join(known)}, got '{value}'"
+        )
+    for key in value:
+        if key not in known:
+            valid = ", ".join(known) or "none"
+            hint = f"; 'timeout' goes beside '{kind}', not in it" if key == "timeout" else ""
+            raise MissionError(f"step {step} ({kind}): unknown key '{key}' (valid: {valid}{hint})")
+    return value
+
+
 def mission_text(name: str) -> str:
     """A mission's YAML: a name shipped in ``pronghorn/missions``, else a file path (OSError if neither)."""
     from importlib.resources import files
@@ -94,6 +171,10 @@ def load_mission(text: str) -> Mission:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as err:
         raise MissionError(f"not valid YAML: {str(err).splitlines()[0]}") from None
+    if isinstance(doc, dict):
+        for key in doc:
+            if key not in MISSION_KEYS:
+                raise MissionError(f"unknown top-level key '{key}' (valid: {', '.join(MISSION_KEYS)})")
     if not isinstance(doc, dict) or not isinstance(doc.get("steps"), list) or not doc["steps"]:
         raise MissionError("a mission is a mapping with a non-empty 'steps' list")
     policy = doc.get("on_failure", "abort")
@@ -118,13 +199,19 @@ def load_mission(text: str) -> Mission:
         fence = (x0, x1, y0, y1)
     steps = []
     for i, raw in enumerate(doc["steps"], 1):
-        if not isinstance(raw, dict) or len([k for k in raw if k != "timeout"]) != 1:
+        others = [k for k in raw if k != "timeout"] if isinstance(raw, dict) else []
+        kinds = [k for k in others if k in STEP_KINDS]
+        if len(kinds) == 1 and len(others) > 1:  # e.g. a misspelt 'timeout' beside the kind
+            key = next(k for k in others if k not in STEP_KINDS)
+            raise MissionError(
+                f"step {i} ({kinds[0]}): unknown key '{key}' beside '{kinds[0]}' (valid: timeout)"
+            )
+        if not isinstance(raw, dict) or len(others) != 1:
             raise MissionError(f"step {i}: one kind per step (e.g. '- walk: {{distance: 1}}')")
-        kind = next(k for k in raw if k != "timeout")
+        kind = others[0]
         if kind not in STEP_KINDS:
             raise MissionError(f"step {i}: unknown step '{kind}' (valid: {', '.join(STEP_KINDS)})")
-        value = raw[kind]
-        args = value if isinstance(value, dict) else {"value": value}
+        args = _args(i, kind, raw[kind])
         if kind == "walk":
             d = _number(i, kind, args, "distance", -20.0, 20.0)
             v = _number(i, kind, args, "speed", 0.05, 0.6, 0.15)
@@ -183,7 +270,7 @@ def load_mission(text: str) -> Mission:
 
 @dataclass
 class MissionExecutor:
-    """Runs a ``Mission`` on a ``RobotNode`` (``step`` once per tick, in autonomous mode)."""
+    """Runs a ``Mission`` on a ``MissionRobot`` (``step`` once per tick, in autonomous mode)."""
 
     mission: Mission
     index: int = 0
@@ -231,18 +318,18 @@ class MissionExecutor:
             self._t_start, self._progress, self._resuming = None, self._measured, self._started
             self.log.append(f"resumed: {why}")
 
-    def step(self, node, now: float) -> None:
+    def step(self, node: MissionRobot, now: float) -> None:
         """Advance the current step (called by the node each tick in autonomous mode)."""
         if self.state != "running":
             self.velocity = np.zeros(3)
             return
         s = self.mission.steps[self.index]
-        q = node.estimated_q
+        q = node.pose()
         fence = self.mission.geofence
         if fence is not None and not (fence[0] <= q[0] <= fence[1] and fence[2] <= q[1] <= fence[3]):
             self.state, self.velocity = "aborted", np.zeros(3)
             self.log.append(f"left the geofence at ({q[0]:.2f}, {q[1]:.2f}) m: aborted, category 1 stop")
-            node.safety.trigger_estop(1, now, f"mission '{self.name}' left its geofence")
+            node.stop(1, now, f"mission '{self.name}' left its geofence")
             return
         yaw = _yaw(q)
         if self._t_start is None:
@@ -273,13 +360,11 @@ class MissionExecutor:
         elif s.kind == "wait":
             done = elapsed >= s.args["value"]
         elif s.kind == "gait":
-            sched = node.planner.sched
-            done = sched.pending is None and sched.gait.name in (s.args["name"], "stand")
+            done = node.gait_settled(s.args["name"])
         elif s.kind == "prone_push":
-            prone = node.prone
-            idle = not prone.active and not prone.pending
-            done = idle and prone.strokes_done >= self._strokes0 + s.args["strokes"]
-            failed = f"prone push: {prone.failed}" if idle and not done and prone.failed else ""
+            idle, strokes, why = node.push_state()
+            done = idle and strokes >= self._strokes0 + s.args["strokes"]
+            failed = f"prone push: {why}" if idle and not done and why else ""
         elif s.kind == "inspect":
             reading = node.thermal_reading()
             self.report[f"step {self.index + 1} inspect"] = {"thermal_max_c": reading}
@@ -316,7 +401,7 @@ class MissionExecutor:
                 "peak_force_n": round(press.peak_force_n, 1),
             }
 
-    def link_lost(self, node, now: float) -> None:
+    def link_lost(self, node: MissionRobot, now: float) -> None:
         """The console that watched the mission went silent: the mission's ``on_link_lost`` policy."""
         if self.mission.on_link_lost == "continue":
             if not self._link_noted:
@@ -325,9 +410,9 @@ class MissionExecutor:
             return
         self.state, self.velocity = "aborted", np.zeros(3)
         self.log.append("console link lost: aborted, category 1 stop (on_link_lost: stop)")
-        node.safety.link_lost(now)
+        node.link_lost(now)
 
-    def _approach(self, node, s: Step, q: np.ndarray, yaw: float) -> tuple[bool, str]:
+    def _approach(self, node: MissionRobot, s: Step, q: np.ndarray, yaw: float) -> tuple[bool, str]:
         seen = node.perceive(s.args["marker"])
         if seen is None:
             self.velocity = np.zeros(3)
@@ -348,23 +433,16 @@ class MissionExecutor:
         self.velocity = _base_velocity(v_W, yaw, want_yaw)
         return False, ""
 
-    def _on_start(self, node, s: Step) -> None:
-        from pronghorn.robot.node import make_gait
-
+    def _on_start(self, node: MissionRobot, s: Step) -> None:
         if s.kind == "mu":
-            node.planner.set(mu=s.args["value"])
-            if "shift_omega" in s.args:
-                node.planner.params.shift_omega = s.args["shift_omega"]
+            node.set_mu(s.args["value"], s.args.get("shift_omega"))
         elif s.kind == "prone_push":
-            self._strokes0 = node.prone.strokes_done
-            node.prone.request(s.args["strokes"], stand_after=True)
+            self._strokes0 = node.push_state()[1]
+            node.push(s.args["strokes"])
         elif s.kind == "press":
             self._press = node.start_press(s.args["marker"], s.args["depth"])
         elif s.kind == "gait":  # now if walking (at the next all-feet-down instant), else at the next walk
-            node.walk_gait = s.args["name"]
-            sched = node.planner.sched
-            if s.args["name"] == "stand" or (sched.pending or sched.gait).name != "stand":
-                node.planner.request_gait(make_gait(s.args["name"]))
+            node.set_gait(s.args["name"])
         elif s.kind == "stand":
             self.velocity = np.zeros(3)
 

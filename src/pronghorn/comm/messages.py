@@ -158,11 +158,11 @@ def typestore():
 
 
 def _header(ts, stamp: float, frame: str):
-    sec = int(np.floor(stamp))
+    # rounded to whole nanoseconds first: a stamp a hair below a second (1.9999999999999998)
+    # must carry into the seconds, not wrap its nanoseconds to 0 (it read 1 s old)
+    sec, nanosec = divmod(int(round(stamp * 1e9)), 1_000_000_000)
     return ts.types["std_msgs/msg/Header"](
-        stamp=ts.types["builtin_interfaces/msg/Time"](
-            sec=sec, nanosec=int(round((stamp - sec) * 1e9)) % 1_000_000_000
-        ),
+        stamp=ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
         frame_id=frame,
     )
 

@@ -2,7 +2,8 @@
 
 ``ConsoleClient`` holds the lease (acquire or explicit takeover, keepalives at 5 Hz from a
 background thread, release), sends commands stamped with the wall clock and a sequence number,
-and keeps the robot's latest ``Status``. A lease request is a Zenoh query to ``<prefix>/lease``
+and keeps the robot's latest ``Status`` and when it arrived (``link``: connected, or stale once
+it is older than ``STALE_AFTER_S``). A lease request is a Zenoh query to ``<prefix>/lease``
 whose reply reaches this client only.
 """
 
@@ -23,7 +24,10 @@ from pronghorn.comm.messages import (
 )
 from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, keys, open_session
 
-__all__ = ["ConsoleClient", "LeaseRefused"]
+__all__ = ["ConsoleClient", "LeaseRefused", "STALE_AFTER_S"]
+
+# the link is "stale" once the robot's last status (published at 10 Hz) is older than this [s]
+STALE_AFTER_S = 0.5
 
 
 class LeaseRefused(RuntimeError):
@@ -77,7 +81,8 @@ class ConsoleClient:
             for kind in ("velocity", "mode", "action", "estop")
         }
         self._status: dict | None = None
-        self._status_t = 0.0
+        self._status_t = 0.0  # when the last status arrived (self.clock); 0: none yet
+        self.clock = time.monotonic  # the arrival clock (a test may replace it)
         self._lock = threading.Lock()
         self._seq = int(time.time() * 1000)  # increasing across restarts of this console
         self._sub = self._session.declare_subscriber(self.k["state/status"], self._on_status)
@@ -209,7 +214,21 @@ class ConsoleClient:
         except MessageError:
             return
         with self._lock:
-            self._status, self._status_t = status, time.time()
+            self._status, self._status_t = status, self.clock()
+
+    def link(self) -> tuple[str, float | None]:
+        """The link as the last status's arrival shows it, and that status's age [s] (None before one).
+
+        ``connected`` while the last status is at most ``STALE_AFTER_S`` old, ``stale`` after that
+        (the robot, or the network to it, went silent: ``status()`` still returns the last one),
+        ``no robot yet`` before the first.
+        """
+        with self._lock:
+            arrived = self._status_t if self._status is not None else None
+        if arrived is None:
+            return "no robot yet", None
+        age = max(0.0, self.clock() - arrived)
+        return ("stale" if age > STALE_AFTER_S else "connected"), age
 
     def scene(self, timeout_s: float = 2.0) -> list[dict]:
         """The robot's world geometry (``scene`` queryable): boxes, cylinders, spheres (JSON)."""

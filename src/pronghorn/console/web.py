@@ -2,7 +2,9 @@
 
 The console process holds a ``ConsoleClient`` (the Zenoh link, the lease and its keepalives);
 the browser talks only to this process, over HTTP on ``host:port``: ``GET /`` (the page),
-``GET /api/status`` (the robot's latest status, and the base's recent path for the map),
+``GET /api/status`` (the robot's latest status, the base's recent path for the map, and the link:
+``link`` is ``connected``, ``stale`` once the last status is older than ``STALE_AFTER_S``, or
+``no robot yet``; ``age_s`` is that status's age and ``connected`` is true only while it is fresh),
 ``POST /api/cmd`` (``{"cmd": "acquire" | "takeover" | "release" | "mode" | "gait" | "mu" |
 "base_height" | "velocity" | "estop" | "reset" | "haptic", ...}``). Every request needs the console's
 token (``?token=`` on the page, the ``X-Token`` header on the API); a wrong or missing token gets
@@ -20,7 +22,7 @@ from urllib.parse import parse_qs, urlparse
 
 import numpy as np
 
-from pronghorn.console.client import ConsoleClient, LeaseRefused
+from pronghorn.console.client import STALE_AFTER_S, ConsoleClient, LeaseRefused
 from pronghorn.console.page import PAGE
 
 __all__ = ["WebConsole"]
@@ -109,18 +111,20 @@ class WebConsole:
 
     # ---------------------------------------------------------------- API
     def status(self) -> dict:
-        """The robot's status as JSON, with the base's recent path."""
+        """The robot's status as JSON, with the base's recent path and the link's state and age."""
+        link = {"stale_after_s": STALE_AFTER_S}
         try:
             s = self.client.status(timeout_s=0.5)
         except TimeoutError:
-            return {"connected": False, "lease": bool(self.client.lease_id)}
+            link.update(connected=False, link="no robot yet", age_s=None)
+            return {**link, "lease": bool(self.client.lease_id)}
+        state, age = self.client.link()
+        link.update(connected=state == "connected", link=state, age_s=round(age, 3))
         p = s["base_position"]
         if not self.path or np.hypot(p[0] - self.path[-1][0], p[1] - self.path[-1][1]) > 0.01:
             self.path.append((float(p[0]), float(p[1])))
         out = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in s.items()}
-        out.update(
-            connected=True, lease=bool(self.client.lease_id), client=self.client.name, path=list(self.path)
-        )
+        out.update(**link, lease=bool(self.client.lease_id), client=self.client.name, path=list(self.path))
         out["haptic_force"] = [float(x) for x in self.client.force]
         out["skeleton"] = self.skeleton()
         out["thermal_max_c"] = None if not np.isfinite(out["thermal_max_c"]) else out["thermal_max_c"]

@@ -13,7 +13,7 @@ from collections import deque
 
 import numpy as np
 
-from pronghorn.planning.footstep import TerrainPlane
+from pronghorn.geometry import TerrainPlane
 
 __all__ = ["TerrainEstimator", "gradient_normal", "line_fit"]
 

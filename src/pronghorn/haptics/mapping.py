@@ -28,8 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pronghorn.geometry import quat_matrix, rot_exp, rot_log
 from pronghorn.haptics.device import DeviceState
-from pronghorn.scenarios.base import quat_matrix, rot_exp, rot_log
 
 __all__ = ["MappingParams", "MappingResult", "HapticMapping"]
 

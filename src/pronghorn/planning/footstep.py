@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pronghorn.geometry import TerrainPlane
+
 __all__ = ["TerrainPlane", "VelocityLimits", "clamp_command", "raibert_foothold"]
 
 
@@ -29,38 +31,6 @@ def _finite(name: str, x, shape) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} contains NaN or Inf")
     return a
-
-
-@dataclass(frozen=True)
-class TerrainPlane:
-    """The plane nᵀx = d (n unit, pointing up)."""
-
-    normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    offset: float = 0.0
-
-    def __post_init__(self) -> None:
-        n = _finite("terrain normal", self.normal, (3,))
-        if not (np.isfinite(self.offset) and np.linalg.norm(n) > 0.5 and n[2] > 0.1):
-            raise ValueError("terrain normal must be finite, unit-ish and pointing up")
-        # z = a − b x − c y, kept as floats: height() runs every control tick
-        object.__setattr__(self, "_hz", (self.offset / n[2], n[0] / n[2], n[1] / n[2]))
-
-    @staticmethod
-    def from_slope(angle_rad: float, height: float = 0.0, heading_rad: float = 0.0) -> TerrainPlane:
-        """A plane rising with ``angle_rad`` along ``heading_rad``, through (0, 0, height)."""
-        n = np.array(
-            [
-                -np.sin(angle_rad) * np.cos(heading_rad),
-                -np.sin(angle_rad) * np.sin(heading_rad),
-                np.cos(angle_rad),
-            ]
-        )
-        return TerrainPlane(tuple(n), float(n[2] * height))
-
-    def height(self, x: float, y: float) -> float:
-        """Z of the plane above (x, y)."""
-        a, b, c = self._hz
-        return float(a - b * x - c * y)
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pronghorn import _core
-from pronghorn.scenarios.base import min_jerk, quat_matrix, quat_xyzw
+from pronghorn.geometry import min_jerk, quat_matrix, quat_xyzw
 
 __all__ = ["ManipulationMode", "ManipulationParams", "ManipulationRefused", "LEGS"]
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pronghorn.scenarios.base import min_jerk, quat_matrix, quat_xyzw, rot_exp, rot_log
+from pronghorn.geometry import min_jerk, quat_matrix, quat_xyzw, rot_exp, rot_log
 
 __all__ = ["ProneMode", "ProneParams", "ProneRefused", "PushStroke"]
 

@@ -1,5 +1,1 @@
-"""The robot side of pronghorn: ``RobotNode`` (in process) and its Zenoh server."""
-
-from pronghorn.robot.node import NodeConfig, RobotNode
-
-__all__ = ["NodeConfig", "RobotNode"]
+"""The robot program: its control loop (``loop``), the node (``node``) and its Zenoh server."""

@@ -224,7 +224,7 @@ class NodeRecorder:
         self._flush_every = max(1, round(flush_every_s * 1e9))
         self._max_payload = int(max_payload_bytes)
         self._inbox = _Inbox(int(max_queued_bytes))
-        self._joint_names = [str(n) for n in node.ctx.robot.joint_names]
+        self._joint_names = [str(n) for n in node.robot.joint_names]
         ts = self._ts = _typestore()
         T = ts.types
         self._Header, self._Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
@@ -435,7 +435,7 @@ class NodeRecorder:
         self._seq[ch] += 1
 
     def _write_state(self, node: Any, ns: int) -> None:
-        q, v = node.ctx.sim.state()
+        q, v = node.estimated_state()  # the estimate: the robot has no ground truth
         q = np.asarray(q, dtype=np.float64)
         v = np.asarray(v, dtype=np.float64)
         stamp = self._stamp(ns)

@@ -45,7 +45,8 @@ class RobotServer:
         config: str | None = None,
         realtime: float = 1.0,
         recorder=None,
-        cameras: bool = False,
+        cameras=None,
+        scene: list[dict] | None = None,
     ) -> None:
         if not (realtime >= 0.0 and np.isfinite(realtime)):
             raise ValueError("realtime must be >= 0 (0: as fast as possible)")
@@ -62,7 +63,7 @@ class RobotServer:
             self.k["cmd/haptic_pose"], lambda sample: self.node.submit_haptic(sample.payload.to_bytes())
         )
         self._lease_q = self._session.declare_queryable(self.k["lease"], self._on_lease)
-        self._scene = json.dumps(scene_geometry(node.ctx.sim)).encode()
+        self._scene = json.dumps(scene or []).encode()
         self._scene_q = self._session.declare_queryable(
             self.k["scene"], lambda q: q.reply(self.k["scene"], self._scene)
         )
@@ -73,17 +74,13 @@ class RobotServer:
         }
         self._stop = threading.Event()
         self.wall_start = 0.0
-        self.cameras = None
-        if cameras:
-            from pronghorn.sim.cameras import Cameras
-
+        self.cameras = cameras  # a camera driver (the simulated ``sim.cameras.Cameras``) or None
+        if cameras is not None:
             self._cam_pub = {
                 name: self._session.declare_publisher(self.k[f"camera/{name}"]) for name in ("rgb", "thermal")
             }
-            self.cameras = Cameras(
-                node.ctx.sim, node.camera_params(), publish=self._publish_frame, seed=node.cfg.seed
-            )
-            self.cameras.start()
+            cameras.publish = self._publish_frame
+            cameras.start()
 
     def _on(self, kind: str):
         def callback(sample) -> None:
@@ -119,7 +116,7 @@ class RobotServer:
             if self.recorder is not None:
                 self.recorder.write_node(node)
             if self.cameras is not None and n % int(rate / self.cameras.params.rate_hz) == 0:
-                self.cameras.offer(node.ctx.sim.data.qpos)
+                self.cameras.offer_now()
             if duration_s is not None and n / rate >= duration_s:
                 break
             if self.realtime > 0.0:
@@ -130,10 +127,10 @@ class RobotServer:
     def _publish_state(self) -> None:
         ts = typestore()
         T = ts.types
-        q, v = self.node.ctx.sim.state()
+        q, v = self.node.estimated_state()  # the estimate, never the simulator's truth
         stamp = self.node.clock()
         header = _header(ts, stamp, "world")
-        names = list(self.node.ctx.robot.joint_names)
+        names = list(self.node.robot.joint_names)
         js = T[JOINT_STATE](
             header=header,
             name=names,
@@ -184,40 +181,6 @@ class RobotServer:
         if self.cameras is not None:
             self.cameras.stop()
         self._session.close()
-
-
-def scene_geometry(sim) -> list[dict]:
-    """The world's geometry that is not the robot, for the console's 3D view.
-
-    Boxes, cylinders and spheres (the floor plane left out) as {type, name, size (MuJoCo's half
-    extents, or radius and half length), pos, quat (w x y z), rgba} at the simulator's pose now.
-    """
-    import mujoco
-
-    m = sim.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = sim.data.qpos
-    mujoco.mj_kinematics(m, d)
-    root = m.body_rootid[sim.base_body]
-    kinds = {int(mujoco.mjtGeom.mjGEOM_BOX): "box", int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
-             int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere"}  # fmt: skip
-    out = []
-    for g in range(m.ngeom):
-        if m.body_rootid[m.geom_bodyid[g]] == root or int(m.geom_type[g]) not in kinds:
-            continue
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, d.geom_xmat[g])
-        out.append(
-            {
-                "type": kinds[int(m.geom_type[g])],
-                "name": m.geom(g).name or "",
-                "size": m.geom_size[g].tolist(),
-                "pos": d.geom_xpos[g].tolist(),
-                "quat": quat.tolist(),
-                "rgba": m.geom_rgba[g].tolist(),
-            }
-        )
-    return out
 
 
 def _status_bytes(node: RobotNode) -> bytes:

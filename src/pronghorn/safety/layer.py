@@ -1,6 +1,6 @@
 """The safety layer: the last stage before the actuators, under every operation mode.
 
-Promises (``../shared/design/RELIABILITY.md``), each tested by injecting the fault
+Promises (``docs/RELIABILITY.md``), each tested by injecting the fault
 (``tests/safety``):
 
 - **Limits**: every output torque is saturated at the URDF effort limit; a joint past its
@@ -17,6 +17,10 @@ Promises (``../shared/design/RELIABILITY.md``), each tested by injecting the fau
   goes through ``rising`` (``rise_s``: the node raises the base back to its standing height).
 - **Deadlines**: a control tick longer than ``deadline_s`` is counted; ``max_misses`` in a row
   trigger a category 1 stop.
+- **Stale sensors**: every tick's ``SensorFrame`` is judged by its stamp: older than
+  ``frame_max_periods`` control periods, or missing (none arrived, or the last one again), is
+  counted; ``stale_frames_cat1`` in a row trigger a category 1 stop, and ``no_frame_cat0_s`` with
+  no fresh frame at all a category 0 stop (torque off), latched like an E-stop.
 
 A software stop is not a safety-rated stop: a real robot also needs its hard-wired E-stop.
 """
@@ -45,6 +49,9 @@ class SafetyParams:
     damping_nms: float = 2.0  # joint damping when falling or guarding a limit [N m s/rad]
     deadline_s: float = 0.0025  # a tick longer than this is a miss (the node: its control period)
     max_misses: int = 8  # this many misses in a row (20 ms at 400 Hz): category 1 stop
+    frame_max_periods: float = 2.0  # a sensor frame older than this many control periods is stale
+    stale_frames_cat1: int = 3  # stale or missing frames in a row: category 1 stop
+    no_frame_cat0_s: float = 0.025  # no fresh frame for this long: category 0 stop
 
     def validate(self) -> None:
         """Raise ValueError on an out-of-range setting."""
@@ -53,8 +60,10 @@ class SafetyParams:
                 raise ValueError(f"safety.{name} must be > 0")
         if not 0.2 <= self.sit_height_m <= 0.6:
             raise ValueError("safety.sit_height_m must be in [0.2, 0.6] m")
-        if self.max_misses < 1:
-            raise ValueError("safety.max_misses must be >= 1")
+        if self.max_misses < 1 or self.stale_frames_cat1 < 1:
+            raise ValueError("safety.max_misses and safety.stale_frames_cat1 must be >= 1")
+        if not (self.frame_max_periods >= 1.0 and self.no_frame_cat0_s > 0.0):
+            raise ValueError("safety.frame_max_periods must be >= 1 and safety.no_frame_cat0_s > 0")
 
 
 @dataclass(frozen=True)
@@ -84,8 +93,12 @@ class SafetyLayer:
     saturated_ticks: int = 0
     guarded_ticks: int = 0
     _t_stop: float = 0.0
+    stale_frames: int = 0
     _misses_in_row: int = 0
     _link_lost: bool = False
+    _stale_in_row: int = 0
+    _last_stamp: float = -np.inf
+    _last_fresh: float | None = None
 
     def __post_init__(self) -> None:
         self.params.validate()
@@ -168,6 +181,30 @@ class SafetyLayer:
                 self._begin_stop(now)
         else:
             self._misses_in_row = 0
+
+    def sensor_frame(self, stamp: float | None, now: float, period: float) -> bool:
+        """Judge this tick's sensor frame (``stamp`` None: none arrived); True when it is fresh.
+
+        Stale: older than ``frame_max_periods`` periods by the robot's clock ``now``, or not newer
+        than the last one. ``stale_frames_cat1`` in a row: category 1 stop; no fresh frame for
+        ``no_frame_cat0_s``: category 0.
+        """
+        p = self.params
+        fresh = stamp is not None and stamp > self._last_stamp and now - stamp <= p.frame_max_periods * period
+        if stamp is not None:
+            self._last_stamp = max(self._last_stamp, stamp)
+        if fresh:
+            self._stale_in_row, self._last_fresh = 0, now
+            return True
+        self.stale_frames += 1
+        self._stale_in_row += 1
+        if self._last_fresh is None:
+            self._last_fresh = now
+        if self._stale_in_row == p.stale_frames_cat1 and self.estop == "none":
+            self.trigger_estop(1, now, f"{self._stale_in_row} stale sensor frames in a row")
+        if now - self._last_fresh >= p.no_frame_cat0_s - 1e-9 and self.estop != "cat0":
+            self.trigger_estop(0, now, f"no fresh sensor frame for {1e3 * (now - self._last_fresh):.0f} ms")
+        return False
 
     def filter(self, tau: np.ndarray, q_joints: np.ndarray, v_joints: np.ndarray) -> np.ndarray:
         """The torque to apply: zero, damping or the controller's, guarded and saturated."""

@@ -1,4 +1,4 @@
-"""Scenario registry: every scenario of SCENARIOS.md that exists today."""
+"""Scenario registry: every scenario of docs/SCENARIOS.md that exists today."""
 
 from __future__ import annotations
 

@@ -6,29 +6,11 @@ from typing import Any
 
 import numpy as np
 
+from pronghorn.control import CONTROLLER_DEFAULTS
 from pronghorn.scenarios.base import Context, quat_xyzw, rot_log
 
 ZERO6 = np.zeros(6)
 
-# Acceleration-level impedance gains (ẍ_des = ẍ_d − kd ė − kp e), per axis [x y z roll pitch yaw].
-CONTROLLER_DEFAULTS: dict[str, Any] = {
-    "mu": 0.6,
-    "mode": "prioritized",
-    "rolling_contacts": False,
-    "tangential_weight": 2.0,
-    "damping": 1e-3,  # relative damping of the task-space inverses near singularities
-    # [m/rad] a swing leg's singular value at which its task keeps half its authority (estop:
-    # 0.005-0.01 cross smoothly; at 0.002 the knee did not cross, at 0.02 the crossing made
-    # 77-97 N m torque steps)
-    "chain_sigma": 0.005,
-    "base_split": True,
-    "base_kp": 100.0,
-    "base_kd": 20.0,
-    "base_rot_kp": 100.0,
-    "base_rot_kd": 20.0,
-    "foot_kp": 400.0,
-    "foot_kd": 40.0,
-}
 # Elliptic friction cones: MuJoCo's pyramidal cones let a loaded tripod of spheres creep down a
 # 30° slope at 4.6 mm/s with μ = 0.8 (force ratio 0.58), even with noslip; elliptic ones hold it
 # to 35° (tests/sim/test_friction_cone.py), as Coulomb friction does.

@@ -32,9 +32,10 @@ import numpy as np
 
 from pronghorn import _core
 from pronghorn.haptics import MappingParams, ScriptedDevice
+from pronghorn.modes.teleop import TeleopLink
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
 from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
-from pronghorn.scenarios.teleop import FOOT, TeleopLink, axes_mask, force_errors, force_plots
+from pronghorn.scenarios.teleop import FOOT, axes_mask, force_errors, force_plots
 from pronghorn.scenarios.terrain import _box, estop_button
 from pronghorn.scenarios.walk import Walk
 from pronghorn.sim.world import flat_ground
@@ -244,7 +245,7 @@ class EStop(Walk):
             if self._waypoints is None:
                 self._plan_operator(ctx, t, q)
             self._sim_t = t
-            self.link.step(ctx, mode, t, q, self._dt)
+            self.link.step(ctx.kin, mode, t, q, self._dt)
             knee = self._knee_reference(t)
             if knee is not None:  # the operator's path crosses the stretched leg: the knee's branch
                 mode.set_knee(*knee)

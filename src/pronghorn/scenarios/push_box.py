@@ -109,7 +109,6 @@ class PushBox(EstimatedScenario):
                 self._asked_up = True
 
     def observe(self, ctx: Context, t) -> None:
-        self.sense()
         sim = ctx.sim
         ctx.record("time", t)
         ctx.record("state", self.mode.state)

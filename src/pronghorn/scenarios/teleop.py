@@ -16,41 +16,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from pronghorn.haptics import HapticMapping, MappingParams, ScriptedDevice
+from pronghorn.haptics import MappingParams, ScriptedDevice
+from pronghorn.modes.teleop import TeleopLink
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
-from pronghorn.scenarios.base import Context, quat_matrix
+from pronghorn.scenarios.base import Context
 from pronghorn.scenarios.common import hold_stand, standing_state
 from pronghorn.scenarios.terrain import _box
 from pronghorn.scenarios.walk import EstimatedScenario
 from pronghorn.sim.world import flat_ground
 
 FOOT = "LF"
-
-
-class TeleopLink:
-    """Device → bounded mapping → ``ManipulationMode.set_target``; eq. 12 estimate → device."""
-
-    def __init__(self, device, params: MappingParams, foot: str = FOOT, hip: str = "LF_THIGH") -> None:
-        self.device, self.params, self.foot, self.hip = device, params, foot, hip
-        self.mapping: HapticMapping | None = None
-        self.t_engaged: float | None = None
-        self.last: object = None
-
-    def step(self, ctx: Context, mode: ManipulationMode, t: float, q: np.ndarray, dt: float) -> None:
-        """One tick while the mode manipulates (the mapping starts at the shank's pose)."""
-        if self.mapping is None:
-            self.mapping = HapticMapping(self.params, mode.target_p, mode.target_R, self.device.max_force_n)
-            self.t_engaged = t
-        R_WB = quat_matrix(q[3:7])
-        foot = np.asarray(ctx.kin.frame_pose(self.foot)[0])
-        hip = np.asarray(ctx.kin.frame_pose(self.hip)[0])
-        self.last = self.mapping.update(self.device.read(), t, foot, hip, R_WB)
-        mode.set_target(self.last.position, self.last.rotation)
-        self.device.send_force(self.mapping.feedback(mode.force_estimate(), R_WB, dt))
-
-    def release(self) -> None:
-        """The operator let go (or the mode left teleoperation): render no force."""
-        self.device.send_force(np.zeros(3))
 
 
 class Haptic(EstimatedScenario):
@@ -155,7 +130,7 @@ class Haptic(EstimatedScenario):
         mode.update(t, self._dt, q, v)
         if mode.state == "manipulate":
             self._sim_t = t
-            self.link.step(ctx, mode, t, q, self._dt)
+            self.link.step(ctx.kin, mode, t, q, self._dt)
             done = t - self.link.t_engaged >= 0.2 + 2 * p["haptic.approach_s"] + p["haptic.hold_s"] + 0.3
             if done:
                 mode.stop()
@@ -163,7 +138,6 @@ class Haptic(EstimatedScenario):
                 self.link.release()
 
     def observe(self, ctx: Context, t) -> None:
-        self.sense()
         sim = ctx.sim
         ctx.record("time", t)
         ctx.record("state", self.mode.state)

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from pronghorn.estimation.ekf import LeggedEkf
+from pronghorn.estimation.state import EkfEstimator, MocapEstimator
 from pronghorn.planning.footstep import VelocityLimits
 from pronghorn.planning.gait import GAITS
 from pronghorn.planning.locomotion import LocomotionPlanner
+from pronghorn.planning.tuning import GAIT_TUNING
 from pronghorn.scenarios.base import Context, Scenario
 from pronghorn.scenarios.common import base_gains, rot_error, standing_state
-from pronghorn.sim.sensors import SensorSuite
 
 LEGS = ("LF", "LH", "RF", "RH")
 
@@ -24,39 +24,33 @@ LEGS = ("LF", "LH", "RF", "RH")
 class EstimatedScenario(Scenario):
     """A scenario whose controller reads the legged EKF on the simulated sensors.
 
-    ``start_estimator`` in ``setup``, ``sense`` in ``observe``; subclasses say which feet the
-    filter may trust (``estimator_contacts``).
+    ``start_estimator`` in ``setup``; subclasses say which feet the filter may trust
+    (``estimator_contacts``).
     """
 
-    def start_estimator(self, ctx: Context) -> None:
-        """Seeded sensors and an EKF started at the simulator's state."""
-        self.sensors = SensorSuite(ctx.sim, seed=int(np.random.randint(0, 2**31 - 1)))
-        self._reading = self.sensors.read()
-        self.ekf = LeggedEkf(ctx.robot)
-        self.ekf.reset(*ctx.sim.state())
+    def start_estimator(self, ctx: Context, in_loop: bool = True) -> None:
+        """Seeded sensors and an EKF started at the robot's start pose (the odometry's origin).
+
+        ``in_loop`` false: the controller acts on a motion-capture base state, and the EKF runs
+        beside it for its metrics.
+        """
+        ctx.io.start_sensors(seed=int(np.random.randint(0, 2**31 - 1)), mocap=not in_loop)
+        ekf = EkfEstimator(ctx.robot, ctx.control_rate)
+        ctx.estimator = ekf if in_loop else MocapEstimator(shadow=ekf)
+        ctx.estimator.reset(*ctx.sim.state())
+        self.ekf = ekf.ekf
         self._dt = 1.0 / ctx.control_rate
 
     def estimator_contacts(self) -> list[bool]:
         """Stance flags of the EKF (``LEGS`` order)."""
         return [True] * 4
 
-    def state_source(self, ctx: Context):
-        """The EKF, stepped once per control tick."""
-        return _EstimatedState(self)
 
-    def sense(self) -> None:
-        """Sample the sensors after the physics step (``observe``)."""
-        self._reading = self.sensors.read()
-
-    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
-        """One EKF step on the latest sensor readings; returns the estimated (q, v).
-
-        The readings are sampled by the simulated sensors right after each physics step
-        (``observe``): on a robot they arrive from the drivers, so their simulation is not
-        part of the control tick.
-        """
-        self.ekf.step(self._reading, self.estimator_contacts(), self._dt)
-        return self.ekf.state()
+def _tuning(gait: str) -> dict:
+    """The gait's tuned timing and swing gains (``planning.tuning``) as scenario parameters."""
+    g = GAIT_TUNING[gait]
+    keys = ("period", "duty", "step_height", "swing_kp", "swing_kd", "horizontal_end")
+    return {k: getattr(g, k) for k in keys}
 
 
 class Walk(EstimatedScenario):
@@ -73,12 +67,7 @@ class Walk(EstimatedScenario):
                 "ramp_s": 0.0,
                 "turn_deg": 0.0,
                 "turn_rate": 0.5,
-                "period": 2.4,
-                "duty": 0.9,
-                "step_height": 0.06,
-                "swing_kp": 400.0,
-                "swing_kd": 40.0,
-                "horizontal_end": 0.85,
+                **_tuning(self.gait),
                 "start_s": 1.0,
                 "estimator_in_loop": True,
             }
@@ -119,9 +108,7 @@ class Walk(EstimatedScenario):
         kp, kd = base_gains(ctx)  # the controller group's base gains (--set controller.base_kp=…)
         for name in ("base", "base_rot"):
             ctx.ctrl.set_task_gains(self.planner.tasks[name], kp, kd)
-        # swing-foot gains and shape are the gait's (a trot's 0.225 s swings need stiffer
-        # tracking: at 400/40 its feet landed moving sideways and slipped 30-45 mm, at 900/60
-        # up to 21 mm, at 1600/80 up to 9 mm)
+        # swing-foot gains and shape are the gait's (planning.tuning)
         kp, kd = np.full(6, float(self._p(p, "swing_kp"))), np.full(6, float(self._p(p, "swing_kd")))
         for leg in LEGS:
             ctx.ctrl.set_task_gains(self.planner.tasks[leg], kp, kd)
@@ -132,7 +119,7 @@ class Walk(EstimatedScenario):
             raise ValueError(f"{self.group}.swing_kp and swing_kd must be > 0")
         self.planner.params.horizontal_end = h_end
         ctx.contacts = list(LEGS)
-        self.start_estimator(ctx)
+        self.start_estimator(ctx, in_loop=bool(self._p(p, "estimator_in_loop")))
         self._stopping = False
         # the command's schedule, read once (the tick runs at the control rate)
         self._times = self._schedule(p)
@@ -173,10 +160,6 @@ class Walk(EstimatedScenario):
             self._phase = "done"
         return 0.0, 0.0, 0.0
 
-    def state_source(self, ctx: Context):
-        """The EKF on simulated IMU and encoders, when ``walk.estimator_in_loop``."""
-        return super().state_source(ctx) if self._p(ctx.params, "estimator_in_loop") else None
-
     def update(self, ctx: Context, t, q, v) -> None:
         self._est_xy = q[0:2]
         self.planner.set_command(*self.command(ctx.params, t))
@@ -192,9 +175,6 @@ class Walk(EstimatedScenario):
         cruising = self.planner.cmd[0] >= self._speed
         self._moving = self._phase == "move" and self._t_update >= self._times[0] + self._ramp and cruising
         sim = ctx.sim
-        self.sense()
-        if not self._p(ctx.params, "estimator_in_loop"):
-            self.estimate()
         q, v = sim.state()
         ctx.record("time", t)
         ctx.record("base_pos", q[0:3].copy())
@@ -345,16 +325,6 @@ def centre_travel(stance: np.ndarray, feet: np.ndarray) -> float:
     return worst
 
 
-class _EstimatedState:
-    """State source: a scenario's EKF, stepped once per control tick."""
-
-    def __init__(self, scenario: EstimatedScenario) -> None:
-        self.scenario = scenario
-
-    def read(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.scenario.estimate()
-
-
 class Trot(Walk):
     name = "trot"
     description = "trot at a commanded velocity (trot.distance at trot.speed), then turn 90° in place"
@@ -370,12 +340,7 @@ class Trot(Walk):
                 "ramp_s": 1.0,
                 "turn_deg": 90.0,
                 "turn_rate": 0.5,
-                "period": 0.5,
-                "duty": 0.55,
-                "step_height": 0.08,
-                "swing_kp": 1600.0,
-                "swing_kd": 80.0,
-                "horizontal_end": 0.7,
+                **_tuning(self.gait),
             }
         )
         return d

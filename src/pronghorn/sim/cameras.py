@@ -83,6 +83,7 @@ class Cameras:
         os.environ.setdefault("MUJOCO_GL", "egl")
         self.params = params or CameraParams()
         self.params.validate()
+        self.sim = sim
         self.model = sim.model
         self.data = mujoco.MjData(self.model)
         self.publish = publish
@@ -114,6 +115,10 @@ class Cameras:
         with self._cond:
             self._qpos = np.array(qpos, copy=True)
             self._cond.notify()
+
+    def offer_now(self) -> None:
+        """Hand over the simulator's state now (the plant's side: the cameras see the true scene)."""
+        self.offer(self.sim.data.qpos)
 
     def render(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(RGB image, thermal RGB image, temperature map) at ``qpos`` (the calling thread's GL context)."""

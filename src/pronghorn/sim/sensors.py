@@ -1,4 +1,4 @@
-"""Simulated proprioceptive sensors with seeded noise and biases (SCENARIOS.md defaults).
+"""Simulated proprioceptive sensors with seeded noise and biases (docs/SCENARIOS.md defaults).
 
 Nothing here gives the base position or the contact state: a state estimator has to
 infer them from the IMU and the joint encoders, as on the real robot.
@@ -53,7 +53,7 @@ class SensorSuite:
 
     Args:
         sim: The simulator whose state is sampled.
-        noise: Noise model (defaults from SCENARIOS.md).
+        noise: Noise model (defaults from docs/SCENARIOS.md).
         seed: Seed of the noise and of the bias signs; the same seed gives the same samples.
     """
 

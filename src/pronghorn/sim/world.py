@@ -17,7 +17,7 @@ import numpy as np
 from pronghorn.model.description import RobotDescription
 from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE, SimContactSettings, robot_spec
 
-__all__ = ["Simulator", "SceneBuilder", "flat_ground"]
+__all__ = ["Simulator", "SceneBuilder", "flat_ground", "scene_geometry"]
 
 SceneBuilder = Callable[[mujoco.MjSpec], None]
 
@@ -208,3 +208,35 @@ class Simulator:
                 if self.model.geom_bodyid[g] != 0 and g not in allowed_ids:
                     out.append(self.model.geom(g).name or f"geom{g}")
         return out
+
+
+def scene_geometry(sim) -> list[dict]:
+    """The world's geometry that is not the robot, for the console's 3D view.
+
+    Boxes, cylinders and spheres (the floor plane left out) as {type, name, size (MuJoCo's half
+    extents, or radius and half length), pos, quat (w x y z), rgba} at the simulator's pose now.
+    """
+    m = sim.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = sim.data.qpos
+    mujoco.mj_kinematics(m, d)
+    root = m.body_rootid[sim.base_body]
+    kinds = {int(mujoco.mjtGeom.mjGEOM_BOX): "box", int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
+             int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere"}  # fmt: skip
+    out = []
+    for g in range(m.ngeom):
+        if m.body_rootid[m.geom_bodyid[g]] == root or int(m.geom_type[g]) not in kinds:
+            continue
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, d.geom_xmat[g])
+        out.append(
+            {
+                "type": kinds[int(m.geom_type[g])],
+                "name": m.geom(g).name or "",
+                "size": m.geom_size[g].tolist(),
+                "pos": d.geom_xpos[g].tolist(),
+                "quat": quat.tolist(),
+                "rgba": m.geom_rgba[g].tolist(),
+            }
+        )
+    return out

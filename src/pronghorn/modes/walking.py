@@ -1,0 +1,106 @@
+"""``Walking``: the base velocity the operator or a mission commands, through the planner's gaits.
+
+The command is rate limited (``ACCEL``/``DECEL``), the gait starts when a velocity is commanded
+and the robot stands once idle (``STAND_AFTER_S``); a gait's limits and swing gains
+(``planning.tuning``) apply from the instant it takes over.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pronghorn.planning.gait import GAITS
+from pronghorn.planning.locomotion import LocomotionPlanner
+from pronghorn.planning.tuning import GAIT_TUNING, make_gait
+
+__all__ = ["Walking", "make_planner", "ACCEL", "DECEL", "STAND_AFTER_S"]
+
+ACCEL = np.array([0.5, 0.5, 1.0])  # base acceleration limit of the commands [m/s², m/s², rad/s²]
+DECEL = np.array([2.0, 2.0, 3.0])  # ... when slowing down (an expired command stops in < 0.5 s)
+# the command and its ramp at zero this long: stand, at the gait's next four-feet phase. A trot in
+# place sways the base (0.05-0.1 m/s): the watchdog settled in 0.86-0.91 s (seeds 0-9) with 0.05 s,
+# 1.22-1.3 s with 0.2 s, 1.5-1.8 s with 1.0 s after the unramped command. A static walk keeps
+# stepping for 1 s, which brings the feet back under the base (standing at once left them where
+# the walk stopped, and the operator's three-legged press on the course missed the button).
+STAND_AFTER_S = {"trot": 0.05, "static_walk": 1.0}
+
+
+def make_planner(robot, ctrl, kin, q0: np.ndarray, base_gains) -> LocomotionPlanner:
+    """The locomotion planner at the estimated start q0, standing, with the base task gains."""
+    planner = LocomotionPlanner(robot, ctrl, kin, q0, make_gait("static_walk"))
+    for name in ("base", "base_rot"):
+        ctrl.set_task_gains(planner.tasks[name], *base_gains)
+    planner.request_gait(GAITS["stand"]())  # standing until a velocity is commanded
+    return planner
+
+
+class Walking:
+    """The planner driven by a base velocity command (see the module docstring)."""
+
+    def __init__(self, body) -> None:
+        self.body = body
+        self.walk_gait = "static_walk"  # what a velocity command walks with
+        self.ramped = np.zeros(3)
+        self._gait = ""
+        self._t_moving = -np.inf
+
+    def set_gait(self, name: str) -> None:
+        """The gait to walk with (``stand``: stay standing); ValueError when unknown."""
+        gait = make_gait(name)
+        self.walk_gait = name
+        sched = self.body.planner.sched
+        if name == "stand" or (sched.pending or sched.gait).name != "stand":
+            self.body.planner.request_gait(gait)
+
+    def gait_settled(self, name: str) -> bool:
+        """No gait change pending, and the gait is ``name`` (or the stand it waits in)."""
+        sched = self.body.planner.sched
+        return sched.pending is None and sched.gait.name in (name, "stand")
+
+    @property
+    def gait_name(self) -> str:
+        """The gait running, or the one it changes to."""
+        sched = self.body.planner.sched
+        return (sched.pending or sched.gait).name
+
+    def stop(self) -> None:
+        """Forget the ramp (after a stop the base starts again from rest)."""
+        self.ramped = np.zeros(3)
+
+    def update(self, now: float, t: float, q, v, target: np.ndarray, stopped: bool) -> None:
+        """Ramp toward ``target``, start or stop the gait, and run the planner this tick."""
+        body = self.body
+        planner = body.planner
+        gait = planner.sched.gait.name
+        if gait != self._gait:  # switched (at an all-feet-down instant): its limits and gains
+            self._gait = gait
+            g = GAIT_TUNING[gait]
+            planner.limits = g.limits
+            if gait != "stand":
+                kp, kd = np.full(6, g.swing_kp), np.full(6, g.swing_kd)
+                for leg in body.legs:
+                    body.ctrl.set_task_gains(planner.tasks[leg], kp, kd)
+                planner.params.horizontal_end = g.horizontal_end
+        slowing = np.abs(target) < np.abs(self.ramped)
+        step = np.where(slowing, DECEL, ACCEL) / body.control_rate
+        ramped = self.ramped + np.clip(target - self.ramped, -step, step)
+        if not stopped:
+            self._auto_gait(target, ramped, now)
+        self.ramped = ramped
+        planner.set_command(*ramped)
+        planner.update(t, body.dt, q, v)
+
+    def _auto_gait(self, cmd: np.ndarray, moving: np.ndarray, now: float) -> None:
+        """Walk when a velocity is commanded, stand once idle.
+
+        Idle: neither ``cmd`` nor the ramped command the planner follows (``moving``) has been
+        non-zero for ``STAND_AFTER_S``.
+        """
+        current = self.gait_name
+        if np.any(cmd != 0.0) or np.any(moving != 0.0):
+            self._t_moving = now
+        if np.any(cmd != 0.0):
+            if current == "stand" and self.walk_gait != "stand":
+                self.body.planner.request_gait(make_gait(self.walk_gait))
+        elif current != "stand" and now - self._t_moving > STAND_AFTER_S.get(current, 1.0):
+            self.body.stand()

@@ -1,0 +1,1 @@
+"""What the robot perceives of its surroundings: markers on its targets, the thermal camera."""

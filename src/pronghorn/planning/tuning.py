@@ -1,0 +1,47 @@
+"""The gaits' tuning: timing, swing gains and the velocities each is good for.
+
+One place for the robot program (``pronghorn.modes.walking``) and the ``walk``/``trot``
+scenarios, which take their defaults from here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pronghorn.planning.footstep import VelocityLimits
+from pronghorn.planning.gait import GAITS, Gait
+
+__all__ = ["GaitTuning", "GAIT_TUNING", "make_gait"]
+
+
+@dataclass(frozen=True)
+class GaitTuning:
+    """A gait's schedule, swing tracking and command limits."""
+
+    period: float = 0.0
+    duty: float = 1.0
+    step_height: float = 0.0
+    swing_kp: float = 400.0  # acceleration-level swing-foot gains
+    swing_kd: float = 40.0
+    horizontal_end: float = 0.85  # the swing's horizontal travel ends at this fraction
+    limits: VelocityLimits = VelocityLimits(vx=0.0, vy=0.0, wz=0.0)
+
+
+GAIT_TUNING = {
+    "stand": GaitTuning(),
+    # measured: a static walk commanded 0.3 m/s fell after 3 s
+    "static_walk": GaitTuning(2.4, 0.9, 0.06, 400.0, 40.0, 0.85, VelocityLimits(vx=0.15, vy=0.08, wz=0.3)),
+    # a trot's 0.225 s swings need stiffer tracking: at 400/40 its feet landed moving sideways and
+    # slipped 30-45 mm, at 900/60 up to 21 mm, at 1600/80 up to 9 mm
+    "trot": GaitTuning(0.5, 0.55, 0.08, 1600.0, 80.0, 0.7, VelocityLimits(vx=0.5, vy=0.2, wz=0.5)),
+}
+
+
+def make_gait(name: str) -> Gait:
+    """The gait ``name`` with its tuned timing (ValueError when unknown)."""
+    if name not in GAIT_TUNING:
+        raise ValueError(f"unknown gait '{name}' (valid: {', '.join(GAIT_TUNING)})")
+    if name == "stand":
+        return GAITS["stand"]()
+    g = GAIT_TUNING[name]
+    return GAITS[name](period=g.period, duty=g.duty, step_height=g.step_height)

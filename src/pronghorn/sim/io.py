@@ -1,0 +1,117 @@
+"""``SimIO``: the simulated robot behind the hardware seam, in process (lockstep).
+
+``read()`` samples the simulated sensors (``pronghorn.sim.sensors``) at the simulator's time;
+``write()`` applies the joint command and advances the physics by one control period, so the
+robot program and the physics take turns (lockstep on simulated time). Ground truth is on the
+evaluation port, ``truth()`` and ``sim``, which scenarios and tests read for their metrics and the
+robot program never does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pronghorn.model.description import RobotDescription
+from pronghorn.model.mjcf import SimContactSettings
+from pronghorn.robot_io import MOCAP_SIZE, JointCommand, SensorFrame
+from pronghorn.sim.sensors import SensorNoise, SensorSuite
+from pronghorn.sim.world import SceneBuilder, Simulator
+
+__all__ = ["SimIO", "IDEAL_SENSORS", "substeps"]
+
+# noiseless encoders and IMU: the controller scenarios with a motion-capture base state
+IDEAL_SENSORS = SensorNoise(
+    acc_noise=0.0,
+    acc_bias=0.0,
+    acc_bias_walk=0.0,
+    gyro_noise=0.0,
+    gyro_bias=0.0,
+    gyro_bias_walk=0.0,
+    joint_pos_noise=0.0,
+    joint_vel_noise=0.0,
+    joint_torque_noise=0.0,
+)
+
+
+def substeps(control_rate: float, max_timestep: float) -> int:
+    """Physics steps per control period: the fewest that keep the step at most ``max_timestep``."""
+    return max(1, int(np.ceil(1.0 / (control_rate * max_timestep) - 1e-9)))
+
+
+class SimIO:
+    """MuJoCo physics of one robot in one scene, seen through its sensors.
+
+    Args:
+        robot: Robot description.
+        scene: World geometry builders.
+        contact: Physics settings; its ``timestep`` is the physics step.
+        control_rate: The robot program's rate [Hz]; one ``write`` advances 1/control_rate.
+
+    Put the robot at its start with ``sim.set_state``, then ``start_sensors``.
+    """
+
+    def __init__(
+        self,
+        robot: RobotDescription,
+        scene: list[SceneBuilder] | None,
+        contact: SimContactSettings,
+        control_rate: float,
+    ) -> None:
+        self.robot = robot
+        self.sim = Simulator(robot, scene, contact)
+        self.control_rate = float(control_rate)
+        self.n_sub = max(1, int(round(1.0 / (control_rate * contact.timestep))))
+        self.mocap = False
+        self.clock = None  # stamps frames when set (wall time); default: the simulated time
+        self.sensors: SensorSuite | None = None
+        self.writes = 0
+        self.last_command: JointCommand | None = None
+
+    def start_sensors(self, noise: SensorNoise | None = None, seed: int = 0, mocap: bool = False) -> None:
+        """Start the sensors at the robot's state now.
+
+        Args:
+            noise: Sensor noise (default: ``SensorNoise()``; ``IDEAL_SENSORS``: noiseless).
+            seed: Seed of the noise.
+            mocap: Whether frames carry the true base pose and twist (a motion-capture system).
+        """
+        self.sensors = SensorSuite(self.sim, noise, seed=seed)
+        self.mocap = mocap
+
+    @property
+    def time(self) -> float:
+        """Simulated time [s]."""
+        return self.sim.time
+
+    # ---------------------------------------------------------------- the seam
+    def read(self) -> SensorFrame:
+        """The sensors sampled now."""
+        if self.sensors is None:
+            raise RuntimeError("SimIO.start_sensors() was not called")
+        r = self.sensors.read()
+        mocap = None
+        if self.mocap:
+            q, v = self.sim.state()
+            mocap = np.empty(MOCAP_SIZE)
+            mocap[0:7], mocap[7:13] = q[0:7], v[0:6]
+        stamp = r.t if self.clock is None else self.clock()
+        return SensorFrame(stamp, r.q_j, r.qd_j, r.tau_j, r.gyro, r.acc, mocap=mocap)
+
+    def write(self, command: JointCommand) -> None:
+        """Apply the command and advance the physics by one control period."""
+        sim = self.sim
+        self.last_command = command
+        if not command.has_pd:
+            sim.apply(command.tau)
+            sim.step(self.n_sub)
+        else:  # the drives close their PD loop at the physics rate
+            command.validate(len(self.robot.joint_names))
+            for _ in range(self.n_sub):
+                sim.apply(command.torque(*sim.joint_state()))
+                sim.step(1)
+        self.writes += 1
+
+    # ---------------------------------------------------------------- evaluation port
+    def truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """The true state (q, v) in Pinocchio conventions: for metrics, never for the robot program."""
+        return self.sim.state()
