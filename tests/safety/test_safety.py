@@ -302,14 +302,14 @@ def test_a_fall_is_detected_within_50_ms_and_the_joints_are_only_damped(node):
     for i in range(int(2.5 * RATE)):
         # 300 N for 1 s: the robot slides 0.3 rad and stays up; for 2 s it topples
         plant_of(node).sim.push_base(np.array([0.0, 300.0, 0.0]) if i < int(2.0 * RATE) else np.zeros(3))
-        v_before = plant_of(node).sim.state()[1][6:].copy()
         node.tick()
+        measured = node.loop.frame.qd_j  # the robot damps the joint velocities it measures
         q = plant_of(node).sim.state()[0]
         truth.append(tilt(node) > p.fall_tilt_rad or q[2] < p.fall_height_m)
         states.append(node.safety.state)
         taus.append(node.tau.copy())
         if states[-1] == "fallen":
-            np.testing.assert_allclose(node.tau, -p.damping_nms * v_before, atol=1e-9)
+            np.testing.assert_allclose(node.tau, -p.damping_nms * measured, atol=1e-9)
     truth, states = np.array(truth), np.array(states)
     assert truth.any(), "the 300 N push did not topple the robot"
     fell = np.flatnonzero(truth)[0]

@@ -111,6 +111,17 @@ class StageTracker:
             T["button_pressed"] = t
 
 
+class CourseRun:
+    """What a course run leaves for its plots and tests: the parameters and per-tick series."""
+
+    def __init__(self, params, log: dict) -> None:
+        self.params, self.log = params, log
+
+    def series(self, key: str) -> np.ndarray:
+        """A recorded series as an array."""
+        return np.asarray(self.log.get(key, []))
+
+
 class Orca(Scenario):
     name = "orca"
     description = "the whole industrial course: box, 20° slope, turn, slippery bridge, E-stop (a mission)"
@@ -146,13 +157,14 @@ class Orca(Scenario):
             raise ValueError("--duration must be in (0, 3600] s")
         n_max = int(round(duration * cfg.control_rate))
         node.loop.times = TickTimes(np.zeros((n_max, len(STAGE_NAMES))))
-        path, stance, slide, step_at = [], [], [], []
+        path, stance, slide, step_at, taus = [], [], [], [], []
         peak = np.zeros(len(robot.joint_names))
         saturated = [0.0, 0.0, ""]  # the largest torque / effort limit, when, in which step
         fell, end_t, wall0, last = False, None, time.perf_counter(), time.perf_counter()
         for i in range(n_max):
             node.tick()
             t = sim.time
+            taus.append(node.tau)
             peak = np.maximum(peak, np.abs(node.tau))
             ratio = float(np.max(np.abs(node.tau) / robot.effort_limit))
             if ratio > saturated[0] + 1e-9:
@@ -208,7 +220,7 @@ class Orca(Scenario):
         success = bool(all(metrics["stages"].values()) and not fell and node.mission.state == "done")
         doc = document(cfg, params, sim.time, success, fell, node.loop.times, wall, metrics)
         doc["path_xyz"] = [[round(float(c), 3) for c in p] for p in path]  # the base, at 10 Hz
-        result = RunResult(doc, plant, self)
+        result = RunResult(doc, CourseRun(plant.params, {"tau": taus}), self)
         self._node, self._path, self._steps = node, np.array(path), step_at
         return result
 
