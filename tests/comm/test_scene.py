@@ -10,7 +10,7 @@ from pronghorn.sim.world import scene_geometry
 def test_the_estop_panel_and_button_are_described_where_the_scene_puts_them():
     scenario = get_scenario("estop")
     params = build_params(scenario, [])
-    ctx, _ = build(scenario, params, "anymal_c", 400.0)
+    ctx = build(scenario, params, "anymal_c", 400.0)
     geoms = {g["name"]: g for g in scene_geometry(ctx.sim)}
     assert set(geoms) == {"panel", "estop_button"}  # the floor and the robot are left out
     x_face = params["estop.distance"] + params["estop.standoff"]

@@ -1,5 +1,7 @@
 """The Bloesch et al. (2013) leg-kinematics + IMU EKF against the simulator's true state."""
 
+import types
+
 import numpy as np
 import pytest
 
@@ -53,7 +55,8 @@ def _run_stand(robot, duration=4.0, seed=0):
         rolling=params["controller.rolling_contacts"],
     )
     kin = _core.Kinematics(core_model(robot))
-    ctx = Context(robot=robot, sim=sim, ctrl=ctrl, kin=kin, params=params, control_rate=CONTROL_RATE)
+    io = types.SimpleNamespace(sim=sim)  # the scenario reads its simulator (push) through ctx.sim
+    ctx = Context(robot=robot, io=io, ctrl=ctrl, kin=kin, params=params, control_rate=CONTROL_RATE)
     q0, v0 = scenario.initial_state(ctx)
     sim.set_state(q0, v0)
     scenario.setup(ctx)
