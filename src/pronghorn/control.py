@@ -5,10 +5,18 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Any
 
+import numpy as np
+
 from pronghorn import _core
 from pronghorn.model.description import RobotDescription, load_robot
 
-__all__ = ["CONTROLLER_DEFAULTS", "core_model", "make_controller", "controller_from_params"]
+__all__ = [
+    "CONTROLLER_DEFAULTS",
+    "core_model",
+    "make_controller",
+    "controller_from_params",
+    "standing_on_ground",
+]
 
 # Acceleration-level impedance gains (ẍ_des = ẍ_d − kd ė − kp e), per axis [x y z roll pitch yaw].
 CONTROLLER_DEFAULTS: dict[str, Any] = {
@@ -110,3 +118,20 @@ def controller_from_params(robot: RobotDescription, control_rate: float, params)
         damping=params["controller.damping"],
         chain_sigma=params["controller.chain_sigma"],
     )
+
+
+def standing_on_ground(
+    robot: RobotDescription, kin, q_j, quat=(0.0, 0.0, 0.0, 1.0)
+) -> tuple[np.ndarray, np.ndarray]:
+    """(q, v) at rest over the origin with joints q_j, the foot spheres resting on z = 0.
+
+    ``kin``: the core's ``Kinematics`` (left computed at q). ``quat``: the base orientation (x y z w).
+    """
+    nj = len(robot.joint_names)
+    q = np.zeros(7 + nj)
+    q[3:7] = quat
+    q[7:] = q_j
+    kin.compute(q, np.zeros(6 + nj))
+    z = [kin.frame_pose(f.name)[0][2] - f.radius for f in robot.feet]
+    q[2] = -float(np.mean(z))
+    return q, np.zeros(6 + nj)

@@ -16,15 +16,14 @@ from pronghorn import _core
 from pronghorn.control import controller_from_params, core_model
 from pronghorn.estimation.state import MocapEstimator
 from pronghorn.model import load_robot
-from pronghorn.model.mjcf import SimContactSettings
 from pronghorn.params import Params
 from pronghorn.robot.loop import ControlLoop
 from pronghorn.safety import SafetyLayer, SafetyParams
 from pronghorn.scenarios import get_scenario
 from pronghorn.scenarios.base import Context
-from pronghorn.scenarios.common import shared_defaults
+from pronghorn.scenarios.common import shared_defaults, sim_contact
 from pronghorn.scenarios.report import RunConfig, RunResult, document, fallen
-from pronghorn.sim.io import IDEAL_SENSORS, SimIO, substeps
+from pronghorn.sim.io import IDEAL_SENSORS, SimIO
 from pronghorn.sim.world import Simulator
 
 __all__ = ["RunConfig", "RunResult", "build", "build_params", "run"]
@@ -49,17 +48,7 @@ def build(scenario, params: Params, robot_name: str, control_rate: float) -> Con
     if not (10.0 <= control_rate <= 4000.0):
         raise ValueError("--control-rate must be in [10, 4000] Hz")
     robot = load_robot(robot_name)
-    # physics step: a divisor of the control period, at most sim.timestep (≥ 1 kHz physics)
-    dt_sim = 1.0 / (control_rate * substeps(control_rate, params["sim.timestep"]))
-    if params["sim.cone"] not in ("pyramidal", "elliptic"):
-        raise ValueError(f"sim.cone must be pyramidal or elliptic, got '{params['sim.cone']}'")
-    contact = SimContactSettings(
-        timestep=dt_sim,
-        noslip_iterations=params["sim.noslip_iterations"],
-        friction=params["sim.friction"],
-        cone=params["sim.cone"],
-    )
-    io = SimIO(robot, scenario.scene(params), contact, control_rate)
+    io = SimIO(robot, scenario.scene(params), sim_contact(params, control_rate), control_rate)
     ctrl = controller_from_params(robot, control_rate, params)
     kin = _core.Kinematics(core_model(robot))
     ctx = Context(robot=robot, io=io, ctrl=ctrl, kin=kin, params=params, control_rate=control_rate)
@@ -90,8 +79,15 @@ class _ScenarioProgram:
 
 
 def make_safety(robot) -> SafetyLayer:
-    """The safety layer with the robot's limits."""
-    return SafetyLayer(robot.effort_limit, robot.position_limit, robot.velocity_limit, SafetyParams())
+    """The safety layer of a controller experiment: saturation at the effort limits, joint guards counted.
+
+    The scenarios measure the controller itself, so a joint past its velocity or position limit
+    is counted (``joint_limit_ticks``), not damped: damping it changed what they measure (``estop``
+    seed 0: the LF knee no longer crossed its stretched configuration; 114 such ticks, joints at
+    up to the 7.5 rad/s limit). The robot node guards them.
+    """
+    params = SafetyParams(guard_joints=False)
+    return SafetyLayer(robot.effort_limit, robot.position_limit, robot.velocity_limit, params)
 
 
 def run(cfg: RunConfig) -> RunResult:
@@ -152,8 +148,8 @@ def run(cfg: RunConfig) -> RunResult:
     metrics, success = scenario.evaluate(ctx)
     metrics["qp_failures"] = statuses["QP_FAILED"]
     metrics["qp_relaxed"] = statuses["QP_RELAXED"]
-    # ticks on which the safety layer damped a joint past its velocity or position limit
-    metrics["safety_guarded_ticks"] = safety.guarded_ticks
+    # ticks with a joint past its velocity or position limit (measured; counted, not damped)
+    metrics["joint_limit_ticks"] = safety.guarded_ticks
     torques = ctx.series("tau")
     metrics["max_torque_ratio"] = float(np.max(np.abs(torques) / robot.effort_limit)) if len(torques) else 0.0
     success = bool(success and not fell and done == n_ticks)

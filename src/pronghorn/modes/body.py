@@ -52,6 +52,22 @@ class Body:
         """Ask the planner for the stand gait (at its next all-feet-down instant)."""
         self.planner.request_gait(GAITS["stand"]())
 
+    def start_when_standing(self, owner, start, refusal: type[Exception], v=None) -> bool:
+        """Call ``start()`` once standing (still, given v), else ask for the stand; whether it started.
+
+        A start that raises ``refusal`` is retried each tick, its reason reported once.
+        """
+        if not self.standing(v):
+            self.stand()
+            return False
+        try:
+            start()
+        except refusal as why:
+            self.refused(owner, why)
+            return False
+        owner.refusal = ""
+        return True
+
     def refused(self, owner, why: Exception) -> None:
         """A mode's start was refused: report the reason once (the start is retried each tick)."""
         if str(why) != owner.refusal:

@@ -42,21 +42,14 @@ class Prone:
 
     def update(self, t: float, q: np.ndarray, v: np.ndarray) -> bool:
         """Run the prone mode this tick; False when the planner has the robot."""
-        body = self.body
+        body, mode = self.body, self.mode
         if self.pending and not self.active:
             if body.safety.stopped:
                 self.pending = False
-            elif body.standing(v):
-                try:
-                    self.mode.lie_down(t, q, v, body.legs)
-                    self.pending, self.refusal, self.failed, self._lay = False, "", "", False
-                except ProneRefused as why:  # retried each tick; the reason is reported
-                    body.refused(self, why)
-            else:
-                body.stand()
+            elif body.start_when_standing(self, lambda: mode.lie_down(t, q, v, body.legs), ProneRefused, v):
+                self.pending, self.failed, self._lay = False, "", False
         if not self.active:
             return False
-        mode = self.mode
         mode.update(t, body.dt, q, v)
         self._lay = self._lay or mode.state == "prone"
         if mode.state == "rise" and not self._lay and self.strokes_left:

@@ -100,14 +100,7 @@ class Teleop:
         body = self.body
         stopped = body.safety.stopped
         if wanted and not self.active and not stopped:
-            if body.standing():
-                try:
-                    self.mode.start(t, q, v, body.legs)
-                    self.refusal = ""
-                except ManipulationRefused as why:  # retried each tick; the reason is reported
-                    body.refused(self, why)
-            else:
-                body.stand()
+            body.start_when_standing(self, lambda: self.mode.start(t, q, v, body.legs), ManipulationRefused)
         if not self.active:
             return False
         mode = self.mode

@@ -24,7 +24,7 @@ import numpy as np
 from pronghorn import _core
 from pronghorn.autonomy.mission import MissionExecutor, load_mission, mission_text
 from pronghorn.comm.authority import CommandGate, GateParams
-from pronghorn.control import CONTROLLER_DEFAULTS, controller_from_params, core_model
+from pronghorn.control import CONTROLLER_DEFAULTS, controller_from_params, core_model, standing_on_ground
 from pronghorn.estimation.state import EkfEstimator
 from pronghorn.geometry import quat_matrix
 from pronghorn.model.description import RobotDescription, load_robot
@@ -69,13 +69,8 @@ def start_pose(robot: RobotDescription, kin, frame: SensorFrame) -> tuple[np.nda
     The base height is the feet's depth below it by the leg kinematics (feet on z = 0); the
     orientation is the IMU's where it gives one, else level.
     """
-    nj = len(robot.joint_names)
-    q = np.zeros(7 + nj)
-    q[3:7] = frame.quat if frame.quat is not None else (0.0, 0.0, 0.0, 1.0)
-    q[7:] = frame.q_j
-    kin.compute(q, np.zeros(6 + nj))
-    q[2] = -float(np.mean([kin.frame_pose(f.name)[0][2] - f.radius for f in robot.feet]))
-    return q, np.zeros(6 + nj)
+    quat = frame.quat if frame.quat is not None else (0.0, 0.0, 0.0, 1.0)
+    return standing_on_ground(robot, kin, frame.q_j, quat)
 
 
 class RobotNode(CommandHandler):
@@ -331,7 +326,7 @@ class RobotNode(CommandHandler):
         camera = self.perception.thermal
         reading = camera.max_temperature() if camera is not None else float("nan")
         if not np.isfinite(reading):
-            self.warnings.append(f"thermal camera: {getattr(camera, 'error', 'no image')}")
+            self.warnings.append(f"thermal camera: {getattr(camera, 'error', '') or 'no image'}")
             return float("nan")
         self.thermal_max_c, self.thermal_stamp = reading, self.clock()
         return reading

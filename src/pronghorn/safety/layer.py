@@ -49,6 +49,9 @@ class SafetyParams:
     damping_nms: float = 2.0  # joint damping when falling or guarding a limit [N m s/rad]
     deadline_s: float = 0.0025  # a tick longer than this is a miss (the node: its control period)
     max_misses: int = 8  # this many misses in a row (20 ms at 400 Hz): category 1 stop
+    # damp a joint past its velocity or position limit (False: count such ticks only, as the
+    # controller experiments of ``pronghorn run`` do)
+    guard_joints: bool = True
     frame_max_periods: float = 2.0  # a sensor frame older than this many control periods is stale
     stale_frames_cat1: int = 3  # stale or missing frames in a row: category 1 stop
     no_frame_cat0_s: float = 0.025  # no fresh frame for this long: category 0 stop
@@ -222,7 +225,8 @@ class SafetyLayer:
             guard = (np.abs(v) > self.velocity_limit) | ((q < lo) & (v < 0)) | ((q > hi) & (v > 0))
             if guard.any():
                 self.guarded_ticks += 1
-                out[guard] = damp[guard]
+                if self.params.guard_joints:
+                    out[guard] = damp[guard]
         limited = np.clip(out, -self.effort_limit, self.effort_limit)
         if np.any(limited != out):
             self.saturated_ticks += 1

@@ -6,8 +6,10 @@ from typing import Any
 
 import numpy as np
 
-from pronghorn.control import CONTROLLER_DEFAULTS
+from pronghorn.control import CONTROLLER_DEFAULTS, standing_on_ground
+from pronghorn.model.mjcf import SimContactSettings
 from pronghorn.scenarios.base import Context, quat_xyzw, rot_log
+from pronghorn.sim.io import substeps
 
 ZERO6 = np.zeros(6)
 
@@ -22,6 +24,21 @@ SIM_DEFAULTS: dict[str, Any] = {
 }
 
 
+def sim_contact(params, control_rate: float) -> SimContactSettings:
+    """The physics settings of the ``sim.*`` parameters.
+
+    The physics step is a divisor of the control period, at most ``sim.timestep`` (≥ 1 kHz).
+    """
+    if params["sim.cone"] not in ("pyramidal", "elliptic"):
+        raise ValueError(f"sim.cone must be pyramidal or elliptic, got '{params['sim.cone']}'")
+    return SimContactSettings(
+        timestep=1.0 / (control_rate * substeps(control_rate, params["sim.timestep"])),
+        noslip_iterations=params["sim.noslip_iterations"],
+        friction=params["sim.friction"],
+        cone=params["sim.cone"],
+    )
+
+
 def shared_defaults() -> dict[str, dict[str, Any]]:
     """The ``controller`` and ``sim`` parameter groups."""
     return {"controller": dict(CONTROLLER_DEFAULTS), "sim": dict(SIM_DEFAULTS)}
@@ -29,14 +46,7 @@ def shared_defaults() -> dict[str, dict[str, Any]]:
 
 def standing_state(ctx: Context) -> tuple[np.ndarray, np.ndarray]:
     """Nominal stance with the foot spheres resting on z = 0."""
-    robot = ctx.robot
-    q = np.zeros(19)
-    q[6] = 1.0
-    q[7:] = robot.q_stand
-    ctx.kin.compute(q, np.zeros(18))
-    z = [ctx.kin.frame_pose(f.name)[0][2] - f.radius for f in robot.feet]
-    q[2] = -float(np.mean(z))
-    return q, np.zeros(18)
+    return standing_on_ground(ctx.robot, ctx.kin, ctx.robot.q_stand)
 
 
 def base_gains(ctx: Context) -> tuple[np.ndarray, np.ndarray]:

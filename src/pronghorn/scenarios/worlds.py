@@ -14,16 +14,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from pronghorn import _core
-from pronghorn.control import core_model
+from pronghorn.control import core_model, standing_on_ground
 from pronghorn.model import load_robot
-from pronghorn.model.mjcf import SimContactSettings
 from pronghorn.params import BadParameter, Params
 from pronghorn.perception.ports import Perception
 from pronghorn.robot.node import NodeConfig, RobotNode
-from pronghorn.scenarios.common import SIM_DEFAULTS
+from pronghorn.scenarios.common import SIM_DEFAULTS, sim_contact
 from pronghorn.scenarios.course import Course
 from pronghorn.sim.cameras import CameraParams
-from pronghorn.sim.io import SimIO, substeps
+from pronghorn.sim.io import SimIO
 from pronghorn.sim.perception import SimMarkerDetector, SimThermalCamera
 from pronghorn.sim.world import flat_ground
 
@@ -91,15 +90,8 @@ def make_plant(world: str, robot: str, control_rate: float, overrides=(), seed: 
     for key, value in overrides:
         params.set(key, value)
     desc = load_robot(robot)
-    dt = 1.0 / (control_rate * substeps(control_rate, params["sim.timestep"]))
-    contact = SimContactSettings(
-        timestep=dt,
-        noslip_iterations=params["sim.noslip_iterations"],
-        friction=params["sim.friction"],
-        cone=params["sim.cone"],
-    )
-    io = SimIO(desc, w.scene(params), contact, control_rate)
-    io.sim.set_state(*standing(desc))
+    io = SimIO(desc, w.scene(params), sim_contact(params, control_rate), control_rate)
+    io.sim.set_state(*standing_on_ground(desc, _core.Kinematics(core_model(desc)), desc.q_stand))
     rng = np.random.default_rng(seed)
     io.start_sensors(seed=int(rng.integers(0, 2**31 - 1)))
     faces = {m: w.marker_face(m) for m in w.markers}
@@ -108,18 +100,6 @@ def make_plant(world: str, robot: str, control_rate: float, overrides=(), seed: 
         SimThermalCamera(io.sim, w.camera_params(params), seed=seed),
     )
     return Plant(io, perception, params, w)
-
-
-def standing(robot) -> tuple[np.ndarray, np.ndarray]:
-    """Nominal stance at the origin with the foot spheres resting on z = 0."""
-    nj = len(robot.joint_names)
-    kin = _core.Kinematics(core_model(robot))
-    q = np.zeros(7 + nj)
-    q[6] = 1.0
-    q[7:] = robot.q_stand
-    kin.compute(q, np.zeros(6 + nj))
-    q[2] = -float(np.mean([kin.frame_pose(f.name)[0][2] - f.radius for f in robot.feet]))
-    return q, np.zeros(6 + nj)
 
 
 _PLANTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

@@ -57,6 +57,7 @@ class SimThermalCamera:
     def __init__(self, sim: Simulator, params: CameraParams | None = None, seed: int = 0) -> None:
         self.sim, self.params, self.seed = sim, params or CameraParams(), seed
         self._cameras = None
+        self.error = ""  # why the last render failed
 
     def max_temperature(self) -> float:
         """The hottest pixel now [°C]; NaN (with the reason in ``error``) where nothing renders."""
