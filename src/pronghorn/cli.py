@@ -192,7 +192,8 @@ def _robot_node(args, cfg):
 
     node = simulated_node(cfg, world=args.world, clock=time.time)
     plant = plant_of(node)
-    plant.io.clock = time.time  # frames stamped on the wall clock, as a robot's drivers do
+    # the frames keep the simulated time: the physics is paced to --realtime times the wall clock,
+    # so the control time must be the simulation's (at 2x the gaits would run at half speed)
     cameras = None
     if not args.no_cameras:
         from pronghorn.sim.cameras import Cameras
@@ -267,6 +268,7 @@ def _cmd_robot(args) -> int:
             recorder=recorder,
             cameras=cameras,
             scene=_scene(plant),
+            truth=plant.io.truth if plant is not None else None,  # on truth/base, beside the estimate
         )
     except (BadParameter, ValueError, KeyError, OSError) as e:
         print(f"pronghorn: error: {e.args[0] if e.args else e}", file=sys.stderr)

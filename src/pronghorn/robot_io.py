@@ -1,13 +1,17 @@
 """The hardware seam: what the robot program reads from its robot and writes to it.
 
 The robot program (``pronghorn.robot``, ``modes``, ``autonomy``, ``safety``, ``planning``,
-``estimation``) sees its robot only through one ``RobotIO`` with two calls:
+``estimation``) sees its robot only through one ``RobotIO``:
 
 - ``read() -> SensorFrame``: the drivers' latest sample (stamp; joint positions, velocities and
   measured torques; the IMU's angular velocity and specific force, and its orientation where the
   hardware gives one);
 - ``write(JointCommand)``: torques, plus optional joint references and gains for drives that
-  close a joint PD loop themselves (as Unitree's and ANYbotics' low-level interfaces do).
+  close a joint PD loop themselves (as Unitree's and ANYbotics' low-level interfaces do);
+
+and ``now()``, the drivers' clock, against which a frame's stamp is judged stale. The control time
+is the frames' stamps (simulated time in a simulation paced at any rate), so the program's own
+clock for commands and leases may differ from it.
 
 Implementations: ``pronghorn.sim.io.SimIO`` (MuJoCo in process), ``pronghorn.robot.remote.RemoteIO``
 (a ``pronghorn plant`` process over Zenoh), and a hardware driver (the same two calls).
@@ -134,6 +138,9 @@ class RobotIO(Protocol):
 
     def write(self, command: JointCommand) -> None:
         """Send the joint command for the next control period."""
+
+    def now(self) -> float:
+        """The drivers' clock now [s]: what a frame's stamp is compared with to judge its age."""
 
 
 # ---------------------------------------------------------------- perception ports

@@ -1,8 +1,8 @@
 """The ORCA course driven by a scripted operator over the real console link (the paper's way).
 
 ``pronghorn robot --world orca`` runs in its own process, paced to twice wall time; the operator is a
-``ConsoleClient`` on Zenoh loopback that steers by the published odometry (``state/base``) and the
-course map, as the paper's operator steered by the camera: velocity commands, gait and μ changes,
+``ConsoleClient`` on Zenoh loopback that steers by the simulated robot's true pose (``truth/base``)
+and the course map, as the paper's operator steered by the camera: velocity commands, gait and μ changes,
 the prone push (actions ``push`` and ``stand_up``), and the E-stop press by haptic teleoperation
 of the LF foot with the force fed back. The stages are the robot's, from its simulation
 (``--stages``), never the operator's view.
@@ -48,15 +48,20 @@ def course_robot(tmp_path):
 
 
 class Operator:
-    """Steers by the odometry: velocity commands at 20 Hz until a condition holds."""
+    """Steers by what it sees: velocity commands at 20 Hz until a condition holds.
+
+    Its eyes are the simulated robot's true pose (``truth/base``), as a person's are the cameras
+    and the site; the robot program publishes its estimate on ``state/base`` and never sees the truth
+    (the estimate drifts by centimetres over the course, enough to miss a 4 cm button).
+    """
 
     def __init__(self, op: ConsoleClient) -> None:
         self.op = op
 
     def pose(self) -> np.ndarray:
-        while self.op.base_pose is None:
+        while self.op.true_pose is None:
             time.sleep(0.05)
-        return self.op.base_pose.copy()
+        return self.op.true_pose.copy()
 
     def until(self, done, command, timeout_s: float, what: str) -> None:
         t0 = time.time()
@@ -142,9 +147,11 @@ def test_an_operator_drives_the_whole_course_over_the_console_link(course_robot)
         drive.settle(2.0)
         op.action("gait", argument="static_walk")
         op.action("mu", value=g["controller_mu"])
+        print(f"operator: on the platform {np.round(drive.pose()[:3], 3)} (line y = {top:.3f})")
         stop_x = g["panel_face"] - g["press_standoff"]
         drive.along(0.0, (xc, top), 0.1, lambda p: p[0] >= stop_x, 120, "across the bridge")
         drive.settle(3.0)
+        print(f"operator: at the panel {np.round(drive.pose()[:3], 3)} (stop at x = {stop_x:.3f})")
         # 5. haptic teleoperation of the LF foot: up to the button's height, then in until the
         # force comes back, hold, out; the operator knows the button is straight ahead
         op.mode("teleop")
@@ -154,6 +161,10 @@ def test_an_operator_drives_the_whole_course_over_the_console_link(course_robot)
         op.mode("semi")
         op.wait_for(lambda s: s["teleop"] == "stand", timeout_s=30)
         assert felt >= 1.0, felt  # the device felt the button (N, scaled 0.2)
+        # the robot published its estimate, which drifted from the truth over the course
+        drift = np.linalg.norm(op.base_pose[0:3] - op.true_pose[0:3])
+        print(f"operator: estimate {drift * 1e3:.0f} mm from the truth at the end")
+        assert drift > 1e-4
     finally:
         op.close()
     proc.terminate()

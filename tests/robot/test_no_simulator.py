@@ -30,6 +30,9 @@ CHILD = textwrap.dedent(
             z = np.zeros(len(self.q))
             return SensorFrame(self.t, self.q.copy(), z, z, np.zeros(3), np.array([0.0, 0.0, 9.81]))
 
+        def now(self):
+            return self.t
+
         def write(self, command):
             self.sent.append(command.tau)
             self.t += 0.0025

@@ -25,6 +25,9 @@ class Faulty:
             self.last = self.io.read()
         return self.last if self.mode == "paused" else (None if self.mode == "killed" else self.last)
 
+    def now(self) -> float:
+        return self.io.now()
+
     def write(self, command) -> None:
         self.io.write(command)
         self.sent = command.tau

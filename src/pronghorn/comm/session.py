@@ -45,6 +45,9 @@ def keys(prefix: str) -> dict[str, str]:
             "state/status": f"{prefix}/state/status",
             "state/joints": f"{prefix}/state/joints",
             "state/base": f"{prefix}/state/base",
+            # the simulator's true base pose, published only by a simulated robot, never by the
+            # robot program (a viewer's or a scripted operator's eyes on the scene)
+            "truth/base": f"{prefix}/truth/base",
             "haptic/force": f"{prefix}/haptic/force",  # eq. 12 estimate to render (device frame)
             "camera/rgb": f"{prefix}/camera/rgb",
             "camera/thermal": f"{prefix}/camera/thermal",

@@ -67,10 +67,12 @@ class ConsoleClient:
         self._force_sub = self._session.declare_subscriber(self.k["haptic/force"], self._on_force)
         self.frames: dict[str, bytes] = {}
         self.joints: tuple[list[str], np.ndarray] | None = None  # state/joints: names, positions
-        self.base_pose: np.ndarray | None = None  # state/base: x y z qx qy qz qw
+        self.base_pose: np.ndarray | None = None  # state/base (the estimate): x y z qx qy qz qw
+        self.true_pose: np.ndarray | None = None  # truth/base (a simulated robot's truth), same layout
         self._state_subs = [
             self._session.declare_subscriber(self.k["state/joints"], self._on_joints),
-            self._session.declare_subscriber(self.k["state/base"], self._on_base),
+            self._session.declare_subscriber(self.k["state/base"], self._on_pose("base_pose")),
+            self._session.declare_subscriber(self.k["truth/base"], self._on_pose("true_pose")),
         ]
         self._cam_subs = [
             self._session.declare_subscriber(self.k[f"camera/{name}"], self._on_frame(name))
@@ -183,13 +185,18 @@ class ConsoleClient:
             return
         self.joints = (list(msg.name), np.asarray(msg.position, dtype=float))
 
-    def _on_base(self, sample) -> None:
-        try:
-            msg = typestore().deserialize_cdr(sample.payload.to_bytes(), "nav_msgs/msg/Odometry")
-        except Exception:
-            return
-        p, o = msg.pose.pose.position, msg.pose.pose.orientation
-        self.base_pose = np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w])
+    def _on_pose(self, attribute: str):
+        """A callback that keeps an Odometry message's pose as ``attribute``."""
+
+        def callback(sample) -> None:
+            try:
+                msg = typestore().deserialize_cdr(sample.payload.to_bytes(), "nav_msgs/msg/Odometry")
+            except Exception:
+                return
+            p, o = msg.pose.pose.position, msg.pose.pose.orientation
+            setattr(self, attribute, np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w]))
+
+        return callback
 
     def _on_force(self, sample) -> None:
         try:

@@ -60,7 +60,8 @@ class ControlLoop:
         safety: The safety layer; it also judges the sensor frames' freshness.
         program: The ``Program`` run each tick.
         control_rate: [Hz].
-        clock: The robot's clock [s]; None: the frames' own stamps (lockstep on simulated time).
+        clock: The program's clock [s] (commands, leases); None: the frames' stamps. The control
+            time is always the frames' stamps, and their age is judged on ``io.now()``.
         keep_times: Rows of per-stage timing to keep (0: none).
     """
 
@@ -93,8 +94,9 @@ class ControlLoop:
         pc = time.perf_counter
         t0 = pc()
         frame = self.io.read()
-        now = self.clock() if self.clock is not None else (frame.stamp if frame is not None else np.nan)
-        self.safety.sensor_frame(None if frame is None else frame.stamp, now, self.period)
+        # the frame's age on the drivers' own clock (``RobotIO.now``): the control time is the
+        # frames' stamps, the program's clock (commands, leases) may be another one
+        self.safety.sensor_frame(None if frame is None else frame.stamp, self.io.now(), self.period)
         t1 = pc()
         if frame is not None:
             self.frame = frame
@@ -103,6 +105,7 @@ class ControlLoop:
             raise RuntimeError("no sensor frame yet: the robot program cannot start")
         q, v = self.q, self.v
         t2 = pc()
+        now = self.clock() if self.clock is not None else self.frame.stamp
         tau = self.program.plan(now, self.frame.stamp, q, v)
         t3 = pc()
         if tau is None:

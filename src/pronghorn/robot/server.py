@@ -47,6 +47,7 @@ class RobotServer:
         recorder=None,
         cameras=None,
         scene: list[dict] | None = None,
+        truth=None,
     ) -> None:
         if not (realtime >= 0.0 and np.isfinite(realtime)):
             raise ValueError("realtime must be >= 0 (0: as fast as possible)")
@@ -64,13 +65,15 @@ class RobotServer:
         )
         self._lease_q = self._session.declare_queryable(self.k["lease"], self._on_lease)
         self._scene = json.dumps(scene or []).encode()
+        # a simulated robot's truth () -> (q, v), published on truth/base beside the estimate
+        self.truth = truth
         self._scene_q = self._session.declare_queryable(
             self.k["scene"], lambda q: q.reply(self.k["scene"], self._scene)
         )
         self._force_pub = self._session.declare_publisher(self.k["haptic/force"])
         self._pub = {
             name: self._session.declare_publisher(self.k[name])
-            for name in ("state/status", "state/joints", "state/base")
+            for name in ("state/status", "state/joints", "state/base", "truth/base")
         }
         self._stop = threading.Event()
         self.wall_start = 0.0
@@ -139,26 +142,9 @@ class RobotServer:
             effort=self.node.tau.copy(),
         )
         self._pub["state/joints"].put(bytes(ts.serialize_cdr(js, JOINT_STATE)))
-        pose = T["geometry_msgs/msg/Pose"](
-            position=T["geometry_msgs/msg/Point"](x=float(q[0]), y=float(q[1]), z=float(q[2])),
-            orientation=T["geometry_msgs/msg/Quaternion"](
-                x=float(q[3]),
-                y=float(q[4]),
-                z=float(q[5]),
-                w=float(q[6]),  # Pinocchio's x, y, z, w
-            ),
-        )
-        V3 = T["geometry_msgs/msg/Vector3"]
-        twist = T["geometry_msgs/msg/Twist"](
-            linear=V3(x=v[0], y=v[1], z=v[2]), angular=V3(x=v[3], y=v[4], z=v[5])
-        )
-        odom = T[ODOMETRY](
-            header=header,
-            child_frame_id="base",
-            pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
-            twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
-        )
-        self._pub["state/base"].put(bytes(ts.serialize_cdr(odom, ODOMETRY)))
+        self._pub["state/base"].put(_odometry(ts, header, q, v))
+        if self.truth is not None:
+            self._pub["truth/base"].put(_odometry(ts, header, *self.truth()))
 
     def _publish_frame(self, rgb_png: bytes, thermal_png: bytes, thermal_max_c: float) -> None:
         ts = typestore()
@@ -181,6 +167,31 @@ class RobotServer:
         if self.cameras is not None:
             self.cameras.stop()
         self._session.close()
+
+
+def _odometry(ts, header, q: np.ndarray, v: np.ndarray) -> bytes:
+    """``nav_msgs/Odometry`` (CDR) of the base state (q, v) in Pinocchio conventions."""
+    T = ts.types
+    pose = T["geometry_msgs/msg/Pose"](
+        position=T["geometry_msgs/msg/Point"](x=float(q[0]), y=float(q[1]), z=float(q[2])),
+        orientation=T["geometry_msgs/msg/Quaternion"](
+            x=float(q[3]),
+            y=float(q[4]),
+            z=float(q[5]),
+            w=float(q[6]),  # Pinocchio's x, y, z, w
+        ),
+    )
+    V3 = T["geometry_msgs/msg/Vector3"]
+    twist = T["geometry_msgs/msg/Twist"](
+        linear=V3(x=v[0], y=v[1], z=v[2]), angular=V3(x=v[3], y=v[4], z=v[5])
+    )
+    odom = T[ODOMETRY](
+        header=header,
+        child_frame_id="base",
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
+    )
+    return bytes(ts.serialize_cdr(odom, ODOMETRY))
 
 
 def _status_bytes(node: RobotNode) -> bytes:

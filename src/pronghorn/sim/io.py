@@ -62,7 +62,7 @@ class SimIO:
         self.control_rate = float(control_rate)
         self.n_sub = max(1, int(round(1.0 / (control_rate * contact.timestep))))
         self.mocap = False
-        self.clock = None  # stamps frames when set (wall time); default: the simulated time
+        self.clock = None  # the drivers' clock when set (wall time); default: the simulated time
         self.sensors: SensorSuite | None = None
         self.writes = 0
         self.last_command: JointCommand | None = None
@@ -110,6 +110,10 @@ class SimIO:
                 sim.apply(command.torque(*sim.joint_state()))
                 sim.step(1)
         self.writes += 1
+
+    def now(self) -> float:
+        """The drivers' clock now (the simulated time, unless ``clock`` is set)."""
+        return self.sim.time if self.clock is None else self.clock()
 
     # ---------------------------------------------------------------- evaluation port
     def truth(self) -> tuple[np.ndarray, np.ndarray]:
