@@ -1,4 +1,9 @@
-"""``pronghorn bench controller | ekf``: per-tick cost of the core called from Python.
+"""``pronghorn bench controller | ekf | loop``: per-tick cost of the core and of the control loop.
+
+``loop``: the robot program's ``ControlLoop`` on the ``walk`` and ``trot`` scenarios and on the robot
+node running the ORCA course's mission (its first 40 s: the walk to the box and the prone push),
+each tick split into the plant (MuJoCo's steps and the simulated sensors), the C++ core calls
+(the controller, the EKF, the locomotion core, the kinematics) and the rest (Python).
 
 Cases: (a) 4 feet + base (``stand``), (b) 3 feet + a swing foot (5D) + base
 (``circle``), (c) 2 prongs + 2 rear feet + 2 fore-feet tasks (``prong2``), each on
@@ -23,7 +28,7 @@ from pronghorn.control import core_model
 from pronghorn.model import load_robot
 from pronghorn.runner import RunConfig, run
 
-__all__ = ["bench_controller", "bench_ekf"]
+__all__ = ["bench_controller", "bench_ekf", "bench_loop"]
 
 # case → (scenario, seconds to run before sampling the state): the controller is timed on the
 # scenario's own state, contact set and tasks, so every case is a feasible, representative tick.
@@ -211,4 +216,118 @@ def bench_ekf(json_path: str | None = None, ticks: int = 3000) -> int:
     if json_path:
         with open(json_path, "w") as f:
             json.dump({"ekf": table, "ticks": ticks}, f, indent=2)
+    return 0
+
+
+# ---------------------------------------------------------------- the control loop
+
+
+class _Timed:
+    """A C++ object whose method calls add their duration to ``spent[0]`` (attributes pass through)."""
+
+    def __init__(self, obj, spent: list) -> None:
+        object.__setattr__(self, "_obj", obj)
+        object.__setattr__(self, "_spent", spent)
+
+    def __getattr__(self, name: str):
+        attr = getattr(self._obj, name)
+        if not callable(attr):
+            return attr
+        spent = self._spent
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return attr(*args, **kwargs)
+            finally:
+                spent[0] += time.perf_counter() - t0
+
+        return timed
+
+    def __setattr__(self, name: str, value) -> None:
+        setattr(self._obj, name, value)
+
+
+def _time_core(loop, planner, holders, spent: list) -> None:
+    """Route the C++ calls of the estimator, the planner and the kinematics through ``_Timed``."""
+    ekf = getattr(loop.estimator, "ekf", None) or getattr(
+        getattr(loop.estimator, "shadow", None), "ekf", None
+    )
+    if ekf is not None:
+        ekf._step = _Timed(ekf, spent).__getattr__("_step")
+    planner._core = _Timed(planner._core, spent)
+    kin = _Timed(planner.kin, spent)
+    for holder in holders:
+        if getattr(holder, "kin", None) is not None:
+            holder.kin = kin
+    planner.ctrl = _Timed(planner.ctrl, spent)
+
+
+def _loop_case(name: str):
+    """(loop, planner, objects holding the kinematics) of a case, set up at its start."""
+    if name == "node_orca":
+        from pronghorn.robot.node import NodeConfig
+        from pronghorn.scenarios.course import course_mission
+        from pronghorn.scenarios.worlds import plant_of, simulated_node
+
+        node = simulated_node(NodeConfig(mode="autonomous"), world="orca")
+        node.load_mission(course_mission(plant_of(node).params))
+        return node, node.loop, node.planner, [node.body, node.planner], node.tick
+    from pronghorn.robot.loop import ControlLoop
+    from pronghorn.runner import _ScenarioProgram, build, build_params, make_safety
+    from pronghorn.scenarios import get_scenario
+
+    scenario = get_scenario(name)
+    np.random.seed(0)
+    ctx = build(scenario, build_params(scenario, []), "anymal_c", 400.0)
+    loop = ControlLoop(
+        ctx.io, ctx.estimator, ctx.ctrl, make_safety(ctx.robot), _ScenarioProgram(scenario, ctx), 400.0
+    )
+    planner = scenario.planner
+    return None, loop, planner, [ctx, planner], loop.tick
+
+
+LOOP_CASES = {"walk": 20.0, "trot": 10.0, "node_orca": 40.0}
+
+
+def bench_loop(json_path: str | None = None, cases=None, seconds: float | None = None) -> int:
+    """The control loop's cost per tick: the plant, the C++ core calls, and the rest (Python).
+
+    ``cases``: names from ``LOOP_CASES`` (default all); ``seconds``: simulated time per case
+    (default the case's own).
+    """
+    table = {}
+    print(f"machine: {platform.processor() or platform.machine()}, 400 Hz, median per tick [us]")
+    columns = ("plant", "physics", "sensors", "core", "python", "tick")
+    print(f"{'case':10s} {'ticks':>6s} " + " ".join(f"{c:>8s}" for c in columns) + "  x real time")
+    for name in cases or LOOP_CASES:
+        _, loop, planner, holders, tick = _loop_case(name)
+        spent = [0.0]
+        _time_core(loop, planner, holders, spent)
+        n = int((seconds or LOOP_CASES[name]) * 400)
+        rows = np.zeros((n, 4))  # sensors (read), physics (write), core, program (estimate..safety)
+        wall0 = time.perf_counter()
+        for i in range(n):
+            spent[0] = 0.0
+            t0 = time.perf_counter()
+            tick()
+            total = time.perf_counter() - t0
+            r, _, _, c, _, w = loop.stage_s
+            rows[i] = r, w, spent[0] + c, total - r - w - spent[0] - c
+        wall = time.perf_counter() - wall0
+        med = {
+            k: float(np.median(rows[:, j]) * 1e6)
+            for j, k in enumerate(("sensors", "physics", "core", "python"))
+        }
+        med["plant"] = med["sensors"] + med["physics"]
+        med["tick"] = float(np.median(rows[:, 2] + rows[:, 3]) * 1e6)
+        med["real_time_factor"] = n / 400.0 / wall
+        table[name] = med
+        cells = " ".join(f"{med[c]:8.1f}" for c in columns)
+        print(f"{name:10s} {n:6d} {cells}  {med['real_time_factor']:11.2f}")
+    print("plant: the simulated robot (MuJoCo steps and the simulated sensors); core: the C++ calls")
+    print("(controller, EKF, locomotion core, kinematics); python: the rest of the robot program's tick")
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump({"cases": table}, f, indent=2)
     return 0

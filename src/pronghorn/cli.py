@@ -78,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("file")
     pl.add_argument("--out", required=True)
     b = sub.add_parser("bench", help="benchmarks")
-    b.add_argument("what", choices=["controller", "ekf"])
+    b.add_argument("what", choices=["controller", "ekf", "loop"])
     b.add_argument("--json", metavar="FILE")
     b.add_argument("--ticks", type=int, default=3000)
     return p
@@ -416,8 +416,10 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from pronghorn.bench import bench_controller, bench_ekf
+    from pronghorn.bench import bench_controller, bench_ekf, bench_loop
 
+    if args.what == "loop":
+        return bench_loop(args.json)
     if args.what == "ekf":
         return bench_ekf(args.json, args.ticks)
     return bench_controller(args.json, args.ticks)

@@ -86,6 +86,7 @@ class ControlLoop:
         self.tau = np.zeros(0)  # sent, after the safety layer
         self.tau_planned = np.zeros(0)  # the controller's (or the program's own), before it
         self.ticks = 0
+        self.stage_s = (0.0,) * len(STAGES)  # the last tick's stage durations [s]
         self.last_tick_s = 0.0  # the control tick: estimate to safety (the I/O is the robot's)
         self.times = TickTimes(np.zeros((keep_times, len(STAGES))))
 
@@ -120,7 +121,8 @@ class ControlLoop:
         self.last_tick_s = t5 - t1
         self.io.write(JointCommand(tau))
         t6 = pc()
+        self.stage_s = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5)  # ``STAGES`` order
         if self.ticks < len(self.times.rows):
-            self.times.rows[self.ticks] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5)
+            self.times.rows[self.ticks] = self.stage_s
             self.times.n = self.ticks + 1
         self.ticks += 1
