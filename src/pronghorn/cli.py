@@ -65,6 +65,24 @@ def _parser() -> argparse.ArgumentParser:
     rb.add_argument(
         "--record", metavar="FILE.mcap", help="record joint states, odometry and status (valid after a crash)"
     )
+    rb.add_argument(
+        "--io",
+        metavar="ENDPOINT",
+        default=None,
+        help="run against a `pronghorn plant` listening here (no simulator in this process)",
+    )
+    rb.add_argument("--free-running", action="store_true", help="with --io: the plant runs on wall time")
+    pt = sub.add_parser("plant", help="the simulated robot as its own process (the hardware seam on Zenoh)")
+    pt.add_argument("--world", choices=["flat", "orca"], default="flat")
+    pt.add_argument("--robot", default="anymal_c")
+    pt.add_argument("--prefix", default=None, help="key prefix (default pronghorn/<robot>)")
+    pt.add_argument("--listen", action="append", default=None, metavar="ENDPOINT")
+    pt.add_argument("--free-running", action="store_true", help="step on wall time (default: lockstep)")
+    pt.add_argument("--realtime", type=float, default=1.0, help="free-running pace factor")
+    pt.add_argument("--duration", type=float, default=None, help="stop after this much simulated time [s]")
+    pt.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="sim.* and world keys")
+    pt.add_argument("--seed", type=int, default=0)
+    pt.add_argument("--stages", metavar="FILE.json", help="with --world orca: the course's stages at exit")
     co = sub.add_parser("console", help="the operator console (--headless: commands from stdin)")
     co.add_argument("--headless", action="store_true")
     co.add_argument("--name", default="console")
@@ -185,9 +203,25 @@ def _overrides(items: list[str]) -> list[tuple[str, str]] | None:
 
 
 def _robot_node(args, cfg):
-    """The robot program on the simulated robot in process: (node, plant, cameras or None)."""
+    """The robot program: on a plant process (``--io``), else on the simulated robot in process.
+
+    Returns (node, plant or None, cameras or None).
+    """
     import time
 
+    if args.io:  # nothing of the simulator is imported in this process
+        from pronghorn.model import load_robot
+        from pronghorn.robot.node import RobotNode
+        from pronghorn.robot.remote import connect_plant
+
+        if args.world != "flat" or args.stages and args.mission == "orca":
+            raise ValueError("with --io the world is the plant's (--world, --mission orca go to it)")
+        n_joints = len(load_robot(cfg.robot).joint_names)
+        prefix = args.prefix or f"pronghorn/{args.robot}"
+        io, perception = connect_plant(args.io, prefix, n_joints, cfg.control_rate, not args.free_running)
+        if args.free_running:
+            args.realtime = 0.0  # the plant's frames pace the loop
+        return RobotNode(cfg, io, perception, clock=time.time), None, None
     from pronghorn.scenarios.worlds import plant_of, simulated_node
 
     node = simulated_node(cfg, world=args.world, clock=time.time)
@@ -202,10 +236,10 @@ def _robot_node(args, cfg):
     return node, plant, cameras
 
 
-def _scene(plant) -> list[dict]:
-    """The world's geometry for the console's 3D view (empty without a simulated world)."""
+def _scene(plant) -> list[dict] | None:
+    """The world's geometry for the console's 3D view (None: no simulated world in this process)."""
     if plant is None:
-        return []
+        return None
     from pronghorn.sim.world import scene_geometry
 
     return scene_geometry(plant.sim)
@@ -244,9 +278,9 @@ def _cmd_robot(args) -> int:
         elif args.mission:
             node.start_mission(args.mission)
         tracker = None
-        if args.stages:
-            if args.world != "orca" or plant is None:
-                raise ValueError("--stages needs --world orca (in process)")
+        if args.stages and plant is not None:
+            if args.world != "orca":
+                raise ValueError("--stages needs --world orca")
             from pronghorn.scenarios.orca import StageTracker
 
             tracker = StageTracker(plant.sim, plant.params, node.robot)
@@ -278,26 +312,87 @@ def _cmd_robot(args) -> int:
     try:
         serve_forever(server, args.duration)
     finally:
+        if hasattr(node.loop.io, "close"):
+            node.loop.io.close()
         if recorder is not None:
             recorder.close()
             print(f"pronghorn robot: recorded {args.record}", flush=True)
-        if tracker is not None:
-            import json
-
-            doc = {
-                "stages": tracker.reached,
-                "stage_times_s": tracker.times,
-                "max_button_travel_m": tracker.button_max_m,
-                "safety": node.safety.state,
-                "qp_failures": node.qp_failures,
-                "sim_time_s": plant.sim.time,
-                "safety_events": [f"{e.time:.2f}: {e.what}" for e in node.safety.events],
-                "deadline_misses": node.safety.deadline_misses,
-                "box_xyz": [round(float(c), 3) for c in tracker.box_position()],
-            }
-            with open(args.stages, "w") as f:
-                json.dump(doc, f, indent=1)
+        if args.stages:
+            _write_stages(args.stages, tracker, node, plant.sim.time if plant is not None else None)
             print(f"pronghorn robot: stages in {args.stages}", flush=True)
+        if getattr(node.loop.io, "latency_s", None):
+            import numpy as np
+
+            lat = np.array(node.loop.io.latency_s) * 1e6
+            med, p99 = np.median(lat), np.percentile(lat, 99)
+            print(f"pronghorn robot: plant round trip median {med:.0f} us, p99 {p99:.0f} us", flush=True)
+    return 0
+
+
+def _write_stages(path: str, tracker, node=None, sim_time=None) -> None:
+    """The course's stages (the plant's truth) and the robot program's safety figures, as JSON."""
+    import json
+
+    doc = {}
+    if tracker is not None:
+        doc.update(
+            stages=tracker.reached,
+            stage_times_s=tracker.times,
+            max_button_travel_m=tracker.button_max_m,
+            box_xyz=[round(float(c), 3) for c in tracker.box_position()],
+        )
+    if sim_time is not None:
+        doc["sim_time_s"] = sim_time
+    if node is not None:
+        doc.update(
+            safety=node.safety.state,
+            qp_failures=node.qp_failures,
+            safety_events=[f"{e.time:.2f}: {e.what}" for e in node.safety.events],
+            deadline_misses=node.safety.deadline_misses,
+            stale_frames=node.safety.stale_frames,
+        )
+    with open(path, "w") as f:
+        json.dump(doc, f, indent=1)
+
+
+def _cmd_plant(args) -> int:
+    import signal
+
+    from pronghorn.params import BadParameter
+    from pronghorn.scenarios.worlds import make_plant
+    from pronghorn.sim.plant import PlantServer
+
+    overrides = _overrides(args.set)
+    if overrides is None:
+        return 2
+    try:
+        plant = make_plant(args.world, args.robot, 400.0, overrides, args.seed)
+        prefix = args.prefix or f"pronghorn/{args.robot}"
+        server = PlantServer(
+            plant.io, plant.perception, prefix, args.listen, None, not args.free_running, args.realtime
+        )
+        tracker = None
+        if args.stages:
+            if args.world != "orca":
+                raise ValueError("--stages needs --world orca")
+            from pronghorn.scenarios.orca import StageTracker
+
+            tracker = StageTracker(plant.sim, plant.params, plant.io.robot)
+            server.after_step = tracker.update
+    except (BadParameter, ValueError, KeyError, OSError) as e:
+        print(f"pronghorn: error: {e.args[0] if e.args else e}", file=sys.stderr)
+        return 2
+    mode = "free-running" if args.free_running else "lockstep"
+    where = ", ".join(args.listen or ["default"])
+    print(f"pronghorn plant: {prefix} ({args.world}, {mode}) on {where}", flush=True)
+    signal.signal(signal.SIGTERM, lambda *_: server.stop())
+    signal.signal(signal.SIGINT, lambda *_: server.stop())
+    try:
+        server.run(args.duration)
+    finally:
+        server.close()
+        if tracker is not None:
+            _write_stages(args.stages, tracker, sim_time=plant.sim.time)
     return 0
 
 
@@ -431,6 +526,7 @@ def main(argv: list[str] | None = None) -> int:
     handlers = {
         "run": _cmd_run,
         "robot": _cmd_robot,
+        "plant": _cmd_plant,
         "console": _cmd_console,
         "plot": _cmd_plot,
         "bench": _cmd_bench,

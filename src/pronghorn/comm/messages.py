@@ -18,6 +18,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 __all__ = [
     "SCHEMA_VERSION",
+    "encode_odometry",
     "COMMANDS",
     "Command",
     "encode_command",
@@ -216,6 +217,31 @@ def decode_haptic_command(data: bytes) -> HapticCommand:
     if len(msg.buttons) > 16:
         raise MessageError("HapticCommand has more than 16 buttons")
     return HapticCommand(int(msg.seq), stamp, position, quat, tuple(bool(b) for b in msg.buttons))
+
+
+def encode_odometry(ts, header, q: np.ndarray, v: np.ndarray) -> bytes:
+    """``nav_msgs/Odometry`` (CDR) of the base state (q, v) in Pinocchio conventions."""
+    T = ts.types
+    pose = T["geometry_msgs/msg/Pose"](
+        position=T["geometry_msgs/msg/Point"](x=float(q[0]), y=float(q[1]), z=float(q[2])),
+        orientation=T["geometry_msgs/msg/Quaternion"](
+            x=float(q[3]),
+            y=float(q[4]),
+            z=float(q[5]),
+            w=float(q[6]),  # Pinocchio's x, y, z, w
+        ),
+    )
+    V3 = T["geometry_msgs/msg/Vector3"]
+    twist = T["geometry_msgs/msg/Twist"](
+        linear=V3(x=v[0], y=v[1], z=v[2]), angular=V3(x=v[3], y=v[4], z=v[5])
+    )
+    odom = T["nav_msgs/msg/Odometry"](
+        header=header,
+        child_frame_id="base",
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
+    )
+    return bytes(ts.serialize_cdr(odom, "nav_msgs/msg/Odometry"))
 
 
 def encode_wrench(stamp: float, force, torque=(0.0, 0.0, 0.0), frame: str = "haptic_device") -> bytes:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 
-__all__ = ["open_session", "keys", "DEFAULT_ROBOT_ENDPOINT"]
+__all__ = ["open_session", "keys", "declare_realtime_publisher", "DEFAULT_ROBOT_ENDPOINT"]
 
 DEFAULT_ROBOT_ENDPOINT = "tcp/127.0.0.1:7447"
 
@@ -30,6 +30,13 @@ def open_session(
     return zenoh.open(conf)
 
 
+def declare_realtime_publisher(session, key: str):
+    """A publisher for the control loop's traffic: real-time priority, sent at once (not batched)."""
+    import zenoh
+
+    return session.declare_publisher(key, priority=zenoh.Priority.REAL_TIME, express=True)
+
+
 def keys(prefix: str) -> dict[str, str]:
     """Every key expression of a robot under ``prefix`` (e.g. ``pronghorn/anymal_c``)."""
     if not prefix or prefix.endswith("/") or any(c in prefix for c in "*$?# "):
@@ -48,6 +55,12 @@ def keys(prefix: str) -> dict[str, str]:
             # the simulator's true base pose, published only by a simulated robot, never by the
             # robot program (a viewer's or a scripted operator's eyes on the scene)
             "truth/base": f"{prefix}/truth/base",
+            # the hardware seam on the wire (``pronghorn plant`` <-> ``pronghorn robot --io``)
+            "plant/frame": f"{prefix}/plant/frame",
+            "plant/command": f"{prefix}/plant/command",
+            "plant/markers": f"{prefix}/plant/markers",  # queryables of the plant's perception
+            "plant/detect": f"{prefix}/plant/detect",
+            "plant/thermal": f"{prefix}/plant/thermal",
             "haptic/force": f"{prefix}/haptic/force",  # eq. 12 estimate to render (device frame)
             "camera/rgb": f"{prefix}/camera/rgb",
             "camera/thermal": f"{prefix}/camera/thermal",

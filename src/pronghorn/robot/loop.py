@@ -80,6 +80,7 @@ class ControlLoop:
         self.period = 1.0 / control_rate
         self.clock = clock
         self.frame: SensorFrame | None = None  # the last frame received
+        self.first_frame: SensorFrame | None = None  # read before the first tick (the start pose's)
         self.q: np.ndarray | None = None
         self.v: np.ndarray | None = None
         self.status = None
@@ -94,19 +95,24 @@ class ControlLoop:
         """One control tick."""
         pc = time.perf_counter
         t0 = pc()
-        frame = self.io.read()
+        frame, first = None, self.first_frame
+        if first is not None and self.io.now() - first.stamp <= 2.0 * self.period:
+            frame = first  # the start pose's frame, still fresh (lockstep): not read twice
+        self.first_frame = None
+        frame = frame or self.io.read()
+        if frame is None and self.frame is None:
+            raise RuntimeError("no sensor frame yet: the robot program cannot start")
+        stamp = frame.stamp if frame is not None else self.frame.stamp
+        now = self.clock() if self.clock is not None else stamp
         # the frame's age on the drivers' own clock (``RobotIO.now``): the control time is the
         # frames' stamps, the program's clock (commands, leases) may be another one
-        self.safety.sensor_frame(None if frame is None else frame.stamp, self.io.now(), self.period)
+        self.safety.sensor_frame(None if frame is None else frame.stamp, self.io.now(), self.period, now)
         t1 = pc()
         if frame is not None:
             self.frame = frame
             self.q, self.v = self.estimator.update(frame, self.program.estimator_contacts())
-        elif self.frame is None:
-            raise RuntimeError("no sensor frame yet: the robot program cannot start")
         q, v = self.q, self.v
         t2 = pc()
-        now = self.clock() if self.clock is not None else self.frame.stamp
         tau = self.program.plan(now, self.frame.stamp, q, v)
         t3 = pc()
         if tau is None:

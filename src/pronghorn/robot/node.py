@@ -115,6 +115,7 @@ class RobotNode(CommandHandler):
         self.perception = perception or Perception()
         self.loop = ControlLoop(io, estimator, ctrl, safety, self, cfg.control_rate, clock=clock)
         self.loop.q, self.loop.v = q0, v0
+        self.loop.first_frame = frame  # the first tick acts on it: no frame is read twice
         # the robot's clock: the frames' stamps (simulated time) unless a clock is given
         self.clock = clock or (lambda: self.loop.frame.stamp if self.loop.frame is not None else frame.stamp)
         self._deadline_stop = cfg.deadline_stop if cfg.deadline_stop is not None else clock is not None

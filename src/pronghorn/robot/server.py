@@ -22,14 +22,13 @@ import time
 
 import numpy as np
 
-from pronghorn.comm.messages import _header, encode_status, encode_wrench, typestore
+from pronghorn.comm.messages import _header, encode_odometry, encode_status, encode_wrench, typestore
 from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, keys, open_session
 from pronghorn.robot.node import RobotNode
 
 __all__ = ["RobotServer"]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
-ODOMETRY = "nav_msgs/msg/Odometry"
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
 
 
@@ -64,12 +63,14 @@ class RobotServer:
             self.k["cmd/haptic_pose"], lambda sample: self.node.submit_haptic(sample.payload.to_bytes())
         )
         self._lease_q = self._session.declare_queryable(self.k["lease"], self._on_lease)
-        self._scene = json.dumps(scene or []).encode()
         # a simulated robot's truth () -> (q, v), published on truth/base beside the estimate
         self.truth = truth
-        self._scene_q = self._session.declare_queryable(
-            self.k["scene"], lambda q: q.reply(self.k["scene"], self._scene)
-        )
+        self._scene_q = None  # the world's geometry, where this process has one (else the plant's)
+        if scene is not None:
+            data = json.dumps(scene).encode()
+            self._scene_q = self._session.declare_queryable(
+                self.k["scene"], lambda q: q.reply(self.k["scene"], data)
+            )
         self._force_pub = self._session.declare_publisher(self.k["haptic/force"])
         self._pub = {
             name: self._session.declare_publisher(self.k[name])
@@ -142,9 +143,9 @@ class RobotServer:
             effort=self.node.tau.copy(),
         )
         self._pub["state/joints"].put(bytes(ts.serialize_cdr(js, JOINT_STATE)))
-        self._pub["state/base"].put(_odometry(ts, header, q, v))
+        self._pub["state/base"].put(encode_odometry(ts, header, q, v))
         if self.truth is not None:
-            self._pub["truth/base"].put(_odometry(ts, header, *self.truth()))
+            self._pub["truth/base"].put(encode_odometry(ts, header, *self.truth()))
 
     def _publish_frame(self, rgb_png: bytes, thermal_png: bytes, thermal_max_c: float) -> None:
         ts = typestore()
@@ -167,31 +168,6 @@ class RobotServer:
         if self.cameras is not None:
             self.cameras.stop()
         self._session.close()
-
-
-def _odometry(ts, header, q: np.ndarray, v: np.ndarray) -> bytes:
-    """``nav_msgs/Odometry`` (CDR) of the base state (q, v) in Pinocchio conventions."""
-    T = ts.types
-    pose = T["geometry_msgs/msg/Pose"](
-        position=T["geometry_msgs/msg/Point"](x=float(q[0]), y=float(q[1]), z=float(q[2])),
-        orientation=T["geometry_msgs/msg/Quaternion"](
-            x=float(q[3]),
-            y=float(q[4]),
-            z=float(q[5]),
-            w=float(q[6]),  # Pinocchio's x, y, z, w
-        ),
-    )
-    V3 = T["geometry_msgs/msg/Vector3"]
-    twist = T["geometry_msgs/msg/Twist"](
-        linear=V3(x=v[0], y=v[1], z=v[2]), angular=V3(x=v[3], y=v[4], z=v[5])
-    )
-    odom = T[ODOMETRY](
-        header=header,
-        child_frame_id="base",
-        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.zeros(36)),
-        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=twist, covariance=np.zeros(36)),
-    )
-    return bytes(ts.serialize_cdr(odom, ODOMETRY))
 
 
 def _status_bytes(node: RobotNode) -> bytes:

@@ -185,28 +185,35 @@ class SafetyLayer:
         else:
             self._misses_in_row = 0
 
-    def sensor_frame(self, stamp: float | None, now: float, period: float) -> bool:
+    def sensor_frame(
+        self, stamp: float | None, clock: float, period: float, now: float | None = None
+    ) -> bool:
         """Judge this tick's sensor frame (``stamp`` None: none arrived); True when it is fresh.
 
-        Stale: older than ``frame_max_periods`` periods by the robot's clock ``now``, or not newer
-        than the last one. ``stale_frames_cat1`` in a row: category 1 stop; no fresh frame for
-        ``no_frame_cat0_s``: category 0.
+        Stale: older than ``frame_max_periods`` periods on the drivers' ``clock``, or not newer than
+        the last one. ``stale_frames_cat1`` in a row: category 1 stop; no fresh frame for
+        ``no_frame_cat0_s`` of ``clock``: category 0. The stops are logged at the robot's ``now``
+        (default: ``clock``).
         """
         p = self.params
-        fresh = stamp is not None and stamp > self._last_stamp and now - stamp <= p.frame_max_periods * period
+        now = clock if now is None else now
+        fresh = (
+            stamp is not None and stamp > self._last_stamp and clock - stamp <= p.frame_max_periods * period
+        )
         if stamp is not None:
             self._last_stamp = max(self._last_stamp, stamp)
         if fresh:
-            self._stale_in_row, self._last_fresh = 0, now
+            self._stale_in_row, self._last_fresh = 0, clock
             return True
         self.stale_frames += 1
         self._stale_in_row += 1
         if self._last_fresh is None:
-            self._last_fresh = now
+            self._last_fresh = clock
         if self._stale_in_row == p.stale_frames_cat1 and self.estop == "none":
             self.trigger_estop(1, now, f"{self._stale_in_row} stale sensor frames in a row")
-        if now - self._last_fresh >= p.no_frame_cat0_s - 1e-9 and self.estop != "cat0":
-            self.trigger_estop(0, now, f"no fresh sensor frame for {1e3 * (now - self._last_fresh):.0f} ms")
+        if clock - self._last_fresh >= p.no_frame_cat0_s - 1e-9 and self.estop != "cat0":
+            ms = 1e3 * (clock - self._last_fresh)
+            self.trigger_estop(0, now, f"no fresh sensor frame for {ms:.0f} ms")
         return False
 
     def filter(self, tau: np.ndarray, q_joints: np.ndarray, v_joints: np.ndarray) -> np.ndarray:

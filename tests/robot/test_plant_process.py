@@ -1,0 +1,124 @@
+"""The robot program against ``pronghorn plant`` in its own process, over Zenoh (the seam on the wire).
+
+The robot side runs with ``mujoco`` and ``pronghorn.sim`` blocked. Pausing the plant (SIGSTOP) or
+killing it (SIGKILL) under the robot program is a stale-sensor fault: category 1 after 3 missing
+frames, category 0 (zero torque) 25 ms after the last fresh one. In lockstep the robot first
+allows ``stall_tolerance_s`` for a slow plant (the promise is on simulated time there); free-running
+it allows nothing.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from robot_process import free_port
+
+CHILD = textwrap.dedent(
+    """
+    import importlib.abc, json, os, signal, sys, time
+
+    class Blocker(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name == "mujoco" or name.startswith(("mujoco.", "pronghorn.sim", "pronghorn.scenarios")):
+                raise ImportError(f"blocked: {name}")
+            return None
+
+    sys.meta_path.insert(0, Blocker())
+    import numpy as np
+    from pronghorn.robot.node import NodeConfig, RobotNode
+    from pronghorn.robot.remote import connect_plant
+
+    endpoint, mode, fault, plant_pid = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+    lockstep = mode == "lockstep"
+    io, perception = connect_plant(endpoint, "pronghorn/anymal_c", 12, 400.0, lockstep)
+    node = RobotNode(NodeConfig(), io, perception, clock=time.monotonic)
+    for _ in range(400):  # 1 s of simulated time, standing
+        node.tick()
+    out = {"state": node.safety.state, "stale": node.safety.stale_frames,
+           "before": [e.what for e in node.safety.events],
+           "max_tau": float(np.abs(node.tau).max()),
+           "latency_us": float(np.median(io.latency_s) * 1e6) if io.latency_s else None,
+           "mujoco": "mujoco" in sys.modules}
+    if fault != "none":
+        os.kill(plant_pid, signal.SIGSTOP if fault == "pause" else signal.SIGKILL)
+        t_fault = time.monotonic()
+        while node.safety.state != "torque_off" and time.monotonic() - t_fault < 5.0:
+            node.tick()
+        events = {e.what: e.time - t_fault for e in node.safety.events}
+        out.update(events=events, after=node.safety.state, tau_after=float(np.abs(node.tau).max()))
+    print("RESULT " + json.dumps(out), flush=True)
+    io.close()
+    """
+)
+
+
+def _plant(endpoint: str, *args: str) -> subprocess.Popen:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pronghorn.cli", "plant", "--listen", endpoint, *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    line = proc.stdout.readline()
+    while line and "pronghorn plant:" not in line:
+        line = proc.stdout.readline()
+    assert "pronghorn plant:" in line, line or f"the plant exited with {proc.wait()}"
+    return proc
+
+
+def _robot(endpoint: str, mode: str, fault: str, plant: subprocess.Popen) -> dict:
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD, endpoint, mode, fault, str(plant.pid)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    lines = [x for x in out.stdout.splitlines() if x.startswith("RESULT ")]
+    assert out.returncode == 0 and lines, out.stderr[-3000:]
+    return json.loads(lines[-1][len("RESULT ") :])
+
+
+@pytest.fixture
+def plant_factory():
+    procs = []
+
+    def start(*args):
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        procs.append(_plant(endpoint, *args))
+        return endpoint, procs[-1]
+
+    yield start
+    for p in procs:
+        if p.poll() is None:
+            os.kill(p.pid, signal.SIGCONT)
+            p.kill()
+        p.wait(timeout=20)
+
+
+def test_the_robot_program_stands_on_a_plant_process_without_the_simulator(plant_factory):
+    endpoint, plant = plant_factory()
+    r = _robot(endpoint, "lockstep", "none", plant)
+    assert not r["mujoco"]
+    assert r["state"] == "ok" and r["stale"] == 0 and 0.0 < r["max_tau"] < 80.0
+    assert r["latency_us"] is not None
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "free"])
+@pytest.mark.parametrize("fault", ["pause", "kill"])
+def test_a_paused_or_killed_plant_stops_the_robot(plant_factory, mode, fault):
+    endpoint, plant = plant_factory(*([] if mode == "lockstep" else ["--free-running"]))
+    r = _robot(endpoint, mode, fault, plant)
+    assert r["state"] == "ok" and r["stale"] == 0, r["before"]  # before the fault
+    events = r["events"]
+    cat1 = next(t for what, t in events.items() if "3 stale sensor frames in a row" in what)
+    cat0 = next(t for what, t in events.items() if "no fresh sensor frame" in what)
+    allowance = 0.5 if mode == "lockstep" else 0.0  # RemoteIO.stall_tolerance_s, lockstep only
+    assert r["after"] == "torque_off" and r["tau_after"] == 0.0
+    assert allowance <= cat1 <= allowance + 0.1, events
+    # category 0 25 ms after the last fresh frame (one control period of margin for the tick)
+    assert cat0 <= allowance + 0.025 + 0.0025 + 0.01, events
