@@ -16,14 +16,23 @@ def free_port() -> int:
 
 def start_robot(*args: str) -> subprocess.Popen:
     """``pronghorn robot ARGS``, returned once it serves (its "pronghorn robot:" line is out)."""
+    return _start("robot", *args)
+
+
+def start_plant(*args: str) -> subprocess.Popen:
+    """``pronghorn plant ARGS``, returned once it serves (its "pronghorn plant:" line is out)."""
+    return _start("plant", *args)
+
+
+def _start(command: str, *args: str) -> subprocess.Popen:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pronghorn.cli", "robot", *args],
+        [sys.executable, "-m", "pronghorn.cli", command, *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
     )
     line = proc.stdout.readline()
-    while line and "pronghorn robot:" not in line:
+    while line and f"pronghorn {command}:" not in line:
         line = proc.stdout.readline()
-    assert "pronghorn robot:" in line, line or f"the robot exited with {proc.wait()}"
+    assert f"pronghorn {command}:" in line, line or f"the {command} exited with {proc.wait()}"
     return proc

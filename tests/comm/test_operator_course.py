@@ -22,7 +22,7 @@ from pronghorn.autonomy.mission import _wrap, _yaw  # the pose is (x, y, z, qx, 
 from pronghorn.console import ConsoleClient
 from pronghorn.runner import build_params
 from pronghorn.scenarios.orca import STAGES, Orca, layout
-from robot_process import free_port, start_robot
+from robot_process import free_port, start_plant, start_robot
 
 sys.path.insert(0, __file__.rsplit("/", 2)[0] + "/scenarios")
 from test_orca import SHORT  # noqa: E402
@@ -30,21 +30,36 @@ from test_orca import SHORT  # noqa: E402
 TOKEN = "operator-course"
 
 
-@pytest.fixture
-def course_robot(tmp_path):
+@pytest.fixture(params=["in_process", "plant_process"])
+def course_robot(request, tmp_path):
+    """The robot on the course: simulated in its own process, or the robot program (``--io``)
+    against a ``pronghorn plant`` process in lockstep; (robot endpoint, endpoints the operator
+    sees, processes, stage files)."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     stages = tmp_path / "stages.json"
     sets = [a for k, v in SHORT for a in ("--set", f"{k}={v}")]
-    proc = start_robot(
-        *("--world", "orca", "--listen", endpoint, "--realtime", "2", "--duration", "600", "--no-cameras"),
-        *("--token", TOKEN, "--stages", str(stages), *sets),
-    )
-    yield endpoint, proc, stages
-    if proc.poll() is None:
-        proc.terminate()
-        proc.wait(timeout=20)
-    if stages.exists():
-        print("robot:", stages.read_text())
+    robot_args = ("--listen", endpoint, "--realtime", "2", "--duration", "600", "--no-cameras")
+    robot_args += ("--token", TOKEN, "--stages", str(stages))
+    procs, files, sees = [], [stages], [endpoint]
+    if request.param == "in_process":
+        procs.append(start_robot("--world", "orca", *robot_args, *sets))
+    else:
+        plant_endpoint = f"tcp/127.0.0.1:{free_port()}"
+        plant_stages = tmp_path / "plant_stages.json"
+        procs.append(
+            start_plant("--world", "orca", "--listen", plant_endpoint, "--stages", str(plant_stages), *sets)
+        )
+        procs.append(start_robot("--io", plant_endpoint, *robot_args))
+        files.append(plant_stages)
+        sees.append(plant_endpoint)  # the truth and the scene are the plant's
+    yield endpoint, sees, procs, files
+    for proc in reversed(procs):
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(timeout=20)
+    for f in files:
+        if f.exists():
+            print(f"{f.name}:", f.read_text())
 
 
 class Operator:
@@ -108,9 +123,9 @@ def _hold(pose, heading: float) -> float:
 
 
 def test_an_operator_drives_the_whole_course_over_the_console_link(course_robot):
-    endpoint, proc, stages_file = course_robot
+    endpoint, sees, procs, stage_files = course_robot
     g = layout(build_params(Orca(), SHORT))
-    op = ConsoleClient("operator", token=TOKEN, connect=[endpoint])
+    op = ConsoleClient("operator", token=TOKEN, connect=sees)
     drive = Operator(op)
     try:
         assert op.status(timeout_s=10.0)["safety"] == "ok"
@@ -167,9 +182,12 @@ def test_an_operator_drives_the_whole_course_over_the_console_link(course_robot)
         assert drift > 1e-4
     finally:
         op.close()
-    proc.terminate()
-    proc.wait(timeout=30)
-    doc = json.loads(stages_file.read_text())
+    for proc in reversed(procs):  # the robot first, then the plant: each writes its stage file
+        proc.terminate()
+        proc.wait(timeout=30)
+    doc = {}
+    for f in stage_files:  # the plant's stages (its truth) and the robot program's safety figures
+        doc.update(json.loads(f.read_text()))
     print(
         "operator-driven course:", doc["stage_times_s"], f"button {doc['max_button_travel_m'] * 1e3:.1f} mm"
     )

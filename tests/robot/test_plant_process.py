@@ -16,7 +16,7 @@ import textwrap
 
 import pytest
 
-from robot_process import free_port
+from robot_process import free_port, start_plant
 
 CHILD = textwrap.dedent(
     """
@@ -57,20 +57,6 @@ CHILD = textwrap.dedent(
 )
 
 
-def _plant(endpoint: str, *args: str) -> subprocess.Popen:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "pronghorn.cli", "plant", "--listen", endpoint, *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    line = proc.stdout.readline()
-    while line and "pronghorn plant:" not in line:
-        line = proc.stdout.readline()
-    assert "pronghorn plant:" in line, line or f"the plant exited with {proc.wait()}"
-    return proc
-
-
 def _robot(endpoint: str, mode: str, fault: str, plant: subprocess.Popen) -> dict:
     out = subprocess.run(
         [sys.executable, "-c", CHILD, endpoint, mode, fault, str(plant.pid)],
@@ -89,7 +75,7 @@ def plant_factory():
 
     def start(*args):
         endpoint = f"tcp/127.0.0.1:{free_port()}"
-        procs.append(_plant(endpoint, *args))
+        procs.append(start_plant("--listen", endpoint, *args))
         return endpoint, procs[-1]
 
     yield start
