@@ -54,7 +54,9 @@ class RemoteIO:
         self._missing_since: float | None = None  # monotonic time the frames stopped coming
         self.rejected = 0
         self.last_reason = ""
-        self.latency_s: list[float] = []  # write to the next frame, lockstep (bounded)
+        # a command's write to the arrival of the frame after it (lockstep: the round trip through
+        # the plant, one physics period included; bounded)
+        self.latency_s: list[float] = []
         self._t_write: float | None = None
         self.session = session
         self._pub = declare_realtime_publisher(session, self.k["plant/command"])
@@ -67,10 +69,13 @@ class RemoteIO:
             self.rejected += 1
             self.last_reason = str(err)
             return
+        arrival = time.monotonic()
         with self._cond:
             if self._latest is None or seq > self._latest[0]:
                 self._latest = (seq, frame)
                 self._cond.notify_all()
+        if self._t_write is not None and seq == self._returned + 1 and len(self.latency_s) < 100_000:
+            self.latency_s.append(arrival - self._t_write)  # command out -> the next frame in
 
     def read(self) -> SensorFrame | None:
         """The newest frame, once one newer than the last returned arrives (None: none in time)."""
@@ -87,8 +92,6 @@ class RemoteIO:
                     return None
                 self._cond.wait(left)
             seq, frame = self._latest
-        if self._t_write is not None and len(self.latency_s) < 100_000:
-            self.latency_s.append(time.monotonic() - self._t_write)
         self._returned, self._missing_since = seq, None
         return frame
 
