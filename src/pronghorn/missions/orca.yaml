@@ -2,6 +2,8 @@
 # (*) the paper's robot trotted there; after a trot the feet stand off their nominal places and
 # a fore foot slid when it was put down after the push (measured: the torso yawed 13°), so the
 # approach is a static walk.
+# (**) 5 cm past the button's face: at 4 cm the foot stopped 9.8 mm in on seed 2, short of the
+# 10 mm latch (the press force held under its 15 N threshold); at 5 cm it went 12.3 mm.
 name: orca
 on_failure: abort
 on_link_lost: stop
@@ -22,5 +24,5 @@ steps:
   - approach: {marker: estop_button, standoff: 0.950, lateral: 0.250, speed: 0.1}
   - inspect: {}                             # the electrical box's hot component
   - approach: {marker: estop_button, standoff: 0.720, lateral: 0.250}
-  - press: {marker: estop_button}           # on three legs, with the left-fore foot
+  - press: {marker: estop_button, depth: 0.05}   # on three legs, with the left-fore foot (**)
   - stand: {}

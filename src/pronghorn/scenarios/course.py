@@ -98,6 +98,8 @@ def course_mission(params) -> str:
 # (*) the paper's robot trotted there; after a trot the feet stand off their nominal places and
 # a fore foot slid when it was put down after the push (measured: the torso yawed 13°), so the
 # approach is a static walk.
+# (**) 5 cm past the button's face: at 4 cm the foot stopped 9.8 mm in on seed 2, short of the
+# 10 mm latch (the press force held under its 15 N threshold); at 5 cm it went 12.3 mm.
 name: orca
 on_failure: abort
 on_link_lost: stop
@@ -118,7 +120,7 @@ steps:
   - approach: {{marker: estop_button, standoff: {standoff:.3f}, lateral: {side:.3f}, speed: 0.1}}
   - inspect: {{}}                             # the electrical box's hot component
   - approach: {{marker: estop_button, standoff: {g["press_standoff"]:.3f}, lateral: {side:.3f}}}
-  - press: {{marker: estop_button}}           # on three legs, with the left-fore foot
+  - press: {{marker: estop_button, depth: 0.05}}   # on three legs, with the left-fore foot (**)
   - stand: {{}}
 """
 
