@@ -163,8 +163,8 @@ def mission_text(name: str) -> str:
     return shipped.read_text() if shipped.is_file() else Path(name).read_text()
 
 
-def load_mission(text: str) -> Mission:
-    """Parse and validate a mission (YAML text); ``MissionError`` with the first problem."""
+def _document(text: str) -> dict:
+    """The mission's YAML as a mapping with known top-level keys and a non-empty 'steps' list."""
     import yaml
 
     try:
@@ -177,6 +177,101 @@ def load_mission(text: str) -> Mission:
                 raise MissionError(f"unknown top-level key '{key}' (valid: {', '.join(MISSION_KEYS)})")
     if not isinstance(doc, dict) or not isinstance(doc.get("steps"), list) or not doc["steps"]:
         raise MissionError("a mission is a mapping with a non-empty 'steps' list")
+    return doc
+
+
+def _geofence(fence) -> tuple[float, float, float, float] | None:
+    """The 'geofence' entry as (x_min, x_max, y_min, y_max), None when there is none."""
+    if fence is None:
+        return None
+    if not isinstance(fence, dict) or set(fence) != {"x", "y"}:
+        raise MissionError("geofence needs x: [min, max] and y: [min, max] (world, m)")
+    try:
+        x0, x1 = (float(v) for v in fence["x"])
+        y0, y1 = (float(v) for v in fence["y"])
+    except (TypeError, ValueError):
+        raise MissionError("geofence bounds must be two numbers each") from None
+    if not (np.all(np.isfinite([x0, x1, y0, y1])) and x0 < x1 and y0 < y1):
+        raise MissionError("geofence bounds must be finite and increasing")
+    return (x0, x1, y0, y1)
+
+
+def _step_kind(i: int, raw) -> str:
+    """The kind of step ``i`` (its one key besides 'timeout'); ``MissionError`` if it has not one."""
+    others = [k for k in raw if k != "timeout"] if isinstance(raw, dict) else []
+    kinds = [k for k in others if k in STEP_KINDS]
+    if len(kinds) == 1 and len(others) > 1:  # e.g. a misspelt 'timeout' beside the kind
+        key = next(k for k in others if k not in STEP_KINDS)
+        raise MissionError(f"step {i} ({kinds[0]}): unknown key '{key}' beside '{kinds[0]}' (valid: timeout)")
+    if not isinstance(raw, dict) or len(others) != 1:
+        raise MissionError(f"step {i}: one kind per step (e.g. '- walk: {{distance: 1}}')")
+    kind = others[0]
+    if kind not in STEP_KINDS:
+        raise MissionError(f"step {i}: unknown step '{kind}' (valid: {', '.join(STEP_KINDS)})")
+    return kind
+
+
+def _step_args(i: int, kind: str, args: dict) -> tuple[dict, float]:
+    """Step ``i``'s checked arguments, with defaults, and its nominal duration [s] (for the timeout)."""
+    if kind == "walk":
+        d = _number(i, kind, args, "distance", -20.0, 20.0)
+        v = _number(i, kind, args, "speed", 0.05, 0.6, 0.15)
+        direction = _number(i, kind, args, "direction", -180.0, 180.0, 0.0)
+        return {"distance": d, "speed": v, "direction": direction}, abs(d) / v
+    if kind == "turn":
+        deg = _number(i, kind, args, "deg", -720.0, 720.0)
+        rate = _number(i, kind, args, "rate", 0.1, 1.0, 0.3)
+        return {"deg": deg, "rate": rate}, math.radians(abs(deg)) / rate
+    if kind == "mu":
+        mu = _number(i, kind, args, "value", 0.05, 2.0)
+        omega = args.get("shift_omega")
+        out = {"value": mu}
+        if omega is not None:
+            out["shift_omega"] = _number(i, kind, {"shift_omega": omega}, "shift_omega", 1.0, 20.0)
+        return out, 0.0
+    if kind == "prone_push":
+        strokes = _number(i, kind, args, "strokes", 1, 5, 1)
+        if strokes != int(strokes):
+            raise MissionError(f"step {i} (prone_push): 'strokes' must be a whole number")
+        return {"strokes": int(strokes)}, 30.0 + 14.0 * strokes
+    if kind == "inspect":
+        return {}, 1.0
+    if kind in ("approach", "press"):
+        marker = args.get("marker")
+        if not isinstance(marker, str) or not marker:
+            raise MissionError(f"step {i} ({kind}): 'marker' names the target (e.g. estop_button)")
+        if kind == "approach":
+            out = {
+                "marker": marker,
+                "standoff": _number(i, kind, args, "standoff", 0.3, 3.0),
+                "lateral": _number(i, kind, args, "lateral", -1.0, 1.0, 0.0),
+                "speed": _number(i, kind, args, "speed", 0.02, 0.3, 0.08),
+            }
+            return out, 60.0  # its distance is only known when the marker is seen: timeout 125 s
+        return {"marker": marker, "depth": _number(i, kind, args, "depth", 0.0, 0.1, 0.04)}, 15.0
+    if kind == "gait":
+        name = args.get("value", args.get("name"))
+        if name not in ("stand", "static_walk", "trot"):
+            raise MissionError(f"step {i} (gait): unknown gait '{name}'")
+        return {"name": name}, 0.0
+    if kind == "wait":
+        value = _number(i, kind, args, "value", 0.0, 600.0)
+        return {"value": value}, value
+    return {}, 1.0
+
+
+def _step(i: int, raw) -> Step:
+    """Step ``i`` (1-based) of the mission, validated, with its timeout."""
+    kind = _step_kind(i, raw)
+    args, nominal = _step_args(i, kind, _args(i, kind, raw[kind]))
+    timeout = raw.get("timeout", 2.0 * nominal + 5.0)
+    timeout = _number(i, kind, {"timeout": timeout}, "timeout", 0.1, 3600.0)
+    return Step(kind, args, timeout)
+
+
+def load_mission(text: str) -> Mission:
+    """Parse and validate a mission (YAML text); ``MissionError`` with the first problem."""
+    doc = _document(text)
     policy = doc.get("on_failure", "abort")
     if policy not in ("abort", "skip"):
         raise MissionError(f"on_failure must be abort or skip, got '{policy}'")
@@ -185,87 +280,9 @@ def load_mission(text: str) -> Mission:
         raise MissionError(f"on_link_lost must be stop or continue, got '{link}'")
     if link == "continue" and doc.get("geofence") is None:
         raise MissionError("on_link_lost: continue needs a geofence")
-    fence = doc.get("geofence")
-    if fence is not None:
-        if not isinstance(fence, dict) or set(fence) != {"x", "y"}:
-            raise MissionError("geofence needs x: [min, max] and y: [min, max] (world, m)")
-        try:
-            x0, x1 = (float(v) for v in fence["x"])
-            y0, y1 = (float(v) for v in fence["y"])
-        except (TypeError, ValueError):
-            raise MissionError("geofence bounds must be two numbers each") from None
-        if not (np.all(np.isfinite([x0, x1, y0, y1])) and x0 < x1 and y0 < y1):
-            raise MissionError("geofence bounds must be finite and increasing")
-        fence = (x0, x1, y0, y1)
-    steps = []
-    for i, raw in enumerate(doc["steps"], 1):
-        others = [k for k in raw if k != "timeout"] if isinstance(raw, dict) else []
-        kinds = [k for k in others if k in STEP_KINDS]
-        if len(kinds) == 1 and len(others) > 1:  # e.g. a misspelt 'timeout' beside the kind
-            key = next(k for k in others if k not in STEP_KINDS)
-            raise MissionError(
-                f"step {i} ({kinds[0]}): unknown key '{key}' beside '{kinds[0]}' (valid: timeout)"
-            )
-        if not isinstance(raw, dict) or len(others) != 1:
-            raise MissionError(f"step {i}: one kind per step (e.g. '- walk: {{distance: 1}}')")
-        kind = others[0]
-        if kind not in STEP_KINDS:
-            raise MissionError(f"step {i}: unknown step '{kind}' (valid: {', '.join(STEP_KINDS)})")
-        args = _args(i, kind, raw[kind])
-        if kind == "walk":
-            d = _number(i, kind, args, "distance", -20.0, 20.0)
-            v = _number(i, kind, args, "speed", 0.05, 0.6, 0.15)
-            direction = _number(i, kind, args, "direction", -180.0, 180.0, 0.0)
-            nominal = abs(d) / v
-            args = {"distance": d, "speed": v, "direction": direction}
-        elif kind == "turn":
-            deg = _number(i, kind, args, "deg", -720.0, 720.0)
-            rate = _number(i, kind, args, "rate", 0.1, 1.0, 0.3)
-            nominal = math.radians(abs(deg)) / rate
-            args = {"deg": deg, "rate": rate}
-        elif kind == "mu":
-            mu = _number(i, kind, args, "value", 0.05, 2.0)
-            omega = args.get("shift_omega")
-            args = {"value": mu}
-            if omega is not None:
-                args["shift_omega"] = _number(i, kind, {"shift_omega": omega}, "shift_omega", 1.0, 20.0)
-            nominal = 0.0
-        elif kind == "prone_push":
-            strokes = _number(i, kind, args, "strokes", 1, 5, 1)
-            if strokes != int(strokes):
-                raise MissionError(f"step {i} (prone_push): 'strokes' must be a whole number")
-            args, nominal = {"strokes": int(strokes)}, 30.0 + 14.0 * strokes
-        elif kind == "inspect":
-            args, nominal = {}, 1.0
-        elif kind in ("approach", "press"):
-            marker = args.get("marker")
-            if not isinstance(marker, str) or not marker:
-                raise MissionError(f"step {i} ({kind}): 'marker' names the target (e.g. estop_button)")
-            if kind == "approach":
-                args = {
-                    "marker": marker,
-                    "standoff": _number(i, kind, args, "standoff", 0.3, 3.0),
-                    "lateral": _number(i, kind, args, "lateral", -1.0, 1.0, 0.0),
-                    "speed": _number(i, kind, args, "speed", 0.02, 0.3, 0.08),
-                }
-                nominal = 60.0  # its distance is only known when the marker is seen: timeout 125 s
-            else:
-                args = {"marker": marker, "depth": _number(i, kind, args, "depth", 0.0, 0.1, 0.04)}
-                nominal = 15.0
-        elif kind == "gait":
-            name = args.get("value", args.get("name"))
-            if name not in ("stand", "static_walk", "trot"):
-                raise MissionError(f"step {i} (gait): unknown gait '{name}'")
-            args, nominal = {"name": name}, 0.0
-        elif kind == "wait":
-            args = {"value": _number(i, kind, args, "value", 0.0, 600.0)}
-            nominal = args["value"]
-        else:
-            args, nominal = {}, 1.0
-        timeout = raw.get("timeout", 2.0 * nominal + 5.0)
-        timeout = _number(i, kind, {"timeout": timeout}, "timeout", 0.1, 3600.0)
-        steps.append(Step(kind, args, timeout))
-    return Mission(str(doc.get("name", "mission")), tuple(steps), policy, fence, link)
+    fence = _geofence(doc.get("geofence"))
+    steps = tuple(_step(i, raw) for i, raw in enumerate(doc["steps"], 1))
+    return Mission(str(doc.get("name", "mission")), steps, policy, fence, link)
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """Record what ``pronghorn robot`` does to an MCAP file that survives ``kill -9``.
 
 The file is a rosbag2-style MCAP (profile ``ros2``, ``ros2msg`` schemas, CDR messages)
-written by :class:`pronghorn.record.mcap_log.AlwaysValidMcapWriter`: it is flushed, with a
+written by :class:`pronghorn.record.always_valid.AlwaysValidMcapWriter`: it is flushed, with a
 complete summary and footer, every ``flush_every_s`` of robot time, so whatever ends the
 process, the file opens with ``mcap.reader.make_reader`` + ``mcap_ros2`` and with
 ``rosbags.highlevel.AnyReader([Path(file)])`` and holds everything up to the last flush
@@ -48,63 +48,33 @@ import os
 import re
 import threading
 import warnings
-from functools import cache
 from typing import Any
 
 import numpy as np
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from pronghorn.comm.messages import COMMANDS, DEFINITIONS, HAPTIC_COMMAND
-from pronghorn.record.mcap_log import _OFFERED_QOS, AlwaysValidMcapWriter
+from pronghorn.record.always_valid import AlwaysValidMcapWriter
+from pronghorn.record.mcap_format import OFFERED_QOS
+from pronghorn.robot.recording_schema import (
+    COMPRESSED,
+    FORMAT_VERSION,
+    JOINT_STATE,
+    METADATA_NAME,
+    ODOMETRY,
+    RECEIVED,
+    STRING,
+    TOPIC_JOINT_STATES,
+    TOPIC_ODOMETRY,
+    TOPIC_STATUS,
+    TOPIC_UNDECODED,
+    UNDECODED,
+    received_topic,
+    typestore,
+)
 
 __all__ = ["NodeRecorder", "UNDECODED", "received_topic"]
 
-TOPIC_JOINT_STATES = "/joint_states"
-TOPIC_ODOMETRY = "/base/odometry"
-TOPIC_STATUS = "/status"
-TOPIC_UNDECODED = "/cmd/undecoded"
-
-_JOINT_STATE = "sensor_msgs/msg/JointState"
-_ODOMETRY = "nav_msgs/msg/Odometry"
-_STRING = "std_msgs/msg/String"
-_COMPRESSED = "sensor_msgs/msg/CompressedImage"
-UNDECODED = "pronghorn_msgs/msg/UndecodedMessage"
-_UNDECODED_DEFINITION = """\
-# a payload the robot received that does not decode as its kind's type, as it arrived
-# header.stamp: the robot's clock on arrival
-std_msgs/Header header
-# velocity | mode | action | estop | lease | haptic (or the unknown kind it came as)
-string kind
-# the type it should have had (empty: unknown kind)
-string expected_type
-# why it was not decoded
-string error
-# bytes received; data holds the first max_payload_bytes of them
-uint32 size
-uint8[] data
-"""
-# the kinds ``RobotNode.on_received`` reports, with their types
-_RECEIVED = {**COMMANDS, "haptic": HAPTIC_COMMAND}
-_METADATA_NAME = "pronghorn_robot"
-_FORMAT_VERSION = "2"  # 2: received commands, undecoded payloads and camera frames
 _CHUNK_BYTES = 1 << 20  # flush early when the open chunk grows past this (uncompressed)
 _CAMERA_NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
-
-
-def received_topic(kind: str) -> str:
-    """The topic a received message of ``kind`` is recorded on when it decodes."""
-    if kind == "lease":
-        return "/lease"
-    return "/cmd/haptic_pose" if kind == "haptic" else f"/cmd/{kind}"  # the Zenoh key's name
-
-
-@cache
-def _typestore() -> Any:
-    """ROS 2 Humble's types, pronghorn's (``pronghorn.comm.messages``) and ``UndecodedMessage``."""
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    for name, text in {**DEFINITIONS, UNDECODED: _UNDECODED_DEFINITION}.items():
-        ts.register(get_types_from_msg(text, name))
-    return ts
 
 
 def _ns(t: Any) -> int | None:
@@ -225,16 +195,16 @@ class NodeRecorder:
         self._max_payload = int(max_payload_bytes)
         self._inbox = _Inbox(int(max_queued_bytes))
         self._joint_names = [str(n) for n in node.robot.joint_names]
-        ts = self._ts = _typestore()
+        ts = self._ts = typestore()
         T = ts.types
         self._Header, self._Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
-        self._JointState, self._Odometry, self._String = T[_JOINT_STATE], T[_ODOMETRY], T[_STRING]
+        self._JointState, self._Odometry, self._String = T[JOINT_STATE], T[ODOMETRY], T[STRING]
         self._Pose, self._Point = T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/Point"]
         self._Quaternion = T["geometry_msgs/msg/Quaternion"]
         self._PoseCov = T["geometry_msgs/msg/PoseWithCovariance"]
         self._Twist, self._Vector3 = T["geometry_msgs/msg/Twist"], T["geometry_msgs/msg/Vector3"]
         self._TwistCov = T["geometry_msgs/msg/TwistWithCovariance"]
-        self._Compressed, self._Undecoded = T[_COMPRESSED], T[UNDECODED]
+        self._Compressed, self._Undecoded = T[COMPRESSED], T[UNDECODED]
         self._zero_cov = np.zeros(36)
 
         self.error: OSError | None = None
@@ -248,9 +218,9 @@ class NodeRecorder:
             w = self._writer
             cfg = getattr(node, "cfg", None)
             w.add_metadata(
-                _METADATA_NAME,
+                METADATA_NAME,
                 {
-                    "format_version": _FORMAT_VERSION,
+                    "format_version": FORMAT_VERSION,
                     "robot": str(getattr(cfg, "robot", "")),
                     "control_rate": str(getattr(cfg, "control_rate", "")),
                     "rate_hz": str(float(rate_hz)),
@@ -258,10 +228,10 @@ class NodeRecorder:
                     "joint_names": json.dumps(self._joint_names),
                 },
             )
-            self._ch_joints = self._channel(w, TOPIC_JOINT_STATES, _JOINT_STATE)
-            self._ch_odom = self._channel(w, TOPIC_ODOMETRY, _ODOMETRY)
-            self._ch_status = self._channel(w, TOPIC_STATUS, _STRING)
-            for kind, typ in _RECEIVED.items():
+            self._ch_joints = self._channel(w, TOPIC_JOINT_STATES, JOINT_STATE)
+            self._ch_odom = self._channel(w, TOPIC_ODOMETRY, ODOMETRY)
+            self._ch_status = self._channel(w, TOPIC_STATUS, STRING)
+            for kind, typ in RECEIVED.items():
                 self._channel(w, received_topic(kind), typ)
             self._channel(w, TOPIC_UNDECODED, UNDECODED)
             w.flush()
@@ -303,7 +273,7 @@ class NodeRecorder:
                 text = self._ts.generate_msgdef(typ, ros_version=2)[0]
                 schema = self._schemas[typ] = w.register_schema(typ, "ros2msg", text.encode())
             ch = self._channels[topic] = w.register_channel(
-                topic, "cdr", schema, {"offered_qos_profiles": _OFFERED_QOS}
+                topic, "cdr", schema, {"offered_qos_profiles": OFFERED_QOS}
             )
             self._seq[ch] = 0
         return ch
@@ -337,7 +307,7 @@ class NodeRecorder:
         data = bytes(payload)
         ns = self._now_ns(stamp)
         kind = str(kind)
-        typ = _RECEIVED.get(kind, "")
+        typ = RECEIVED.get(kind, "")
         if not typ:
             error = f"unknown kind {kind!r}"
         elif len(data) > self._max_payload:
@@ -381,7 +351,7 @@ class NodeRecorder:
             format="png",
             data=np.frombuffer(png, dtype=np.uint8),
         )
-        self._inbox.put(f"/camera/{name}", _COMPRESSED, ns, bytes(self._ts.serialize_cdr(msg, _COMPRESSED)))
+        self._inbox.put(f"/camera/{name}", COMPRESSED, ns, bytes(self._ts.serialize_cdr(msg, COMPRESSED)))
 
     # ---------------------------------------------------------------- control thread
     def write_node(self, node: Any) -> None:
@@ -446,7 +416,7 @@ class NodeRecorder:
             velocity=v[6:].copy(),
             effort=np.asarray(node.tau, dtype=np.float64).copy(),
         )
-        self._add(self._ch_joints, ns, js, _JOINT_STATE)
+        self._add(self._ch_joints, ns, js, JOINT_STATE)
         V3 = self._Vector3
         pose = self._Pose(
             position=self._Point(x=float(q[0]), y=float(q[1]), z=float(q[2])),
@@ -463,11 +433,11 @@ class NodeRecorder:
             pose=self._PoseCov(pose=pose, covariance=self._zero_cov),
             twist=self._TwistCov(twist=twist, covariance=self._zero_cov),
         )
-        self._add(self._ch_odom, ns, odom, _ODOMETRY)
+        self._add(self._ch_odom, ns, odom, ODOMETRY)
 
     def _write_status(self, node: Any, ns: int) -> None:
         text = json.dumps(_jsonable(node.status()), allow_nan=False, separators=(",", ":"))
-        self._add(self._ch_status, ns, self._String(data=text), _STRING)
+        self._add(self._ch_status, ns, self._String(data=text), STRING)
 
     def _detach(self) -> None:
         """Give ``node.on_received`` back (if it is still this recorder's) and empty the queue."""

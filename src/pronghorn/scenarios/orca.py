@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -150,78 +151,20 @@ class Orca(Scenario):
         )
         node.load_mission(text)
         plant = plant_of(node)
-        sim, robot = plant.sim, node.robot
-        stages = StageTracker(sim, plant.params, robot)
+        sim = plant.sim
+        stages = StageTracker(sim, plant.params, node.robot)
         duration = cfg.duration if cfg.duration is not None else self.duration(params)
         if not (0.0 < duration <= 3600.0):
             raise ValueError("--duration must be in (0, 3600] s")
         n_max = int(round(duration * cfg.control_rate))
         node.loop.times = TickTimes(np.zeros((n_max, len(STAGE_NAMES))))
-        path, stance, slide, step_at, taus = [], [], [], [], []
-        peak = np.zeros(len(robot.joint_names))
-        saturated = [0.0, 0.0, ""]  # the largest torque / effort limit, when, in which step
-        fell, end_t, wall0, last = False, None, time.perf_counter(), time.perf_counter()
-        for i in range(n_max):
-            node.tick()
-            t = sim.time
-            taus.append(node.tau)
-            peak = np.maximum(peak, np.abs(node.tau))
-            ratio = float(np.max(np.abs(node.tau) / robot.effort_limit))
-            if ratio > saturated[0] + 1e-9:
-                saturated[:] = [ratio, t, node.mission.step_name]
-            stages.update(t)
-            walking = not (node.prone.active or node.teleop.active)
-            down = node.planner.stance
-            stance.append([walking and down[leg] for leg in LEGS])
-            slide.append([_nan3(sim.sliding_velocity(leg)) for leg in LEGS])
-            if i % 40 == 0:
-                path.append(sim.state()[0][0:3].copy())
-                step_at.append((t, node.mission.step_name))
-            if node.safety.state == "fallen" or fallen(sim):
-                fell = True
-                break
-            if node.mission.state in ("done", "aborted"):
-                end_t = t if end_t is None else end_t
-                if t - end_t >= 2.0:
-                    break
-            if cfg.progress and time.perf_counter() - last > 0.5:
-                last = time.perf_counter()
-                print(
-                    f"\r  orca: t = {t:6.1f} s, {node.mission.step_name:<28} "
-                    f"{t / (last - wall0):5.1f}x real time",
-                    end="",
-                    file=sys.stderr,
-                    flush=True,
-                )
-        if cfg.progress:
-            print("\r" + " " * 78 + "\r", end="", file=sys.stderr, flush=True)
-        wall = time.perf_counter() - wall0
-        stance_a, slide_a = np.array(stance, dtype=bool), np.array(slide)
-        times = stages.times
-        metrics = {
-            "stages": stages.reached,
-            "stage_times_s": {k: (round(v, 2) if v is not None else None) for k, v in times.items()},
-            "total_time_s": round(end_t if end_t is not None else sim.time, 2),
-            "mission_state": node.mission.state,
-            "mission_log": list(node.mission.log),
-            "thermal_max_c": node.mission.report.get("thermal_max_c", float("nan")),
-            "hot_component_c": float(plant.params["orca.hot_c"]),
-            "press": next((v for k, v in node.mission.report.items() if k.endswith("press")), {}),
-            "max_button_travel_m": stages.button_max_m,
-            "max_stance_slip_m": stance_slip(stance_a, slide_a, 1.0 / cfg.control_rate)
-            if len(stance_a)
-            else 0.0,
-            "qp_failures": node.qp_failures,
-            "peak_torque_nm": {n: round(float(x), 1) for n, x in zip(robot.joint_names, peak, strict=True)},
-            "max_torque_ratio": float(np.max(peak / robot.effort_limit)),
-            "max_torque_ratio_at": f"{saturated[1]:.2f} s, step {saturated[2]}",
-            "safety_state": node.safety.state,
-        }
-        success = bool(all(metrics["stages"].values()) and not fell and node.mission.state == "done")
-        doc = document(cfg, params, sim.time, success, fell, node.loop.times, wall, metrics)
-        doc["path_xyz"] = [[round(float(c), 3) for c in p] for p in path]  # the base, at 10 Hz
-        result = RunResult(doc, CourseRun(plant.params, {"tau": taus}), self)
-        self._node, self._path, self._steps = node, np.array(path), step_at
+        trace = _drive(node, sim, stages, n_max, cfg.progress)
+        metrics = _metrics(node, plant, stages, trace, cfg.control_rate)
+        success = bool(all(metrics["stages"].values()) and not trace.fell and node.mission.state == "done")
+        doc = document(cfg, params, sim.time, success, trace.fell, node.loop.times, trace.wall_s, metrics)
+        doc["path_xyz"] = [[round(float(c), 3) for c in p] for p in trace.path]  # the base, at 10 Hz
+        result = RunResult(doc, CourseRun(plant.params, {"tau": trace.taus}), self)
+        self._node, self._path, self._steps = node, np.array(trace.path), trace.step_at
         return result
 
     def plots(self, ctx, out_dir: str):
@@ -244,6 +187,90 @@ class Orca(Scenario):
         path = os.path.join(out_dir, "orca_path.png")
         save_figure(fig, path)
         return [path]
+
+
+@dataclass
+class _Trace:
+    """What the tick loop of a course run collects for the metrics, the document and the plots."""
+
+    peak: np.ndarray  # the largest |torque| of each joint [N m]
+    path: list = field(default_factory=list)  # the base position, every 40 ticks
+    step_at: list = field(default_factory=list)  # (t, the mission's step), every 40 ticks
+    stance: list = field(default_factory=list)  # per tick: each leg walking and in stance
+    slide: list = field(default_factory=list)  # per tick: each foot's sliding velocity (NaN: none)
+    taus: list = field(default_factory=list)
+    saturated: list = field(default_factory=lambda: [0.0, 0.0, ""])  # largest torque / limit, when, step
+    fell: bool = False
+    end_t: float | None = None  # when the mission ended (done or aborted)
+    wall_s: float = 0.0
+
+
+def _drive(node, sim, stages: StageTracker, n_max: int, progress: bool) -> _Trace:
+    """Tick the node until it falls, 2 s after its mission ends, or ``n_max`` ticks."""
+    robot = node.robot
+    trace = _Trace(peak=np.zeros(len(robot.joint_names)))
+    saturated = trace.saturated
+    wall0, last = time.perf_counter(), time.perf_counter()
+    for i in range(n_max):
+        node.tick()
+        t = sim.time
+        trace.taus.append(node.tau)
+        trace.peak = np.maximum(trace.peak, np.abs(node.tau))
+        ratio = float(np.max(np.abs(node.tau) / robot.effort_limit))
+        if ratio > saturated[0] + 1e-9:
+            saturated[:] = [ratio, t, node.mission.step_name]
+        stages.update(t)
+        walking = not (node.prone.active or node.teleop.active)
+        down = node.planner.stance
+        trace.stance.append([walking and down[leg] for leg in LEGS])
+        trace.slide.append([_nan3(sim.sliding_velocity(leg)) for leg in LEGS])
+        if i % 40 == 0:
+            trace.path.append(sim.state()[0][0:3].copy())
+            trace.step_at.append((t, node.mission.step_name))
+        if node.safety.state == "fallen" or fallen(sim):
+            trace.fell = True
+            break
+        if node.mission.state in ("done", "aborted"):
+            trace.end_t = t if trace.end_t is None else trace.end_t
+            if t - trace.end_t >= 2.0:
+                break
+        if progress and time.perf_counter() - last > 0.5:
+            last = time.perf_counter()
+            print(
+                f"\r  orca: t = {t:6.1f} s, {node.mission.step_name:<28} "
+                f"{t / (last - wall0):5.1f}x real time",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
+    if progress:
+        print("\r" + " " * 78 + "\r", end="", file=sys.stderr, flush=True)
+    trace.wall_s = time.perf_counter() - wall0
+    return trace
+
+
+def _metrics(node, plant, stages: StageTracker, trace: _Trace, control_rate: float) -> dict:
+    """The run's metrics: the stages, the mission's outcome and report, slip, torques, safety."""
+    robot, sim, peak, saturated = node.robot, plant.sim, trace.peak, trace.saturated
+    stance_a, slide_a = np.array(trace.stance, dtype=bool), np.array(trace.slide)
+    times = stages.times
+    return {
+        "stages": stages.reached,
+        "stage_times_s": {k: (round(v, 2) if v is not None else None) for k, v in times.items()},
+        "total_time_s": round(trace.end_t if trace.end_t is not None else sim.time, 2),
+        "mission_state": node.mission.state,
+        "mission_log": list(node.mission.log),
+        "thermal_max_c": node.mission.report.get("thermal_max_c", float("nan")),
+        "hot_component_c": float(plant.params["orca.hot_c"]),
+        "press": next((v for k, v in node.mission.report.items() if k.endswith("press")), {}),
+        "max_button_travel_m": stages.button_max_m,
+        "max_stance_slip_m": stance_slip(stance_a, slide_a, 1.0 / control_rate) if len(stance_a) else 0.0,
+        "qp_failures": node.qp_failures,
+        "peak_torque_nm": {n: round(float(x), 1) for n, x in zip(robot.joint_names, peak, strict=True)},
+        "max_torque_ratio": float(np.max(peak / robot.effort_limit)),
+        "max_torque_ratio_at": f"{saturated[1]:.2f} s, step {saturated[2]}",
+        "safety_state": node.safety.state,
+    }
 
 
 def _draw_course(ax, g) -> None:

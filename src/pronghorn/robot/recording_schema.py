@@ -1,0 +1,76 @@
+"""The topics and message types of a robot recording (:mod:`pronghorn.robot.recording`).
+
+Kept apart from the recorder so the names a reader needs (topics, types, the
+``UndecodedMessage`` definition) are in one place, with the type store that knows them all.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import Any
+
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from pronghorn.comm.messages import COMMANDS, DEFINITIONS, HAPTIC_COMMAND
+
+__all__ = [
+    "COMPRESSED",
+    "FORMAT_VERSION",
+    "JOINT_STATE",
+    "METADATA_NAME",
+    "ODOMETRY",
+    "RECEIVED",
+    "STRING",
+    "TOPIC_JOINT_STATES",
+    "TOPIC_ODOMETRY",
+    "TOPIC_STATUS",
+    "TOPIC_UNDECODED",
+    "UNDECODED",
+    "received_topic",
+    "typestore",
+]
+
+TOPIC_JOINT_STATES = "/joint_states"
+TOPIC_ODOMETRY = "/base/odometry"
+TOPIC_STATUS = "/status"
+TOPIC_UNDECODED = "/cmd/undecoded"
+
+JOINT_STATE = "sensor_msgs/msg/JointState"
+ODOMETRY = "nav_msgs/msg/Odometry"
+STRING = "std_msgs/msg/String"
+COMPRESSED = "sensor_msgs/msg/CompressedImage"
+UNDECODED = "pronghorn_msgs/msg/UndecodedMessage"
+_UNDECODED_DEFINITION = """\
+# a payload the robot received that does not decode as its kind's type, as it arrived
+# header.stamp: the robot's clock on arrival
+std_msgs/Header header
+# velocity | mode | action | estop | lease | haptic (or the unknown kind it came as)
+string kind
+# the type it should have had (empty: unknown kind)
+string expected_type
+# why it was not decoded
+string error
+# bytes received; data holds the first max_payload_bytes of them
+uint32 size
+uint8[] data
+"""
+# the kinds ``RobotNode.on_received`` reports, with their types
+RECEIVED = {**COMMANDS, "haptic": HAPTIC_COMMAND}
+METADATA_NAME = "pronghorn_robot"
+FORMAT_VERSION = "2"  # 2: received commands, undecoded payloads and camera frames
+
+
+def received_topic(kind: str) -> str:
+    """The topic a received message of ``kind`` is recorded on when it decodes."""
+    if kind == "lease":
+        return "/lease"
+    return "/cmd/haptic_pose" if kind == "haptic" else f"/cmd/{kind}"  # the Zenoh key's name
+
+
+@cache
+def typestore() -> Any:
+    """ROS 2 Humble's types, pronghorn's (``pronghorn.comm.messages``) and ``UndecodedMessage``."""
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    for name, text in {**DEFINITIONS, UNDECODED: _UNDECODED_DEFINITION}.items():
+        ts.register(get_types_from_msg(text, name))
+    return ts
