@@ -25,7 +25,7 @@ find_package(proxsuite REQUIRED)
 # The core: one source per header of cpp/include/pronghorn. Only robot_model.cpp includes
 # Pinocchio and only contact_qp.cpp proxsuite; the others are Eigen only (controller.cpp: the
 # tick; projection.cpp, impedance.cpp: its maths; types.cpp: status messages; ekf.cpp; the
-# planner's per-tick path in locomotion.cpp).
+# planner's per-tick path in locomotion.cpp; the safety layer's torque guard in torque_guard.cpp).
 add_library(
   pronghorn_core STATIC
   cpp/src/types.cpp
@@ -35,7 +35,8 @@ add_library(
   cpp/src/controller.cpp
   cpp/src/contact_qp.cpp
   cpp/src/ekf.cpp
-  cpp/src/locomotion.cpp)
+  cpp/src/locomotion.cpp
+  cpp/src/torque_guard.cpp)
 target_include_directories(pronghorn_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
 target_link_libraries(pronghorn_core PUBLIC pinocchio::pinocchio_default pinocchio::pinocchio_parsers
                                             proxsuite::proxsuite)

@@ -17,6 +17,7 @@
 #include "pronghorn/controller.hpp"
 #include "pronghorn/ekf.hpp"
 #include "pronghorn/locomotion.hpp"
+#include "pronghorn/torque_guard.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -210,6 +211,28 @@ NB_MODULE(_core, m) {
             return std::make_tuple(Eigen::Vector3d(p), Eigen::Matrix3d(R));
           },
           "frame"_a)
+      .def(
+          "frame_position",
+          [](Evaluator& e, const std::string& name) {
+            Vec3 p;
+            Mat3 R;
+            e.model->frame_pose(frame_or_raise(*e.model, name), *e.data, p, R);
+            return Eigen::Vector3d(p);
+          },
+          "frame"_a, "The frame's origin in the world (frame_pose's position without its rotation).")
+      .def(
+          "frame_positions",
+          [](Evaluator& e, const std::vector<std::string>& names) {
+            Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> out(names.size(), 3);
+            Vec3 p;
+            Mat3 R;
+            for (size_t i = 0; i < names.size(); ++i) {
+              e.model->frame_pose(frame_or_raise(*e.model, names[i]), *e.data, p, R);
+              out.row(static_cast<Eigen::Index>(i)) = p.transpose();
+            }
+            return out;
+          },
+          "frames"_a, "The frames' origins in the world, one row each (n × 3): one call for a set of feet.")
       .def(
           "frame_velocity",
           [](Evaluator& e, const std::string& name) {
@@ -505,6 +528,28 @@ NB_MODULE(_core, m) {
         return std::make_tuple(Eigen::Vector2d(c), inside);
       },
       "p"_a, "triangle"_a, "margin"_a, "(closest point inside the shrunk triangle, whether p was inside).");
+
+  nb::class_<TorqueGuard>(m, "TorqueGuard", "The safety layer's per-tick torque guard (see SafetyLayer.filter).")
+      .def(nb::init<const Eigen::VectorXd&, const Eigen::VectorXd&, const Eigen::VectorXd&, const Eigen::VectorXd&,
+                    double>(),
+           "effort"_a, "lower"_a, "upper"_a, "velocity"_a, "damping"_a)
+      .def_prop_ro("size", &TorqueGuard::size)
+      .def(
+          "apply",
+          [](const TorqueGuard& g, const Eigen::Ref<const Eigen::VectorXd>& tau,
+             const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v, bool fallen,
+             bool guard_joints) {
+            const auto n = static_cast<Eigen::Index>(g.size());
+            if (tau.size() != n || q.size() != n || v.size() != n) {
+              throw nb::value_error(
+                  ("TorqueGuard.apply: tau, q and v must have " + std::to_string(n) + " values").c_str());
+            }
+            Eigen::VectorXd out(n);
+            const GuardFlags f = g.apply(tau, q, v, fallen, guard_joints, out);
+            return std::make_tuple(out, f.guarded, f.saturated);
+          },
+          "tau"_a, "q"_a, "v"_a, "fallen"_a, "guard_joints"_a,
+          "(torque, guarded, saturated): damping when fallen or non-finite, joint guards, effort clamp.");
 
   nb::class_<DetectorParams>(m, "ContactDetectorParams", "Thresholds of ContactDetector (see DetectorParams).")
       .def(nb::init<>())

@@ -15,6 +15,7 @@
 
 #include "pronghorn/controller.hpp"
 #include "pronghorn/ekf.hpp"
+#include "pronghorn/torque_guard.hpp"
 
 // ---- heap allocation counter (global operator new) ----
 static std::atomic<long> g_allocations{0};
@@ -443,4 +444,41 @@ TEST_F(EkfFixture, StepAllocatesNoHeapMemoryAfterWarmUp) {
   g_counting = false;
   EXPECT_EQ(g_allocations.load(), 0);
   EXPECT_TRUE(qe.allFinite());
+}
+
+// The torque guard against its definition, joint by joint: clamp, guards, damping, NaN.
+TEST(TorqueGuard, ClampsGuardsAndDampsAsSpecified) {
+  const Eigen::Vector3d effort(10.0, 20.0, 30.0), lo(-1.0, -1.0, -1.0), hi(1.0, 1.0, 1.0), vel(5.0, 5.0, 5.0);
+  const pronghorn::TorqueGuard g(effort, lo, hi, vel, 2.0);
+  Eigen::VectorXd out(3);
+  // within every limit: unchanged, no flag
+  auto f = g.apply(Eigen::Vector3d(1.0, -2.0, 3.0), Eigen::Vector3d::Zero(), Eigen::Vector3d(0.1, 0.1, 0.1), false,
+                   true, out);
+  EXPECT_EQ(out, Eigen::Vector3d(1.0, -2.0, 3.0));
+  EXPECT_FALSE(f.guarded);
+  EXPECT_FALSE(f.saturated);
+  // saturation on joint 1 only
+  f = g.apply(Eigen::Vector3d(1.0, -25.0, 3.0), Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero(), false, true, out);
+  EXPECT_EQ(out, Eigen::Vector3d(1.0, -20.0, 3.0));
+  EXPECT_TRUE(f.saturated);
+  // joint 0 too fast, joint 2 past its upper limit moving out: damped (-2 v) when guarding
+  const Eigen::Vector3d q(0.0, 0.0, 1.2), v(6.0, 0.5, 0.5);
+  f = g.apply(Eigen::Vector3d(1.0, 1.0, 1.0), q, v, false, true, out);
+  EXPECT_TRUE(f.guarded);
+  EXPECT_EQ(out, Eigen::Vector3d(-10.0, 1.0, -1.0));
+  EXPECT_TRUE(f.saturated);  // -12 clamped to -10
+  // counted, not damped, when not guarding; past the limit moving back in: not guarded
+  f = g.apply(Eigen::Vector3d(1.0, 1.0, 1.0), q, Eigen::Vector3d(0.0, 0.0, -0.5), false, false, out);
+  EXPECT_FALSE(f.guarded);
+  f = g.apply(Eigen::Vector3d(1.0, 1.0, 1.0), q, v, false, false, out);
+  EXPECT_TRUE(f.guarded);
+  EXPECT_EQ(out, Eigen::Vector3d(1.0, 1.0, 1.0));
+  // a NaN torque or a fall: damping on every joint
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  g.apply(Eigen::Vector3d(nan, 0.0, 0.0), Eigen::Vector3d::Zero(), Eigen::Vector3d(1.0, -1.0, 2.0), false, true, out);
+  EXPECT_EQ(out, Eigen::Vector3d(-2.0, 2.0, -4.0));
+  g.apply(Eigen::Vector3d(1.0, 1.0, 1.0), Eigen::Vector3d::Zero(), Eigen::Vector3d(1.0, -1.0, 2.0), true, true, out);
+  EXPECT_EQ(out, Eigen::Vector3d(-2.0, 2.0, -4.0));
+  EXPECT_THROW(pronghorn::TorqueGuard(effort, hi, lo, vel, 2.0), std::invalid_argument);
+  EXPECT_THROW(pronghorn::TorqueGuard(effort, lo, hi, vel, 0.0), std::invalid_argument);
 }

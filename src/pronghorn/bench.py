@@ -223,7 +223,11 @@ def bench_ekf(json_path: str | None = None, ticks: int = 3000) -> int:
 
 
 class _Timed:
-    """A C++ object whose method calls add their duration to ``spent[0]`` (attributes pass through)."""
+    """A C++ object whose method calls add their duration to ``spent[0]`` and count in ``spent[1]``.
+
+    Attributes pass through. The proxy's own cost per call (``_proxy_overhead_s``) is taken out
+    of the Python share, where it would otherwise land.
+    """
 
     def __init__(self, obj, spent: list) -> None:
         object.__setattr__(self, "_obj", obj)
@@ -241,6 +245,7 @@ class _Timed:
                 return attr(*args, **kwargs)
             finally:
                 spent[0] += time.perf_counter() - t0
+                spent[1] += 1
 
         return timed
 
@@ -248,19 +253,52 @@ class _Timed:
         setattr(self._obj, name, value)
 
 
+def _proxy_overhead_s(repeat: int = 20000) -> float:
+    """The median extra cost of one call through ``_Timed`` over the direct call [s]."""
+    z = np.zeros(1)
+    guard = _core.TorqueGuard(np.ones(1), -z - 1.0, z + 1.0, np.ones(1), 1.0)
+    proxy = _Timed(guard, [0.0, 0])
+    direct = _time(lambda: guard.apply(z, z, z, False, False), repeat)
+    timed = _time(lambda: proxy.apply(z, z, z, False, False), repeat)
+    return max(float(np.median(timed) - np.median(direct)), 0.0) * 1e-6
+
+
 def _time_core(loop, planner, holders, spent: list) -> None:
-    """Route the C++ calls of the estimator, the planner and the kinematics through ``_Timed``."""
-    ekf = getattr(loop.estimator, "ekf", None) or getattr(
-        getattr(loop.estimator, "shadow", None), "ekf", None
-    )
-    if ekf is not None:
-        ekf._step = _Timed(ekf, spent).__getattr__("_step")
-    planner._core = _Timed(planner._core, spent)
-    kin = _Timed(planner.kin, spent)
-    for holder in holders:
-        if getattr(holder, "kin", None) is not None:
-            holder.kin = kin
-    planner.ctrl = _Timed(planner.ctrl, spent)
+    """Route every C++ call of the robot program (but the loop's own ``compute``) through ``_Timed``.
+
+    Each attribute holding a ``_core`` object, on the program's objects reachable from the
+    loop (its estimator and program, their modes, planners and filters, the ``holders``), is
+    replaced by a timing proxy. The loop's ``ctrl.compute`` is the control stage, timed there.
+    """
+    core_types = tuple(t for t in vars(_core).values() if isinstance(t, type))
+    proxies: dict[int, _Timed] = {}
+    seen: set[int] = set()
+
+    def visit(obj, depth: int) -> None:
+        if depth > 6 or id(obj) in seen or not type(obj).__module__.startswith("pronghorn."):
+            return
+        seen.add(id(obj))
+        for name, value in list(getattr(obj, "__dict__", {}).items()):
+            if isinstance(value, core_types):
+                proxy = proxies.setdefault(id(value), _Timed(value, spent))
+                object.__setattr__(obj, name, proxy)
+            elif callable(value) and getattr(value, "__self__", None) is not None:
+                owner = value.__self__
+                if isinstance(owner, core_types):  # a bound C++ method kept for speed
+                    timed = proxies.setdefault(id(owner), _Timed(owner, spent))
+                    object.__setattr__(obj, name, timed.__getattr__(value.__name__))
+            elif isinstance(value, (list, tuple)):
+                for item in value:
+                    visit(item, depth + 1)
+            elif isinstance(value, dict):
+                for item in value.values():
+                    visit(item, depth + 1)
+            else:
+                visit(value, depth + 1)
+
+    seen.add(id(loop))  # the loop's ctrl stays untimed: its compute is the control stage
+    for root in (loop.estimator, loop.program, loop.safety, planner, *holders):
+        visit(root, 0)
 
 
 def _loop_case(name: str):
@@ -293,41 +331,50 @@ LOOP_CASES = {"walk": 20.0, "trot": 10.0, "node_orca": 40.0}
 def bench_loop(json_path: str | None = None, cases=None, seconds: float | None = None) -> int:
     """The control loop's cost per tick: the plant, the C++ core calls, and the rest (Python).
 
-    ``cases``: names from ``LOOP_CASES`` (default all); ``seconds``: simulated time per case
-    (default the case's own).
+    Each case runs twice from its start: plain, for the tick (estimate to safety) and the
+    real-time factor; then with its C++ calls timed, for the split (medians per tick; the
+    timing proxies' own cost is taken out of the Python share). ``cases``: names from
+    ``LOOP_CASES`` (default all); ``seconds``: simulated time per case (default the case's own).
     """
     table = {}
+    overhead = _proxy_overhead_s()
     print(f"machine: {platform.processor() or platform.machine()}, 400 Hz, median per tick [us]")
     columns = ("plant", "physics", "sensors", "core", "python", "tick")
     print(f"{'case':10s} {'ticks':>6s} " + " ".join(f"{c:>8s}" for c in columns) + "  x real time")
     for name in cases or LOOP_CASES:
-        _, loop, planner, holders, tick = _loop_case(name)
-        spent = [0.0]
-        _time_core(loop, planner, holders, spent)
         n = int((seconds or LOOP_CASES[name]) * 400)
-        rows = np.zeros((n, 4))  # sensors (read), physics (write), core, program (estimate..safety)
+        _, loop, planner, holders, tick = _loop_case(name)
+        ticks = np.zeros(n)
         wall0 = time.perf_counter()
         for i in range(n):
-            spent[0] = 0.0
+            tick()
+            ticks[i] = sum(loop.stage_s[1:5])
+        wall = time.perf_counter() - wall0
+        _, loop, planner, holders, tick = _loop_case(name)
+        spent = [0.0, 0]
+        _time_core(loop, planner, holders, spent)
+        rows = np.zeros((n, 4))  # sensors (read), physics (write), core, program (estimate..safety)
+        for i in range(n):
+            spent[0], spent[1] = 0.0, 0
             t0 = time.perf_counter()
             tick()
             total = time.perf_counter() - t0
             r, _, _, c, _, w = loop.stage_s
-            rows[i] = r, w, spent[0] + c, total - r - w - spent[0] - c
-        wall = time.perf_counter() - wall0
+            rows[i] = r, w, spent[0] + c, total - r - w - spent[0] - c - spent[1] * overhead
         med = {
             k: float(np.median(rows[:, j]) * 1e6)
             for j, k in enumerate(("sensors", "physics", "core", "python"))
         }
         med["plant"] = med["sensors"] + med["physics"]
-        med["tick"] = float(np.median(rows[:, 2] + rows[:, 3]) * 1e6)
+        med["tick"] = float(np.median(ticks) * 1e6)
         med["real_time_factor"] = n / 400.0 / wall
         table[name] = med
         cells = " ".join(f"{med[c]:8.1f}" for c in columns)
         print(f"{name:10s} {n:6d} {cells}  {med['real_time_factor']:11.2f}")
     print("plant: the simulated robot (MuJoCo steps and the simulated sensors); core: the C++ calls")
-    print("(controller, EKF, locomotion core, kinematics); python: the rest of the robot program's tick")
+    print("(controller, EKF, locomotion core, kinematics); python: the rest of the robot program's tick;")
+    print(f"tick: estimate to safety, uninstrumented (proxy cost {overhead * 1e6:.2f} us/call removed)")
     if json_path:
         with open(json_path, "w") as f:
-            json.dump({"cases": table}, f, indent=2)
+            json.dump({"cases": table, "proxy_overhead_us": overhead * 1e6}, f, indent=2)
     return 0

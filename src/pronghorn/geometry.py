@@ -59,7 +59,7 @@ def quat_xyzw(R: np.ndarray) -> np.ndarray:
 
 def quat_matrix(quat) -> np.ndarray:
     """Rotation matrix of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = (float(c) for c in quat)
+    x, y, z, w = np.asarray(quat, dtype=float).tolist()
     return np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],

@@ -82,4 +82,5 @@ class Body:
         """
         kin = self.kin
         kin.compute_motion(q, v)
-        return float(q[2] - np.mean([kin.frame_pose(name)[0][2] for name in points]))
+        z = kin.frame_positions(points)[:, 2].tolist()
+        return float(q[2]) - sum(z) / len(z)  # np.mean's sum, left to right, without its call cost

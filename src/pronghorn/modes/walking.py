@@ -81,9 +81,8 @@ class Walking:
                 for leg in body.legs:
                     body.ctrl.set_task_gains(planner.tasks[leg], kp, kd)
                 planner.params.horizontal_end = g.horizontal_end
-        slowing = np.abs(target) < np.abs(self.ramped)
-        step = np.where(slowing, DECEL, ACCEL) / body.control_rate
-        ramped = self.ramped + np.clip(target - self.ramped, -step, step)
+        target = np.asarray(target, dtype=float)
+        ramped = np.array(_ramp(target.tolist(), self.ramped.tolist(), body.control_rate))
         if not stopped:
             self._auto_gait(target, ramped, now)
         self.ramped = ramped
@@ -97,10 +96,27 @@ class Walking:
         non-zero for ``STAND_AFTER_S``.
         """
         current = self.gait_name
-        if np.any(cmd != 0.0) or np.any(moving != 0.0):
+        commanded = any(c != 0.0 for c in cmd.tolist())
+        if commanded or any(c != 0.0 for c in moving.tolist()):
             self._t_moving = now
-        if np.any(cmd != 0.0):
+        if commanded:
             if current == "stand" and self.walk_gait != "stand":
                 self.body.planner.request_gait(make_gait(self.walk_gait))
         elif current != "stand" and now - self._t_moving > STAND_AFTER_S.get(current, 1.0):
             self.body.stand()
+
+
+_ACCEL, _DECEL = ACCEL.tolist(), DECEL.tolist()
+
+
+def _ramp(target: list[float], ramped: list[float], rate: float) -> list[float]:
+    """One tick of the rate limit (``DECEL`` while slowing, else ``ACCEL``), on Python floats.
+
+    The same operations as the NumPy form (``ramped + clip(target - ramped, -step, step)``), so
+    the same values bit for bit, without the cost of six calls on 3-vectors.
+    """
+    out = []
+    for tg, r, up, down in zip(target, ramped, _ACCEL, _DECEL, strict=True):
+        step = (down if abs(tg) < abs(r) else up) / rate
+        out.append(r + min(max(tg - r, -step), step))
+    return out

@@ -288,25 +288,7 @@ class ManipulationMode:
             self._prev_target = self.target_p.copy()
             self._send_foot(self.target_p, self._v_target, np.zeros(3))
         elif s == "place":
-            self._hold_base(self._shift_p)
-            above = self._foothold + np.array([0.0, 0.0, p.lift_m])
-            if elapsed < p.place_s:
-                a, da, dda = min_jerk(elapsed, 0.0, p.place_s)
-                d = above - self._place_from
-                self._send_foot(self._place_from + a * d, da * d, dda * d)
-            else:
-                depth = p.descend_mps * (elapsed - p.place_s)
-                pos = above - np.array([0.0, 0.0, depth])
-                f_n = float(self.force_estimate() @ self.normals[self.foot])
-                self._touch = self._touch + 1 if f_n >= p.touch_force_n else 0
-                blocked = self._foot_pos(self.foot)[2] - pos[2] > 0.015 and f_n > 0.5 * p.touch_force_n
-                if self._touch >= 3 or blocked or depth >= p.lift_m + p.reach_down_m:
-                    self.ctrl.set_task_active(self.task, False)
-                    self._set_contacts(list(LEGS))
-                    self._set_foot_bound(0.0)
-                    self._enter("load", t)
-                else:
-                    self._send_foot(pos, np.array([0.0, 0.0, -p.descend_mps]), np.zeros(3))
+            self._place(t, elapsed)
         elif s == "load":
             self._hold_base(self._shift_p)
             frac = min(1.0, elapsed / p.unload_s)
@@ -318,6 +300,29 @@ class ManipulationMode:
             self._send_base(pos, vel, acc)
             if elapsed >= p.shift_s + p.settle_s:
                 self._enter("stand", t)
+
+    def _place(self, t: float, elapsed: float) -> None:
+        """Over the foothold, then down until the foot feels the ground (or is blocked, or deep)."""
+        p = self.params
+        self._hold_base(self._shift_p)
+        above = self._foothold + np.array([0.0, 0.0, p.lift_m])
+        if elapsed < p.place_s:
+            a, da, dda = min_jerk(elapsed, 0.0, p.place_s)
+            d = above - self._place_from
+            self._send_foot(self._place_from + a * d, da * d, dda * d)
+        else:
+            depth = p.descend_mps * (elapsed - p.place_s)
+            pos = above - np.array([0.0, 0.0, depth])
+            f_n = float(self.force_estimate() @ self.normals[self.foot])
+            self._touch = self._touch + 1 if f_n >= p.touch_force_n else 0
+            blocked = self._foot_pos(self.foot)[2] - pos[2] > 0.015 and f_n > 0.5 * p.touch_force_n
+            if self._touch >= 3 or blocked or depth >= p.lift_m + p.reach_down_m:
+                self.ctrl.set_task_active(self.task, False)
+                self._set_contacts(list(LEGS))
+                self._set_foot_bound(0.0)
+                self._enter("load", t)
+            else:
+                self._send_foot(pos, np.array([0.0, 0.0, -p.descend_mps]), np.zeros(3))
 
     # ---------------------------------------------------------------- pieces
     def _on_stop(self, t: float) -> None:

@@ -86,6 +86,7 @@ class ProneMode:
         self._t0 = 0.0
         self.contacts = list(LEGS)
         self._rise_requested = False
+        self._quat_of: tuple[np.ndarray, np.ndarray] | None = None  # (R, its quaternion): the last base pose
 
     # ---------------------------------------------------------------- requests
     def lie_down(self, t: float, q: np.ndarray, v: np.ndarray, feet_down: list[str]) -> None:
@@ -134,9 +135,12 @@ class ProneMode:
         q = np.asarray(q, dtype=float)
         v = np.zeros(3) if v is None else np.asarray(v, dtype=float)
         a = np.zeros(3) if a is None else np.asarray(a, dtype=float)
-        if any(x.shape != (3,) or not np.all(np.isfinite(x)) for x in (q, v, a)):
+        if q.shape != (3,) or v.shape != (3,) or a.shape != (3,):
             raise ValueError("fore leg joint references must be three finite values each")
-        if np.abs(q - self.joint_targets[foot][0]).max() > 0.05:
+        values = q.tolist()
+        if not all(map(math.isfinite, values + v.tolist() + a.tolist())):
+            raise ValueError("fore leg joint references must be three finite values each")
+        if max(abs(x - y) for x, y in zip(values, self.joint_targets[foot][0].tolist(), strict=True)) > 0.05:
             raise ValueError("fore leg joint reference jumps more than 0.05 rad")
         self.joint_targets[foot] = (q, v, a)
 
@@ -154,117 +158,155 @@ class ProneMode:
         """References and contact changes for the tick at time t (nothing when standing)."""
         if self.state == "stand":
             return
-        p = self.params
         self.kin.compute_motion(q, v)  # poses only: the mass (for the ramps) is known since lie_down
         e = t - self._t0
         s = self.state
         if s == "lower":
-            a, da, dda = min_jerk(e, 0.0, p.lower_s)
-            d = self._low_p - self._stand_p
-            w = rot_log(self._low_R @ self._stand_R.T)
-            pos = self._stand_p + a * d
-            if e > p.lower_s:
-                pos = self._low_p - np.array([0.0, 0.0, p.descend_mps * (e - p.lower_s)])
-                vel = np.array([0.0, 0.0, -p.descend_mps])
-                self._base(pos, self._low_R, vel, np.zeros(3), np.zeros(3))
-            else:
-                self._base(pos, rot_exp(a * w) @ self._stand_R, da * d, dda * d, da * w)
-            heights = [self._pos(n)[2] - self.radius[n] for n in PRONGS]
-            if e > p.lower_s and max(heights) - self._ground() <= p.touch_tol_m:
-                self._hold_p = pos.copy()
-                self._set_contacts(list(LEGS) + list(PRONGS), bounds={n: 0.0 for n in PRONGS})
-                self._enter("load", t)
-            elif e > p.lower_s + 3.0:
-                self._enter("rise", t)  # never touched: give up, stand again
-                self._from_p, self._from_R = pos, self._low_R
+            self._lower(t, e)
         elif s == "load":
-            self._base(self._hold_p, self._low_R, np.zeros(3), np.zeros(3), np.zeros(3))
-            frac = min(e / p.load_s, 1.0)
-            w = self.weight
-            self._bounds({**{n: w * frac for n in PRONGS}, **{f: w * (1.0 - frac) for f in FORE}})
-            if e >= p.load_s:
-                self._set_contacts(list(REAR) + list(PRONGS))
-                self.ctrl.set_task_active(self.base_pos_task, False)  # tied to the contacts
-                for f in FORE:
-                    jq = q[7 + np.array(self._joint_idx[f])]
-                    self.joint_targets[f] = (jq.copy(), np.zeros(3), np.zeros(3))
-                    self.ctrl.set_joint_task_reference(self.joint_tasks[f], *self.joint_targets[f])
-                    self.ctrl.set_task_active(self.joint_tasks[f], True)
-                self._enter("prone", t)
+            self._load(t, e, q)
         elif s == "prone":
-            self._base(self._hold_p, self._low_R, np.zeros(3), np.zeros(3), np.zeros(3))
-            for f in FORE:
-                self.ctrl.set_joint_task_reference(self.joint_tasks[f], *self.joint_targets[f])
-            if self._rise_requested:
-                self._rise_requested = False
-                for f in FORE:  # back to foot tasks to find the ground
-                    self.ctrl.set_task_active(self.joint_tasks[f], False)
-                    self.targets[f] = self._pos(f)
-                    self._foot(f, self.targets[f])
-                    self.ctrl.set_task_active(self.fore_tasks[f], True)
-                self._place_from = {f: self.targets[f].copy() for f in FORE}
-                self._touch = dict.fromkeys(FORE, 0)
-                self._down = set()
-                self._enter("reach_down", t)
+            self._prone(t)
         elif s == "reach_down":
-            self._base(self._hold_p, self._low_R, np.zeros(3), np.zeros(3), np.zeros(3))
-            for f in FORE:
-                if f in self._down:
-                    continue
-                hold = self._footholds[f]
-                above = hold + np.array([0.0, 0.0, 0.06])
-                if e < p.place_s:
-                    a, da, _ = min_jerk(e, 0.0, p.place_s)
-                    self._foot(
-                        f,
-                        self._place_from[f] + a * (above - self._place_from[f]),
-                        da * (above - self._place_from[f]),
-                    )
-                else:
-                    depth = 0.05 * (e - p.place_s)
-                    target = above - np.array([0.0, 0.0, depth])
-                    f_n = float(self.fore_force(f)[2])
-                    self._touch[f] = self._touch[f] + 1 if f_n >= p.touch_force_n else 0
-                    if self._touch[f] >= 3 or depth > 0.1:
-                        self._down.add(f)
-                        self.ctrl.set_task_active(self.fore_tasks[f], False)
-                    else:
-                        self._foot(f, target, np.array([0.0, 0.0, -0.05]))
-            if len(self._down) == len(FORE):
-                self._set_contacts(list(LEGS) + list(PRONGS), bounds={f: 0.0 for f in FORE})
-                self._enter("unload", t)
+            self._reach_down(t, e)
         elif s == "unload":
-            self._base(self._hold_p, self._low_R, np.zeros(3), np.zeros(3), np.zeros(3))
-            frac = min(e / p.load_s, 1.0)
-            w = self.weight
-            self._bounds({**{n: w * (1.0 - frac) for n in PRONGS}, **{f: w * frac for f in FORE}})
-            if e >= p.load_s:
-                self._set_contacts(list(LEGS))
-                self.ctrl.set_task_active(self.base_pos_task, True)
-                self._from_p, self._from_R = q[0:3].copy(), quat_matrix(q[3:7])
-                self._enter("rise", t)
+            self._unload(t, e, q)
         elif s == "rise":
-            a, da, dda = min_jerk(e, 0.0, p.rise_s)
-            d = self._stand_p - self._from_p
-            w = rot_log(self._stand_R @ self._from_R.T)
-            self._base(self._from_p + a * d, rot_exp(a * w) @ self._from_R, da * d, dda * d, da * w)
-            if e >= p.rise_s + 0.3:
-                self._enter("stand", t)
+            self._rise(t, e)
+
+    # ---------------------------------------------------------------- the phases
+    def _lower(self, t: float, e: float) -> None:
+        """Lower and pitch the torso until both prongs touch (or give up after 3 s more)."""
+        p = self.params
+        a, da, dda = min_jerk(e, 0.0, p.lower_s)
+        d = self._low_p - self._stand_p
+        w = rot_log(self._low_R @ self._stand_R.T)
+        pos = self._stand_p + a * d
+        if e > p.lower_s:
+            pos = self._low_p - np.array([0.0, 0.0, p.descend_mps * (e - p.lower_s)])
+            vel = np.array([0.0, 0.0, -p.descend_mps])
+            self._base(pos, self._low_R, vel, _Z3, _Z3)
+        else:
+            self._base(pos, rot_exp(a * w) @ self._stand_R, da * d, dda * d, da * w)
+        heights = [self._pos(n)[2] - self.radius[n] for n in PRONGS]
+        if e > p.lower_s and max(heights) - self._ground() <= p.touch_tol_m:
+            self._hold_p = pos.copy()
+            self._set_contacts(list(LEGS) + list(PRONGS), bounds={n: 0.0 for n in PRONGS})
+            self._enter("load", t)
+        elif e > p.lower_s + 3.0:
+            self._enter("rise", t)  # never touched: give up, stand again
+            self._from_p, self._from_R = pos, self._low_R
+
+    def _load(self, t: float, e: float, q: np.ndarray) -> None:
+        """Move the weight from the fore feet to the prongs; then the fore legs go to joint tasks."""
+        p = self.params
+        self._hold()
+        frac = min(e / p.load_s, 1.0)
+        w = self.weight
+        self._bounds({**{n: w * frac for n in PRONGS}, **{f: w * (1.0 - frac) for f in FORE}})
+        if e >= p.load_s:
+            self._set_contacts(list(REAR) + list(PRONGS))
+            self.ctrl.set_task_active(self.base_pos_task, False)  # tied to the contacts
+            for f in FORE:
+                jq = q[7 + np.array(self._joint_idx[f])]
+                self.joint_targets[f] = (jq.copy(), np.zeros(3), np.zeros(3))
+                self.ctrl.set_joint_task_reference(self.joint_tasks[f], *self.joint_targets[f])
+                self.ctrl.set_task_active(self.joint_tasks[f], True)
+            self._enter("prone", t)
+
+    def _prone(self, t: float) -> None:
+        """Lying on the prongs: the fore legs follow their joint references until a rise is asked."""
+        self._hold()
+        for f in FORE:
+            self.ctrl.set_joint_task_reference(self.joint_tasks[f], *self.joint_targets[f])
+        if self._rise_requested:
+            self._rise_requested = False
+            for f in FORE:  # back to foot tasks to find the ground
+                self.ctrl.set_task_active(self.joint_tasks[f], False)
+                self.targets[f] = self._pos(f)
+                self._foot(f, self.targets[f])
+                self.ctrl.set_task_active(self.fore_tasks[f], True)
+            self._place_from = {f: self.targets[f].copy() for f in FORE}
+            self._touch = dict.fromkeys(FORE, 0)
+            self._down = set()
+            self._enter("reach_down", t)
+
+    def _reach_down(self, t: float, e: float) -> None:
+        """Each fore foot over its foothold, then down until it feels the ground (3 ticks of force)."""
+        p = self.params
+        self._hold()
+        for f in FORE:
+            if f in self._down:
+                continue
+            hold = self._footholds[f]
+            above = hold + np.array([0.0, 0.0, 0.06])
+            if e < p.place_s:
+                a, da, _ = min_jerk(e, 0.0, p.place_s)
+                self._foot(
+                    f,
+                    self._place_from[f] + a * (above - self._place_from[f]),
+                    da * (above - self._place_from[f]),
+                )
+            else:
+                depth = 0.05 * (e - p.place_s)
+                target = above - np.array([0.0, 0.0, depth])
+                f_n = float(self.fore_force(f)[2])
+                self._touch[f] = self._touch[f] + 1 if f_n >= p.touch_force_n else 0
+                if self._touch[f] >= 3 or depth > 0.1:
+                    self._down.add(f)
+                    self.ctrl.set_task_active(self.fore_tasks[f], False)
+                else:
+                    self._foot(f, target, np.array([0.0, 0.0, -0.05]))
+        if len(self._down) == len(FORE):
+            self._set_contacts(list(LEGS) + list(PRONGS), bounds={f: 0.0 for f in FORE})
+            self._enter("unload", t)
+
+    def _unload(self, t: float, e: float, q: np.ndarray) -> None:
+        """The weight back from the prongs to the feet; then the rise starts from where the base is."""
+        p = self.params
+        self._hold()
+        frac = min(e / p.load_s, 1.0)
+        w = self.weight
+        self._bounds({**{n: w * (1.0 - frac) for n in PRONGS}, **{f: w * frac for f in FORE}})
+        if e >= p.load_s:
+            self._set_contacts(list(LEGS))
+            self.ctrl.set_task_active(self.base_pos_task, True)
+            self._from_p, self._from_R = q[0:3].copy(), quat_matrix(q[3:7])
+            self._enter("rise", t)
+
+    def _rise(self, t: float, e: float) -> None:
+        """Back to the stand pose and heading (min-jerk), then standing."""
+        p = self.params
+        a, da, dda = min_jerk(e, 0.0, p.rise_s)
+        d = self._stand_p - self._from_p
+        w = rot_log(self._stand_R @ self._from_R.T)
+        self._base(self._from_p + a * d, rot_exp(a * w) @ self._from_R, da * d, dda * d, da * w)
+        if e >= p.rise_s + 0.3:
+            self._enter("stand", t)
 
     # ---------------------------------------------------------------- pieces
     def _enter(self, state: str, t: float) -> None:
         self.state, self._t0 = state, t
 
     def _pos(self, frame: str) -> np.ndarray:
-        return np.asarray(self.kin.frame_pose(frame)[0], dtype=float).copy()
+        return self.kin.frame_position(frame)
 
     def _ground(self) -> float:
         return float(np.mean([self._footholds[leg][2] - self.radius[leg] for leg in LEGS]))
 
+    def _hold(self) -> None:
+        """The base held where it lies (``_hold_p``, ``_low_R``), at rest."""
+        self._base(self._hold_p, self._low_R, _Z3, _Z3, _Z3)
+
     def _base(self, p, R, v, a, w) -> None:
-        quat = quat_xyzw(R)
-        v6 = np.r_[v, w]
-        a6 = np.r_[a, 0.0, 0.0, 0.0]
+        cached = self._quat_of
+        if cached is not None and cached[0] is R:  # the held pose, every tick while prone
+            quat = cached[1]
+        else:
+            quat = quat_xyzw(R)
+            self._quat_of = (R, quat)
+        v6 = np.concatenate((v, w))
+        a6 = np.concatenate((a, _Z3))
         self.ctrl.set_task_reference(self.base_pos_task, p, quat, v6, a6)
         if self.base_rot_task is not None:
             self.ctrl.set_task_reference(self.base_rot_task, p, quat, v6, a6)
@@ -291,6 +333,7 @@ class ProneMode:
 
 _QID = np.array([0.0, 0.0, 0.0, 1.0])
 _Z6 = np.zeros(6)
+_Z3 = np.zeros(3)
 
 
 class PushStroke:
@@ -320,6 +363,15 @@ class PushStroke:
         self.mode = mode
         self._t0: float | None = None
         self._start: dict[str, np.ndarray] = {}
+        self._poses = {f: self._leg_poses(1.0 if f[0] == "L" else -1.0) for f in FORE}
+
+    @classmethod
+    def _leg_poses(cls, sign: float) -> dict[str, np.ndarray]:
+        """The stroke's joint poses of one fore leg (``sign``: +1 left, -1 right: HAA mirrored)."""
+        return {
+            name: np.array([sign * pose[0], *pose[1:]])
+            for name, pose in (("over", cls.OVER), ("ready", cls.READY), ("push", cls.PUSH))
+        }
 
     def step(self, t: float) -> bool:
         """Set the fore legs' references for time t; True when the stroke has ended."""
@@ -329,20 +381,15 @@ class PushStroke:
             self._start = {f: mode.joint_targets[f][0].copy() for f in FORE}
         e = t - self._t0
         for f in FORE:
-            sign = 1.0 if f[0] == "L" else -1.0
-            pose = {
-                "start": self._start[f],
-                "over": np.array([sign * self.OVER[0], *self.OVER[1:]]),
-                "ready": np.array([sign * self.READY[0], *self.READY[1:]]),
-                "push": np.array([sign * self.PUSH[0], *self.PUSH[1:]]),
-            }
+            pose = {"start": self._start[f], **self._poses[f]}
             prev, s_ = self._start[f], e
             target, vel, acc = prev, np.zeros(3), np.zeros(3)
             for name, T in self.LEGS_T:
                 goal = prev if name == "hold" else pose[name]
                 if s_ <= T:
                     a, da, dda = min_jerk(s_, 0.0, T)
-                    target, vel, acc = prev + a * (goal - prev), da * (goal - prev), dda * (goal - prev)
+                    d = goal - prev
+                    target, vel, acc = prev + a * d, da * d, dda * d
                     break
                 s_ -= T
                 prev = goal

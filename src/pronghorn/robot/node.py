@@ -227,7 +227,8 @@ class RobotNode(CommandHandler):
         # over its feet from the leg kinematics (the EKF's own height drifts when feet slide)
         self._height_now = self.body.height_over(q, v, self._support())
         self.safety.check_fall(now, quat_matrix(q[3:7]), self._height_now)
-        return self.faults["torque_scale"] * np.asarray(tau)
+        scale = self.faults["torque_scale"]
+        return tau if scale == 1.0 else scale * np.asarray(tau)
 
     def _arbitrate(self, now: float) -> None:
         # the operator's keepalives stopped, or its lease expired (a mission runs without one)

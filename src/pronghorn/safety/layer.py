@@ -27,9 +27,12 @@ A software stop is not a safety-rated stop: a real robot also needs its hard-wir
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from pronghorn import _core
 
 __all__ = ["SafetyLayer", "SafetyParams", "SafetyEvent"]
 
@@ -109,6 +112,8 @@ class SafetyLayer:
         self.velocity_limit = np.asarray(self.velocity_limit, dtype=float)
         lo, hi = self.position_limit
         self.position_limit = (np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
+        self._guard = None  # the C++ TorqueGuard, built on the first tick (params may change before)
+        self._guard_damping = None
 
     # ---------------------------------------------------------------- requests
     def trigger_estop(self, category: int, now: float, reason: str = "operator") -> None:
@@ -165,7 +170,7 @@ class SafetyLayer:
         """Latch ``fallen`` on a large tilt or a low base (not while sitting or torque-off)."""
         if self.state in ("fallen", "torque_off", "sitting"):
             return self.state == "fallen"
-        tilt = float(np.arccos(np.clip(R_WB[2, 2], -1.0, 1.0)))
+        tilt = math.acos(min(max(float(R_WB[2, 2]), -1.0), 1.0))
         low = base_height < self.params.fall_height_m and self.state != "rising"
         if tilt > self.params.fall_tilt_rad or low:
             self.state = "fallen"
@@ -217,27 +222,29 @@ class SafetyLayer:
         return False
 
     def filter(self, tau: np.ndarray, q_joints: np.ndarray, v_joints: np.ndarray) -> np.ndarray:
-        """The torque to apply: zero, damping or the controller's, guarded and saturated."""
+        """The torque to apply: zero, damping or the controller's, guarded and saturated.
+
+        The arithmetic is the C++ ``TorqueGuard`` (one call on the tick: the NumPy form took
+        ~19 µs in ~15 operations on 12-vectors, measured on this machine).
+        """
         tau = np.asarray(tau, dtype=float)
-        v = np.asarray(v_joints, dtype=float)
-        damp = -self.params.damping_nms * v
         if self.state == "torque_off":
             return np.zeros_like(tau)
-        if self.state == "fallen" or not np.all(np.isfinite(tau)):
-            out = damp
-        else:
-            out = tau.copy()
+        p = self.params
+        if self._guard is None or self._guard_damping != p.damping_nms:
             lo, hi = self.position_limit
-            q = np.asarray(q_joints, dtype=float)
-            guard = (np.abs(v) > self.velocity_limit) | ((q < lo) & (v < 0)) | ((q > hi) & (v > 0))
-            if guard.any():
-                self.guarded_ticks += 1
-                if self.params.guard_joints:
-                    out[guard] = damp[guard]
-        limited = np.clip(out, -self.effort_limit, self.effort_limit)
-        if np.any(limited != out):
-            self.saturated_ticks += 1
-        return limited
+            self._guard = _core.TorqueGuard(self.effort_limit, lo, hi, self.velocity_limit, p.damping_nms)
+            self._guard_damping = p.damping_nms
+        out, guarded, saturated = self._guard.apply(
+            tau,
+            np.asarray(q_joints, dtype=float),
+            np.asarray(v_joints, dtype=float),
+            self.state == "fallen",
+            p.guard_joints,
+        )
+        self.guarded_ticks += guarded
+        self.saturated_ticks += saturated
+        return out
 
     def _begin_stop(self, now: float) -> None:
         self.state, self._t_stop = "stopping", now
