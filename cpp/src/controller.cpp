@@ -341,9 +341,16 @@ void WholeBodyController::actuated_subspace() {
   GGt_.noalias() = G_ * G_.transpose();
   full_rank_ = false;
   if (m <= nj_) {  // more directions than joints (flight: 18 > 12) is never full rank
+    // Full rank only when clearly so. A rank-deficient G Gᵀ has a zero Cholesky pivot in exact
+    // arithmetic and a rounding-level one in floating point: a trot's diagonal pair (the rotation
+    // about the line through its two feet is passive) gave L_min / L_max ≈ 5e-7 … 2e-6, which the
+    // former 1e-6 passed as full rank on 9 % of the two-foot ticks; (G Gᵀ)⁻¹ then turned rounding
+    // into τ_m of up to 8448 N m (trot seed 1: a failed QP, τ = sat(τ_m), the LF foot kicked off
+    // and slid 26.5 mm). At 1e-4 (L_min² / L_max² = 1e-8) those go to the eigen test below, which
+    // finds the passive direction (tests/core/test_diagonal_pair_rank.py).
     ggt_llt_.compute(GGt_);
     const auto dl = ggt_llt_.matrixLLT().diagonal();
-    full_rank_ = ggt_llt_.info() == Eigen::Success && dl.minCoeff() > 1e-6 * dl.maxCoeff();
+    full_rank_ = ggt_llt_.info() == Eigen::Success && dl.minCoeff() > 1e-4 * dl.maxCoeff();
   }
   passive_dim_ = 0;
   reduced_ = false;  // the hierarchy's Y is Yh_, not Y_
