@@ -31,3 +31,23 @@ def test_quat_matrix_rot_log_rot_exp_round_trip():
         assert np.allclose(quat_matrix(xyzw), R, atol=1e-12)
         assert np.allclose(rot_exp(rot_log(R)), R, atol=1e-9)
     assert np.allclose(rot_log(rot_exp(np.array([0.3, -0.2, 0.1]))), [0.3, -0.2, 0.1], atol=1e-12)
+
+
+def test_stacked_rotations_match_the_single_ones():
+    """``rot_logs`` = ``rot_log`` row by row; ``wxyz_matrices`` = MuJoCo's ``mju_quat2Mat``."""
+    import mujoco
+
+    from pronghorn.geometry import rot_exp, rot_log, rot_logs, wxyz_matrices
+
+    rng = np.random.default_rng(4)
+    w = rng.normal(size=(300, 3))
+    w *= rng.uniform(0.0, 3.0, size=(300, 1)) / np.linalg.norm(w, axis=1, keepdims=True)
+    w[0] = 0.0  # the identity: the small-angle branch
+    Rs = np.array([rot_exp(x) for x in w])
+    np.testing.assert_allclose(rot_logs(Rs), np.array([rot_log(R) for R in Rs]), atol=1e-14)
+    quats = rng.normal(size=(50, 4))
+    quats /= np.linalg.norm(quats, axis=1, keepdims=True)
+    M = np.empty(9)
+    for q, R in zip(quats, wxyz_matrices(quats), strict=True):
+        mujoco.mju_quat2Mat(M, q)
+        np.testing.assert_allclose(R, M.reshape(3, 3), atol=1e-15)

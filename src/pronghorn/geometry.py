@@ -11,7 +11,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["TerrainPlane", "min_jerk", "quat_xyzw", "quat_matrix", "rot_log", "rot_exp"]
+__all__ = [
+    "TerrainPlane",
+    "min_jerk",
+    "quat_xyzw",
+    "quat_matrix",
+    "rot_log",
+    "rot_logs",
+    "rot_exp",
+    "wxyz_matrices",
+]
 
 
 def min_jerk(t: float, t0: float, t1: float) -> tuple[float, float, float]:
@@ -69,6 +78,22 @@ def quat_matrix(quat) -> np.ndarray:
     )
 
 
+def wxyz_matrices(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N × 3 × 3) of unit quaternions in MuJoCo's order (N × 4, w x y z).
+
+    ``mju_quat2Mat``'s formula, on a stack (a recorded series of ``qpos[3:7]``).
+    """
+    q = np.asarray(quat, dtype=float).reshape(-1, 4)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    ww, xx, yy, zz = w * w, x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    R = np.empty((len(q), 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = ww + xx - yy - zz, 2 * (xy - wz), 2 * (xz + wy)
+    R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = 2 * (xy + wz), ww - xx + yy - zz, 2 * (yz - wx)
+    R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = 2 * (xz - wy), 2 * (yz + wx), ww - xx - yy + zz
+    return R
+
+
 def rot_log(R: np.ndarray) -> np.ndarray:
     """Rotation vector of R."""
     wxyz = np.array(_wxyz(R))
@@ -79,6 +104,29 @@ def rot_log(R: np.ndarray) -> np.ndarray:
         return 2.0 * wxyz[1:]
     angle = 2.0 * np.arctan2(s, wxyz[0])
     return angle * wxyz[1:] / s
+
+
+def rot_logs(R: np.ndarray) -> np.ndarray:
+    """``rot_log`` of a stack of rotations (N × 3 × 3 → N × 3), for series recorded over a run.
+
+    The quaternion of each (its trace branch; the others, for rotations past 120°, go through
+    ``rot_log`` row by row), then 2 atan2(‖v‖, w) v / ‖v‖, as ``rot_log``.
+    """
+    R = np.asarray(R, dtype=float).reshape(-1, 3, 3)
+    out = np.empty((len(R), 3))
+    trace = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
+    ok = trace > 0
+    Rk = R[ok]
+    w = 0.5 * np.sqrt(1.0 + trace[ok])
+    v = np.stack([Rk[:, 2, 1] - Rk[:, 1, 2], Rk[:, 0, 2] - Rk[:, 2, 0], Rk[:, 1, 0] - Rk[:, 0, 1]], axis=1)
+    v *= (0.25 / w)[:, None]
+    s = np.linalg.norm(v, axis=1)
+    small = s < 1e-12
+    scale = np.where(small, 2.0, 2.0 * np.arctan2(s, w) / np.where(small, 1.0, s))
+    out[ok] = scale[:, None] * v
+    for i in np.flatnonzero(~ok):
+        out[i] = rot_log(R[i])
+    return out
 
 
 def rot_exp(w: np.ndarray) -> np.ndarray:

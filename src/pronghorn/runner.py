@@ -144,6 +144,7 @@ def run(cfg: RunConfig) -> RunResult:
             recorder.close()
         if cfg.progress:
             print("\r" + " " * 70 + "\r", end="", file=sys.stderr, flush=True)
+    scenario.finish(ctx)
     wall = time.perf_counter() - wall0
     metrics, success = scenario.evaluate(ctx)
     metrics["qp_failures"] = statuses["QP_FAILED"]

@@ -295,6 +295,11 @@ class LocomotionPlanner:
         return dict(zip(LEGS, self._core.stance, strict=True))
 
     @property
+    def stance_flags(self) -> tuple[bool, ...]:
+        """``stance`` as flags in ``LEGS`` order (what a per-tick recorder keeps)."""
+        return self._core.stance
+
+    @property
     def clock(self) -> float:
         """Schedule time [s]; it stops while a foot is late or the static walk holds."""
         return self._core.clock

@@ -92,6 +92,9 @@ class Scenario:
     def observe(self, ctx: Context, t: float) -> None:
         """Record measurements from the simulation after the physics step."""
 
+    def finish(self, ctx: Context) -> None:
+        """After the last tick (or a fall), before ``evaluate``: derive series from raw snapshots."""
+
     def evaluate(self, ctx: Context) -> tuple[dict[str, Any], bool]:
         """Metrics and whether the scenario met its targets."""
         return {}, True

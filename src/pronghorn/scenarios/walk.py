@@ -8,15 +8,18 @@ the metrics.
 
 from __future__ import annotations
 
+from itertools import chain
+
 import numpy as np
 
 from pronghorn.estimation.state import EkfEstimator, MocapEstimator
+from pronghorn.geometry import rot_logs, wxyz_matrices
 from pronghorn.planning.footstep import VelocityLimits
 from pronghorn.planning.gait import GAITS
 from pronghorn.planning.locomotion import LocomotionPlanner
 from pronghorn.planning.tuning import GAIT_TUNING
 from pronghorn.scenarios.base import Context, Scenario
-from pronghorn.scenarios.common import base_gains, rot_error, standing_state
+from pronghorn.scenarios.common import base_gains, standing_state
 
 LEGS = ("LF", "LH", "RF", "RH")
 
@@ -39,6 +42,7 @@ class EstimatedScenario(Scenario):
         ctx.estimator = ekf if in_loop else MocapEstimator(shadow=ekf)
         ctx.estimator.reset(*ctx.sim.state())
         self.ekf = ekf.ekf
+        self._ekf_estimator = ekf  # its last (q, v), kept by the loop's estimate stage
         self._dt = 1.0 / ctx.control_rate
 
     def estimator_contacts(self) -> list[bool]:
@@ -104,6 +108,13 @@ class Walk(EstimatedScenario):
         )
         self.planner = LocomotionPlanner(ctx.robot, ctx.ctrl, ctx.kin, self.q0, gait)
         self.planner.limits = VelocityLimits(vx=1.0, vy=0.3, wz=1.0)
+        self._slope_of = (None, 0.0)  # (terrain plane, its slope): recomputed when the plane changes
+        self._stance_was = None
+        # the series observe appends to, and views of MuJoCo's buffers (they stay where they are):
+        # the true base pose and velocity after the step, and the evaluation sensors
+        d = ctx.sim.data
+        views = (d.qpos[0:7], d.qvel[0:3], ctx.sim.truth_view())
+        self._series = tuple(ctx.log.setdefault(k, []) for k in ("raw", "est_state", "flags")) + (views,)
         ctx.tasks.update({k: v for k, v in self.planner.tasks.items()})
         kp, kd = base_gains(ctx)  # the controller group's base gains (--set controller.base_kp=…)
         for name in ("base", "base_rot"):
@@ -170,33 +181,47 @@ class Walk(EstimatedScenario):
         self._t_update = t
 
     def observe(self, ctx: Context, t) -> None:
-        # bookkeeping for the metrics and the recorder, outside the timed control tick
-        ctx.contacts = [leg for leg in LEGS if self.planner.stance[leg]]
+        # bookkeeping for the metrics and the recorder, outside the timed control tick: one raw
+        # row of truth, the estimate the loop already holds and a few flags (the fewer objects a
+        # tick makes, the less it costs: 9 us alone, ~17 us between physics steps, measured),
+        # from which ``finish`` derives the series after the run
+        stance = self.planner.stance_flags
+        if stance != self._stance_was:  # the contact set changes at lift-offs and touchdowns only
+            self._stance_was = stance
+            ctx.contacts = [leg for leg, down in zip(LEGS, stance, strict=True) if down]
         cruising = self.planner.cmd[0] >= self._speed
         self._moving = self._phase == "move" and self._t_update >= self._times[0] + self._ramp and cruising
-        sim = ctx.sim
-        q, v = sim.state()
-        ctx.record("time", t)
-        ctx.record("base_pos", q[0:3].copy())
-        ctx.record("base_vel_W", sim.base_rotation() @ v[0:3])
-        ctx.record("moving", self._moving)
-        ctx.record("turning", self._phase in ("turn", "done"))
-        ctx.record("est_pos", self.ekf.p_W.copy())
-        ctx.record("est_rot_err", rot_error(self.ekf.R_WB, sim.base_rotation()))
-        ctx.record("feet", np.array([sim.site_position(leg) for leg in LEGS]))
-        slide = np.full((4, 3), np.nan)
-        for k, leg in enumerate(LEGS):
-            vel = sim.sliding_velocity(leg)
-            if vel is not None:
-                slide[k] = vel
-        ctx.record("slide_vel", slide)
-        R = sim.base_rotation()
-        ctx.record("yaw", float(np.arctan2(R[1, 0], R[0, 0])))
-        ctx.record("tilt", float(np.arccos(np.clip(R[2, 2], -1.0, 1.0))))
-        ctx.record("stance", np.array([self.planner.stance[leg] for leg in LEGS]))
-        ctx.record("cmd", self.planner.cmd.copy())
-        ctx.record("est_vel_W", self.ekf.v_W.copy())
-        ctx.record("terrain_slope", self.planner.terrain.slope_rad)
+        plane = self.planner.terrain.plane
+        if plane is not self._slope_of[0]:  # the terrain estimate changes at touchdowns only
+            self._slope_of = (plane, self.planner.terrain.slope_rad)
+        raw, est, flags, views = self._series
+        raw.append(np.concatenate(views + (self.planner.cmd,)))
+        est.append(self._ekf_estimator.state())  # this tick's (q, v), a new pair each tick
+        flags.append((t, self._moving, self._phase in ("turn", "done"), self._slope_of[1], *stance))
+
+    def finish(self, ctx: Context) -> None:
+        """The series the metrics and plots read, from the raw rows (vectorized, once)."""
+        log = ctx.log
+        rows, est = log.get("raw", []), log.get("est_state", [])
+        if not rows:
+            return
+        raw = np.concatenate(rows).reshape(len(rows), -1)
+        n_truth = raw.shape[1] - 13
+        qpos, truth = raw[:, 0:7], raw[:, 10 : 10 + n_truth]
+        flags = np.fromiter(chain.from_iterable(log["flags"]), float, count=8 * len(raw)).reshape(-1, 8)
+        R = wxyz_matrices(qpos[:, 3:7])  # MuJoCo's (w x y z)
+        log["time"], log["moving"], log["turning"] = flags[:, 0], flags[:, 1] > 0, flags[:, 2] > 0
+        log["terrain_slope"], log["stance"] = flags[:, 3], flags[:, 4:8] > 0
+        log["base_pos"], log["base_vel_W"], log["cmd"] = qpos[:, 0:3], raw[:, 7:10], raw[:, 10 + n_truth :]
+        log["feet"], log["slide_vel"] = ctx.sim.decode_truth_contacts(truth, LEGS)
+        log["yaw"] = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+        log["tilt"] = np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0))
+        qs, vs = zip(*est, strict=True)
+        q_est = np.concatenate(qs).reshape(len(est), -1)[:, 0:7]
+        R_est = wxyz_matrices(q_est[:, [6, 3, 4, 5]])  # Pinocchio's (x y z w)
+        log["est_pos"] = q_est[:, 0:3]
+        log["est_vel_W"] = np.einsum("nij,nj->ni", R_est, np.concatenate(vs).reshape(len(est), -1)[:, 0:3])
+        log["est_rot_err"] = rot_logs(R_est @ R.transpose(0, 2, 1))  # rot_error, row by row
 
     def evaluate(self, ctx: Context):
         p = ctx.params
@@ -288,6 +313,12 @@ def locomotion_plots(ctx: Context, out_dir: str, name: str) -> list[str]:
     return paths
 
 
+def _stance_phases(stance_k: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) tick ranges of one foot's stance phases."""
+    edges = np.diff(np.concatenate(([0], stance_k.astype(np.int8), [0])))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist(), strict=True))
+
+
 def stance_slip(stance: np.ndarray, slide_vel: np.ndarray, dt: float) -> float:
     """Largest sliding distance of a foot during one stance phase [m].
 
@@ -298,15 +329,10 @@ def stance_slip(stance: np.ndarray, slide_vel: np.ndarray, dt: float) -> float:
     """
     worst = 0.0
     for k in range(stance.shape[1]):
-        disp = np.zeros(3)
-        for i in range(len(stance)):
-            if not stance[i, k]:
-                disp[:] = 0.0
-                continue
-            vel = slide_vel[i, k]
-            if np.all(np.isfinite(vel)):
-                disp += vel * dt
-                worst = max(worst, float(np.linalg.norm(disp)))
+        for i0, i1 in _stance_phases(stance[:, k]):
+            step = slide_vel[i0:i1, k] * dt
+            step[~np.isfinite(step).all(axis=1)] = 0.0  # no contact: nothing slides
+            worst = max(worst, float(np.linalg.norm(np.cumsum(step, axis=0), axis=1).max()))
     return worst
 
 
@@ -314,14 +340,8 @@ def centre_travel(stance: np.ndarray, feet: np.ndarray) -> float:
     """Largest horizontal displacement of a foot sphere's centre within one stance phase [m]."""
     worst = 0.0
     for k in range(stance.shape[1]):
-        start = None
-        for i in range(len(stance)):
-            if not stance[i, k]:
-                start = None
-            elif start is None:
-                start = feet[i, k, :2]
-            else:
-                worst = max(worst, float(np.linalg.norm(feet[i, k, :2] - start)))
+        for i0, i1 in _stance_phases(stance[:, k]):
+            worst = max(worst, float(np.linalg.norm(feet[i0:i1, k, :2] - feet[i0, k, :2], axis=1).max()))
     return worst
 
 

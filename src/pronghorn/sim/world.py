@@ -8,7 +8,7 @@ velocity and the body-frame angular velocity, and quaternions (w x y z).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -62,6 +62,7 @@ class Simulator:
         spec = robot_spec(robot, self.contact)
         for build in scene or [flat_ground]:
             build(spec)
+        self._truth_names = _add_truth_sensors(spec, robot)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -74,6 +75,12 @@ class Simulator:
         self.base_body = m.body("base").id
         self.contact_geoms = {c.name: m.geom(f"contact_{c.name}").id for c in robot.contact_points}
         self.contact_sites = {c.name: m.site(f"site_{c.name}").id for c in robot.contact_points}
+        self._vel6 = np.zeros(6)  # mj_objectVelocity's output, reused
+        first = m.sensor(f"truth_centre_{self._truth_names[0]}").id
+        self._truth_adr = int(m.sensor_adr[first])
+        self._truth_dim = int(m.sensor_adr[m.nsensor - 1] + m.sensor_dim[m.nsensor - 1]) - self._truth_adr
+        assert self._truth_dim == _TRUTH_SIZE * len(self._truth_names), "evaluation sensors not contiguous"
+        self._no_sensors = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         self._tau_limit = robot.effort_limit.copy()
 
     # ---------------------------------------------------------------- state
@@ -142,8 +149,20 @@ class Simulator:
         self.data.xfrc_applied[self.base_body, 0:3] = force_W
 
     def step(self, n: int = 1) -> None:
-        """Advance physics by n steps."""
-        mujoco.mj_step(self.model, self.data, nstep=n)
+        """Advance physics by n steps.
+
+        The sensors are computed in the last one only: their values are read after the call, and
+        each step overwrites the one before (no sensor here keeps state across steps).
+        """
+        m, d = self.model, self.data
+        if n > 1:
+            flags = m.opt.disableflags
+            m.opt.disableflags = flags | self._no_sensors
+            try:
+                mujoco.mj_step(m, d, nstep=n - 1)
+            finally:
+                m.opt.disableflags = flags
+        mujoco.mj_step(m, d)
 
     # ---------------------------------------------------------------- measurements
     def site_position(self, contact: str) -> np.ndarray:
@@ -191,6 +210,75 @@ class Simulator:
             return v_point - (v_point @ n) * n
         return None
 
+    def sliding_velocities(self, contacts: Sequence[str]) -> np.ndarray:
+        """``sliding_velocity`` of several contact spheres at once, one row each (NaN: no contact).
+
+        The metrics observers call this every tick: one pass over MuJoCo's contacts and Python
+        floats for the 3-vectors (the per-sphere NumPy form cost ~60 µs a tick for four feet).
+        """
+        d, m = self.data, self.model
+        out = np.full((len(contacts), 3), np.nan)
+        if d.ncon == 0:
+            return out
+        con = d.contact
+        first: dict[int, int] = {}
+        for i, (g1, g2) in enumerate(con.geom.tolist()):
+            first.setdefault(g1, i)
+            first.setdefault(g2, i)
+        pos, normal = con.pos.tolist(), con.frame[:, 0:3].tolist()
+        vel = self._vel6
+        for k, name in enumerate(contacts):
+            i = first.get(self.contact_geoms[name])
+            if i is None:
+                continue
+            sid = self.contact_sites[name]
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, sid, vel, 0)
+            w0, w1, w2, v0, v1, v2 = vel.tolist()
+            (p0, p1, p2), (n0, n1, n2) = pos[i], normal[i]
+            s0, s1, s2 = d.site_xpos[sid].tolist()
+            r0, r1, r2 = p0 - s0, p1 - s1, p2 - s2
+            v0, v1, v2 = v0 + (w1 * r2 - w2 * r1), v1 + (w2 * r0 - w0 * r2), v2 + (w0 * r1 - w1 * r0)
+            dot = v0 * n0 + v1 * n1 + v2 * n2
+            out[k] = (v0 - dot * n0, v1 - dot * n1, v2 - dot * n2)
+        return out
+
+    # ---------------------------------------------------------------- evaluation sensors
+    def truth_contacts(self) -> np.ndarray:
+        """The evaluation sensors now, one flat row (``decode_truth_contacts`` unpacks a series).
+
+        Per contact point: its sphere centre (world) and MuJoCo's contact sensor on its sphere
+        (found, normal, first tangent, relative linear velocity in the contact frame), computed
+        by MuJoCo in the step (at the last physics step's start, as ``site_xpos``) instead of in
+        Python each tick.
+        """
+        return self.data.sensordata[self._truth_adr : self._truth_adr + self._truth_dim].copy()
+
+    def truth_view(self) -> np.ndarray:
+        """``truth_contacts`` without the copy: a view of MuJoCo's sensor data, valid until the next step."""
+        return self.data.sensordata[self._truth_adr : self._truth_adr + self._truth_dim]
+
+    def decode_truth_contacts(
+        self, rows: np.ndarray, contacts: Sequence[str]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(sphere centres (N, k, 3), sliding velocities (N, k, 3), NaN where not touching).
+
+        The sliding velocity is the tangential velocity of the sphere's material point at its
+        (first) contact relative to what it touches: the contact sensor's velocity of the other
+        side relative to the sphere, negated, in the sensor's frame (normal n, tangents t1 and
+        t2 = n × t1). Against the static ground it is ``sliding_velocity``'s.
+        """
+        rows = np.asarray(rows, dtype=float).reshape(len(rows), len(self._truth_names), _TRUTH_SIZE)
+        idx = [self._truth_names.index(c) for c in contacts]
+        block = rows[:, idx]
+        centre = block[..., 0:3]
+        found = block[..., 3] > 0
+        n, t1, lin = block[..., 4:7], block[..., 7:10], block[..., 10:13]
+        n0, n1, n2, u0, u1, u2 = n[..., 0], n[..., 1], n[..., 2], t1[..., 0], t1[..., 1], t1[..., 2]
+        t2 = np.stack((n1 * u2 - n2 * u1, n2 * u0 - n0 * u2, n0 * u1 - n1 * u0), axis=-1)  # n × t1
+        slide = -(lin[..., 1:2] * t1 + lin[..., 2:3] * t2)
+        slide[~found] = np.nan
+        return centre.copy(), slide
+
     def in_contact(self, contact: str) -> bool:
         """Whether the contact sphere touches anything."""
         gid = self.contact_geoms[contact]
@@ -208,6 +296,45 @@ class Simulator:
                 if self.model.geom_bodyid[g] != 0 and g not in allowed_ids:
                     out.append(self.model.geom(g).name or f"geom{g}")
         return out
+
+
+# the evaluation sensors of each contact point: its sphere centre (framepos, 3) and the contact
+# sensor on its sphere (found 1, normal 3, first tangent 3, relative linear velocity 3)
+_TRUTH_SIZE = 13
+_CONTACT_DATA = sum(
+    1 << int(f)
+    for f in (
+        mujoco.mjtConDataField.mjCONDATA_FOUND,
+        mujoco.mjtConDataField.mjCONDATA_NORMAL,
+        mujoco.mjtConDataField.mjCONDATA_TANGENT,
+        mujoco.mjtConDataField.mjCONDATA_LINVEL,
+    )
+)
+
+
+def _add_truth_sensors(spec: mujoco.MjSpec, robot: RobotDescription) -> list[str]:
+    """The evaluation port's sensors (metrics, never the robot program), after every other sensor."""
+    names = []
+    for c in robot.contact_points:
+        spec.add_sensor(
+            name=f"truth_centre_{c.name}",
+            type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            objname=f"site_{c.name}",
+        )
+        sensor = spec.add_sensor(
+            name=f"truth_contact_{c.name}",
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=f"contact_{c.name}",
+        )
+        sensor.intprm[0], sensor.intprm[1], sensor.intprm[2] = (
+            _CONTACT_DATA,
+            0,
+            1,
+        )  # fields, no reduction, 1 slot
+        names.append(c.name)
+    return names
 
 
 def scene_geometry(sim) -> list[dict]:
