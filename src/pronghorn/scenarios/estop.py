@@ -110,6 +110,8 @@ class EStop(Walk):
         p = ctx.params
         sim = ctx.sim
         self._button_q = sim.model.jnt_qposadr[sim.model.joint("estop_button").id]
+        lf = [sim.model.jnt_qposadr[sim.model.joint(f"LF_{j}").id] for j in ("HAA", "HFE", "KFE")]
+        self._button_lf_qpos = np.array([self._button_q, *lf])
         self.mode = ManipulationMode(
             ctx.robot,
             ctx.ctrl,
@@ -143,7 +145,6 @@ class EStop(Walk):
         self._stopped = False
         self.refusal = ""
         self._waypoints = None
-        self._last_tau = None
 
     # ---------------------------------------------------------------- operator
     def _plan_operator(self, ctx: Context, t: float, q: np.ndarray) -> None:
@@ -258,20 +259,42 @@ class EStop(Walk):
 
     def observe(self, ctx: Context, t) -> None:
         super().observe(ctx, t)
-        sim = ctx.sim
-        ctx.record("state", self.mode.state if self._manipulating else "walk")
-        ctx.record("button", float(sim.data.qpos[self._button_q]))
-        ctx.record("f_sim", sim.contact_force(FOOT))
-        ctx.record("f_est", self.mode.force_estimate())
-        ctx.record("f_dev", self.device.forces[-1][1] if self.device.forces else np.zeros(3))
-        q_sim = sim.state()[0]
-        ctx.record("lf_joints", q_sim[7 + self._kfe - 2 : 8 + self._kfe].copy())  # HAA, HFE, KFE
-        tau = np.array(ctx.ctrl.tau)
-        ctx.record("tau_step", 0.0 if self._last_tau is None else float(np.abs(tau - self._last_tau).max()))
-        self._last_tau = tau
-        err = np.asarray(ctx.ctrl.task_error(self.mode.task))[:3] if self.mode.lifted else np.zeros(3)
-        ctx.record("foot_err", float(np.linalg.norm(err)))
-        ctx.record("engaged_t", self.link.t_engaged if self.link.t_engaged is not None else np.nan)
+        # raw per tick, in one record (finish derives the series): the button's and the LF leg's
+        # true joints, and what only the robot side knows this tick (the mode, its force
+        # estimate, the device's force, the foot task's error, the engagement time)
+        mode, link = self.mode, self.link
+        ctx.record(
+            "estop_raw",
+            (
+                mode.state if self._manipulating else "walk",
+                ctx.sim.data.qpos[self._button_lf_qpos],  # button, LF HAA HFE KFE
+                mode.force_estimate(),
+                self.device.forces[-1][1] if self.device.forces else _ZERO3,
+                ctx.ctrl.task_error(mode.task) if mode.lifted else None,
+                link.t_engaged if link.t_engaged is not None else np.nan,
+            ),
+        )
+
+    def finish(self, ctx: Context) -> None:
+        super().finish(ctx)
+        log = ctx.log
+        raw = log.get("estop_raw", [])
+        if not raw:
+            return
+        state, q, f_est, f_dev, errs, engaged = zip(*raw, strict=True)
+        q = np.array(q)
+        log["state"], log["button"], log["lf_joints"] = np.array(state), q[:, 0], q[:, 1:4]
+        log["f_est"], log["f_dev"], log["engaged_t"] = np.array(f_est), np.array(f_dev), np.array(engaged)
+        log["f_sim"] = ctx.sim.decode_truth_forces(log["truth_rows"], [FOOT])[:, 0]
+        tau = ctx.series("tau")  # the controller's torque of each tick (the runner's series)
+        steps = np.zeros(len(tau))
+        steps[1:] = np.abs(np.diff(tau, axis=0)).max(axis=1)
+        log["tau_step"] = steps
+        foot_err = np.zeros(len(errs))
+        lifted = [i for i, e in enumerate(errs) if e is not None]
+        if lifted:
+            foot_err[lifted] = np.linalg.norm(np.array([errs[i] for i in lifted])[:, 0:3], axis=1)
+        log["foot_err"] = foot_err
 
     def evaluate(self, ctx: Context):
         p = ctx.params
@@ -457,3 +480,6 @@ def _leg_ik(fk, target: np.ndarray, j0: np.ndarray, iters: int = 50) -> np.ndarr
     if np.linalg.norm(target - fk(j)) > 1e-3:
         raise RuntimeError(f"leg IK did not converge ({np.linalg.norm(target - fk(j)):.4f} m off)")
     return j
+
+
+_ZERO3 = np.zeros(3)  # the device force before its first sample (never written to)

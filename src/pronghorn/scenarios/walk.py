@@ -208,6 +208,7 @@ class Walk(EstimatedScenario):
         raw = np.concatenate(rows).reshape(len(rows), -1)
         n_truth = raw.shape[1] - 13
         qpos, truth = raw[:, 0:7], raw[:, 10 : 10 + n_truth]
+        log["truth_rows"] = truth  # the evaluation sensors (Simulator.decode_truth_*)
         flags = np.fromiter(chain.from_iterable(log["flags"]), float, count=8 * len(raw)).reshape(-1, 8)
         R = wxyz_matrices(qpos[:, 3:7])  # MuJoCo's (w x y z)
         log["time"], log["moving"], log["turning"] = flags[:, 0], flags[:, 1] > 0, flags[:, 2] > 0

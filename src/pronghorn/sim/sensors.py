@@ -6,6 +6,7 @@ infer them from the IMU and the joint encoders, as on the real robot.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -62,20 +63,34 @@ class SensorSuite:
         self.noise = noise or SensorNoise()
         self.rng = np.random.default_rng(seed)
         n = self.noise
-        self.acc_bias = n.acc_bias * self.rng.choice([-1.0, 1.0], size=3)
-        self.gyro_bias = n.gyro_bias * self.rng.choice([-1.0, 1.0], size=3)
+        acc_bias = n.acc_bias * self.rng.choice([-1.0, 1.0], size=3)
+        gyro_bias = n.gyro_bias * self.rng.choice([-1.0, 1.0], size=3)
+        self._bias = np.concatenate([acc_bias, gyro_bias])  # accelerometer, gyroscope
+        self._bias_walk = np.repeat([n.acc_bias_walk, n.gyro_bias_walk], 3)
         m = sim.model
         self._acc_adr = m.sensor_adr[m.sensor("imu_acc").id]
         self._gyro_adr = m.sensor_adr[m.sensor("imu_gyro").id]
         self._last_t: float | None = None
         self._scale: np.ndarray | None = None
 
+    @property
+    def acc_bias(self) -> np.ndarray:
+        """The accelerometer's bias now [m/s²]."""
+        return self._bias[0:3].copy()
+
+    @property
+    def gyro_bias(self) -> np.ndarray:
+        """The gyroscope's bias now [rad/s]."""
+        return self._bias[3:6].copy()
+
     def read(self) -> SensorReading:
         """Sample every sensor at the simulator's current time.
 
         One draw of all the noise per sample (the same stream as drawing it sensor by sensor: the
         bias walks, the IMU, then joint positions, velocities and torques; checked bitwise equal
-        over 200 samples): 16 µs against 29 µs for one draw per sensor (measured, this machine).
+        over 200 samples), and one vector for every reading: the clean values, plus the biases,
+        plus the noise, in that order (the per-sensor form's values bit for bit, in 8 array
+        operations instead of 20).
         """
         sim, n = self.sim, self.noise
         t = sim.time
@@ -96,16 +111,18 @@ class SensorSuite:
                 ]
             )
         w = self.rng.standard_normal(12 + 3 * nj)
-        root = np.sqrt(dt)
-        self.acc_bias = self.acc_bias + n.acc_bias_walk * root * w[0:3]
-        self.gyro_bias = self.gyro_bias + n.gyro_bias_walk * root * w[3:6]
-        w *= self._scale
+        self._bias = self._bias + (self._bias_walk * math.sqrt(dt)) * w[0:6]
         a, g = self._acc_adr, self._gyro_adr
+        out = np.concatenate(
+            (d.sensordata[a : a + 3], d.sensordata[g : g + 3], q_j, qd_j, sim.applied_torque())
+        )
+        out[0:6] += self._bias
+        out += (w * self._scale)[6:]
         return SensorReading(
             t=t,
-            acc=d.sensordata[a : a + 3] + self.acc_bias + w[6:9],
-            gyro=d.sensordata[g : g + 3] + self.gyro_bias + w[9:12],
-            q_j=q_j + w[12 : 12 + nj],
-            qd_j=qd_j + w[12 + nj : 12 + 2 * nj],
-            tau_j=sim.applied_torque() + w[12 + 2 * nj :],
+            acc=out[0:3],
+            gyro=out[3:6],
+            q_j=out[6 : 6 + nj],
+            qd_j=out[6 + nj : 6 + 2 * nj],
+            tau_j=out[6 + 2 * nj :],
         )

@@ -246,8 +246,9 @@ class Simulator:
     def truth_contacts(self) -> np.ndarray:
         """The evaluation sensors now, one flat row (``decode_truth_contacts`` unpacks a series).
 
-        Per contact point: its sphere centre (world) and MuJoCo's contact sensor on its sphere
-        (found, normal, first tangent, relative linear velocity in the contact frame), computed
+        Per contact point: its sphere centre (world), MuJoCo's contact sensor on its sphere
+        (found, normal, first tangent, relative linear velocity in the contact frame) and the net
+        force of its contacts, computed
         by MuJoCo in the step (at the last physics step's start, as ``site_xpos``) instead of in
         Python each tick.
         """
@@ -279,6 +280,15 @@ class Simulator:
         slide[~found] = np.nan
         return centre.copy(), slide
 
+    def decode_truth_forces(self, rows: np.ndarray, contacts: Sequence[str]) -> np.ndarray:
+        """The total force (world axes) the environment applies on each sphere, (N, k, 3) [N].
+
+        ``contact_force``'s, from the net-force contact sensor (which reports the sphere's force on
+        the other side: negated here).
+        """
+        rows = np.asarray(rows, dtype=float).reshape(len(rows), len(self._truth_names), _TRUTH_SIZE)
+        return -rows[:, [self._truth_names.index(c) for c in contacts], 13:16]
+
     def in_contact(self, contact: str) -> bool:
         """Whether the contact sphere touches anything."""
         gid = self.contact_geoms[contact]
@@ -298,9 +308,11 @@ class Simulator:
         return out
 
 
-# the evaluation sensors of each contact point: its sphere centre (framepos, 3) and the contact
-# sensor on its sphere (found 1, normal 3, first tangent 3, relative linear velocity 3)
-_TRUTH_SIZE = 13
+# the evaluation sensors of each contact point: its sphere centre (framepos, 3), the contact
+# sensor on its sphere's first contact (found 1, normal 3, first tangent 3, relative linear
+# velocity 3) and the net force of all its contacts (3, world axes)
+_TRUTH_SIZE = 16
+_NO_REDUCTION, _NET_FORCE = 0, 3  # the contact sensor's reductions (MuJoCo's XML: reduce)
 _CONTACT_DATA = sum(
     1 << int(f)
     for f in (
@@ -328,11 +340,18 @@ def _add_truth_sensors(spec: mujoco.MjSpec, robot: RobotDescription) -> list[str
             objtype=mujoco.mjtObj.mjOBJ_GEOM,
             objname=f"contact_{c.name}",
         )
-        sensor.intprm[0], sensor.intprm[1], sensor.intprm[2] = (
-            _CONTACT_DATA,
-            0,
+        sensor.intprm[0], sensor.intprm[1], sensor.intprm[2] = _CONTACT_DATA, _NO_REDUCTION, 1  # 1 slot
+        net = spec.add_sensor(
+            name=f"truth_force_{c.name}",
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=f"contact_{c.name}",
+        )
+        net.intprm[0], net.intprm[1], net.intprm[2] = (
+            1 << int(mujoco.mjtConDataField.mjCONDATA_FORCE),
+            _NET_FORCE,
             1,
-        )  # fields, no reduction, 1 slot
+        )
         names.append(c.name)
     return names
 
