@@ -1,7 +1,7 @@
 """The evaluation port's MuJoCo sensors give what the per-contact Python computation gives.
 
-``Simulator.decode_truth_contacts`` (MuJoCo's contact and frame sensors, read once a tick) against
-``sliding_velocity`` and ``site_position`` (mj_objectVelocity and the contact list, per foot), at
+``Simulator.decode_truth_contacts`` and ``decode_truth_forces`` (MuJoCo's contact and frame sensors,
+read once a tick) against ``sliding_velocity``, ``site_position`` and ``contact_force`` (mj_objectVelocity and the contact list, per foot), at
 many states of a trot, with feet in the air and on the ground.
 """
 
@@ -20,9 +20,12 @@ def test_contact_sensors_match_the_per_foot_computation(monkeypatch):
     def check(self, ctx, t):  # after each tick's physics step, on the trot's own states
         observe(self, ctx, t)
         sim = ctx.sim
-        centres, slide = sim.decode_truth_contacts(sim.truth_contacts()[None, :], LEGS)
+        rows = sim.truth_contacts()[None, :]
+        centres, slide = sim.decode_truth_contacts(rows, LEGS)
+        forces = sim.decode_truth_forces(rows, LEGS)
         for k, leg in enumerate(LEGS):
             np.testing.assert_array_equal(centres[0, k], sim.site_position(leg))
+            np.testing.assert_allclose(forces[0, k], sim.contact_force(leg), atol=1e-9)
             want = sim.sliding_velocity(leg)
             if want is None:
                 assert np.isnan(slide[0, k]).all()
