@@ -1,8 +1,9 @@
 """The evaluation port's MuJoCo sensors give what the per-contact Python computation gives.
 
-``Simulator.decode_truth_contacts`` and ``decode_truth_forces`` (MuJoCo's contact and frame sensors,
-read once a tick) against ``sliding_velocity``, ``site_position`` and ``contact_force`` (mj_objectVelocity and the contact list, per foot), at
-many states of a trot, with feet in the air and on the ground.
+``Simulator.decode_truth_contacts`` and ``decode_truth_forces`` (MuJoCo's contact and frame
+sensors, read once a tick) against ``sliding_velocity``, ``site_position`` and ``contact_force``
+(mj_objectVelocity and the contact list, per foot), at many states of a trot, with feet in the
+air and on the ground.
 """
 
 import numpy as np
