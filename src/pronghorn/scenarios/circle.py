@@ -16,10 +16,11 @@ from pronghorn.scenarios.common import (
     add_task,
     foot_gains,
     frame_pose,
-    rot_error,
+    rotation_errors,
     rpy,
     set_base_ref,
     set_ref,
+    stack_rows,
     standing_state,
     xyz,
 )
@@ -78,6 +79,12 @@ class Circle(Scenario):
         # the MuJoCo site frame differs from the controller's by a constant rotation
         ctx.sim.set_state(self.q0)
         self.C_site = self.R_foot0.T @ ctx.sim.site_rotation(FOOT)
+        # what observe appends to, and views of MuJoCo's buffers (they stay where they are)
+        d, site = ctx.sim.data, ctx.sim.contact_sites
+        views = (d.qpos[0:3], d.site_xpos[site[FOOT]], d.site_xmat[site[FOOT]])
+        views += tuple(d.site_xpos[site[n]] for n in STANCE)
+        series = tuple(ctx.log.setdefault(k, []) for k in ("time", "circle_refs", "circle_raw"))
+        self._series = series + (views,)
 
     def base_reference(self, t):
         p = ctx_params = self._p
@@ -117,19 +124,30 @@ class Circle(Scenario):
         if self.lifted:
             fp, fv, fa = self.foot_reference(t)
             set_ref(ctx, "LF", fp, self.R_foot0, np.r_[fv, 0, 0, 0], np.r_[fa, 0, 0, 0])
-        self._ref = (pos, self.foot_reference(t)[0])
+        self._ref = (pos, self.foot_reference(t)[0], self.R_foot0)  # what observe records
 
     def observe(self, ctx: Context, t) -> None:
-        sim = ctx.sim
-        base_ref, foot_ref = self._ref
-        ctx.record("time", t)
-        ctx.record("base_pos", sim.data.qpos[0:3].copy())
-        ctx.record("base_ref", base_ref)
-        ctx.record("foot_pos", sim.site_position(FOOT))
-        ctx.record("foot_ref", foot_ref)
-        R_foot = sim.site_rotation(FOOT) @ self.C_site.T
-        ctx.record("foot_rot_err", rot_error(R_foot, self.R_foot0))
-        ctx.record("stance_pos", np.array([sim.site_position(n) for n in STANCE]))
+        # raw snapshots only (``finish`` derives the series): the time, this tick's references
+        # (set by update) and one row of MuJoCo's buffers (base position, LF site pose, stance sites)
+        times, refs, rows, views = self._series
+        times.append(t)
+        refs.append(self._ref)
+        rows.append(np.concatenate(views))
+
+    def finish(self, ctx: Context) -> None:
+        """The series the metrics and plots read, from the raw rows (vectorized, once)."""
+        log = ctx.log
+        rows = log.get("circle_raw", [])
+        if not rows:
+            return
+        raw = stack_rows(rows, -1)
+        base_ref, foot_ref, R_foot0 = zip(*log["circle_refs"], strict=True)
+        log["time"] = np.array(log["time"])
+        log["base_pos"], log["base_ref"] = raw[:, 0:3], stack_rows(base_ref, 3)
+        log["foot_pos"], log["foot_ref"] = raw[:, 3:6], stack_rows(foot_ref, 3)
+        R_foot = raw[:, 6:15].reshape(-1, 3, 3) @ self.C_site.T
+        log["foot_rot_err"] = rotation_errors(R_foot, stack_rows(R_foot0, 3, 3))
+        log["stance_pos"] = raw[:, 15:24].reshape(-1, len(STANCE), 3)
 
     def evaluate(self, ctx: Context):
         p = ctx.params

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import numpy as np
 
 from pronghorn.control import CONTROLLER_DEFAULTS, standing_on_ground
+from pronghorn.geometry import rot_logs
 from pronghorn.model.mjcf import SimContactSettings
 from pronghorn.scenarios.base import Context, quat_xyzw, rot_log
 from pronghorn.sim.io import substeps
@@ -138,3 +140,71 @@ def hold_stand(ctx: Context, q0: np.ndarray) -> None:
     add_base_tasks(ctx)
     ctx.set_contacts([f.name for f in ctx.robot.feet])
     set_base_ref(ctx, q0[0:3], np.eye(3))
+
+
+def contacts_now(sim):
+    """What a metrics observer records each tick for ``off_limits_contacts`` (a callable).
+
+    ``ncon`` where every contact pairs one robot geom with the world (``off_limits_contacts``
+    then takes the spheres' contacts from the evaluation sensors), else a copy of the contacts'
+    geom pairs.
+    """
+    d = sim.data
+    if sim.contacts_pair_robot_with_world():
+        return partial(getattr, d, "ncon")  # no Python frame: a tick's every microsecond counts
+    return lambda: d.contact.geom.copy()
+
+
+def off_limits_contacts(sim, recorded: list, truth_rows: np.ndarray, allowed) -> np.ndarray:
+    """Per tick, ``len(sim.robot_touches_world_except(allowed))``, from what ``contacts_now`` recorded.
+
+    Either ncon less the allowed spheres' found counts (their contact sensors in ``truth_rows``,
+    the ticks' ``truth_contacts``), or the geom pairs counted (a few array operations over the
+    run instead of a Python loop over the contacts each tick).
+    """
+    if sim.contacts_pair_robot_with_world():
+        return np.asarray(recorded, dtype=np.int64) - sim.decode_truth_found(truth_rows, allowed).sum(axis=1)
+    off_limits = sim.model.geom_bodyid != 0  # robot geoms (both geoms of each contact count)
+    off_limits[[sim.contact_geoms[a] for a in allowed]] = False
+    return contacts_per_tick(recorded, lambda pairs: off_limits[pairs].sum(axis=1))
+
+
+def contacts_per_tick(pairs: list[np.ndarray], counted) -> np.ndarray:
+    """Per tick, the sum of ``counted`` (M × 2 geom pairs → M counts) over its recorded contacts.
+
+    ``pairs``: one (ncon, 2) copy of MuJoCo's ``contact.geom`` a tick.
+    """
+    sizes = np.fromiter(map(len, pairs), dtype=np.int64, count=len(pairs))
+    if not sizes.any():
+        return np.zeros(len(pairs), dtype=np.int64)
+    per_pair = counted(np.concatenate(pairs))
+    ticks = np.repeat(np.arange(len(pairs)), sizes)
+    return np.bincount(ticks, weights=per_pair, minlength=len(pairs)).astype(np.int64)
+
+
+def rotation_errors(R: np.ndarray, R_d: np.ndarray) -> np.ndarray:
+    """``rot_error`` of stacks (N × 3 × 3, R_d one or N rotations) → N × 3."""
+    return rot_logs(R @ np.swapaxes(R_d, -1, -2))
+
+
+def pyramid_violations(lam: np.ndarray, mu: float) -> np.ndarray:
+    """``pyramid_violation`` of each tick's λ* (N × k × 3) → N [N]."""
+    if lam.size == 0:
+        return np.zeros(len(lam))
+    ms = mu / np.sqrt(2.0)
+    fx, fy, fz = lam[..., 0], lam[..., 1], lam[..., 2]
+    viol = np.concatenate([-fz, np.abs(fx) - ms * fz, np.abs(fy) - ms * fz], axis=1)
+    return np.maximum(0.0, viol.max(axis=1))
+
+
+def stack_rows(rows: list, *shape: int) -> np.ndarray:
+    """Equal-size arrays recorded one a tick as one array (len(rows), *shape): one concatenate."""
+    return np.concatenate(rows).reshape(len(rows), *shape)
+
+
+def torque_steps(tau: np.ndarray) -> np.ndarray:
+    """Each tick's largest joint-torque change from the tick before (0 at the first) [N m]."""
+    steps = np.zeros(len(tau))
+    if len(tau) > 1:
+        steps[1:] = np.abs(np.diff(tau, axis=0)).max(axis=1)
+    return steps

@@ -18,15 +18,19 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from pronghorn.geometry import wxyz_matrices
 from pronghorn.scenarios.base import Context, Scenario, rot_exp
 from pronghorn.scenarios.common import (
     add_task,
     base_gains,
+    contacts_now,
     foot_gains,
-    pyramid_violation,
-    rot_error,
+    off_limits_contacts,
+    pyramid_violations,
+    rotation_errors,
     rpy,
     set_ref,
+    stack_rows,
 )
 from pronghorn.scenarios.plotting import plot_series
 
@@ -206,8 +210,12 @@ class _ProneBase(Scenario):
         for f in FORE:
             set_ref(ctx, f"{f}_knee", np.array(ctx.kin.frame_pose(f"{f}_SHANK")[0]), np.eye(3))
         self.contact0 = {n: ctx.sim.site_position(n) for n in self.prongs + REAR}
+        # what observe appends to, and views of MuJoCo's buffers (they stay where they are)
+        views = (ctx.sim.data.qpos[3:7], ctx.sim.truth_view())
+        series = tuple(ctx.log.setdefault(k, []) for k in ("prone_raw", "prone_ticks"))
+        self._series = series + (views, contacts_now(ctx.sim), ctx.ctrl)
         self.rank_samples: list[int] = []
-        self.violations: list[float] = []
+        self.violations = np.zeros(0)  # each tick's pyramid violation (finish)
 
     def update(self, ctx: Context, t, q, v) -> None:
         self._prone_refs(ctx, t)
@@ -261,16 +269,46 @@ class _ProneBase(Scenario):
 
     # -- measurements
     def observe(self, ctx: Context, t) -> None:
-        sim = ctx.sim
-        t_rot, t_end = self._times(ctx.params)
-        ctx.record("time", t)
-        ctx.record("rot_err", rot_error(sim.base_rotation(), self._R_d))
-        ctx.record("rot_exc", rot_error(sim.base_rotation(), self.R_ref))
-        ctx.record("fore_err", np.array([sim.site_position(f) - self.foot_reference(t, f)[0] for f in FORE]))
-        ctx.record("slip", np.array([sim.site_position(n) - self.contact0[n] for n in self.prongs + REAR]))
-        ctx.record("others", len(sim.robot_touches_world_except(set(self.prongs + REAR))))
-        ctx.record("lambda_z", ctx.ctrl.contact_forces.reshape(-1, 3)[:, 2].copy())
-        self.violations.append(pyramid_violation(ctx.ctrl.contact_forces, ctx.ctrl.mu))
+        # raw snapshots only (``finish`` derives the series): one row of the base quaternion, the
+        # evaluation sensors (views of MuJoCo's buffers) and the controller's λ*; the time, this
+        # tick's reference and the contacts (ncon: the count of other robot geoms on the ground).
+        # λ* alone costs ~8 µs here (its conversion to NumPy, with cold caches after the step)
+        rows, ticks, views, contacts, ctrl = self._series
+        rows.append(np.concatenate(views + (ctrl.contact_forces,)))
+        ticks.append((t, self._R_d, contacts()))
+
+    def finish(self, ctx: Context) -> None:
+        """The series the metrics and plots read, from the raw snapshots (vectorized, once)."""
+        log, sim = ctx.log, ctx.sim
+        rows = log.get("prone_raw", [])
+        if not rows:
+            return
+        raw, n = stack_rows(rows, -1), 4 + sim.truth_view().size  # quaternion, sensors | λ*
+        t, R_d, contacts = zip(*log["prone_ticks"], strict=True)
+        t, truth, touching = np.array(t), raw[:, 4:n], self.prongs + REAR
+        R = wxyz_matrices(raw[:, 0:4])
+        log["time"], log["rot_exc"] = t, rotation_errors(R, self.R_ref)
+        log["rot_err"] = rotation_errors(R, stack_rows(R_d, 3, 3))
+        centres = sim.decode_truth_centres(truth, FORE + touching)
+        ref = np.stack([self._fore_references(ctx.params, t, f) for f in FORE], axis=1)
+        log["fore_err"] = centres[:, 0 : len(FORE)] - ref
+        log["slip"] = centres[:, len(FORE) :] - np.array([self.contact0[c] for c in touching])
+        log["others"] = off_limits_contacts(sim, list(contacts), truth, touching)
+        lam = raw[:, n:].reshape(len(raw), -1, 3)
+        log["lambda_z"] = lam[:, :, 2]
+        self.violations = pyramid_violations(lam, ctx.ctrl.mu)
+
+    def _fore_references(self, p, t: np.ndarray, f: str) -> np.ndarray:
+        """``foot_reference(t, f)``'s position at each of the times t (N × 3)."""
+        g = self.group
+        pos = np.tile(self.fore0[f], (len(t), 1))
+        t_rot, t_end = self._times(p)
+        a = p[f"{g}.feet_motion"]
+        on = (t_rot <= t) & (t <= t_end)
+        if a > 0 and on.any():
+            ph = 2 * np.pi / p[f"{g}.period"] * (t[on] - t_rot)
+            pos[on] += a * np.stack([np.sin(ph), np.zeros_like(ph), 1 - np.cos(ph)], axis=1)
+        return pos
 
     def evaluate(self, ctx: Context):
         p = ctx.params
@@ -292,7 +330,7 @@ class _ProneBase(Scenario):
             "fore_feet_pos_err_max_m": float(fore.max()),
             "prong_slip_max_m": float(slip[:, : len(self.prongs)].max()),
             "rear_feet_slip_max_m": float(slip[:, len(self.prongs) :].max()),
-            "pyramid_violation_max_n": float(max(self.violations)),
+            "pyramid_violation_max_n": float(np.max(self.violations)),
             "other_body_contacts": int(ctx.series("others").sum()),
             "completed": bool(t[-1] >= t_end),
         }

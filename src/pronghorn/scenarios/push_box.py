@@ -20,7 +20,7 @@ import numpy as np
 
 from pronghorn.planning.prone import LEGS, PRONGS, ProneMode, ProneParams, ProneRefused, PushStroke
 from pronghorn.scenarios.base import Context
-from pronghorn.scenarios.common import hold_stand, standing_state
+from pronghorn.scenarios.common import contacts_per_tick, hold_stand, stack_rows, standing_state, torque_steps
 from pronghorn.scenarios.terrain import pushable_box
 from pronghorn.scenarios.walk import EstimatedScenario
 from pronghorn.sim.world import flat_ground
@@ -81,8 +81,12 @@ class PushBox(EstimatedScenario):
         self._stroke = None
         self._asked_up = False
         self.refusal = ""
-        self._last_tau = None
         self._started = False
+        # what observe appends to, and views of MuJoCo's buffers (they stay where they are)
+        d, site = ctx.sim.data, ctx.sim.contact_sites
+        views = (d.qpos[self._box_q : self._box_q + 3],) + tuple(d.site_xpos[site[n]] for n in PRONGS)
+        series = tuple(ctx.log.setdefault(k, []) for k in ("push_box_raw", "push_box_ticks"))
+        self._series = series + (views, d)
 
     def estimator_contacts(self):
         return self.mode.estimator_contacts()
@@ -109,30 +113,42 @@ class PushBox(EstimatedScenario):
                 self._asked_up = True
 
     def observe(self, ctx: Context, t) -> None:
-        sim = ctx.sim
-        ctx.record("time", t)
-        ctx.record("state", self.mode.state)
-        ctx.record("box", sim.data.qpos[self._box_q : self._box_q + 3].copy())
-        ctx.record("prongs", np.array([sim.site_position(n) for n in PRONGS]))
-        ctx.record("prong_loaded", self.mode.state in ("prone", "reach_down"))
-        ctx.record("other_contacts", self._body_on_floor(sim))
-        tau = np.array(ctx.ctrl.tau)
-        ctx.record("tau_step", 0.0 if self._last_tau is None else float(np.abs(tau - self._last_tau).max()))
-        self._last_tau = tau
+        # raw snapshots only (``finish`` derives the series): one row of MuJoCo's buffers (the
+        # box's position, the prongs' sites), the contacts' geoms, the time and the mode's state
+        rows, ticks, views, data = self._series
+        rows.append(np.concatenate(views))
+        ticks.append((t, self.mode.state, data.contact.geom.copy()))
 
-    def _body_on_floor(self, sim) -> int:
-        """Robot geoms other than the feet and prongs touching the floor."""
-        m, d = sim.model, sim.data
-        allowed = {sim.contact_geoms[n] for n in (*LEGS, *PRONGS)}
+    def finish(self, ctx: Context) -> None:
+        """The series the metrics read, from the raw snapshots (vectorized, once)."""
+        log = ctx.log
+        rows = log.get("push_box_raw", [])
+        if not rows:
+            return
+        raw = stack_rows(rows, -1)
+        t, state, pairs = zip(*log["push_box_ticks"], strict=True)
+        log["time"], log["state"] = np.array(t), np.array(state)
+        log["box"], log["prongs"] = raw[:, 0:3], raw[:, 3:].reshape(len(raw), len(PRONGS), 3)
+        log["prong_loaded"] = np.isin(log["state"], ("prone", "reach_down"))
+        log["other_contacts"] = contacts_per_tick(list(pairs), self._body_on_floor(ctx.sim))
+        log["tau_step"] = torque_steps(ctx.series("tau"))  # the controller's torques (the runner's series)
+
+    def _body_on_floor(self, sim):
+        """Robot geoms other than the feet and prongs touching the floor, per contact.
+
+        A function of the recorded geom pairs (M × 2 → M flags), which ``contacts_per_tick`` counts.
+        """
+        m = sim.model
+        allowed = [sim.contact_geoms[n] for n in (*LEGS, *PRONGS)]
         floor = m.geom("floor").id
-        box_body = m.body("box").id
-        n = 0
-        for i in range(d.ncon):
-            c = d.contact[i]
-            other = c.geom2 if c.geom1 == floor else c.geom1 if c.geom2 == floor else None
-            if other is not None and other not in allowed and m.geom_bodyid[other] not in (0, box_body):
-                n += 1
-        return n
+        counted = ~np.isin(m.geom_bodyid, (0, m.body("box").id))
+        counted[allowed] = False
+
+        def on_floor(pairs: np.ndarray) -> np.ndarray:
+            g1, g2 = pairs[:, 0], pairs[:, 1]
+            return np.where(g1 == floor, counted[g2], (g2 == floor) & counted[g1])
+
+        return on_floor
 
     def evaluate(self, ctx: Context):
         box = ctx.series("box")

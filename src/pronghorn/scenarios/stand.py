@@ -4,8 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from pronghorn.geometry import wxyz_matrices
 from pronghorn.scenarios.base import Context, Scenario
-from pronghorn.scenarios.common import add_task, base_gains, rot_error, set_ref, standing_state
+from pronghorn.scenarios.common import (
+    add_task,
+    base_gains,
+    rotation_errors,
+    set_ref,
+    stack_rows,
+    standing_state,
+)
 from pronghorn.scenarios.plotting import plot_series
 
 
@@ -31,6 +39,12 @@ class Stand(Scenario):
         add_task(ctx, "base", "base", [True] * 6, 1, base_gains(ctx))
         ctx.set_contacts([f.name for f in ctx.robot.feet])
         set_ref(ctx, "base", self.p_ref, self.R_ref)
+        # what observe appends to, and a view of MuJoCo's qpos (its buffer stays where it is)
+        self._series = (
+            ctx.log.setdefault("time", []),
+            ctx.log.setdefault("base_qpos", []),
+            ctx.sim.data.qpos[0:7],
+        )
 
     def update(self, ctx: Context, t, q, v) -> None:
         p = ctx.params
@@ -38,10 +52,20 @@ class Stand(Scenario):
         ctx.sim.push_base(np.array([0.0, p["stand.push_n"], 0.0]) if t0 <= t < t1 else np.zeros(3))
 
     def observe(self, ctx: Context, t) -> None:
-        d = ctx.sim.data
-        ctx.record("time", t)
-        ctx.record("base_pos", d.qpos[0:3].copy())
-        ctx.record("base_rot_err", rot_error(ctx.sim.base_rotation(), self.R_ref))
+        # raw snapshots only (``finish`` derives the series): the time and the true base pose
+        times, poses, pose = self._series
+        times.append(t)
+        poses.append(pose.copy())
+
+    def finish(self, ctx: Context) -> None:
+        """The series the metrics and plots read, from the raw poses (vectorized, once)."""
+        log = ctx.log
+        poses = log.get("base_qpos", [])
+        if not poses:
+            return
+        qpos = stack_rows(poses, 7)
+        log["time"], log["base_pos"] = np.array(log["time"]), qpos[:, 0:3]
+        log["base_rot_err"] = rotation_errors(wxyz_matrices(qpos[:, 3:7]), self.R_ref)
 
     def evaluate(self, ctx: Context):
         p = ctx.params

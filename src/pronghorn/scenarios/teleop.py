@@ -20,12 +20,20 @@ from pronghorn.haptics import MappingParams, ScriptedDevice
 from pronghorn.modes.teleop import TeleopLink
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
 from pronghorn.scenarios.base import Context
-from pronghorn.scenarios.common import hold_stand, standing_state
+from pronghorn.scenarios.common import (
+    contacts_now,
+    hold_stand,
+    off_limits_contacts,
+    stack_rows,
+    standing_state,
+    torque_steps,
+)
 from pronghorn.scenarios.terrain import _box
 from pronghorn.scenarios.walk import EstimatedScenario
 from pronghorn.sim.world import flat_ground
 
 FOOT = "LF"
+_ZERO3 = np.zeros(3)  # no force sent to the device yet (read only)
 
 
 class Haptic(EstimatedScenario):
@@ -92,8 +100,10 @@ class Haptic(EstimatedScenario):
                 force_scale=float(p["haptic.force_scale"]), max_offset_m=float(p["haptic.max_offset"])
             ),
         )
-        self._last_tau = None
         self._stopped = False
+        # what observe appends to, and a view of MuJoCo's evaluation sensors (it stays where it is)
+        series = tuple(ctx.log.setdefault(k, []) for k in ("haptic_raw", "haptic_ticks"))
+        self._series = series + (ctx.sim.truth_view(), contacts_now(ctx.sim))
         self.refusal = ""
 
     def _script(self, t: float):
@@ -138,25 +148,33 @@ class Haptic(EstimatedScenario):
                 self.link.release()
 
     def observe(self, ctx: Context, t) -> None:
-        sim = ctx.sim
-        ctx.record("time", t)
-        ctx.record("state", self.mode.state)
-        ctx.record("f_sim", sim.contact_force(FOOT))
-        ctx.record("f_est", self.mode.force_estimate())
-        ctx.record("f_dev", self.device.forces[-1][1] if self.device.forces else np.zeros(3))
-        ctx.record("foot", sim.site_position(FOOT))
-        tau = ctx.ctrl.tau
-        ctx.record("tau_step", 0.0 if self._last_tau is None else float(np.abs(tau - self._last_tau).max()))
-        self._last_tau = np.array(tau)
-        ctx.record("holding", self._holding(t))
-        ctx.record("other_contacts", len(sim.robot_touches_world_except(set(LEGS))))
+        # raw snapshots only (``finish`` derives the series): the evaluation sensors (the foot's
+        # centre and contact force, the feet's contact counts), and what only the robot side knows
+        # this tick (the mode, its force estimate, the device's force, the engagement time)
+        rows, ticks, truth, contacts = self._series
+        mode, forces = self.mode, self.device.forces
+        rows.append(truth.copy())
+        f_dev = forces[-1][1] if forces else _ZERO3
+        ticks.append((t, mode.state, mode.force_estimate(), f_dev, self.link.t_engaged, contacts()))
 
-    def _holding(self, t) -> bool:
-        if self.link.t_engaged is None:
-            return False
-        p = self._p
-        s = t - self.link.t_engaged - 0.2 - p["haptic.approach_s"]
-        return 0.5 <= s <= p["haptic.hold_s"]
+    def finish(self, ctx: Context) -> None:
+        """The series the metrics and plots read, from the raw snapshots (vectorized, once)."""
+        log, sim = ctx.log, ctx.sim
+        rows = log.get("haptic_raw", [])
+        if not rows:
+            return
+        truth = stack_rows(rows, -1)
+        t, state, f_est, f_dev, engaged, contacts = zip(*log["haptic_ticks"], strict=True)
+        log["time"], log["state"] = np.array(t), np.array(state)
+        log["f_est"], log["f_dev"] = stack_rows(f_est, 3), stack_rows(f_dev, 3)
+        log["f_sim"] = sim.decode_truth_forces(truth, [FOOT])[:, 0]
+        log["foot"] = sim.decode_truth_centres(truth, [FOOT])[:, 0]
+        log["tau_step"] = torque_steps(ctx.series("tau"))  # the controller's torques (the runner's series)
+        engaged = np.array([np.nan if e is None else e for e in engaged])
+        p = ctx.params
+        s = log["time"] - engaged - 0.2 - p["haptic.approach_s"]  # from the hold's start
+        log["holding"] = (0.5 <= s) & (s <= p["haptic.hold_s"])  # the steady contact (never before engaging)
+        log["other_contacts"] = off_limits_contacts(sim, list(contacts), truth, LEGS)
 
     def evaluate(self, ctx: Context):
         f_sim, f_est = ctx.series("f_sim"), ctx.series("f_est")

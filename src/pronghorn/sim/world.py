@@ -289,6 +289,29 @@ class Simulator:
         rows = np.asarray(rows, dtype=float).reshape(len(rows), len(self._truth_names), _TRUTH_SIZE)
         return -rows[:, [self._truth_names.index(c) for c in contacts], 13:16]
 
+    def decode_truth_centres(self, rows: np.ndarray, contacts: Sequence[str]) -> np.ndarray:
+        """The spheres' centres (N, k, 3) alone (``decode_truth_contacts``'s first, ``site_position``'s)."""
+        rows = np.asarray(rows, dtype=float).reshape(len(rows), len(self._truth_names), _TRUTH_SIZE)
+        return rows[:, [self._truth_names.index(c) for c in contacts], 0:3]
+
+    def decode_truth_found(self, rows: np.ndarray, contacts: Sequence[str]) -> np.ndarray:
+        """How many contacts each sphere has, (N, k) (its contact sensor's found count)."""
+        rows = np.asarray(rows, dtype=float).reshape(len(rows), len(self._truth_names), _TRUTH_SIZE)
+        return rows[:, [self._truth_names.index(c) for c in contacts], 3].astype(np.int64)
+
+    def contacts_pair_robot_with_world(self) -> bool:
+        """Whether every contact MuJoCo can make pairs one robot geom with one world-body geom.
+
+        Robot geoms collide with the world only (``model.mjcf``); with no other body and no
+        explicit pairs, ``ncon`` less the spheres' found counts is the other robot geoms' contacts.
+        """
+        m = self.model
+        robot = m.body_rootid[m.geom_bodyid] == m.body_rootid[self.base_body]
+        if m.npair or not (robot | (m.geom_bodyid == 0)).all():
+            return False
+        contype, conaffinity = m.geom_contype[robot], m.geom_conaffinity[robot]
+        return not (contype[:, None] & conaffinity[None, :]).any()
+
     def in_contact(self, contact: str) -> bool:
         """Whether the contact sphere touches anything."""
         gid = self.contact_geoms[contact]
