@@ -7,8 +7,9 @@ tested in ``tests/comm``.
 import numpy as np
 import pytest
 
+from pronghorn import _core
 from pronghorn.comm.messages import decode_command, encode_command
-from pronghorn.robot.node import NodeConfig, RobotNode
+from pronghorn.robot.node import MAX_QP_FAILURES, NodeConfig, RobotNode
 from pronghorn.scenarios.base import quat_matrix
 from pronghorn.scenarios.worlds import plant_of, simulated_node
 
@@ -347,3 +348,37 @@ def test_a_mode_switch_mid_stride_makes_no_torque_jump_beyond_the_gaits_own(node
     run(node, 6.0, op, record=record)
     assert node.teleop.mode.state == "manipulate"
     assert max(steps) <= trotting, (max(steps), trotting)
+
+
+class _FailingQp:
+    """The node's controller, reporting a failed QP on the ticks ``failing`` says (the torque is its own)."""
+
+    def __init__(self, ctrl, failing) -> None:
+        self._ctrl, self.failing = ctrl, failing
+
+    def compute(self, q, v):
+        status = self._ctrl.compute(q, v)
+        return _core.Status.QP_FAILED if self.failing() else status
+
+    def __getattr__(self, name):
+        return getattr(self._ctrl, name)
+
+
+def test_a_run_of_failed_qps_is_a_category_1_stop_and_a_shorter_one_is_not(node):
+    """RELIABILITY.md: MAX_QP_FAILURES failed QPs in a row stop the robot; fewer are counted only."""
+    run(node, 0.5)
+    ticks = {"n": 0}
+
+    def failing() -> bool:  # 19 failures, one good tick, then failures until the stop
+        ticks["n"] += 1
+        return ticks["n"] != MAX_QP_FAILURES
+
+    node.loop.ctrl = _FailingQp(node.loop.ctrl, failing)
+    run(node, (MAX_QP_FAILURES - 1) / RATE)
+    assert node.qp_failures == MAX_QP_FAILURES - 1 and not node.safety.stopped
+    run(node, 1.0 / RATE)  # the good tick ends the run
+    run(node, (MAX_QP_FAILURES - 1) / RATE)
+    assert not node.safety.stopped
+    run(node, 1.0 / RATE)  # the 20th in a row
+    assert node.safety.stopped and node.safety.estop == "cat1"
+    assert any(f"{MAX_QP_FAILURES} failed QPs in a row" in e.what for e in node.safety.events)
