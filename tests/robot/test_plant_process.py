@@ -99,7 +99,12 @@ def test_the_robot_program_stands_on_a_plant_process_without_the_simulator(plant
 def test_a_paused_or_killed_plant_stops_the_robot(plant_factory, mode, fault):
     endpoint, plant = plant_factory(*([] if mode == "lockstep" else ["--free-running"]))
     r = _robot(endpoint, mode, fault, plant)
-    assert r["state"] == "ok" and r["stale"] == 0, r["before"]  # before the fault
+    # before the fault: standing, no stop. In lockstep no frame is ever stale; free-running, on
+    # the wall clock, a scheduler stall of this loaded 2-core machine can make one frame older
+    # than two periods, and it is counted (measured once in CI: 1 of 400): the promise is the
+    # stop after 3 in a row, checked below on the fault itself
+    assert r["state"] == "ok" and not r["before"], r["before"]
+    assert r["stale"] == 0 if mode == "lockstep" else r["stale"] < 3, r["stale"]
     events = r["events"]
     cat1 = next(t for what, t in events.items() if "3 stale sensor frames in a row" in what)
     cat0 = next(t for what, t in events.items() if "no fresh sensor frame" in what)
