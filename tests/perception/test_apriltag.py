@@ -129,3 +129,14 @@ def test_bad_configuration_is_refused():
         PinholeCamera(640, 480, 500.0, 500.0, 320.0, 240.0, R_BC=np.diag([1.0, 1.0, -1.0]))
     with pytest.raises(ValueError, match="tag36h11"):
         tag_image(587)
+
+
+def test_detectors_are_created_and_freed_without_corrupting_the_heap():
+    """The library's own ``Detector`` segfaults within 300 create/detect/free cycles here (its
+    tag families are freed before the detector that reads them); ours frees them in order."""
+    noise = np.random.default_rng(0).integers(0, 256, (CAM.height, CAM.width), dtype=np.uint8)
+    for _ in range(300):
+        detector = TagDetector(CAM, {3: SIZE})
+        detector.detect(noise)
+        del detector
+        [np.zeros(1000) for _ in range(50)]  # reuse the freed memory

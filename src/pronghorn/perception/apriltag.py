@@ -45,6 +45,29 @@ __all__ = ["PinholeCamera", "TagDetection", "TagDetector", "tag_image", "TAG_FAM
 TAG_FAMILY = cv2.aruco.DICT_APRILTAG_36h11
 
 
+class _Detector(Detector):
+    """``pupil_apriltags.Detector`` with its C resources freed in the right order.
+
+    Its ``__del__`` (1.0.4.post11) destroys the tag families before the detector, whose destroy
+    still reads them: a use after free that corrupts the heap now and then (a CI run aborted with
+    "malloc(): mismatching next->prev_size" after these tests; pupil-labs/apriltags#39 and the
+    unmerged fix #65). Here the detector goes first, then its families, as in AprilTag's own
+    examples.
+    """
+
+    def __del__(self) -> None:
+        ptr = getattr(self, "tag_detector_ptr", None)
+        if ptr is None:
+            return
+        self.tag_detector_ptr = None  # the base class's __del__ is not called; nothing is freed twice
+        self.libc.apriltag_detector_destroy.restype = None
+        self.libc.apriltag_detector_destroy(ptr)
+        for family, tf in self.tag_families.items():
+            destroy = getattr(self.libc, f"{family}_destroy")
+            destroy.restype = None
+            destroy(tf)
+
+
 def tag_image(tag_id: int, pixels_per_cell: int = 10, border_cells: int = 1) -> np.ndarray:
     """The printed tag (uint8, white quiet zone ``border_cells`` wide around the 8 × 8 black-framed code).
 
@@ -186,7 +209,7 @@ class TagDetector:
         self.max_range_m, self.max_cos = max_range_m, float(np.cos(np.radians(max_view_deg)))
         self.min_margin = min_margin
         self.max_normal_sigma = float(np.radians(max_normal_sigma_deg))
-        self._detector = Detector(
+        self._detector = _Detector(
             families="tag36h11", nthreads=1, quad_decimate=1.0, refine_edges=True, decode_sharpening=0.25
         )
         self._K, self._dist = camera.matrix, np.zeros(5)
