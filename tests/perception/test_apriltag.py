@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from pronghorn.perception.apriltag import PinholeCamera, TagDetector, tag_image
+from pronghorn.perception.apriltag import PinholeCamera, TagDetector, _Detector, tag_image
 
 SIZE = 0.16  # the tag's printed size [m]
 CAM = PinholeCamera.from_fovy(640, 480, 40.0)
@@ -131,12 +131,20 @@ def test_bad_configuration_is_refused():
         tag_image(587)
 
 
-def test_detectors_are_created_and_freed_without_corrupting_the_heap():
-    """The library's own ``Detector`` segfaults within 300 create/detect/free cycles here (its
-    tag families are freed before the detector that reads them); ours frees them in order."""
-    noise = np.random.default_rng(0).integers(0, 256, (CAM.height, CAM.width), dtype=np.uint8)
-    for _ in range(300):
-        detector = TagDetector(CAM, {3: SIZE})
-        detector.detect(noise)
-        del detector
-        [np.zeros(1000) for _ in range(50)]  # reuse the freed memory
+@pytest.mark.parametrize("kind", [_Detector])
+def test_the_detector_is_freed_before_its_tag_families(kind):
+    """pupil-apriltags' own ``Detector.__del__`` frees the tag families first, and the detector's
+    destroy then reads them (a use after free: a CI run aborted on heap corruption after these
+    tests); ours frees the detector first. (``Detector`` itself fails this test.)"""
+    detector = kind(families="tag36h11", nthreads=1)
+    real, calls = detector.libc, []
+
+    class Spy:
+        def __getattr__(self, name):
+            calls.append(name)
+            return getattr(real, name)
+
+    detector.libc = Spy()
+    detector.__del__()
+    assert calls.index("apriltag_detector_destroy") < calls.index("tag36h11_destroy"), calls
+    assert detector.tag_detector_ptr is None  # nothing is freed twice when it is collected
