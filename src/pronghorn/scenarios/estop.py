@@ -35,6 +35,7 @@ from pronghorn.haptics import MappingParams, ScriptedDevice
 from pronghorn.modes.teleop import TeleopLink
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
 from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
+from pronghorn.scenarios.common import torque_steps
 from pronghorn.scenarios.teleop import FOOT, axes_mask, force_errors, force_plots
 from pronghorn.scenarios.terrain import _box, estop_button
 from pronghorn.scenarios.walk import Walk
@@ -286,10 +287,7 @@ class EStop(Walk):
         log["state"], log["button"], log["lf_joints"] = np.array(state), q[:, 0], q[:, 1:4]
         log["f_est"], log["f_dev"], log["engaged_t"] = np.array(f_est), np.array(f_dev), np.array(engaged)
         log["f_sim"] = ctx.sim.decode_truth_forces(log["truth_rows"], [FOOT])[:, 0]
-        tau = ctx.series("tau")  # the controller's torque of each tick (the runner's series)
-        steps = np.zeros(len(tau))
-        steps[1:] = np.abs(np.diff(tau, axis=0)).max(axis=1)
-        log["tau_step"] = steps
+        log["tau_step"] = torque_steps(ctx.series("tau"))  # the controller's torques (the runner's series)
         foot_err = np.zeros(len(errs))
         lifted = [i for i, e in enumerate(errs) if e is not None]
         if lifted:

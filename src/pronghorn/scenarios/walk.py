@@ -13,13 +13,13 @@ from itertools import chain
 import numpy as np
 
 from pronghorn.estimation.state import EkfEstimator, MocapEstimator
-from pronghorn.geometry import rot_logs, wxyz_matrices
+from pronghorn.geometry import wxyz_matrices
 from pronghorn.planning.footstep import VelocityLimits
 from pronghorn.planning.gait import GAITS
 from pronghorn.planning.locomotion import LocomotionPlanner
 from pronghorn.planning.tuning import GAIT_TUNING
 from pronghorn.scenarios.base import Context, Scenario
-from pronghorn.scenarios.common import base_gains, standing_state
+from pronghorn.scenarios.common import base_gains, rotation_errors, stack_rows, standing_state
 
 LEGS = ("LF", "LH", "RF", "RH")
 
@@ -205,7 +205,7 @@ class Walk(EstimatedScenario):
         rows, est = log.get("raw", []), log.get("est_state", [])
         if not rows:
             return
-        raw = np.concatenate(rows).reshape(len(rows), -1)
+        raw = stack_rows(rows, -1)
         n_truth = raw.shape[1] - 13
         qpos, truth = raw[:, 0:7], raw[:, 10 : 10 + n_truth]
         log["truth_rows"] = truth  # the evaluation sensors (Simulator.decode_truth_*)
@@ -218,11 +218,11 @@ class Walk(EstimatedScenario):
         log["yaw"] = np.arctan2(R[:, 1, 0], R[:, 0, 0])
         log["tilt"] = np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0))
         qs, vs = zip(*est, strict=True)
-        q_est = np.concatenate(qs).reshape(len(est), -1)[:, 0:7]
+        q_est = stack_rows(qs, -1)[:, 0:7]
         R_est = wxyz_matrices(q_est[:, [6, 3, 4, 5]])  # Pinocchio's (x y z w)
         log["est_pos"] = q_est[:, 0:3]
-        log["est_vel_W"] = np.einsum("nij,nj->ni", R_est, np.concatenate(vs).reshape(len(est), -1)[:, 0:3])
-        log["est_rot_err"] = rot_logs(R_est @ R.transpose(0, 2, 1))  # rot_error, row by row
+        log["est_vel_W"] = np.einsum("nij,nj->ni", R_est, stack_rows(vs, -1)[:, 0:3])
+        log["est_rot_err"] = rotation_errors(R_est, R)
 
     def evaluate(self, ctx: Context):
         p = ctx.params

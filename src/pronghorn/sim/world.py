@@ -75,7 +75,6 @@ class Simulator:
         self.base_body = m.body("base").id
         self.contact_geoms = {c.name: m.geom(f"contact_{c.name}").id for c in robot.contact_points}
         self.contact_sites = {c.name: m.site(f"site_{c.name}").id for c in robot.contact_points}
-        self._vel6 = np.zeros(6)  # mj_objectVelocity's output, reused
         first = m.sensor(f"truth_centre_{self._truth_names[0]}").id
         self._truth_adr = int(m.sensor_adr[first])
         self._truth_dim = int(m.sensor_adr[m.nsensor - 1] + m.sensor_dim[m.nsensor - 1]) - self._truth_adr
@@ -210,47 +209,14 @@ class Simulator:
             return v_point - (v_point @ n) * n
         return None
 
-    def sliding_velocities(self, contacts: Sequence[str]) -> np.ndarray:
-        """``sliding_velocity`` of several contact spheres at once, one row each (NaN: no contact).
-
-        The metrics observers call this every tick: one pass over MuJoCo's contacts and Python
-        floats for the 3-vectors (the per-sphere NumPy form cost ~60 µs a tick for four feet).
-        """
-        d, m = self.data, self.model
-        out = np.full((len(contacts), 3), np.nan)
-        if d.ncon == 0:
-            return out
-        con = d.contact
-        first: dict[int, int] = {}
-        for i, (g1, g2) in enumerate(con.geom.tolist()):
-            first.setdefault(g1, i)
-            first.setdefault(g2, i)
-        pos, normal = con.pos.tolist(), con.frame[:, 0:3].tolist()
-        vel = self._vel6
-        for k, name in enumerate(contacts):
-            i = first.get(self.contact_geoms[name])
-            if i is None:
-                continue
-            sid = self.contact_sites[name]
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, sid, vel, 0)
-            w0, w1, w2, v0, v1, v2 = vel.tolist()
-            (p0, p1, p2), (n0, n1, n2) = pos[i], normal[i]
-            s0, s1, s2 = d.site_xpos[sid].tolist()
-            r0, r1, r2 = p0 - s0, p1 - s1, p2 - s2
-            v0, v1, v2 = v0 + (w1 * r2 - w2 * r1), v1 + (w2 * r0 - w0 * r2), v2 + (w0 * r1 - w1 * r0)
-            dot = v0 * n0 + v1 * n1 + v2 * n2
-            out[k] = (v0 - dot * n0, v1 - dot * n1, v2 - dot * n2)
-        return out
-
     # ---------------------------------------------------------------- evaluation sensors
     def truth_contacts(self) -> np.ndarray:
         """The evaluation sensors now, one flat row (``decode_truth_contacts`` unpacks a series).
 
         Per contact point: its sphere centre (world), MuJoCo's contact sensor on its sphere
         (found, normal, first tangent, relative linear velocity in the contact frame) and the net
-        force of its contacts, computed
-        by MuJoCo in the step (at the last physics step's start, as ``site_xpos``) instead of in
-        Python each tick.
+        force of its contacts, computed by MuJoCo in the step (at the last physics step's start,
+        as ``site_xpos``) instead of in Python each tick.
         """
         return self.data.sensordata[self._truth_adr : self._truth_adr + self._truth_dim].copy()
 
@@ -268,9 +234,7 @@ class Simulator:
         side relative to the sphere, negated, in the sensor's frame (normal n, tangents t1 and
         t2 = n × t1). Against the static ground it is ``sliding_velocity``'s.
         """
-        rows = np.asarray(rows, dtype=float).reshape(len(rows), len(self._truth_names), _TRUTH_SIZE)
-        idx = [self._truth_names.index(c) for c in contacts]
-        block = rows[:, idx]
+        block = self._truth_block(rows, contacts)
         centre = block[..., 0:3]
         found = block[..., 3] > 0
         n, t1, lin = block[..., 4:7], block[..., 7:10], block[..., 10:13]
@@ -286,18 +250,20 @@ class Simulator:
         ``contact_force``'s, from the net-force contact sensor (which reports the sphere's force on
         the other side: negated here).
         """
-        rows = np.asarray(rows, dtype=float).reshape(len(rows), len(self._truth_names), _TRUTH_SIZE)
-        return -rows[:, [self._truth_names.index(c) for c in contacts], 13:16]
+        return -self._truth_block(rows, contacts)[..., 13:16]
 
     def decode_truth_centres(self, rows: np.ndarray, contacts: Sequence[str]) -> np.ndarray:
         """The spheres' centres (N, k, 3) alone (``decode_truth_contacts``'s first, ``site_position``'s)."""
-        rows = np.asarray(rows, dtype=float).reshape(len(rows), len(self._truth_names), _TRUTH_SIZE)
-        return rows[:, [self._truth_names.index(c) for c in contacts], 0:3]
+        return self._truth_block(rows, contacts)[..., 0:3]
 
     def decode_truth_found(self, rows: np.ndarray, contacts: Sequence[str]) -> np.ndarray:
         """How many contacts each sphere has, (N, k) (its contact sensor's found count)."""
+        return self._truth_block(rows, contacts)[..., 3].astype(np.int64)
+
+    def _truth_block(self, rows: np.ndarray, contacts: Sequence[str]) -> np.ndarray:
+        """A series of ``truth_contacts`` rows as (N, k, ``_TRUTH_SIZE``), the named contacts' blocks."""
         rows = np.asarray(rows, dtype=float).reshape(len(rows), len(self._truth_names), _TRUTH_SIZE)
-        return rows[:, [self._truth_names.index(c) for c in contacts], 3].astype(np.int64)
+        return rows[:, [self._truth_names.index(c) for c in contacts]]
 
     def contacts_pair_robot_with_world(self) -> bool:
         """Whether every contact MuJoCo can make pairs one robot geom with one world-body geom.
