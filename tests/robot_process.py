@@ -6,6 +6,20 @@ import socket
 import subprocess
 import sys
 
+# the first lines of a child process that runs the robot program with the simulator and the
+# scenarios not importable (``python -c BLOCK_SIMULATOR + code``)
+BLOCK_SIMULATOR = """
+import importlib.abc, sys
+
+class Blocker(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name == "mujoco" or name.startswith(("mujoco.", "pronghorn.sim", "pronghorn.scenarios")):
+            raise ImportError(f"blocked: {name}")
+        return None
+
+sys.meta_path.insert(0, Blocker())
+"""
+
 
 def free_port() -> int:
     """A TCP port free on loopback now."""

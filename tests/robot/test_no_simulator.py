@@ -4,17 +4,10 @@ import subprocess
 import sys
 import textwrap
 
-CHILD = textwrap.dedent(
+from robot_process import BLOCK_SIMULATOR
+
+CHILD = BLOCK_SIMULATOR + textwrap.dedent(
     """
-    import importlib.abc, sys
-
-    class Blocker(importlib.abc.MetaPathFinder):
-        def find_spec(self, name, path=None, target=None):
-            if name == "mujoco" or name.startswith(("mujoco.", "pronghorn.sim", "pronghorn.scenarios")):
-                raise ImportError(f"blocked: {name}")
-            return None
-
-    sys.meta_path.insert(0, Blocker())
     import numpy as np
     from pronghorn.model import load_robot
     from pronghorn.robot.node import NodeConfig, RobotNode

@@ -16,19 +16,11 @@ import textwrap
 
 import pytest
 
-from robot_process import free_port, start_plant
+from robot_process import BLOCK_SIMULATOR, free_port, start_plant
 
-CHILD = textwrap.dedent(
+CHILD = BLOCK_SIMULATOR + textwrap.dedent(
     """
-    import importlib.abc, json, os, signal, sys, time
-
-    class Blocker(importlib.abc.MetaPathFinder):
-        def find_spec(self, name, path=None, target=None):
-            if name == "mujoco" or name.startswith(("mujoco.", "pronghorn.sim", "pronghorn.scenarios")):
-                raise ImportError(f"blocked: {name}")
-            return None
-
-    sys.meta_path.insert(0, Blocker())
+    import json, os, signal, time
     import numpy as np
     from pronghorn.robot.node import NodeConfig, RobotNode
     from pronghorn.robot.remote import connect_plant
