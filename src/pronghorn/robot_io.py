@@ -25,6 +25,8 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 __all__ = [
+    "CameraControl",
+    "CameraImage",
     "JointCommand",
     "RobotIO",
     "SensorFrame",
@@ -50,6 +52,18 @@ def _vec(value, n: int, name: str) -> np.ndarray:
     return a
 
 
+@dataclass(frozen=True)
+class CameraImage:
+    """One camera frame: when it was exposed (the drivers' clock [s]) and its pixels.
+
+    An RGB camera gives ``height × width × 3`` uint8; a radiometric thermal camera ``height ×
+    width`` float temperatures [°C].
+    """
+
+    stamp: float
+    pixels: np.ndarray
+
+
 @dataclass
 class SensorFrame:
     """One sample of the robot's sensors, in the robot description's joint order.
@@ -60,7 +74,8 @@ class SensorFrame:
     hardware estimates one. ``mocap`` is a motion-capture system's base pose and twist
     (``MOCAP_SIZE`` values: p, quat x y z w, v_B, ω_B): a lab setup, used by the controller
     scenarios that test the whole-body controller on a perfectly known state. ``images`` holds
-    camera frames by camera name (encoded bytes) when a camera delivered one.
+    the camera frames that arrived since the last sample, by camera name (the robot description's
+    ``cameras``).
     """
 
     stamp: float
@@ -71,7 +86,7 @@ class SensorFrame:
     acc: np.ndarray
     quat: np.ndarray | None = None
     mocap: np.ndarray | None = None
-    images: dict[str, bytes] = field(default_factory=dict)
+    images: dict[str, CameraImage] = field(default_factory=dict)
 
     def validate(self, n_joints: int) -> None:
         """Raise ValueError (one line) on a wrong size or a non-finite value."""
@@ -141,6 +156,13 @@ class RobotIO(Protocol):
 
     def now(self) -> float:
         """The drivers' clock now [s]: what a frame's stamp is compared with to judge its age."""
+
+
+class CameraControl(Protocol):
+    """A ``RobotIO`` whose cameras deliver frames on demand (a simulation renders only then)."""
+
+    def set_camera_rate(self, name: str, rate_hz: float) -> None:
+        """Deliver ``name``'s frames at ``rate_hz`` (0: none); ValueError on an unknown camera."""
 
 
 # ---------------------------------------------------------------- perception ports

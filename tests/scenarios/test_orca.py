@@ -65,7 +65,9 @@ def test_the_electrical_box_is_hot_on_the_thermal_camera():
     assert plant.world.camera_params(plant.params).hot_c == 85.0
     assert plant.perception.thermal.params.hot_c == 85.0
     assert "hot_breaker" in [plant.sim.model.geom(i).name for i in range(plant.sim.model.ngeom)]
-    assert Course().markers == ("estop_button",)
+    assert Course().markers == ("estop_button", "electrical_box", "box", "bridge_end")
+    registry = plant.perception.registry  # the tags the robot looks for, one id each
+    assert sorted(s.tag_id for s in registry.values()) == [0, 1, 2, 3]
 
 
 SHORT = [

@@ -13,7 +13,7 @@ steps:
   - mu: {value: 0.2, shift_omega: 4.0}    # the controller's friction coefficient (and base shift)
   - wait: 1.0                             # [s]
   - prone_push: {strokes: 1}              # lie on the prongs, push with both fore legs, stand up
-  - inspect: {}                           # the thermal camera's maximum, into the report
+  - inspect: {}                           # the thermal image's hot spot, into the report
   - approach: {marker: estop_button, standoff: 0.75, lateral: 0.25}   # a base pose seen from a marker
   - press: {marker: estop_button}         # on three legs, the LF foot presses the marker's target
   - stand: {}
@@ -31,6 +31,12 @@ resumes the same step when told to. A console that handed the robot over keeps *
 (presence beats without the lease); when it goes silent for ``safety.link_timeout_s`` the
 mission's ``on_link_lost`` policy applies: ``stop`` (the default) aborts with a category 1 stop,
 ``continue`` goes on, and is only accepted together with a geofence.
+
+An ``approach`` steers by the marker's pose as the robot's map has it (detected in the camera's
+frames, fused, carried by the estimator while out of view). While the marker's face direction is
+not known yet it closes in along the line of sight; while the marker is not in the map at all it
+searches, turning in place, and fails with the reason after a full turn. It never moves on a
+guessed pose.
 """
 
 from __future__ import annotations
@@ -40,6 +46,8 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+
+from pronghorn.autonomy.approach import Approach, base_velocity, wrap, yaw_of
 
 __all__ = ["Mission", "MissionExecutor", "MissionError", "MissionRobot", "load_mission", "mission_text"]
 
@@ -74,11 +82,18 @@ class MissionRobot(Protocol):
     def start_press(self, marker: str, depth: float):
         """Press the target at ``marker``; a handle with state, reason, pressed, peak_force_n."""
 
-    def perceive(self, marker: str):
-        """The marker's target point and axis in the estimated world frame, or None."""
+    def perceive(self, marker: str, need_axis: bool = True):
+        """The marker's target point and axis in the estimated world frame, or None.
 
-    def thermal_reading(self) -> float:
-        """The thermal camera's maximum now [°C] (NaN: no image)."""
+        With ``need_axis=False`` a target whose face's direction is not known yet (seen only from
+        afar) is given with a NaN axis.
+        """
+
+    def perceive_why(self, marker: str) -> str:
+        """Why ``perceive`` gives nothing for the marker now."""
+
+    def inspect(self) -> tuple[dict | None, str]:
+        """The thermal camera's hot spot (a report entry; None: not yet), or why there is none."""
 
 
 STEP_KINDS = ("walk", "turn", "mu", "gait", "wait", "stand", "prone_push", "inspect", "approach", "press")
@@ -305,6 +320,9 @@ class MissionExecutor:
     _link_noted: bool = False
     _press = None
     _strokes0: int = 0
+    _approach: Approach = field(default_factory=Approach)
+    _turned: float = 0.0  # this turn step's yaw so far, in its direction [rad]
+    _yaw_last: float = 0.0
 
     @property
     def name(self) -> str:
@@ -348,10 +366,11 @@ class MissionExecutor:
             self.log.append(f"left the geofence at ({q[0]:.2f}, {q[1]:.2f}) m: aborted, category 1 stop")
             node.stop(1, now, f"mission '{self.name}' left its geofence")
             return
-        yaw = _yaw(q)
+        yaw = yaw_of(q)
         if self._t_start is None:
             self._t_start = now
             self._origin, self._yaw0 = q[0:2].copy(), yaw
+            self._turned, self._yaw_last = 0.0, yaw
             if not self._resuming:
                 self._on_start(node, s)
             self._resuming = False
@@ -369,9 +388,12 @@ class MissionExecutor:
             v_W = math.copysign(s.args["speed"], s.args["distance"]) * line - np.clip(
                 drift, -0.05, 0.05
             ) * np.array([-line[1], line[0]])
-            self.velocity = _base_velocity(v_W, yaw, self._yaw0)
+            self.velocity = base_velocity(v_W, yaw, self._yaw0)
         elif s.kind == "turn":
-            turned = self._measured = self._progress + abs(_wrap(yaw - self._yaw0))
+            # summed tick by tick: a turn past 180° is not the angle between its ends
+            self._turned += math.copysign(1.0, s.args["deg"]) * wrap(yaw - self._yaw_last)
+            self._yaw_last = yaw
+            turned = self._measured = self._progress + self._turned
             done = turned >= math.radians(abs(s.args["deg"])) - 0.02
             self.velocity = np.array([0.0, 0.0, math.copysign(s.args["rate"], s.args["deg"])])
         elif s.kind == "wait":
@@ -383,13 +405,14 @@ class MissionExecutor:
             done = idle and strokes >= self._strokes0 + s.args["strokes"]
             failed = f"prone push: {why}" if idle and not done and why else ""
         elif s.kind == "inspect":
-            reading = node.thermal_reading()
-            self.report[f"step {self.index + 1} inspect"] = {"thermal_max_c": reading}
-            self.report["thermal_max_c"] = reading
-            done = math.isfinite(reading)
-            failed = "" if done else "no thermal image"
+            spot, failed = node.inspect()
+            done = spot is not None
+            if done:
+                self.report[f"step {self.index + 1} inspect"] = spot
+                self.report["thermal_max_c"] = spot["thermal_max_c"]
         elif s.kind == "approach":
-            done, failed = self._approach(node, s, q, yaw)
+            done, failed = self._approach.update(node, s.args, q, yaw, elapsed)
+            self.velocity = self._approach.velocity
         elif s.kind == "press":
             press = self._press
             done = press.state == "done"
@@ -429,27 +452,6 @@ class MissionExecutor:
         self.log.append("console link lost: aborted, category 1 stop (on_link_lost: stop)")
         node.link_lost(now)
 
-    def _approach(self, node: MissionRobot, s: Step, q: np.ndarray, yaw: float) -> tuple[bool, str]:
-        seen = node.perceive(s.args["marker"])
-        if seen is None:
-            self.velocity = np.zeros(3)
-            return False, f"marker '{s.args['marker']}' not in view"
-        face, axis = seen
-        want_yaw = math.atan2(axis[1], axis[0])  # facing the target
-        c, si = math.cos(want_yaw), math.sin(want_yaw)
-        goal = face[0:2] - s.args["standoff"] * np.array([c, si]) - s.args["lateral"] * np.array([-si, c])
-        err = goal - q[0:2]
-        yaw_err = _wrap(want_yaw - yaw)
-        if np.linalg.norm(err) < 0.015 and abs(yaw_err) < 0.03:
-            self.velocity = np.zeros(3)
-            return True, ""
-        v_W = err * 1.0
-        n = float(np.linalg.norm(v_W))
-        if n > s.args["speed"]:
-            v_W *= s.args["speed"] / n
-        self.velocity = _base_velocity(v_W, yaw, want_yaw)
-        return False, ""
-
     def _on_start(self, node: MissionRobot, s: Step) -> None:
         if s.kind == "mu":
             node.set_mu(s.args["value"], s.args.get("shift_omega"))
@@ -467,22 +469,6 @@ class MissionExecutor:
         self.velocity = np.zeros(3)
         self.index += 1
         self._t_start, self._progress, self._measured = None, 0.0, 0.0
+        self._approach = Approach()
         if self.index >= len(self.mission.steps):
             self.state = "done"
-
-
-def _base_velocity(v_W: np.ndarray, yaw: float, yaw_ref: float) -> np.ndarray:
-    """(v_x, v_y, ω_z) in the base's yaw frame for a world velocity, steering the yaw to ``yaw_ref``."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    vx, vy = c * v_W[0] + s * v_W[1], -s * v_W[0] + c * v_W[1]
-    wz = float(np.clip(1.5 * _wrap(yaw_ref - yaw), -0.3, 0.3))
-    return np.array([vx, vy, wz])
-
-
-def _yaw(q: np.ndarray) -> float:
-    x, y, z, w = q[3:7]  # Pinocchio's order
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi

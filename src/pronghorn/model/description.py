@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ContactPoint", "RobotDescription", "load_robot", "ROBOTS", "repair_inertias"]
+__all__ = ["CameraMount", "ContactPoint", "RobotDescription", "load_robot", "ROBOTS", "repair_inertias"]
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,27 @@ class ContactPoint:
 
 
 @dataclass(frozen=True)
+class CameraMount:
+    """A camera on the robot: where it is and what it sees.
+
+    Attributes:
+        name: The camera's name (its images' key in the ``SensorFrame``).
+        frame: URDF frame of its optical axes (OpenCV's: x right, y down, z along the optical
+            axis), rigidly attached to the base.
+        width, height: Image size [px].
+        fovy_deg: Vertical field of view (square pixels, principal point at the centre).
+        kind: ``"rgb"`` (8-bit colour) or ``"thermal"`` (radiometric: °C per pixel).
+    """
+
+    name: str
+    frame: str
+    width: int
+    height: int
+    fovy_deg: float
+    kind: str = "rgb"
+
+
+@dataclass(frozen=True)
 class RobotDescription:
     """Everything the controller and the simulator need to know about one robot.
 
@@ -55,6 +76,7 @@ class RobotDescription:
         imu_offset: IMU position in the base frame [m]; the simulated IMU is aligned with the base.
         effort_limit: Joint torque limits [N·m], (n,).
         repairs: Human-readable list of the inertia repairs applied.
+        cameras: The cameras on the base.
     """
 
     name: str
@@ -69,6 +91,7 @@ class RobotDescription:
     velocity_limit: np.ndarray
     imu_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     repairs: tuple[str, ...] = field(default=())
+    cameras: tuple[CameraMount, ...] = field(default=())
 
     @property
     def contact_points(self) -> tuple[ContactPoint, ...]:
@@ -82,6 +105,31 @@ class RobotDescription:
                 return c
         valid = ", ".join(c.name for c in self.contact_points)
         raise KeyError(f"unknown contact point '{name}' (valid: {valid})")
+
+    def camera(self, name: str) -> CameraMount:
+        """The camera called ``name`` or ``KeyError`` listing the robot's cameras."""
+        for c in self.cameras:
+            if c.name == name:
+                return c
+        valid = ", ".join(c.name for c in self.cameras) or "none"
+        raise KeyError(f"unknown camera '{name}' (valid: {valid})")
+
+    def camera_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(R_BC, p_BC): the camera's optical axes and centre in the base frame, from the URDF."""
+        import pinocchio as pin
+
+        mount = self.camera(name)
+        model = pin.buildModelFromUrdf(self.urdf_path)
+        if not model.existFrame(mount.frame):
+            raise KeyError(f"camera '{name}': the URDF has no frame '{mount.frame}'")
+        data = model.createData()
+        pin.framesForwardKinematics(model, data, pin.neutral(model))
+        f = model.frames[model.getFrameId(mount.frame)]
+        if f.parentJoint != 0:
+            raise ValueError(f"camera '{name}': frame '{mount.frame}' is not rigidly attached to the base")
+        base = data.oMf[model.getFrameId("base")]
+        rel = base.inverse() * data.oMf[model.getFrameId(mount.frame)]
+        return np.array(rel.rotation), np.array(rel.translation)
 
 
 def _erd_file(relative: str) -> Path:
@@ -215,6 +263,12 @@ def _anymal_c() -> RobotDescription:
         velocity_limit=vel,
         imu_offset=(0.2488, 0.00835, 0.04628),  # the URDF's imu_link origin
         repairs=tuple(repairs),
+        # the front wide-angle camera's place, modelled as a pinhole (a real one's lens is wider
+        # and needs its distortion model); the thermal camera beside it, at its frame too
+        cameras=(
+            CameraMount("head", "wide_angle_camera_front_camera_parent", 640, 480, 40.0, "rgb"),
+            CameraMount("thermal", "wide_angle_camera_front_camera_parent", 320, 240, 50.0, "thermal"),
+        ),
     )
 
 

@@ -109,7 +109,22 @@ def robot_spec(robot: RobotDescription, contact: SimContactSettings | None = Non
     spec.add_sensor(
         name="imu_gyro", type=mujoco.mjtSensor.mjSENS_GYRO, objtype=mujoco.mjtObj.mjOBJ_SITE, objname="imu"
     )
+    _add_cameras(spec, robot)
+    # the URDF's visuals were dropped when it was read; the world's visual-only geometry (the
+    # targets' tags) stays: it has no collision and no mass, so the physics is the same
+    spec.compiler.discardvisual = False
     return spec
+
+
+def _add_cameras(spec: mujoco.MjSpec, robot: RobotDescription) -> None:
+    """The robot's cameras on its base (MuJoCo's camera looks along its −z with y up)."""
+    base = spec.body("base")
+    for mount in robot.cameras:
+        R_BC, p_BC = robot.camera_pose(mount.name)
+        R = R_BC @ np.diag([1.0, -1.0, -1.0])  # OpenCV's axes (z forward, y down) to MuJoCo's
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R).ravel())
+        base.add_camera(name=mount.name, pos=list(p_BC), quat=list(quat), fovy=mount.fovy_deg)
 
 
 def _imu_site(spec: mujoco.MjSpec, robot: RobotDescription) -> str:

@@ -16,13 +16,21 @@ class Press:
     The foot goes on straight min-jerk lines: to 5 cm in front of the target, in along the
     target's axis ``depth`` beyond its face, holds until the eq. 12 force along the axis has been
     over ``force_n`` for 0.2 s (or 2.5 s), and back the same way; then the foot is put down.
-    ``perceive(marker)`` gives the target's face point and axis in the estimated world frame.
+    ``perceive(marker)`` gives the target's face point and axis in the estimated world frame (the
+    robot's map: detected in the camera's frames, carried by the estimator), or None; ``why(marker)``
+    says why not. The foot is lifted only once the map has the target (the robot stands still
+    looking for it up to ``LOOK_S``), or the press fails with the map's reason: it never presses
+    at a guessed place.
     """
 
     RADIUS = 0.03  # the foot sphere [m]
+    LOOK_S = 4.0  # standing still, the camera looks this long for a target not in the map [s]
 
-    def __init__(self, body, mode, perceive, marker: str, depth: float = 0.04, force_n: float = 15.0) -> None:
+    def __init__(
+        self, body, mode, perceive, marker: str, depth: float = 0.04, force_n: float = 15.0, why=None
+    ) -> None:
         self.body, self.mode, self.perceive = body, mode, perceive
+        self.why = why or (lambda marker: f"marker '{marker}' not in view")
         self.marker, self.depth, self.force_n = marker, depth, force_n
         self.state = "waiting"  # waiting | lifting | pressing | returning | done | failed
         self.pressed = False
@@ -56,7 +64,7 @@ class Press:
         if mode.state == "manipulate" and self.state == "lifting":
             self._plan = self._make_plan(t)
             if self._plan is None:
-                self.state, self.reason = "returning", f"marker '{self.marker}' not in view"
+                self.state, self.reason = "returning", self.why(self.marker)
                 mode.stop()
             else:
                 self.state = "pressing"
@@ -79,7 +87,12 @@ class Press:
             self._t_still = None
             return False
         self._t_still = t if self._t_still is None else self._t_still
+        seen = self.perceive(self.marker)  # (the camera looks while the robot settles)
         if t - self._t_still < 0.8:  # settle on four feet first
+            return False
+        if seen is None:
+            if t - self._t_still >= 0.8 + self.LOOK_S:
+                self.state, self.reason = "failed", self.why(self.marker)
             return False
         try:
             self.mode.start(t, q, v, body.legs)

@@ -332,10 +332,14 @@ class TagDetector:
             return None, "pose not observable from its corners"
         cov_C = self.pixel_sigma**2 * np.linalg.inv(info)
         R = cam.R_BC
+        # the rotation vector's covariance as a rotation in the camera's axes (R(r + δr) ≈
+        # exp([J_l δr]×) R(r), J_l the left Jacobian of SO(3)): a tag facing the camera has
+        # |r| near π, where δr itself is no rotation about the camera's axes
+        Jl = _left_jacobian(rvec.reshape(3))
         cov = np.zeros((6, 6))
         cov[0:3, 0:3] = R @ cov_C[3:6, 3:6] @ R.T  # position
-        cov[3:6, 3:6] = R @ cov_C[0:3, 0:3] @ R.T  # rotation (first order in the rotation vector)
-        cov[0:3, 3:6] = R @ cov_C[3:6, 0:3] @ R.T
+        cov[3:6, 3:6] = R @ Jl @ cov_C[0:3, 0:3] @ Jl.T @ R.T  # rotation, base axes (left)
+        cov[0:3, 3:6] = R @ cov_C[3:6, 0:3] @ Jl.T @ R.T
         cov[3:6, 0:3] = cov[0:3, 3:6].T
         p_B = cam.p_BC + R @ p_CT
         R_BT = R @ R_CT
@@ -344,3 +348,12 @@ class TagDetector:
         normal_sigma = float(np.sqrt(max(np.linalg.eigvalsh(cov_rot_T[0:2, 0:2]).max(), 0.0)))
         normal_known = not ambiguous and normal_sigma <= self.max_normal_sigma
         return TagDetection(tag_id, p_B, R_BT, cov, rng, residual, corners, normal_sigma, normal_known), ""
+
+
+def _left_jacobian(r: np.ndarray) -> np.ndarray:
+    """SO(3)'s left Jacobian at the rotation vector r."""
+    theta = float(np.linalg.norm(r))
+    K = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    if theta < 1e-8:
+        return np.eye(3) + 0.5 * K
+    return np.eye(3) + (1 - np.cos(theta)) / theta**2 * K + (theta - np.sin(theta)) / theta**3 * K @ K

@@ -20,10 +20,16 @@ __all__ = ["MarkerDetector", "MarkerSighting", "Perception", "ThermalCamera", "t
 
 
 class Perception(NamedTuple):
-    """The robot's perception ports (either may be None: the robot has no such sensor)."""
+    """What the robot knows of its site's targets, and its simulated perception ports.
+
+    ``registry``: the site's targets and their tags (``MarkerSpec``), found in the camera frames.
+    ``markers``, ``thermal``: a simulated detector and thermal camera (the plant's), used only
+    under ``perception.simulated`` (either may be None: the robot has no such sensor).
+    """
 
     markers: MarkerDetector | None = None
     thermal: ThermalCamera | None = None
+    registry: dict | None = None
 
 
 def to_world(seen: MarkerSighting, q_est: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -29,8 +29,9 @@ class GaitTuning:
 
 GAIT_TUNING = {
     "stand": GaitTuning(),
-    # measured: a static walk commanded 0.3 m/s fell after 3 s
-    "static_walk": GaitTuning(2.4, 0.9, 0.06, 400.0, 40.0, 0.85, VelocityLimits(vx=0.15, vy=0.08, wz=0.3)),
+    # measured: a static walk commanded 0.3 m/s fell after 3 s; turning in place it fell at 0.2
+    # and 0.3 rad/s (flat ground, after 5 s) and turned 370° at 0.15 (issue 15: a search turns)
+    "static_walk": GaitTuning(2.4, 0.9, 0.06, 400.0, 40.0, 0.85, VelocityLimits(vx=0.15, vy=0.08, wz=0.15)),
     # a trot's 0.225 s swings need stiffer tracking: at 400/40 its feet landed moving sideways and
     # slipped 30-45 mm, at 900/60 up to 21 mm, at 1600/80 up to 9 mm
     "trot": GaitTuning(0.5, 0.55, 0.08, 1600.0, 80.0, 0.7, VelocityLimits(vx=0.5, vy=0.2, wz=0.5)),

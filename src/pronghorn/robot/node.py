@@ -35,7 +35,8 @@ from pronghorn.modes.teleop import Teleop
 from pronghorn.modes.unfold import Unfold
 from pronghorn.modes.walking import Walking, make_planner
 from pronghorn.params import Params
-from pronghorn.perception.ports import Perception, to_world
+from pronghorn.perception.ports import Perception
+from pronghorn.perception.vision import Vision
 from pronghorn.robot.commands import CommandHandler
 from pronghorn.robot.loop import ControlLoop
 from pronghorn.robot_io import RobotIO, SensorFrame
@@ -43,6 +44,10 @@ from pronghorn.safety import SafetyLayer, SafetyParams
 
 __all__ = ["RobotNode", "NodeConfig", "start_pose"]
 
+PERCEPTION_DEFAULTS = {
+    "simulated": False,  # the plant's truth-plus-noise detector instead of the camera (speed experiments)
+    "rate_hz": 2.0,  # the cameras' frame rate while a step needs them [Hz]
+}
 MAX_QP_FAILURES = 20  # consecutive failed QPs (50 ms at 400 Hz): a category 1 stop
 
 
@@ -88,7 +93,9 @@ class RobotNode(CommandHandler):
         if cfg.mode not in ("semi", "autonomous", "teleop"):
             raise ValueError(f"unknown mode '{cfg.mode}'")
         self.robot = robot = load_robot(cfg.robot)
-        self.params = Params({"controller": dict(CONTROLLER_DEFAULTS)})
+        self.params = Params(
+            {"controller": dict(CONTROLLER_DEFAULTS), "perception": dict(PERCEPTION_DEFAULTS)}
+        )
         for key, value in cfg.overrides:
             self.params.set(key, value)
         ctrl = controller_from_params(robot, cfg.control_rate, self.params)
@@ -112,7 +119,14 @@ class RobotNode(CommandHandler):
         self.safety, self.planner, self.warnings = safety, planner, body.warnings
         self.walking, self.teleop, self.prone = Walking(body), Teleop(body), Prone(body)
         self.press: Press | None = None  # an autonomous press (action or mission step)
-        self.perception = perception or Perception()
+        rate = self.params["perception.rate_hz"]
+        if not (0.0 < rate <= 30.0):
+            raise ValueError(f"perception.rate_hz must be in (0, 30] Hz, got {rate}")
+        self.perception = perception = perception or Perception()
+        simulated = perception.markers if self.params["perception.simulated"] else None
+        if self.params["perception.simulated"] and simulated is None:
+            raise ValueError("perception.simulated: this robot has no simulated marker detector")
+        self.vision = Vision(robot, dict(perception.registry or {}), simulated)
         self.loop = ControlLoop(io, estimator, ctrl, safety, self, cfg.control_rate, clock=clock)
         self.loop.q, self.loop.v = q0, v0
         self.loop.first_frame = frame  # the first tick acts on it: no frame is read twice
@@ -169,6 +183,7 @@ class RobotNode(CommandHandler):
     def tick(self, tick_s: float | None = None) -> None:
         """One control tick; ``tick_s`` is the last tick's duration for the deadline monitor."""
         self.loop.tick()
+        self.vision.update(self.loop.frame, self.loop.q, self.loop.io)
         now = self.clock()
         self.safety.deadline(self.last_tick_s if tick_s is None else tick_s, now, stop=self._deadline_stop)
         self.ticks += 1
@@ -307,19 +322,38 @@ class RobotNode(CommandHandler):
             raise ValueError(
                 f"unknown marker '{marker}' (in this world: {', '.join(self.markers()) or 'none'})"
             )
-        self.press = Press(self.body, self.teleop.mode, self.perceive, marker, depth)
+        self.press = Press(self.body, self.teleop.mode, self.perceive, marker, depth, why=self.perceive_why)
         return self.press
 
     def markers(self) -> list[str]:
-        """The targets the marker detector can find."""
-        detector = self.perception.markers
-        return list(detector.markers) if detector is not None else []
+        """The site's targets (its tag registry's)."""
+        return list(self.vision.markers)
 
-    def perceive(self, marker: str):
-        """A marker's target point and axis in the estimated world frame, or None when not in view."""
-        detector = self.perception.markers
-        seen = detector.detect(marker) if detector is not None else None
-        return None if seen is None else to_world(seen, self.loop.q)
+    def perceive(self, marker: str, need_axis: bool = True):
+        """A marker's target point and axis in the estimated world frame (the robot's map), or None.
+
+        Asks for the head camera's frames for the next second (at ``perception.rate_hz``).
+        """
+        self.vision.want("head", self.loop.frame.stamp, self.params["perception.rate_hz"])
+        return self.vision.locate(marker, need_axis)
+
+    def perceive_why(self, marker: str) -> str:
+        """Why ``perceive`` gives nothing for the marker."""
+        return self.vision.why(marker)
+
+    def inspect(self) -> tuple[dict | None, str]:
+        """The thermal hot spot (pixel, bearing, marker) from a frame at most 1 s old, or why not yet."""
+        if self.params["perception.simulated"]:
+            reading = self.thermal_reading()
+            ok = np.isfinite(reading)
+            return ({"thermal_max_c": reading} if ok else None), ("" if ok else "no thermal image")
+        now = self.loop.frame.stamp
+        self.vision.want("thermal", now, self.params["perception.rate_hz"])
+        spot = self.vision.hot_spot
+        if spot is not None and now - spot.stamp <= 1.0:
+            self.thermal_max_c, self.thermal_stamp = spot.temperature_c, self.clock()
+            return spot.report(), ""
+        return None, self.vision.reasons.get("thermal", "")
 
     def thermal_reading(self) -> float:
         """The thermal image's maximum now [°C]: a camera feed's (≤ 1 s old), else the camera's."""

@@ -26,6 +26,7 @@ import numpy as np
 from pronghorn.comm.frames import decode_frame, encode_command
 from pronghorn.comm.messages import MessageError
 from pronghorn.comm.session import declare_realtime_publisher, keys, open_session
+from pronghorn.perception.markers import MarkerSpec
 from pronghorn.perception.ports import Perception
 from pronghorn.robot_io import JointCommand, MarkerSighting, SensorFrame
 
@@ -117,7 +118,9 @@ class RemoteIO:
 class _Markers:
     def __init__(self, session, k, timeout_s: float) -> None:
         self._session, self._k, self.timeout_s = session, k, timeout_s
-        self.markers = tuple(json.loads(_ask(session, k["plant/markers"], b"", timeout_s) or b"[]"))
+        raw = json.loads(_ask(session, k["plant/markers"], b"", timeout_s) or b"{}")
+        self.registry = {n: MarkerSpec(int(v[0]), float(v[1]), tuple(v[2])) for n, v in raw.items()}
+        self.markers = tuple(self.registry)
 
     def detect(self, marker: str) -> MarkerSighting | None:
         data = _ask(self._session, self._k["plant/detect"], marker.encode(), self.timeout_s)
@@ -150,7 +153,8 @@ def _ask(session, key: str, payload: bytes, timeout_s: float) -> bytes | None:
 def RemotePerception(session, prefix: str, timeout_s: float = 0.2) -> Perception:  # noqa: N802
     """The plant's marker detector and thermal camera, asked over ``session``."""
     k = keys(prefix)
-    return Perception(_Markers(session, k, timeout_s), _Thermal(session, k))
+    markers = _Markers(session, k, timeout_s)
+    return Perception(markers, _Thermal(session, k), markers.registry)
 
 
 def connect_plant(endpoint: str, prefix: str, n_joints: int, control_rate: float, lockstep: bool):

@@ -11,10 +11,11 @@ import mujoco
 import numpy as np
 
 from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
+from pronghorn.scenarios.tags import Tag, facing, tag_plate
 from pronghorn.scenarios.terrain import HIND_BEHIND, _box, estop_button, pushable_box
 from pronghorn.sim.world import flat_ground
 
-__all__ = ["Course", "course_mission", "layout", "DEFAULTS", "STAGES", "LATCH_M"]
+__all__ = ["Course", "course_mission", "course_tags", "layout", "DEFAULTS", "STAGES", "LATCH_M"]
 
 STAGES = ("box_cleared", "slope_climbed", "turned", "bridge_crossed", "button_pressed")
 FACE_X = 0.68  # the box's near face ahead of the base when prone pushing (push_box.face_x) [m]
@@ -125,17 +126,62 @@ steps:
 """
 
 
-class Course:
-    """The course as a world for ``RobotNode`` (scene, markers, thermal scene)."""
+TAG_HEIGHT = 0.555  # the panel's tags above the deck: the head camera's height standing [m]
 
-    markers = ("estop_button",)
+
+def course_tags(params) -> list[Tag]:
+    """The course's AprilTags (tag36h11).
+
+    On the electrical box's panel (its E-stop button, and the electrical box by its hot breaker),
+    on the box to push, and on a post at the bridge's far end.
+    """
+    g = layout(params)
+    d, py, deck_z = g["bridge_dir"], g["platform_centre"][1], g["rise"]
+    x_face = g["panel_face"]
+    out = facing(np.array([-d, 0.0, 0.0]))  # towards the bridge
+    button_face = np.array([x_face - d * 0.02, py + d * g["button_lateral"], deck_z + g["button_height"]])
+    panel_tag = np.array([x_face - d * 0.0005, py, deck_z + TAG_HEIGHT])
+    box_tag = np.array([x_face - d * 0.0005, py - d * 0.2, deck_z + 0.42])  # under the hot breaker
+    a = g["box_x"]
+    post = np.array(
+        [g["deck_from"] + d * 0.15, py - d * (0.5 * g["bridge_width"] + 0.15), deck_z + TAG_HEIGHT]
+    )
+    return [
+        Tag("estop_button", 0, 0.14, panel_tag, out, button_face),
+        Tag("electrical_box", 3, 0.10, box_tag, out, box_tag),
+        Tag(
+            "box",
+            1,
+            0.14,
+            np.array([-a / 2, 0.0, 0.0]),
+            facing(np.array([-1.0, 0, 0])),
+            np.array([-a / 2, 0.0, 0.0]),
+            "box",
+        ),
+        Tag("bridge_end", 2, 0.14, post, out, post),
+    ]
+
+
+class Course:
+    """The course as a world for ``RobotNode`` (scene, markers and their tags, thermal scene)."""
+
+    markers = ("estop_button", "electrical_box", "box", "bridge_end")
 
     def default_params(self):
         return {"orca": dict(DEFAULTS)}
 
-    def marker_face(self, marker: str) -> tuple[float, float, float]:
-        """The marker's target point in its body frame (the button's face; x: into the panel)."""
-        return (-0.02, 0.0, 0.0)
+    def registry(self, params) -> dict:
+        """The site's tag registry: each target's tag and where the target is on it."""
+        return {t.marker: t.spec for t in course_tags(params)}
+
+    def marker_face(self, marker: str, params=None) -> tuple[str, tuple, tuple]:
+        """The marker's (body, target point, axis into it), body frame: the simulated detector's truth."""
+        if marker == "estop_button":  # the button's face (it moves when pressed; x: into the panel)
+            return "estop_button", (-0.02, 0.0, 0.0), (1.0, 0.0, 0.0)
+        for tag in course_tags(params):
+            if tag.marker == marker:
+                return tag.body or "world", tuple(tag.target), tuple(-np.asarray(tag.R)[:, 2])
+        raise ValueError(f"unknown marker '{marker}'")
 
     def camera_params(self, params):
         from pronghorn.sim.cameras import CameraParams
@@ -178,6 +224,8 @@ class Course:
             dx = g["deck_from"] + d * 0.5 * g["deck_length"]
             _box(spec, "deck", (dx, py, 0.5 * h), (0.5 * g["deck_length"], 0.8, 0.5 * h), mu)
             _add_panel(spec, g, mu, h)
+            for tag in course_tags(params):
+                tag_plate(spec, tag)
 
         return [build]
 

@@ -38,6 +38,7 @@ from pronghorn.robot.loop import TickTimes
 from pronghorn.robot.node import NodeConfig
 from pronghorn.scenarios.base import Scenario, quat_matrix
 from pronghorn.scenarios.course import DEFAULTS, LATCH_M, STAGES, Course, course_mission, layout
+from pronghorn.scenarios.perception_eval import DetectionTruth
 from pronghorn.scenarios.report import RunResult, document, fallen
 from pronghorn.scenarios.walk import LEGS, stance_slip
 from pronghorn.scenarios.worlds import plant_of, simulated_node
@@ -158,8 +159,10 @@ class Orca(Scenario):
             raise ValueError("--duration must be in (0, 3600] s")
         n_max = int(round(duration * cfg.control_rate))
         node.loop.times = TickTimes(np.zeros((n_max, len(STAGE_NAMES))))
-        trace = _drive(node, sim, stages, n_max, cfg.progress)
+        seen = DetectionTruth(sim, plant.params)
+        trace = _drive(node, sim, stages, n_max, cfg.progress, seen)
         metrics = _metrics(node, plant, stages, trace, cfg.control_rate)
+        metrics["perception"] = seen.metrics(node.vision, plant.io)
         success = bool(all(metrics["stages"].values()) and not trace.fell and node.mission.state == "done")
         doc = document(cfg, params, sim.time, success, trace.fell, node.loop.times, trace.wall_s, metrics)
         doc["path_xyz"] = [[round(float(c), 3) for c in p] for p in trace.path]  # the base, at 10 Hz
@@ -205,7 +208,7 @@ class _Trace:
     wall_s: float = 0.0
 
 
-def _drive(node, sim, stages: StageTracker, n_max: int, progress: bool) -> _Trace:
+def _drive(node, sim, stages: StageTracker, n_max: int, progress: bool, seen: DetectionTruth) -> _Trace:
     """Tick the node until it falls, 2 s after its mission ends, or ``n_max`` ticks."""
     robot = node.robot
     trace = _Trace(peak=np.zeros(len(robot.joint_names)))
@@ -220,6 +223,7 @@ def _drive(node, sim, stages: StageTracker, n_max: int, progress: bool) -> _Trac
         if ratio > saturated[0] + 1e-9:
             saturated[:] = [ratio, t, node.mission.step_name]
         stages.update(t)
+        seen.record(node.loop.frame)
         walking = not (node.prone.active or node.teleop.active)
         down = node.planner.stance
         trace.stance.append([walking and down[leg] for leg in LEGS])

@@ -40,8 +40,11 @@ class Flat:
     def scene(self, params):
         return [lambda spec: flat_ground(spec, params["sim.friction"])]
 
-    def marker_face(self, marker: str):
+    def marker_face(self, marker: str, params=None):
         raise ValueError(f"unknown marker '{marker}'")
+
+    def registry(self, params) -> dict:
+        return {}
 
     def camera_params(self, params) -> CameraParams:
         return CameraParams()
@@ -71,12 +74,12 @@ def split_overrides(overrides, world: str) -> tuple[list, list]:
     groups = {"sim", *WORLDS[world]().default_params()}
     for key, value in overrides:
         group = key.split(".", 1)[0]
-        if group == "controller":
+        if group in ("controller", "perception"):
             node.append((key, value))
         elif group in groups:
             plant.append((key, value))
         else:
-            valid = ", ".join(sorted(groups | {"controller"}))
+            valid = ", ".join(sorted(groups | {"controller", "perception"}))
             raise BadParameter(f"unknown parameter '{key}' (groups here: {valid})")
     return node, plant
 
@@ -94,11 +97,13 @@ def make_plant(world: str, robot: str, control_rate: float, overrides=(), seed: 
     io.sim.set_state(*standing_on_ground(desc, _core.Kinematics(core_model(desc)), desc.q_stand))
     rng = np.random.default_rng(seed)
     io.start_sensors(seed=int(rng.integers(0, 2**31 - 1)))
-    faces = {m: w.marker_face(m) for m in w.markers}
+    faces = {m: w.marker_face(m, params) for m in w.markers}
     perception = Perception(
         SimMarkerDetector(io.sim, faces, seed=seed + 7),
         SimThermalCamera(io.sim, w.camera_params(params), seed=seed),
+        w.registry(params),
     )
+    io.camera_params = w.camera_params(params)  # the thermal scene of the robot's own cameras
     return Plant(io, perception, params, w)
 
 

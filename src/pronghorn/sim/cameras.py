@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Cameras", "CameraParams", "thermal_image"]
+__all__ = ["Cameras", "CameraParams", "MountedCameras", "geom_temperatures", "thermal_image"]
 
 
 @dataclass
@@ -59,6 +59,71 @@ def thermal_image(geom_ids: np.ndarray, temperatures: np.ndarray, params: Camera
     return (rgb * 255).astype(np.uint8), temp
 
 
+def geom_temperatures(model, base_body: int, params: CameraParams) -> np.ndarray:
+    """Each geometry's temperature [°C]: ``hot`` in its name, the robot's links, the ambient."""
+    root = model.body_rootid[base_body]
+    robot_bodies = {base_body} | {b for b in range(model.nbody) if model.body_rootid[b] == root}
+    temps = np.full(model.ngeom, params.ambient_c)
+    for g in range(model.ngeom):
+        if "hot" in (model.geom(g).name or ""):
+            temps[g] = params.hot_c
+        elif model.geom_bodyid[g] in robot_bodies:
+            temps[g] = params.robot_c
+    return temps
+
+
+class MountedCameras:
+    """The robot's own cameras, rendered from the simulator's state on demand.
+
+    The description's ``cameras`` are MuJoCo cameras on its base: an RGB camera gives its colour
+    image, a thermal camera its temperature map [°C] (segmentation rendering, each geometry at its
+    temperature, with noise).
+
+    About 30-50 ms per 640 × 480 frame on this machine's CPU (EGL, Mesa): rendered only when the
+    robot program asks for frames (``SimIO.set_camera_rate``).
+    """
+
+    def __init__(self, sim, mounts, params: CameraParams | None = None, seed: int = 0) -> None:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        self.sim, self.mounts = sim, {m.name: m for m in mounts}
+        self.params = params or CameraParams()
+        self._rng = np.random.default_rng(seed)
+        self._renderers: dict = {}
+        self.temperatures = geom_temperatures(sim.model, sim.base_body, self.params)
+        self.render_s = 0.0  # the last frame's rendering time [s]
+
+    def render(self, name: str) -> np.ndarray:
+        """The camera's image now (RuntimeError where no OpenGL context can be made)."""
+        import time
+
+        import mujoco
+
+        mount = self.mounts[name]
+        t0 = time.perf_counter()
+        r = self._renderers.get(name)
+        if r is None:
+            r = self._renderers[name] = mujoco.Renderer(self.sim.model, mount.height, mount.width)
+            if mount.kind == "thermal":
+                r.enable_segmentation_rendering()
+        r.update_scene(self.sim.data, camera=name)
+        image = r.render()
+        if mount.kind == "thermal":
+            ids = np.where(image[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), image[..., 0], -1).astype(int)
+            temps, p = self.temperatures, self.params
+            image = np.where(ids >= 0, temps[np.clip(ids, 0, len(temps) - 1)], p.ambient_c)
+            image = (image + self._rng.normal(0.0, p.noise_c, image.shape)).astype(np.float32)
+        else:
+            image = image.copy()
+        self.render_s = time.perf_counter() - t0
+        return image
+
+    def close(self) -> None:
+        """Free the renderers' GL contexts."""
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
+
+
 def _png(image: np.ndarray) -> bytes:
     from matplotlib.image import imsave
 
@@ -89,18 +154,7 @@ class Cameras:
         self.publish = publish
         self._rng = np.random.default_rng(seed)
         self._base = sim.base_body
-        m = self.model
-        robot_bodies = {self._base} | {
-            b for b in range(m.nbody) if m.body_rootid[b] == m.body_rootid[self._base]
-        }
-        temps = np.full(m.ngeom, self.params.ambient_c)
-        for g in range(m.ngeom):
-            name = m.geom(g).name or ""
-            if "hot" in name:
-                temps[g] = self.params.hot_c
-            elif m.geom_bodyid[g] in robot_bodies:
-                temps[g] = self.params.robot_c
-        self.temperatures = temps
+        self.temperatures = geom_temperatures(self.model, self._base, self.params)
         self._qpos: np.ndarray | None = None
         self._cond = threading.Condition()
         self._stop = False

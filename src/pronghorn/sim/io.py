@@ -13,7 +13,7 @@ import numpy as np
 
 from pronghorn.model.description import RobotDescription
 from pronghorn.model.mjcf import SimContactSettings
-from pronghorn.robot_io import MOCAP_SIZE, JointCommand, SensorFrame
+from pronghorn.robot_io import MOCAP_SIZE, CameraImage, JointCommand, SensorFrame
 from pronghorn.sim.sensors import SensorNoise, SensorSuite
 from pronghorn.sim.world import SceneBuilder, Simulator
 
@@ -66,6 +66,13 @@ class SimIO:
         self.sensors: SensorSuite | None = None
         self.writes = 0
         self.last_command: JointCommand | None = None
+        self.camera_params = None  # the thermal scene (``sim.cameras.CameraParams``); None: default
+        self._cameras = None  # ``MountedCameras``, made at the first frame asked for
+        self._camera_rate: dict[str, float] = {}
+        self._camera_due: dict[str, float] = {}
+        self.camera_error = ""  # why the last frame could not be rendered
+        self.camera_frames = 0
+        self.camera_render_s = 0.0  # total rendering time [s]
 
     def start_sensors(self, noise: SensorNoise | None = None, seed: int = 0, mocap: bool = False) -> None:
         """Start the sensors at the robot's state now.
@@ -95,7 +102,42 @@ class SimIO:
             mocap = np.empty(MOCAP_SIZE)
             mocap[0:7], mocap[7:13] = q[0:7], v[0:6]
         stamp = r.t if self.clock is None else self.clock()
-        return SensorFrame(stamp, r.q_j, r.qd_j, r.tau_j, r.gyro, r.acc, mocap=mocap)
+        frame = SensorFrame(stamp, r.q_j, r.qd_j, r.tau_j, r.gyro, r.acc, mocap=mocap)
+        if self._camera_rate:
+            self._render_due(frame)
+        return frame
+
+    def set_camera_rate(self, name: str, rate_hz: float) -> None:
+        """Render camera ``name``'s frames into the sensor frames at ``rate_hz`` (0: none)."""
+        self.robot.camera(name)  # KeyError naming the robot's cameras
+        if not (np.isfinite(rate_hz) and 0.0 <= rate_hz <= 30.0):
+            raise ValueError(f"camera rate must be in [0, 30] Hz, got {rate_hz}")
+        if rate_hz == 0.0:
+            self._camera_rate.pop(name, None)
+        elif name not in self._camera_rate:
+            self._camera_rate[name] = float(rate_hz)
+            self._camera_due[name] = self.sim.time  # the first frame now
+        else:
+            self._camera_rate[name] = float(rate_hz)
+
+    def _render_due(self, frame: SensorFrame) -> None:
+        t = self.sim.time
+        for name, rate in self._camera_rate.items():
+            if t + 1e-9 < self._camera_due[name]:
+                continue
+            self._camera_due[name] = max(self._camera_due[name] + 1.0 / rate, t)
+            try:
+                if self._cameras is None:
+                    from pronghorn.sim.cameras import MountedCameras
+
+                    self._cameras = MountedCameras(self.sim, self.robot.cameras, self.camera_params)
+                pixels = self._cameras.render(name)
+            except Exception as err:  # no OpenGL here: the frame is missing, with the reason
+                self.camera_error = f"camera '{name}': {err}"
+                continue
+            self.camera_frames += 1
+            self.camera_render_s += self._cameras.render_s
+            frame.images[name] = CameraImage(frame.stamp, pixels)
 
     def write(self, command: JointCommand) -> None:
         """Apply the command and advance the physics by one control period."""

@@ -18,12 +18,15 @@ __all__ = ["SimMarkerDetector", "SimThermalCamera"]
 
 
 class SimMarkerDetector:
-    """Markers of a simulated world (``faces``: each marker body's target point in its frame)."""
+    """Markers of a simulated world.
+
+    ``faces``: each marker's (body, target point in the body's frame, axis into the target in it).
+    """
 
     def __init__(
         self,
         sim: Simulator,
-        faces: dict[str, tuple[float, float, float]],
+        faces: dict[str, tuple[str, tuple, tuple]],
         seed: int = 0,
         max_range_m: float = 6.0,
         noise_m: float = 0.002,
@@ -39,16 +42,17 @@ class SimMarkerDetector:
             known = ", ".join(self.markers) or "none"
             raise ValueError(f"unknown marker '{marker}' (in this world: {known})")
         sim = self.sim
-        body = sim.model.body(marker).id
+        name, point, axis = self.faces[marker]
+        body = sim.model.body(name).id
         R_true = sim.base_rotation()
         p_true = sim.data.qpos[0:3]
         R_body = sim.data.xmat[body].reshape(3, 3)
-        face_W = sim.data.xpos[body] + R_body @ np.asarray(self.faces[marker])
+        face_W = sim.data.xpos[body] + R_body @ np.asarray(point)
         rel = R_true.T @ (face_W - p_true)
         if rel[0] <= 0.0 or np.linalg.norm(rel) > self.max_range_m:
             return None
         rel = rel + self._rng.normal(0.0, self.noise_m + 0.005 * float(np.linalg.norm(rel)), 3)
-        return MarkerSighting(rel, R_true.T @ (R_body @ np.array([1.0, 0.0, 0.0])))
+        return MarkerSighting(rel, R_true.T @ (R_body @ np.asarray(axis, dtype=float)))
 
 
 class SimThermalCamera:

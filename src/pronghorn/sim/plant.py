@@ -61,7 +61,9 @@ class PlantServer:
         self._frame_pub = declare_realtime_publisher(self._session, self.k["plant/frame"])
         self._truth_pub = self._session.declare_publisher(self.k["truth/base"])
         self._cmd_sub = self._session.declare_subscriber(self.k["plant/command"], self._on_command)
-        markers = json.dumps(list(perception.markers.markers) if perception.markers else []).encode()
+        # the site's tag registry (name → [tag id, size, target in the tag frame]), for the robot
+        registry = {n: [s.tag_id, s.size_m, list(s.target_T)] for n, s in (perception.registry or {}).items()}
+        markers = json.dumps(registry).encode()
         self._queryables = [
             self._session.declare_queryable(self.k["plant/markers"], lambda q: q.reply(q.key_expr, markers)),
             self._session.declare_queryable(self.k["plant/detect"], self._on_detect),
