@@ -136,6 +136,12 @@ SCENARIOS: dict[str, dict] = {
             "thermal_max_c",
             "max_stance_slip_m",
             "qp_failures",
+            "perception.wrong_detections",
+            "perception.over_target",
+            "perception.marker_error_max_m",
+            "perception.normal_error_max_rad",
+            "perception.render_per_frame_s",
+            "perception.detect_per_frame_s",
         ],
     },
 }

@@ -6,8 +6,8 @@ guessed pose. ``perception.simulated=true`` keeps the simulated detector, render
 import numpy as np
 import pytest
 
-from pronghorn.robot.node import NodeConfig
-from pronghorn.scenarios.worlds import plant_of, simulated_node
+from pronghorn.robot.node import NodeConfig, RobotNode
+from pronghorn.scenarios.worlds import make_plant, plant_of, simulated_node
 
 pytest.importorskip("mujoco")
 
@@ -58,18 +58,31 @@ def test_a_press_with_the_target_out_of_sight_fails_with_the_reason_and_never_li
     assert not any(lifted)
 
 
+BACK = 0.6  # the robot starts this far behind the course's start: the box's tag in view
+
+
+def _node_behind(overrides):
+    plant = make_plant("orca", "anymal_c", 400.0, seed=0)
+    q, v = plant.sim.state()
+    q[0] -= BACK
+    plant.sim.set_state(q, v)
+    plant.io.start_sensors(seed=1)
+    node = RobotNode(NodeConfig(seed=0, mode="semi", overrides=list(overrides)), plant.io, plant.perception)
+    return node, plant
+
+
 @pytest.mark.parametrize("simulated", [False, True])
 def test_the_box_ahead_is_mapped_from_the_camera_or_with_the_simulated_detector(simulated):
-    node = _node(mode="semi", overrides=[("perception.simulated", str(simulated).lower())])
-    io = plant_of(node).io
+    node, plant = _node_behind([("perception.simulated", str(simulated).lower())])
+    io = plant.io
     found = []
     _run(node, 2.0, lambda n: found.append(n.perceive("box", need_axis=False)))
-    if not simulated:
-        _needs_rendering(node)
+    if not simulated and io.camera_frames == 0 and io.camera_error:
+        pytest.skip(f"offscreen rendering unavailable: {io.camera_error}")
     assert found[-1] is not None, node.perceive_why("box")
-    sim = plant_of(node).sim
+    sim = plant.sim
     box = sim.data.xpos[sim.model.body("box").id]
-    face = box - np.array([0.2, 0.0, 0.0])  # the tag's centre on the box's near face
+    face = box - np.array([0.2 - BACK, 0.0, 0.0])  # the tag's centre, in the odometry's frame
     assert np.linalg.norm(found[-1][0] - face) < 0.05
     assert (io.camera_frames == 0) == simulated  # the simulated detector renders nothing
     if not simulated:

@@ -12,7 +12,8 @@ were the more accurate on rendered tags: with OpenCV's ``aruco`` corners (sub-pi
 
 Each detection carries a covariance from the corners' reprojection: Σ = σ² (JᵀJ)⁻¹, with J the
 Jacobian of the four projected corners with respect to the pose (``projectPoints``) and σ the
-corner noise in pixels, rotated into the base frame (rotation part to first order). A detection is
+corner noise in pixels, rotated into the base frame (the rotation vector's part mapped to a rotation in
+base axes by SO(3)'s left Jacobian; ``tests/perception/test_apriltag_covariance.py``). A detection is
 refused, with the reason, when it cannot be trusted:
 
 - its corners' reprojection error exceeds ``max_reprojection_px`` (a bent, occluded or blurred

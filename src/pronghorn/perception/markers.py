@@ -135,7 +135,7 @@ class MarkerMap:
         self.tracks: dict[str, Track] = {}
         self.reasons: dict[str, str] = {}  # why a target has no usable track (its last reason)
         self.blocked: set[str] = set()  # dropped as inconsistent: refused until ``forget``
-        self.refused = 0  # sightings refused by the gate, all targets
+        self.refused = 0  # sightings refused (by the gate, or of a blocked target), all targets
         self.fused = 0
 
     @property

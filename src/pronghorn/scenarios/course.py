@@ -148,7 +148,7 @@ def course_tags(params) -> list[Tag]:
     )
     return [
         Tag("estop_button", 0, 0.14, panel_tag, out, button_face),
-        Tag("electrical_box", 3, 0.10, box_tag, out, box_tag),
+        Tag("electrical_box", 3, 0.14, box_tag, out, box_tag),
         Tag(
             "box",
             1,

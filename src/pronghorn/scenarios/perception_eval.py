@@ -8,8 +8,9 @@ truly was, seen from the true base at that instant:
 - ``wrong_detections``: a detection whose id is not one of the course's tags, or whose centre is
   more than 0.1 m + 5 % of its range from its tag (a wrong pose or a wrong id);
 - ``marker_error_max_m`` and ``over_target``: the largest centre error, and how many exceed the
-  issue's target, 1 cm + 1 % of the range, up to 4 m (``within_4m``: detections up to 4 m);
-- ``normal_error_max_deg``: the largest normal error of the detections reported with a known
+  issue's target, 1 cm + 1 % of the range, up to 4 m (``within_4m``: detections up to 4 m;
+  ``worst_against_target``: the one with the largest error for its range);
+- ``normal_error_max_rad``: the largest normal error of the detections reported with a known
   normal;
 - the cost: frames rendered, and the rendering and detection time per frame.
 """
@@ -50,6 +51,7 @@ class DetectionTruth:
     def metrics(self, vision, io) -> dict:
         """The detections judged (see the module docstring) and the perception's cost."""
         wrong, errors, over, normals, near = 0, [], 0, [], 0
+        worst = (0.0, None)  # the largest error / target, and that detection
         for stamp, tag_id, p, normal, rng in vision.detection_log:
             truth = self.at.get(round(stamp, 6))
             tag = self.tags.get(tag_id)
@@ -67,6 +69,11 @@ class DetectionTruth:
                 near += 1
                 errors.append(err)
                 over += err > 0.01 + 0.01 * rng
+                if err / (0.01 + 0.01 * rng) > worst[0]:
+                    worst = (
+                        err / (0.01 + 0.01 * rng),
+                        {"tag_id": tag_id, "range_m": round(rng, 3), "error_m": round(err, 4)},
+                    )
             if normal is not None:
                 normals.append(float(np.degrees(np.arccos(np.clip(normal @ normal_true, -1.0, 1.0)))))
         frames = vision.frames["head"] + vision.frames["thermal"]
@@ -81,8 +88,9 @@ class DetectionTruth:
             "over_target": int(over),
             "marker_error_max_m": round(max(errors), 4) if errors else None,
             "marker_error_median_m": round(float(np.median(errors)), 4) if errors else None,
-            "normal_error_max_deg": round(max(normals), 2) if normals else None,
+            "worst_against_target": worst[1],  # the detection nearest (or most past) its target
+            "normal_error_max_rad": round(float(np.radians(max(normals))), 4) if normals else None,
             "refused_sightings": stats["refused_sightings"],
-            "render_ms_per_frame": round(1e3 * render / frames, 1) if frames else 0.0,
-            "detect_ms_per_frame": stats["detect_ms_per_frame"],
+            "render_per_frame_s": round(render / frames, 4) if frames else 0.0,
+            "detect_per_frame_s": round(stats["detect_ms_per_frame"] / 1e3, 4),
         }
