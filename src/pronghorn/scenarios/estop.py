@@ -36,6 +36,7 @@ from pronghorn.modes.teleop import TeleopLink
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
 from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
 from pronghorn.scenarios.common import torque_steps
+from pronghorn.scenarios.tags import Tag, facing, tag_plate
 from pronghorn.scenarios.teleop import FOOT, axes_mask, force_errors, force_plots
 from pronghorn.scenarios.terrain import _box, estop_button
 from pronghorn.scenarios.walk import Walk
@@ -97,6 +98,10 @@ class EStop(Walk):
                 spec, "panel", (x_face + 0.05, 0.1, 0.5), (0.05, 0.5, 0.5), friction, rgba=(0.75, 0.7, 0.2, 1)
             )
             estop_button(spec, (x_face, BUTTON_Y, h), friction, stiffness=k, travel=travel)
+            # the panel's tag (as the course's), in front of the robot's line; visual only
+            face = np.array([x_face - 0.02, BUTTON_Y, h])
+            centre = np.array([x_face - 0.0005, BUTTON_Y - 0.25, 0.555])
+            tag_plate(spec, Tag("estop_button", 0, 0.14, centre, facing(np.array([-1.0, 0.0, 0.0])), face))
 
         return [build]
 

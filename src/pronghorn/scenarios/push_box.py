@@ -21,6 +21,7 @@ import numpy as np
 from pronghorn.planning.prone import LEGS, PRONGS, ProneMode, ProneParams, ProneRefused, PushStroke
 from pronghorn.scenarios.base import Context
 from pronghorn.scenarios.common import contacts_per_tick, hold_stand, stack_rows, standing_state, torque_steps
+from pronghorn.scenarios.tags import Tag, facing, tag_plate
 from pronghorn.scenarios.terrain import pushable_box
 from pronghorn.scenarios.walk import EstimatedScenario
 from pronghorn.sim.world import flat_ground
@@ -62,6 +63,8 @@ class PushBox(EstimatedScenario):
         def build(spec):
             flat_ground(spec, params["sim.friction"])
             pushable_box(spec, (x0 + BOX[0] / 2, 0.0), BOX, mass, mu)
+            face = np.array([-BOX[0] / 2, 0.0, 0.0])  # its tag (as the course's box), visual only
+            tag_plate(spec, Tag("box", 1, 0.14, face, facing(np.array([-1.0, 0.0, 0.0])), face, "box"))
 
         return [build]
 
