@@ -117,3 +117,48 @@ def test_a_paused_or_killed_plant_stops_the_robot(plant_factory, mode, fault):
     assert allowance <= cat1 <= allowance + 0.1, events
     # category 0 25 ms after the last fresh frame (one control period of margin for the tick)
     assert cat0 <= allowance + 0.025 + 0.0025 + 0.01, events
+
+
+CAMERA_CHILD = BLOCK_SIMULATOR + textwrap.dedent(
+    """
+    import json
+    import numpy as np
+    from pronghorn.robot.remote import connect_plant
+    from pronghorn.robot_io import JointCommand
+
+    io, perception = connect_plant(sys.argv[1], "pronghorn/anymal_c", 12, 400.0, True)
+    io.set_camera_rate("head", 4.0)
+    shapes, stamps = [], []
+    for _ in range(800):  # 2 s of simulated time (the robot's torques do not matter here)
+        frame = io.read()
+        if frame is None:
+            continue
+        for name, image in frame.images.items():
+            shapes.append([name, list(image.pixels.shape), str(image.pixels.dtype)])
+            stamps.append(image.stamp - frame.stamp)
+        io.write(JointCommand(np.zeros(12)))
+    print("RESULT " + json.dumps({"shapes": shapes, "lag": stamps, "markers": sorted(perception.registry),
+                                  "mujoco": "mujoco" in sys.modules}), flush=True)
+    io.close()
+    """
+)
+
+
+def test_camera_frames_come_through_the_seam_when_asked(plant_factory):
+    """The robot program asks for the head camera; its frames arrive with the sensor frames."""
+    endpoint, plant = plant_factory("--world", "orca")
+    out = subprocess.run(
+        [sys.executable, "-c", CAMERA_CHILD, endpoint], capture_output=True, text=True, timeout=120
+    )
+    lines = [x for x in out.stdout.splitlines() if x.startswith("RESULT ")]
+    assert out.returncode == 0 and lines, out.stderr[-3000:]
+    r = json.loads(lines[-1][len("RESULT ") :])
+    if not r["shapes"] and os.environ.get("CI") is None:
+        pytest.skip("no camera frames: offscreen rendering unavailable here?")
+    assert not r["mujoco"]
+    assert r["markers"] == ["box", "bridge_end", "electrical_box", "estop_button"]
+    assert 7 <= len(r["shapes"]) <= 9, r["shapes"]  # 4 Hz for 2 s
+    assert all(s == ["head", [480, 640, 3], "uint8"] for s in r["shapes"])
+    # each camera frame carries its own stamp, and arrives with the sensor frame of its instant or
+    # one soon after (it is larger and comes on its own key): the robot looks its pose up by stamp
+    assert all(-0.02 <= lag <= 0.0 for lag in r["lag"]), r["lag"]

@@ -8,6 +8,12 @@ Layout (little endian): magic (4 bytes), version (u16), joints (u16), flags (u32
 then float64 values: a frame's stamp, q, q̇, τ (joints each), gyro (3), acc (3), [quat (4)],
 [mocap (13)]; a command's τ, [q_d, q̇_d], [kp], [kd]. ``decode_*`` refuse anything else with a
 one-line ``MessageError``.
+
+A camera frame (``CameraImage``, sent when a camera delivers one): magic ``PHCI``, version (u16),
+pixel type (u16: 0 uint8, 1 float32), height, width, channels (u32 each), stamp (f64), the
+camera's name (u16 length, UTF-8), then the pixels, row-major. Raw, not compressed: 0.9 MB for
+a 640 × 480 RGB frame, at the few Hz a step asks for (a real camera driver would send JPEG or
+a ``sensor_msgs/CompressedImage``).
 """
 
 from __future__ import annotations
@@ -17,9 +23,9 @@ import struct
 import numpy as np
 
 from pronghorn.comm.messages import MessageError
-from pronghorn.robot_io import MOCAP_SIZE, JointCommand, SensorFrame
+from pronghorn.robot_io import MOCAP_SIZE, CameraImage, JointCommand, SensorFrame
 
-__all__ = ["encode_frame", "decode_frame", "encode_command", "decode_command"]
+__all__ = ["encode_frame", "decode_frame", "encode_command", "decode_command", "encode_image", "decode_image"]
 
 _HEAD = struct.Struct("<4sHHIQ")
 _FRAME, _COMMAND, _VERSION = b"PHSF", b"PHJC", 1
@@ -94,3 +100,43 @@ def decode_command(data: bytes, n_joints: int) -> tuple[int, JointCommand]:
     except ValueError as err:
         raise MessageError(f"joint command: {err}") from None
     return seq, cmd
+
+
+_IMAGE_HEAD = struct.Struct("<4sHHIIIdH")
+_IMAGE, _DTYPES = b"PHCI", (np.dtype(np.uint8), np.dtype("<f4"))
+
+
+def encode_image(name: str, image: CameraImage) -> bytes:
+    """Bytes of camera ``name``'s frame."""
+    pixels = np.asarray(image.pixels)
+    kind = 0 if pixels.dtype == np.uint8 else 1
+    pixels = np.ascontiguousarray(pixels, dtype=_DTYPES[kind])
+    h, w = pixels.shape[:2]
+    c = pixels.shape[2] if pixels.ndim == 3 else 1
+    label = name.encode()
+    head = _IMAGE_HEAD.pack(_IMAGE, _VERSION, kind, h, w, c, float(image.stamp), len(label))
+    return head + label + pixels.tobytes()
+
+
+def decode_image(data: bytes) -> tuple[str, CameraImage]:
+    """(camera name, frame) of ``encode_image``'s bytes; MessageError when they are not one."""
+    data = bytes(data)
+    if len(data) < _IMAGE_HEAD.size:
+        raise MessageError(f"camera frame: truncated ({len(data)} bytes)")
+    tag, version, kind, h, w, c, stamp, n = _IMAGE_HEAD.unpack_from(data)
+    if tag != _IMAGE or version != _VERSION or kind > 1:
+        raise MessageError(f"camera frame: not a version {_VERSION} camera frame (tag {tag!r}, type {kind})")
+    if not (1 <= h <= 8192 and 1 <= w <= 8192 and c in (1, 3, 4)) or not np.isfinite(stamp):
+        raise MessageError(f"camera frame: bad size {h} x {w} x {c} or stamp")
+    start = _IMAGE_HEAD.size + n
+    dtype = _DTYPES[kind]
+    if len(data) != start + h * w * c * dtype.itemsize:
+        raise MessageError(f"camera frame: {len(data) - start} bytes of pixels for {h} x {w} x {c} {dtype}")
+    try:
+        name = data[_IMAGE_HEAD.size : start].decode()
+    except UnicodeDecodeError:
+        raise MessageError("camera frame: the camera's name is not UTF-8") from None
+    pixels = np.frombuffer(data, dtype=dtype, offset=start).reshape((h, w, c) if c > 1 else (h, w))
+    if kind == 1 and not np.isfinite(pixels).all():
+        raise MessageError("camera frame: a non-finite pixel")
+    return name, CameraImage(stamp, pixels)

@@ -61,6 +61,8 @@ def keys(prefix: str) -> dict[str, str]:
             "plant/markers": f"{prefix}/plant/markers",  # queryables of the plant's perception
             "plant/detect": f"{prefix}/plant/detect",
             "plant/thermal": f"{prefix}/plant/thermal",
+            "plant/camera_rate": f"{prefix}/plant/camera_rate",  # {"camera", "rate_hz"} (JSON)
+            "plant/image": f"{prefix}/plant/image",  # a camera's frame (``comm.frames``)
             "haptic/force": f"{prefix}/haptic/force",  # eq. 12 estimate to render (device frame)
             "camera/rgb": f"{prefix}/camera/rgb",
             "camera/thermal": f"{prefix}/camera/thermal",

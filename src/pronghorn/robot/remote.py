@@ -12,7 +12,10 @@ monotonic clock (the plant's stamps; across machines the clocks must be synchron
 in lockstep the last frame's simulated time, advanced by the wall clock only while frames are
 missing, so an outage counts in real seconds and a slow plant does not.
 
-``RemotePerception`` asks the plant's perception queryables (``pronghorn.sim.plant``).
+Camera frames (``CameraControl``): ``set_camera_rate`` asks the plant for a camera's frames, which
+arrive on ``plant/image`` and go into the next ``SensorFrame``'s ``images``, as a camera driver's
+would. ``RemotePerception`` asks the plant's perception queryables (``pronghorn.sim.plant``): the
+site's tag registry, and the simulated detector and thermal camera of ``perception.simulated``.
 """
 
 from __future__ import annotations
@@ -23,12 +26,12 @@ import time
 
 import numpy as np
 
-from pronghorn.comm.frames import decode_frame, encode_command
+from pronghorn.comm.frames import decode_frame, decode_image, encode_command
 from pronghorn.comm.messages import MessageError
 from pronghorn.comm.session import declare_realtime_publisher, keys, open_session
 from pronghorn.perception.markers import MarkerSpec
 from pronghorn.perception.ports import Perception
-from pronghorn.robot_io import JointCommand, MarkerSighting, SensorFrame
+from pronghorn.robot_io import CameraImage, JointCommand, MarkerSighting, SensorFrame
 
 __all__ = ["RemoteIO", "RemotePerception", "connect_plant"]
 
@@ -62,6 +65,25 @@ class RemoteIO:
         self.session = session
         self._pub = declare_realtime_publisher(session, self.k["plant/command"])
         self._sub = session.declare_subscriber(self.k["plant/frame"], self._on_frame)
+        self._images: dict[str, CameraImage] = {}  # arrived since the last frame read
+        self._image_sub = session.declare_subscriber(self.k["plant/image"], self._on_image)
+        self._rate_pub = session.declare_publisher(self.k["plant/camera_rate"])
+
+    def set_camera_rate(self, name: str, rate_hz: float) -> None:
+        """Ask the plant for camera ``name``'s frames at ``rate_hz`` (0: none)."""
+        if not (np.isfinite(rate_hz) and 0.0 <= rate_hz <= 30.0):
+            raise ValueError(f"camera rate must be in [0, 30] Hz, got {rate_hz}")
+        self._rate_pub.put(json.dumps({"camera": name, "rate_hz": float(rate_hz)}).encode())
+
+    def _on_image(self, sample) -> None:
+        try:
+            name, image = decode_image(sample.payload.to_bytes())
+        except MessageError as err:
+            self.rejected += 1
+            self.last_reason = str(err)
+            return
+        with self._cond:
+            self._images[name] = image
 
     def _on_frame(self, sample) -> None:
         try:
@@ -93,6 +115,8 @@ class RemoteIO:
                     return None
                 self._cond.wait(left)
             seq, frame = self._latest
+            if self._images:  # the camera frames that came since the last read, with this one
+                frame.images, self._images = dict(self._images), {}
         self._returned, self._missing_since = seq, None
         return frame
 

@@ -267,6 +267,8 @@ def _metrics(node, plant, stages: StageTracker, trace: _Trace, control_rate: flo
         "thermal_max_c": node.mission.report.get("thermal_max_c", float("nan")),
         "hot_component_c": float(plant.params["orca.hot_c"]),
         "press": next((v for k, v in node.mission.report.items() if k.endswith("press")), {}),
+        # the thermal hot spot: temperature, pixel, bearing, the target it belongs to
+        "inspection": next((v for k, v in node.mission.report.items() if k.endswith("inspect")), {}),
         "max_button_travel_m": stages.button_max_m,
         "max_stance_slip_m": stance_slip(stance_a, slide_a, 1.0 / control_rate) if len(stance_a) else 0.0,
         "qp_failures": node.qp_failures,

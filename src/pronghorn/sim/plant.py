@@ -12,7 +12,10 @@ two modes:
   a drive's own watchdog) and a frame stamped with the machine's monotonic clock goes out. Until
   the first command the physics is held (the robot stands where it was put).
 
-The plant's side of perception answers queries: ``plant/markers`` (the marker names),
+The robot's cameras: ``plant/camera_rate`` (``{"camera", "rate_hz"}``) starts or stops a camera's
+frames, rendered in the loop and published on ``plant/image`` just before the sensor frame they
+belong to. The plant's side of perception answers queries: ``plant/markers`` (the site's registry:
+each target's tag id, size and place on the tag),
 ``plant/detect`` (a marker's sighting from the base: 6 float64, or empty when out of view) and
 ``plant/thermal`` (the thermal image's maximum, float64). Its truth goes on ``truth/base``
 (``nav_msgs/Odometry``, 100 Hz of simulated time) and the world's geometry on ``scene``, for
@@ -27,7 +30,7 @@ import time
 
 import numpy as np
 
-from pronghorn.comm.frames import decode_command, encode_frame
+from pronghorn.comm.frames import decode_command, encode_frame, encode_image
 from pronghorn.comm.messages import MessageError, _header, encode_odometry, typestore
 from pronghorn.comm.session import declare_realtime_publisher, keys, open_session
 from pronghorn.robot_io import JointCommand
@@ -61,6 +64,9 @@ class PlantServer:
         self._frame_pub = declare_realtime_publisher(self._session, self.k["plant/frame"])
         self._truth_pub = self._session.declare_publisher(self.k["truth/base"])
         self._cmd_sub = self._session.declare_subscriber(self.k["plant/command"], self._on_command)
+        self._image_pub = self._session.declare_publisher(self.k["plant/image"])
+        self._rate_sub = self._session.declare_subscriber(self.k["plant/camera_rate"], self._on_camera_rate)
+        self._camera_rates: dict[str, float] = {}  # asked by the robot program, applied in the loop
         # the site's tag registry (name → [tag id, size, target in the tag frame]), for the robot
         registry = {n: [s.tag_id, s.size_m, list(s.target_T)] for n, s in (perception.registry or {}).items()}
         markers = json.dumps(registry).encode()
@@ -86,6 +92,20 @@ class PlantServer:
         self.after_step = None  # called with the simulated time after each period (stage tracking)
 
     # ---------------------------------------------------------------- the network's threads
+    def _on_camera_rate(self, sample) -> None:
+        try:
+            ask = json.loads(sample.payload.to_bytes())
+            name, rate = str(ask["camera"]), float(ask["rate_hz"])
+            self.io.robot.camera(name)
+            if not (np.isfinite(rate) and 0.0 <= rate <= 30.0):
+                raise ValueError(f"camera rate {rate} Hz is outside [0, 30]")
+        except (ValueError, KeyError, TypeError) as err:
+            self.rejected += 1
+            self.last_reason = f"camera rate: {err}"
+            return
+        with self._cond:
+            self._camera_rates[name] = rate
+
     def _on_command(self, sample) -> None:
         try:
             seq, cmd = decode_command(sample.payload.to_bytes(), self.n_joints)
@@ -126,7 +146,14 @@ class PlantServer:
         t_wall0 = time.perf_counter()
         while not self._stop.is_set() and (duration_s is None or self.io.time < duration_s):
             self.seq += 1
-            frame = encode_frame(self.seq, self.io.read())
+            with self._cond:
+                rates, self._camera_rates = self._camera_rates, {}
+            for name, rate in rates.items():
+                self.io.set_camera_rate(name, rate)
+            sample = self.io.read()
+            for name, image in sample.images.items():  # before the frame: it arrives with it
+                self._image_pub.put(encode_image(name, image))
+            frame = encode_frame(self.seq, sample)
             self._frame_pub.put(frame)
             if self.lockstep:
                 command = self._wait_for(self.seq, frame)
