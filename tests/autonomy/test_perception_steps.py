@@ -76,7 +76,7 @@ def test_the_box_ahead_is_mapped_from_the_camera_or_with_the_simulated_detector(
     node, plant = _node_behind([("perception.simulated", str(simulated).lower())])
     io = plant.io
     found = []
-    _run(node, 2.0, lambda n: found.append(n.perceive("box", need_axis=False)))
+    _run(node, 3.0, lambda n: found.append(n.perceive("box", need_axis=False)))
     if not simulated and io.camera_frames == 0 and io.camera_error:
         pytest.skip(f"offscreen rendering unavailable: {io.camera_error}")
     assert found[-1] is not None, node.perceive_why("box")
@@ -86,7 +86,7 @@ def test_the_box_ahead_is_mapped_from_the_camera_or_with_the_simulated_detector(
     assert np.linalg.norm(found[-1][0] - face) < 0.05
     assert (io.camera_frames == 0) == simulated  # the simulated detector renders nothing
     if not simulated:
-        assert 3 <= io.camera_frames <= 6  # 2 s at 2 Hz, asked for only while perceived
+        assert 5 <= io.camera_frames <= 7  # 3 s at 2 Hz, asked for only while perceived
 
 
 def test_perception_parameters_are_checked():

@@ -78,7 +78,7 @@ def test_sweep_in_front_of_the_electrical_box_meets_the_targets(plant):
     detector = TagDetector(cam, {s.tag_id: s.size_m for s in registry.values()}, max_normal_sigma_deg=2.0)
     tags = {t.tag_id: t for t in course_tags(plant.params) if t.body is None}
     panel = tags[0]
-    seen = normals = 0
+    seen = normals = in_view = 0
     worst = 0.0
     for rng in (0.5, 1.0, 1.5, 2.0, 3.0, 4.0):
         for bearing_deg in (-20.0, 0.0, 20.0):  # where the tag is in the image (hfov: ±25.9°)
@@ -90,6 +90,7 @@ def test_sweep_in_front_of_the_electrical_box_meets_the_targets(plant):
                 base = cam_W - np.array([math.cos(heading), math.sin(heading), 0.0]) * cam.p_BC[0]
                 q = _place(plant, base[0], base[1], heading)
                 found, why = detector.detect(_render(plant))
+                in_view += _in_view(cam, plant, base, heading, panel)
                 for det in found:
                     assert det.tag_id in tags, f"unknown id {det.tag_id}"
                     p_true, n_true = _tag_truth(plant, base[0], base[1], heading, tags[det.tag_id])
@@ -105,8 +106,36 @@ def test_sweep_in_front_of_the_electrical_box_meets_the_targets(plant):
                     else:  # the other tags: no wrong pose either
                         assert err <= 0.1 + 0.05 * det.range_m, (det.tag_id, err)
                 assert q is not None
-    assert seen >= 30, seen  # of 36 poses (a few put the tag beyond the image's edge)
+    assert in_view >= 24 and seen >= in_view, (seen, in_view)  # every tag wholly in view is found
     assert normals >= 4
+
+
+def _in_view(cam, plant, base, heading, tag) -> bool:
+    """Whether the tag's four corners project inside the image, 5 px from its border, unoccluded.
+
+    (Seen from the side, the bridge-end post's tag hides the panel's from 2 m on.)
+    """
+    h = tag.size_m / 2
+    corners_W = [
+        np.asarray(tag.centre) + tag.R @ np.array([sx * h, sy * h, 0.0]) for sx in (-1, 1) for sy in (-1, 1)
+    ]
+    c, s = math.cos(heading), math.sin(heading)
+    R_WB = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    p_WB = plant.sim.data.qpos[0:3]
+    for p_W in corners_W:
+        p_C = cam.R_BC.T @ (R_WB.T @ (p_W - p_WB) - cam.p_BC)
+        u, v = cam.fx * p_C[0] / p_C[2] + cam.cx, cam.fy * p_C[1] / p_C[2] + cam.cy
+        if not (p_C[2] > 0 and 5 <= u <= cam.width - 6 and 5 <= v <= cam.height - 6):
+            return False
+        origin = p_WB + R_WB @ cam.p_BC
+        ray = p_W - origin
+        dist = float(np.linalg.norm(ray))
+        hit = np.zeros(1, np.int32)
+        m, d = plant.sim.model, plant.sim.data
+        first = mujoco.mj_ray(m, d, origin, ray / dist, None, 1, plant.sim.base_body, hit)
+        if 0 <= first < dist - 0.01:  # something in front of the corner
+            return False
+    return True
 
 
 def test_frames_are_rendered_only_while_wanted_and_give_a_map(plant):

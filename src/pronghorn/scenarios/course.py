@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 
 from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
-from pronghorn.scenarios.tags import Tag, facing, tag_plate
+from pronghorn.scenarios.tags import TAG_SIZE_M, Tag, facing, tag_plate
 from pronghorn.scenarios.terrain import HIND_BEHIND, _box, estop_button, pushable_box
 from pronghorn.sim.world import flat_ground
 
@@ -141,24 +141,24 @@ def course_tags(params) -> list[Tag]:
     out = facing(np.array([-d, 0.0, 0.0]))  # towards the bridge
     button_face = np.array([x_face - d * 0.02, py + d * g["button_lateral"], deck_z + g["button_height"]])
     panel_tag = np.array([x_face - d * 0.0005, py, deck_z + TAG_HEIGHT])
-    box_tag = np.array([x_face - d * 0.0005, py - d * 0.2, deck_z + 0.42])  # under the hot breaker
+    box_tag = np.array([x_face - d * 0.0005, py - d * 0.23, deck_z + 0.42])  # under the hot breaker
     a = g["box_x"]
     post = np.array(
         [g["deck_from"] + d * 0.15, py - d * (0.5 * g["bridge_width"] + 0.15), deck_z + TAG_HEIGHT]
     )
     return [
-        Tag("estop_button", 0, 0.14, panel_tag, out, button_face),
-        Tag("electrical_box", 3, 0.14, box_tag, out, box_tag),
+        Tag("estop_button", 0, TAG_SIZE_M, panel_tag, out, button_face),
+        Tag("electrical_box", 3, TAG_SIZE_M, box_tag, out, box_tag),
         Tag(
             "box",
             1,
-            0.14,
+            TAG_SIZE_M,
             np.array([-a / 2, 0.0, 0.0]),
             facing(np.array([-1.0, 0, 0])),
             np.array([-a / 2, 0.0, 0.0]),
             "box",
         ),
-        Tag("bridge_end", 2, 0.14, post, out, post),
+        Tag("bridge_end", 2, TAG_SIZE_M, post, out, post),
     ]
 
 

@@ -36,7 +36,7 @@ from pronghorn.modes.teleop import TeleopLink
 from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
 from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
 from pronghorn.scenarios.common import torque_steps
-from pronghorn.scenarios.tags import Tag, facing, tag_plate
+from pronghorn.scenarios.tags import TAG_SIZE_M, Tag, facing, tag_plate
 from pronghorn.scenarios.teleop import FOOT, axes_mask, force_errors, force_plots
 from pronghorn.scenarios.terrain import _box, estop_button
 from pronghorn.scenarios.walk import Walk
@@ -101,7 +101,9 @@ class EStop(Walk):
             # the panel's tag (as the course's), in front of the robot's line; visual only
             face = np.array([x_face - 0.02, BUTTON_Y, h])
             centre = np.array([x_face - 0.0005, BUTTON_Y - 0.25, 0.555])
-            tag_plate(spec, Tag("estop_button", 0, 0.14, centre, facing(np.array([-1.0, 0.0, 0.0])), face))
+            tag_plate(
+                spec, Tag("estop_button", 0, TAG_SIZE_M, centre, facing(np.array([-1.0, 0.0, 0.0])), face)
+            )
 
         return [build]
 

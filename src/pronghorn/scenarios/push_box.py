@@ -21,7 +21,7 @@ import numpy as np
 from pronghorn.planning.prone import LEGS, PRONGS, ProneMode, ProneParams, ProneRefused, PushStroke
 from pronghorn.scenarios.base import Context
 from pronghorn.scenarios.common import contacts_per_tick, hold_stand, stack_rows, standing_state, torque_steps
-from pronghorn.scenarios.tags import Tag, facing, tag_plate
+from pronghorn.scenarios.tags import TAG_SIZE_M, Tag, facing, tag_plate
 from pronghorn.scenarios.terrain import pushable_box
 from pronghorn.scenarios.walk import EstimatedScenario
 from pronghorn.sim.world import flat_ground
@@ -64,7 +64,7 @@ class PushBox(EstimatedScenario):
             flat_ground(spec, params["sim.friction"])
             pushable_box(spec, (x0 + BOX[0] / 2, 0.0), BOX, mass, mu)
             face = np.array([-BOX[0] / 2, 0.0, 0.0])  # its tag (as the course's box), visual only
-            tag_plate(spec, Tag("box", 1, 0.14, face, facing(np.array([-1.0, 0.0, 0.0])), face, "box"))
+            tag_plate(spec, Tag("box", 1, TAG_SIZE_M, face, facing(np.array([-1.0, 0.0, 0.0])), face, "box"))
 
         return [build]
 

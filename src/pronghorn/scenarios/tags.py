@@ -20,8 +20,11 @@ import numpy as np
 from pronghorn.perception.apriltag import tag_image
 from pronghorn.perception.markers import MarkerSpec
 
-__all__ = ["Tag", "tag_plate", "facing", "TAG_CELLS_PX"]
+__all__ = ["Tag", "tag_plate", "facing", "TAG_CELLS_PX", "TAG_SIZE_M"]
 
+# the printed black square [m]: with 14 cm, 2 of 3376 course detections up to 4 m (at 3.76 m)
+# were 0.6-2 mm past the 1 cm + 1 % target; a range error scales as 1 / size²
+TAG_SIZE_M = 0.16
 TAG_CELLS_PX = 24  # texture pixels per code cell (MuJoCo's sampler keeps the edges sharp)
 _THICKNESS = 0.001  # half-thickness of the plate [m]
 
