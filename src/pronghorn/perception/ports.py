@@ -2,9 +2,10 @@
 
 The robot knows its targets relative to itself: a detector reports a marker's target point and
 axis in the base frame, and the robot puts them into its estimated world frame (``to_world``).
-Implementations: ``pronghorn.sim.perception`` (simulated, from the simulator's truth with noise),
-the same served by a ``pronghorn plant`` process (``pronghorn.robot.remote``); detection in the
-camera images is a later issue.
+The robot program finds its targets in its own camera frames (``perception.vision``); these
+ports are the simulated ones kept for ``perception.simulated``: ``pronghorn.sim.perception`` (from
+the simulator's truth with noise), the same served by a ``pronghorn plant`` process
+(``pronghorn.robot.remote``).
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ import numpy as np
 
 from pronghorn.robot.loop import STAGES as STAGE_NAMES
 from pronghorn.robot.loop import TickTimes
-from pronghorn.robot.node import NodeConfig
+from pronghorn.robot.node import PERCEPTION_DEFAULTS, NodeConfig
 from pronghorn.scenarios.base import Scenario, quat_matrix
 from pronghorn.scenarios.course import DEFAULTS, LATCH_M, STAGES, Course, course_mission, layout
 from pronghorn.scenarios.perception_eval import DetectionTruth
@@ -129,7 +129,8 @@ class Orca(Scenario):
     description = "the whole industrial course: box, 20° slope, turn, slippery bridge, E-stop (a mission)"
 
     def default_params(self):
-        return Course().default_params()
+        # the robot program's perception (``--set perception.simulated=true``: the simulated detector)
+        return {**Course().default_params(), "perception": dict(PERCEPTION_DEFAULTS)}
 
     def scene(self, params):
         return Course().scene(params)
