@@ -8,8 +8,8 @@ name: orca
 on_failure: abort
 on_link_lost: stop
 steps:
-  - gait: static_walk                        # to the side of the box (*)
-  - walk: {distance: 0.600, speed: 0.15}
+  - gait: static_walk                        # to the side of the box (*), by its tag
+  - approach: {marker: box, standoff: 0.680, lateral: 0.000, speed: 0.15}
   - gait: stand
   - prone_push: {strokes: 1}               # lie on the prongs, push the box out of the way
   - gait: trot

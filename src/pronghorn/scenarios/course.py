@@ -105,8 +105,8 @@ name: orca
 on_failure: abort
 on_link_lost: stop
 steps:
-  - gait: static_walk                        # to the side of the box (*)
-  - walk: {{distance: {g["approach"]:.3f}, speed: 0.15}}
+  - gait: static_walk                        # to the side of the box (*), by its tag
+  - approach: {{marker: box, standoff: {FACE_X:.3f}, lateral: 0.000, speed: 0.15}}
   - gait: stand
   - prone_push: {{strokes: 1}}               # lie on the prongs, push the box out of the way
   - gait: trot
@@ -142,7 +142,11 @@ def course_tags(params) -> list[Tag]:
     button_face = np.array([x_face - d * 0.02, py + d * g["button_lateral"], deck_z + g["button_height"]])
     panel_tag = np.array([x_face - d * 0.0005, py, deck_z + TAG_HEIGHT])
     box_tag = np.array([x_face - d * 0.0005, py - d * 0.23, deck_z + 0.42])  # under the hot breaker
-    a = g["box_x"]
+    a, c = g["box_x"], g["box_z"]
+    # the box's tag is on a mast above its near face, at the head camera's height: on the face it
+    # would be 25° below the camera's axis from the start (the camera sees 20°), and further
+    # nearer; the target is the face's centre (box frame: its centre, 1 mm above the floor)
+    mast_tag = np.array([-a / 2 - 0.0005, 0.0, TAG_HEIGHT - (c / 2 + 0.001)])
     post = np.array(
         [g["deck_from"] + d * 0.15, py - d * (0.5 * g["bridge_width"] + 0.15), deck_z + TAG_HEIGHT]
     )
@@ -153,7 +157,7 @@ def course_tags(params) -> list[Tag]:
             "box",
             1,
             TAG_SIZE_M,
-            np.array([-a / 2, 0.0, 0.0]),
+            mast_tag,
             facing(np.array([-1.0, 0, 0])),
             np.array([-a / 2, 0.0, 0.0]),
             "box",
@@ -226,8 +230,27 @@ class Course:
             _add_panel(spec, g, mu, h)
             for tag in course_tags(params):
                 tag_plate(spec, tag)
+            _add_mast(spec, g)
 
         return [build]
+
+
+def _add_mast(spec, g) -> None:
+    """The box tag's mast: a thin rod from the box's top to the tag (visual only, massless)."""
+    a, c = g["box_x"], g["box_z"]
+    top, tag_z = c / 2, TAG_HEIGHT - (c / 2 + 0.001)
+    geom = spec.body("box").add_geom(
+        name="box_mast",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[0.008, 0.5 * (tag_z - top), 0.0],
+        pos=[-a / 2 + 0.01, 0.0, 0.5 * (tag_z + top)],
+        contype=0,
+        conaffinity=0,
+        group=2,
+        rgba=[0.3, 0.3, 0.3, 1],
+    )
+    geom.mass = 0.0
+    geom.density = 0.0
 
 
 def _add_box(spec, g) -> None:
