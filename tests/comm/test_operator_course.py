@@ -18,7 +18,8 @@ import time
 import numpy as np
 import pytest
 
-from pronghorn.autonomy.mission import _wrap, _yaw  # the pose is (x, y, z, qx, qy, qz, qw)
+from pronghorn.autonomy.approach import wrap as _wrap  # the pose is (x, y, z, qx, qy, qz, qw)
+from pronghorn.autonomy.approach import yaw_of as _yaw
 from pronghorn.console import ConsoleClient
 from pronghorn.runner import build_params
 from pronghorn.scenarios.orca import STAGES, Orca, layout
