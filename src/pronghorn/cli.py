@@ -99,6 +99,7 @@ def _parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="redraw the figures from a recording")
     pl.add_argument("file")
     pl.add_argument("--out", required=True)
+    sub.add_parser("robots", help="the shipped robot descriptions (--robot NAME, or a .yaml path)")
     b = sub.add_parser("bench", help="benchmarks")
     b.add_argument("what", choices=["controller", "ekf", "loop"])
     b.add_argument("--json", metavar="FILE")
@@ -319,6 +320,26 @@ def _cmd_bench(args) -> int:
     return bench_controller(args.json, args.ticks)
 
 
+def _cmd_robots(args) -> int:
+    """One line per shipped description: its name, joints, feet, prongs, cameras and file."""
+    from pronghorn.model.description import from_file
+    from pronghorn.model.robot_file import RobotFileError, shipped_robots
+
+    for name, path in sorted(shipped_robots().items()):
+        try:
+            d = from_file(path)
+        except (RobotFileError, FileNotFoundError) as err:
+            print(f"{name}: cannot be loaded: {err}")
+            continue
+        feet = ", ".join(c.name for c in d.feet)
+        prongs = ", ".join(c.name for c in d.prongs) or "none"
+        cameras = ", ".join(c.name for c in d.cameras) or "none"
+        print(
+            f"{name}: {len(d.joint_names)} joints; feet {feet}; prongs {prongs}; cameras {cameras}  ({path})"
+        )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``pronghorn`` command."""
     args = _parser().parse_args(argv)
@@ -329,6 +350,7 @@ def main(argv: list[str] | None = None) -> int:
         "console": _cmd_console,
         "plot": _cmd_plot,
         "bench": _cmd_bench,
+        "robots": _cmd_robots,
     }
     return handlers[args.command](args)
 

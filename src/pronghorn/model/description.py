@@ -77,6 +77,7 @@ class RobotDescription:
         effort_limit: Joint torque limits [N·m], (n,).
         repairs: Human-readable list of the inertia repairs applied.
         cameras: The cameras on the base.
+        legs: Each foot's leg chain (joint names, from the base), from the kinematic tree.
     """
 
     name: str
@@ -92,6 +93,7 @@ class RobotDescription:
     imu_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     repairs: tuple[str, ...] = field(default=())
     cameras: tuple[CameraMount, ...] = field(default=())
+    legs: dict[str, tuple[str, ...]] = field(default_factory=dict)  # foot → its joints, base first
 
     @property
     def contact_points(self) -> tuple[ContactPoint, ...]:
@@ -202,9 +204,10 @@ def _cache_dir() -> Path:
 _WARNED: set[str] = set()
 
 
-def _repaired_urdf(relative: str) -> tuple[str, list[str]]:
+def _repaired_urdf(source: Path) -> tuple[str, list[str]]:
     """Write the repaired URDF once to the cache and return its path (content-addressed)."""
-    text = _erd_file(relative).read_text()
+    relative = str(source).split("/robots/", 1)[-1]  # as example-robot-data names it
+    text = Path(source).read_text()
     fixed, repairs = repair_inertias(text)
     digest = hashlib.sha256(fixed.encode()).hexdigest()[:12]
     out = _cache_dir() / f"{Path(relative).stem}-{digest}.urdf"
@@ -222,67 +225,48 @@ def _repaired_urdf(relative: str) -> tuple[str, list[str]]:
     return str(out), repairs
 
 
-def _joint_limits(urdf: str, names: tuple[str, ...]) -> tuple[np.ndarray, ...]:
-    eff, lo, hi, vel = [], [], [], []
-    for n in names:
-        m = re.search(rf'<joint\s+name="{n}".*?<limit\s+([^/]*)/>', urdf, re.S)
-        if m is None:
-            raise ValueError(f"joint {n} has no <limit> in the URDF")
-        a = {k: float(x) for k, x in re.findall(r'(\w+)="([^"]+)"', m.group(1))}
-        eff.append(a["effort"])
-        lo.append(a["lower"])
-        hi.append(a["upper"])
-        vel.append(a["velocity"])
-    return np.array(eff), np.array(lo), np.array(hi), np.array(vel)
+def from_file(path) -> RobotDescription:
+    """The description in a robot file (``model.robot_file``), its URDF repaired and cached."""
+    from pronghorn.model.robot_file import load_robot_file
 
-
-def _anymal_c() -> RobotDescription:
-    path, repairs = _repaired_urdf("anymal_c_simple_description/urdf/anymal.urdf")
-    legs = ("LF", "LH", "RF", "RH")  # Pinocchio orders joints alphabetically by leg
-    joints = tuple(f"{leg}_{j}" for leg in legs for j in ("HAA", "HFE", "KFE"))
-    # The foot sphere (r = 3 cm) sits 2.25 cm above the FOOT frame: its centre is the point.
-    feet = tuple(ContactPoint(leg, f"{leg}_FOOT", (0.0, 0.0, 0.0225), 0.03, "foot") for leg in legs)
-    # Prongs: two short struts under the front of the torso, ending in 2 cm spheres
-    # whose bottoms are 19 cm below the base box (room for the folded legs when prone).
-    prongs = (
-        ContactPoint("prong_left", "base", (0.22, 0.09, -0.26), 0.02, "prong"),
-        ContactPoint("prong_right", "base", (0.22, -0.09, -0.26), 0.02, "prong"),
+    d = load_robot_file(path)
+    source = Path(d.pop("urdf_source"))
+    urdf, repairs = _repaired_urdf(source)
+    feet, prongs = (
+        tuple(ContactPoint(f["name"], f["frame"], f["offset"], f["radius"], kind) for f in d.pop(key))
+        for key, kind in (("feet", "foot"), ("prongs", "prong"))
     )
-    q_stand = np.array([-0.1, 0.7, -1.0, -0.1, -0.7, 1.0, 0.1, 0.7, -1.0, 0.1, -0.7, 1.0])
-    eff, lo, hi, vel = _joint_limits(Path(path).read_text(), joints)
+    cameras = tuple(CameraMount(**c) for c in d.pop("cameras"))
     return RobotDescription(
-        name="anymal_c",
-        urdf_path=path,
-        joint_names=joints,
+        urdf_path=urdf,
         feet=feet,
         prongs=prongs,
-        shank_frames={leg: f"{leg}_FOOT" for leg in legs},
-        q_stand=q_stand,
-        effort_limit=eff,
-        position_limit=(lo, hi),
-        velocity_limit=vel,
-        imu_offset=(0.2488, 0.00835, 0.04628),  # the URDF's imu_link origin
+        shank_frames={c.name: c.parent_frame for c in feet},
+        cameras=cameras,
         repairs=tuple(repairs),
-        # the front wide-angle camera's place, modelled as a pinhole (a real one's lens is wider
-        # and needs its distortion model); the thermal camera beside it, at its frame too
-        cameras=(
-            CameraMount("head", "wide_angle_camera_front_camera_parent", 640, 480, 40.0, "rgb"),
-            CameraMount("thermal", "wide_angle_camera_front_camera_parent", 320, 240, 50.0, "thermal"),
-        ),
+        **d,
     )
 
 
-ROBOTS = {"anymal_c": _anymal_c}
+def _shipped() -> dict[str, Path]:
+    from pronghorn.model.robot_file import shipped_robots
+
+    return shipped_robots()
+
+
+ROBOTS = tuple(sorted(_shipped()))  # the shipped descriptions' names (``model/robots/*.yaml``)
 
 
 def load_robot(name: str = "anymal_c") -> RobotDescription:
-    """Return the description of a registered robot.
+    """The description of a shipped robot (by name) or of a robot file (a ``.yaml`` path).
 
     Raises:
-        KeyError: unknown robot name (the message lists the registered ones).
+        KeyError: unknown robot name (the message lists the shipped ones).
+        RobotFileError: a description that cannot be used (file and key named).
     """
-    try:
-        factory = ROBOTS[name]
-    except KeyError:
-        raise KeyError(f"unknown robot '{name}' (valid: {', '.join(sorted(ROBOTS))})") from None
-    return factory()
+    if str(name).endswith((".yaml", ".yml")):
+        return from_file(name)
+    shipped = _shipped()
+    if name not in shipped:
+        raise KeyError(f"unknown robot '{name}' (valid: {', '.join(sorted(shipped))}, or a .yaml path)")
+    return from_file(shipped[name])
