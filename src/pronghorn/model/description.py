@@ -8,7 +8,6 @@ from the same file, so their masses, inertias and kinematics agree.
 from __future__ import annotations
 
 import hashlib
-import importlib.metadata
 import os
 import re
 import sys
@@ -132,15 +131,6 @@ class RobotDescription:
         base = data.oMf[model.getFrameId("base")]
         rel = base.inverse() * data.oMf[model.getFrameId(mount.frame)]
         return np.array(rel.rotation), np.array(rel.translation)
-
-
-def _erd_file(relative: str) -> Path:
-    """Locate a file shipped by the ``example-robot-data`` wheel."""
-    dist = importlib.metadata.distribution("example-robot-data")
-    path = Path(str(dist.locate_file(f"cmeel.prefix/share/example-robot-data/robots/{relative}")))
-    if not path.exists():
-        raise FileNotFoundError(f"example-robot-data does not ship {relative}")
-    return path
 
 
 _INERTIA_RE = re.compile(r"<inertia\s+([^/]*)/>")

@@ -23,6 +23,7 @@ line naming the file and the key (``RobotFileError``). Shipped descriptions: ``m
 
 from __future__ import annotations
 
+import importlib.metadata
 from importlib.resources import files
 from pathlib import Path
 
@@ -83,14 +84,21 @@ def _positive(path, key: str, value) -> float:
     return x
 
 
+def erd_file(relative: str) -> Path:
+    """Locate a file shipped by the ``example-robot-data`` wheel."""
+    dist = importlib.metadata.distribution("example-robot-data")
+    path = Path(str(dist.locate_file(f"cmeel.prefix/share/example-robot-data/robots/{relative}")))
+    if not path.exists():
+        raise FileNotFoundError(f"example-robot-data does not ship {relative}")
+    return path
+
+
 def _urdf_file(path: Path, value) -> Path:
     if not isinstance(value, str) or not value:
         _fail(path, "urdf", "must be a path or example-robot-data:RELATIVE")
     if value.startswith(_ERD):
-        from pronghorn.model.description import _erd_file
-
         try:
-            return _erd_file(value[len(_ERD) :])
+            return erd_file(value[len(_ERD) :])
         except FileNotFoundError as err:
             _fail(path, "urdf", str(err))
     p = Path(value) if Path(value).is_absolute() else path.parent / value
