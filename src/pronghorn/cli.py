@@ -96,6 +96,12 @@ def _parser() -> argparse.ArgumentParser:
     co.add_argument("--token", default="", help="robot lease token; and the web page's (default: random)")
     co.add_argument("--host", default="127.0.0.1", help="web console address")
     co.add_argument("--port", type=int, default=8080, help="web console port")
+    _add_tools(sub)
+    return p
+
+
+def _add_tools(sub) -> None:
+    """The commands around the robot: plot, robots, bench."""
     pl = sub.add_parser("plot", help="redraw the figures from a recording")
     pl.add_argument("file")
     pl.add_argument("--out", required=True)
@@ -104,7 +110,6 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("what", choices=["controller", "ekf", "loop"])
     b.add_argument("--json", metavar="FILE")
     b.add_argument("--ticks", type=int, default=3000)
-    return p
 
 
 def _cmd_run(args) -> int:
