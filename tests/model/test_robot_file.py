@@ -37,6 +37,8 @@ def test_anymal_c_from_its_file_is_the_robot_it_was():
     assert np.array_equal(d.position_limit[0], lo) and np.array_equal(d.position_limit[1], hi)
     assert d.imu_offset == (0.2488, 0.00835, 0.04628)  # the URDF's imu_link joint origin
     assert [c.name for c in d.cameras] == ["head", "thermal"]
+    R_BC, p_BC = d.camera_pose("head")  # the front wide-angle camera's optical frame, level
+    assert np.allclose(R_BC, [[0, 0, 1], [-1, 0, 0], [0, -1, 0]]) and np.allclose(p_BC, [0.513, 0, 0.01497])
     assert load_robot(str(ANYMAL)).joint_names == d.joint_names  # by path as well
 
 
@@ -80,6 +82,12 @@ CASES = [
         lambda d: d["cameras"][0].__setitem__("kind", "lidar"),
         "cameras[0].kind",
         "rgb or thermal",
+    ),
+    (
+        "camera off the base",
+        lambda d: d["cameras"][1].__setitem__("frame", "LF_FOOT"),
+        "cameras[1].frame",
+        "not on the base",
     ),
     ("bad name", _set("name", "two words"), "name", "must be a word"),
 ]

@@ -50,6 +50,8 @@ class CameraMount:
         width, height: Image size [px].
         fovy_deg: Vertical field of view (square pixels, principal point at the centre).
         kind: ``"rgb"`` (8-bit colour) or ``"thermal"`` (radiometric: °C per pixel).
+        R_BC, p_BC: The frame's axes (rows of the rotation) and origin in the base frame [m], from
+            the URDF at load.
     """
 
     name: str
@@ -58,6 +60,8 @@ class CameraMount:
     height: int
     fovy_deg: float
     kind: str = "rgb"
+    R_BC: tuple[tuple[float, ...], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    p_BC: tuple[float, ...] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -116,21 +120,9 @@ class RobotDescription:
         raise KeyError(f"unknown camera '{name}' (valid: {valid})")
 
     def camera_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """(R_BC, p_BC): the camera's optical axes and centre in the base frame, from the URDF."""
-        import pinocchio as pin
-
+        """(R_BC, p_BC): the camera's optical axes and centre in the base frame (from the URDF, at load)."""
         mount = self.camera(name)
-        model = pin.buildModelFromUrdf(self.urdf_path)
-        if not model.existFrame(mount.frame):
-            raise KeyError(f"camera '{name}': the URDF has no frame '{mount.frame}'")
-        data = model.createData()
-        pin.framesForwardKinematics(model, data, pin.neutral(model))
-        f = model.frames[model.getFrameId(mount.frame)]
-        if f.parentJoint != 0:
-            raise ValueError(f"camera '{name}': frame '{mount.frame}' is not rigidly attached to the base")
-        base = data.oMf[model.getFrameId("base")]
-        rel = base.inverse() * data.oMf[model.getFrameId(mount.frame)]
-        return np.array(rel.rotation), np.array(rel.translation)
+        return np.array(mount.R_BC), np.array(mount.p_BC)
 
 
 _INERTIA_RE = re.compile(r"<inertia\s+([^/]*)/>")

@@ -132,9 +132,8 @@ def load_robot_file(path) -> dict:
     def frame(key: str, name) -> str:
         if not isinstance(name, str) or name not in frames:
             _fail(path, key, f"the URDF has no frame '{name}'")
-        if model.frames[model.getFrameId(name)].parentJoint != 1 and key.startswith(
-            ("base_frame", "imu_frame")
-        ):
+        on_base = model.frames[model.getFrameId(name)].parentJoint == 1  # 1: the free flyer
+        if not on_base and key.startswith(("base_frame", "imu_frame", "cameras")):
             _fail(path, key, f"frame '{name}' is not on the base")
         return name
 
@@ -166,8 +165,11 @@ def load_robot_file(path) -> dict:
         _fail(path, "q_stand", "outside the joints' position limits")
     data = model.createData()
     pin.framesForwardKinematics(model, data, pin.neutral(model))
-    imu = frame("imu_frame", doc["imu_frame"])
-    imu_B = data.oMf[model.getFrameId(base)].actInv(data.oMf[model.getFrameId(imu)]).translation
+
+    def in_base(name: str):  # a frame's placement in the base frame
+        return data.oMf[model.getFrameId(base)].actInv(data.oMf[model.getFrameId(name)])
+
+    imu_B = in_base(frame("imu_frame", doc["imu_frame"])).translation
     return dict(
         name=_name(path, doc["name"]),
         urdf_source=urdf,
@@ -180,7 +182,7 @@ def load_robot_file(path) -> dict:
         position_limit=(lo, hi),
         velocity_limit=velocity,
         imu_offset=tuple(float(x) for x in imu_B),
-        cameras=_cameras(path, doc.get("cameras", []), frame),
+        cameras=_cameras(path, doc.get("cameras", []), frame, in_base),
     )
 
 
@@ -228,7 +230,8 @@ def _leg_chain(path, key: str, model, foot_frame: str) -> tuple[str, ...]:
     return tuple(reversed(chain))
 
 
-def _cameras(path, items, frame) -> list[dict]:
+def _cameras(path, items, frame, in_base) -> list[dict]:
+    """The cameras, with their optical axes (``R_BC``, rows) and centre (``p_BC``) in the base frame."""
     if not isinstance(items, list):
         _fail(path, "cameras", "must be a list")
     out = []
@@ -245,14 +248,18 @@ def _cameras(path, items, frame) -> list[dict]:
         fovy = _positive(path, f"{where}.fovy_deg", item["fovy_deg"])
         if fovy >= 170.0:
             _fail(path, f"{where}.fovy_deg", f"must be < 170, got {fovy}")
+        at = frame(f"{where}.frame", item["frame"])
+        pose = in_base(at)
         out.append(
             dict(
                 name=str(item["name"]),
-                frame=frame(f"{where}.frame", item["frame"]),
+                frame=at,
                 width=w,
                 height=h,
                 fovy_deg=fovy,
                 kind=kind,
+                R_BC=tuple(tuple(float(x) for x in row) for row in pose.rotation),
+                p_BC=tuple(float(x) for x in pose.translation),
             )
         )
     return out

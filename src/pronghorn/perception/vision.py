@@ -96,7 +96,6 @@ class Vision:
         self._wants: dict[str, tuple[float, float]] = {}  # camera → (wanted until, rate)
         self._rates: dict[str, float] = {}  # asked of the I/O
         self._since: dict[str, float] = {}  # wanted since (no frame yet)
-        self._last_frame: dict[str, float] = {}
         self._sim_due = -math.inf
         self._history: deque = deque(maxlen=400)  # (stamp, q) of the estimate: 1 s at 400 Hz
         self.reasons: dict[str, str] = {}  # per camera: why its last frame gave nothing
@@ -134,7 +133,6 @@ class Vision:
         for name, image in frame.images.items():
             if name in self.frames:
                 self.frames[name] += 1
-                self._last_frame[name] = image.stamp
                 self._since.pop(name, None)
                 self._on_image(name, image)
         if self.simulated is not None and self.wanted("head", now) and now >= self._sim_due:

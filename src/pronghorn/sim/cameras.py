@@ -84,7 +84,6 @@ class MountedCameras:
     """
 
     def __init__(self, sim, mounts, params: CameraParams | None = None, seed: int = 0) -> None:
-        os.environ.setdefault("MUJOCO_GL", "egl")
         self.sim, self.mounts = sim, {m.name: m for m in mounts}
         self.params = params or CameraParams()
         self._rng = np.random.default_rng(seed)
