@@ -25,7 +25,7 @@ import numpy as np
 
 from pronghorn import _core
 from pronghorn.control import core_model
-from pronghorn.model import load_robot
+from pronghorn.model import DEFAULT_ROBOT, load_robot
 from pronghorn.runner import RunConfig, run
 
 __all__ = ["bench_controller", "bench_ekf", "bench_loop"]
@@ -61,11 +61,19 @@ def _scenario_case(name: str, seconds: float, overrides=()):
     return ctrl, q, v
 
 
-# TSID twins of cases (a) and (b): same robot, state, contact set and task set.
-TSID_CASES = {
-    "a_4feet_base": (["LF", "LH", "RF", "RH"], []),  # the stand scenario's set
-    "b_3feet_swing_base": (["LH", "RF", "RH"], [("LF_FOOT", [1, 1, 1, 1, 1, 0])]),
-}
+def _tsid_cases(robot) -> dict[str, tuple[list[str], list]]:
+    """TSID twins of cases (a) and (b): same robot, state, contact set and task set.
+
+    Case → (contact feet, [(swing frame, task mask)]).
+    """
+    lifted = robot.manipulator  # the circle scenario's 5D foot
+    return {
+        "a_4feet_base": (list(robot.foot_names), []),  # the stand scenario's set
+        "b_3feet_swing_base": (
+            [f for f in robot.foot_names if f != lifted],
+            [(robot.contact(lifted).parent_frame, [1, 1, 1, 1, 1, 0])],
+        ),
+    }
 
 
 def _tsid_case(robot, contacts: list[str], swing: list, q: np.ndarray, v: np.ndarray):
@@ -84,13 +92,12 @@ def _tsid_case(robot, contacts: list[str], swing: list, q: np.ndarray, v: np.nda
     data = form.data()
     keep = [wrapper, form]
     for name in contacts:
-        c = tsid.ContactPoint(
-            f"contact_{name}", wrapper, f"{name}_FOOT", np.array([0, 0, 1.0]), 0.6, 0.0, 1e3
-        )
+        frame = robot.contact(name).parent_frame  # the foot's URDF frame
+        c = tsid.ContactPoint(f"contact_{name}", wrapper, frame, np.array([0, 0, 1.0]), 0.6, 0.0, 1e3)
         c.setKp(100.0 * np.ones(3))
         c.setKd(20.0 * np.ones(3))
         c.useLocalFrame(False)
-        c.setReference(wrapper.framePosition(data, wrapper.model().getFrameId(f"{name}_FOOT")))
+        c.setReference(wrapper.framePosition(data, wrapper.model().getFrameId(frame)))
         form.addRigidContact(c, 1e-5)
         keep.append(c)
     tasks = [("base", [1] * 6, 1.0, 100.0, 20.0)] + [(f, m, 10.0, 400.0, 40.0) for f, m in swing]
@@ -139,7 +146,7 @@ def bench_controller(json_path: str | None = None, ticks: int = 3000) -> int:
     except ImportError:
         tsid = None
     if tsid is not None:
-        for name, (contacts, swing) in TSID_CASES.items():
+        for name, (contacts, swing) in _tsid_cases(robot).items():
             scenario, seconds, overrides = CASES[name]
             _, q, v = _scenario_case(scenario, seconds, overrides)
             tsid_rows[name] = _time(_tsid_case(robot, contacts, swing, q, v), ticks)
@@ -167,7 +174,7 @@ def bench_controller(json_path: str | None = None, ticks: int = 3000) -> int:
     return 0
 
 
-# stance set → flags in leg order LF, LH, RF, RH
+# stance set → flags in the feet's role order (left fore, left hind, right fore, right hind)
 EKF_CASES = {
     "4_stance": [True, True, True, True],
     "3_stance_1_swing": [False, True, True, True],
@@ -183,18 +190,19 @@ def bench_ekf(json_path: str | None = None, ticks: int = 3000) -> int:
     from pronghorn.sim.sensors import SensorReading
 
     robot = load_robot()
-    q = np.zeros(19)
+    n = len(robot.joint_names)
+    q = np.zeros(robot.nq)
     q[2] = 0.55
     q[6] = 1.0
     q[7:] = robot.q_stand
-    v = np.zeros(18)
+    v = np.zeros(robot.nq - 1)
     reading = SensorReading(
         t=0.0,
         acc=np.array([0.0, 0.0, 9.81]),
         gyro=np.zeros(3),
         q_j=np.array(robot.q_stand, dtype=float),
-        qd_j=np.zeros(12),
-        tau_j=np.zeros(12),
+        qd_j=np.zeros(n),
+        tau_j=np.zeros(n),
     )
     dt = 0.0025
     table = {}
@@ -317,7 +325,7 @@ def _loop_case(name: str):
 
     scenario = get_scenario(name)
     np.random.seed(0)
-    ctx = build(scenario, build_params(scenario, []), "anymal_c", 400.0)
+    ctx = build(scenario, build_params(scenario, []), DEFAULT_ROBOT, 400.0)
     loop = ControlLoop(
         ctx.io, ctx.estimator, ctx.ctrl, make_safety(ctx.robot), _ScenarioProgram(scenario, ctx), 400.0
     )

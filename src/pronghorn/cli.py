@@ -14,8 +14,12 @@ import os
 import sys
 
 from pronghorn.cli_robot import cmd_plant, cmd_robot
+from pronghorn.model.description import DEFAULT_ROBOT
 
 __all__ = ["main"]
+
+
+_ROBOT_HELP = f"a shipped robot (pronghorn robots; default {DEFAULT_ROBOT}) or a robot file PATH.yaml"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -29,7 +33,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="run a scenario headless in MuJoCo")
     r.add_argument("scenario")
-    r.add_argument("--robot", default="anymal_c")
+    r.add_argument("--robot", default=DEFAULT_ROBOT, help=_ROBOT_HELP)
     r.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's)")
     r.add_argument("--control-rate", type=float, default=400.0, help="controller rate [Hz] (default 400)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a parameter")
@@ -40,8 +44,10 @@ def _parser() -> argparse.ArgumentParser:
         "--viewer", action="store_true", help="replay the run in the MuJoCo viewer (needs a display)"
     )
     r.add_argument("--seed", type=int, default=0)
-    rb = sub.add_parser("robot", help="the robot node on Zenoh (simulated ANYmal), paced to wall time")
-    rb.add_argument("--robot", default="anymal_c")
+    rb = sub.add_parser("robot", help="the robot program on Zenoh (on a simulated robot, or --io a plant)")
+    rb.add_argument(
+        "--robot", default=DEFAULT_ROBOT, help="a shipped robot (pronghorn robots) or a PATH.yaml"
+    )
     rb.add_argument("--prefix", default=None, help="key prefix (default pronghorn/<robot>)")
     rb.add_argument("--listen", action="append", default=None, metavar="ENDPOINT")
     rb.add_argument("--connect", action="append", default=None, metavar="ENDPOINT", help="e.g. a router")
@@ -78,7 +84,9 @@ def _parser() -> argparse.ArgumentParser:
     rb.add_argument("--free-running", action="store_true", help="with --io: the plant runs on wall time")
     pt = sub.add_parser("plant", help="the simulated robot as its own process (the hardware seam on Zenoh)")
     pt.add_argument("--world", choices=["flat", "orca"], default="flat")
-    pt.add_argument("--robot", default="anymal_c")
+    pt.add_argument(
+        "--robot", default=DEFAULT_ROBOT, help="a shipped robot (pronghorn robots) or a PATH.yaml"
+    )
     pt.add_argument("--prefix", default=None, help="key prefix (default pronghorn/<robot>)")
     pt.add_argument("--listen", action="append", default=None, metavar="ENDPOINT")
     pt.add_argument("--free-running", action="store_true", help="step on wall time (default: lockstep)")
@@ -90,7 +98,7 @@ def _parser() -> argparse.ArgumentParser:
     co = sub.add_parser("console", help="the operator console (--headless: commands from stdin)")
     co.add_argument("--headless", action="store_true")
     co.add_argument("--name", default="console")
-    co.add_argument("--prefix", default="pronghorn/anymal_c")
+    co.add_argument("--prefix", default=f"pronghorn/{DEFAULT_ROBOT}")
     co.add_argument("--connect", action="append", default=None, metavar="ENDPOINT")
     co.add_argument("--zenoh-config", default=None, metavar="FILE")
     co.add_argument("--token", default="", help="robot lease token; and the web page's (default: random)")
@@ -326,9 +334,10 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_robots(args) -> int:
-    """One line per shipped description: its name, joints, feet, prongs, cameras and file."""
+    """One line per shipped description: its name, size, joints, feet, prongs, cameras and file."""
     from pronghorn.model.description import from_file
     from pronghorn.model.robot_file import RobotFileError, shipped_robots
+    from pronghorn.model.scaling import Similarity
 
     for name, path in sorted(shipped_robots().items()):
         try:
@@ -339,8 +348,11 @@ def _cmd_robots(args) -> int:
         feet = ", ".join(c.name for c in d.feet)
         prongs = ", ".join(c.name for c in d.prongs) or "none"
         cameras = ", ".join(c.name for c in d.cameras) or "none"
+        s = Similarity.of(d)
         print(
-            f"{name}: {len(d.joint_names)} joints; feet {feet}; prongs {prongs}; cameras {cameras}  ({path})"
+            f"{name}: {d.mass:.1f} kg, legs {d.leg_length:.3f} m (scale {s.size:g}), stands at "
+            f"{d.standing_height:.2f} m; {len(d.joint_names)} joints; feet {feet}; prongs {prongs}; "
+            f"cameras {cameras}  ({path})"
         )
     return 0
 

@@ -28,6 +28,18 @@ def _overrides(items: list[str]) -> list[tuple[str, str]] | None:
     return out
 
 
+def _prefix(args) -> str:
+    """The key prefix: ``--prefix``, else ``pronghorn/NAME`` (a robot file's own name)."""
+    if args.prefix:
+        return args.prefix
+    name = args.robot
+    if name.endswith((".yaml", ".yml")):
+        from pronghorn.model.robot_file import robot_name
+
+        name = robot_name(name)
+    return f"pronghorn/{name}"
+
+
 def _robot_node(args, cfg):
     """The robot program: on a plant process (``--io``), else on the simulated robot in process.
 
@@ -41,7 +53,7 @@ def _robot_node(args, cfg):
         if args.world != "flat" or args.stages and args.mission == "orca":
             raise ValueError("with --io the world is the plant's (--world, --mission orca go to it)")
         n_joints = len(load_robot(cfg.robot).joint_names)
-        prefix = args.prefix or f"pronghorn/{args.robot}"
+        prefix = _prefix(args)
         io, perception = connect_plant(args.io, prefix, n_joints, cfg.control_rate, not args.free_running)
         if args.free_running:
             args.realtime = 0.0  # the plant's frames pace the loop
@@ -162,8 +174,8 @@ def cmd_robot(args) -> int:
     # GIL switch interval a callback could hold the tick past its 2.5 ms deadline (measured: 1229
     # misses in a driven course run, and a deadline stop)
     sys.setswitchinterval(0.0005)
-    prefix = args.prefix or f"pronghorn/{args.robot}"
     try:
+        prefix = _prefix(args)
         proc = _start_robot(args, overrides, prefix)
     except (BadParameter, ValueError, KeyError, OSError) as e:
         print(f"pronghorn: error: {e.args[0] if e.args else e}", file=sys.stderr)
@@ -193,6 +205,7 @@ def _write_stages(path: str, tracker, node=None, sim_time=None) -> None:
         doc.update(
             safety=node.safety.state,
             qp_failures=node.qp_failures,
+            qp_failure_log=node.qp_failure_log,
             safety_events=[f"{e.time:.2f}: {e.what}" for e in node.safety.events],
             deadline_misses=node.safety.deadline_misses,
             stale_frames=node.safety.stale_frames,
@@ -212,7 +225,7 @@ def cmd_plant(args) -> int:
         return 2
     try:
         plant = make_plant(args.world, args.robot, 400.0, overrides, args.seed)
-        prefix = args.prefix or f"pronghorn/{args.robot}"
+        prefix = _prefix(args)
         server = PlantServer(
             plant.io, plant.perception, prefix, args.listen, None, not args.free_running, args.realtime
         )

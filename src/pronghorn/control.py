@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from pronghorn import _core
-from pronghorn.model.description import RobotDescription, load_robot
+from pronghorn.model.description import RobotDescription
 
 __all__ = [
     "CONTROLLER_DEFAULTS",
@@ -40,16 +40,15 @@ CONTROLLER_DEFAULTS: dict[str, Any] = {
 
 
 @lru_cache(maxsize=8)
-def _core_model_cached(name: str, urdf_path: str, rolling: bool) -> _core.RobotModel:
-    robot = load_robot(name)
-    points = [
-        (c.name, c.parent_frame, tuple(c.offset), c.radius if rolling else 0.0) for c in robot.contact_points
-    ]
-    return _core.RobotModel(urdf_path, points)
+def _core_model_cached(urdf_path: str, points: tuple) -> _core.RobotModel:
+    return _core.RobotModel(urdf_path, list(points))
 
 
 def core_model(robot: RobotDescription, rolling: bool = False) -> _core.RobotModel:
     """The core's Pinocchio model with the robot's contact points as frames (cached, read-only).
+
+    The base's frame is also called ``base`` there (a frame at it is added when the URDF names
+    it otherwise): the controller's base tasks use that name on every robot.
 
     Args:
         robot: Robot description.
@@ -59,7 +58,12 @@ def core_model(robot: RobotDescription, rolling: bool = False) -> _core.RobotMod
             model lets the rear feet wander 13 cm over 10 s because nothing anchors the
             legs' configuration, against 5.5 mm with fixed centres.
     """
-    return _core_model_cached(robot.name, robot.urdf_path, rolling)
+    points = tuple(
+        (c.name, c.parent_frame, tuple(c.offset), c.radius if rolling else 0.0) for c in robot.contact_points
+    )
+    if robot.base_frame != "base":
+        points += (("base", robot.base_frame, (0.0, 0.0, 0.0), 0.0),)
+    return _core_model_cached(robot.urdf_path, points)
 
 
 def make_controller(

@@ -16,6 +16,7 @@ from pronghorn import _core
 from pronghorn.control import controller_from_params, core_model
 from pronghorn.estimation.state import MocapEstimator
 from pronghorn.model import load_robot
+from pronghorn.model.scaling import Similarity
 from pronghorn.params import Params
 from pronghorn.robot.loop import ControlLoop
 from pronghorn.safety import SafetyLayer, SafetyParams
@@ -29,10 +30,16 @@ from pronghorn.sim.world import Simulator
 __all__ = ["RunConfig", "RunResult", "build", "build_params", "run"]
 
 
-def build_params(scenario, overrides: list[tuple[str, str]]) -> Params:
-    """Defaults of the scenario plus shared groups, with --set overrides applied."""
+def build_params(scenario, overrides: list[tuple[str, str]], robot=None) -> Params:
+    """Defaults of the scenario plus shared groups, with --set overrides applied.
+
+    ``robot`` (a ``RobotDescription``): the defaults, tuned on the reference robot, scaled to its
+    size and mass (``model.scaling``) before the overrides, which are taken as given.
+    """
     defaults = shared_defaults()
     defaults.update(scenario.default_params())
+    if robot is not None:
+        defaults = Similarity.of(robot).params(defaults)
     params = Params(defaults)
     for key, value in overrides:
         params.set(key, value)
@@ -83,7 +90,7 @@ def make_safety(robot) -> SafetyLayer:
 
     The scenarios measure the controller itself, so a joint past its velocity or position limit
     is counted (``joint_limit_ticks``), not damped: damping it changed what they measure (``estop``
-    seed 0: the LF knee no longer crossed its stretched configuration; 114 such ticks, joints at
+    seed 0: the left fore knee no longer crossed its stretched configuration; 114 such ticks, joints at
     up to the 7.5 rad/s limit). The robot node guards them.
     """
     params = SafetyParams(guard_joints=False)
@@ -93,7 +100,7 @@ def make_safety(robot) -> SafetyLayer:
 def run(cfg: RunConfig) -> RunResult:
     """Run one scenario headless; raises ValueError on bad configuration."""
     scenario = get_scenario(cfg.scenario)
-    params = build_params(scenario, cfg.overrides)
+    params = build_params(scenario, cfg.overrides, load_robot(cfg.robot))
     np.random.seed(cfg.seed)
     if hasattr(scenario, "run_node"):  # a scenario that runs the robot node (orca: a mission)
         return scenario.run_node(cfg, params)

@@ -45,7 +45,9 @@ def test_anymal_c_from_its_file_is_the_robot_it_was():
 def test_the_robots_command_lists_the_shipped_descriptions(capsys):
     assert main(["robots"]) == 0
     out = capsys.readouterr().out
-    assert "anymal_c: 12 joints; feet LF, LH, RF, RH" in out
+    assert (
+        "anymal_c: 52.1 kg, legs 0.506 m (scale 1), stands at 0.54 m; 12 joints; feet LF, LH, RF, RH" in out
+    )
 
 
 def _edited(tmp_path, edit) -> Path:

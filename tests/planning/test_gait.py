@@ -6,6 +6,7 @@ import pytest
 from pronghorn.planning import GAITS, Gait, GaitScheduler, swing_profile
 
 TIMES = np.linspace(0.0, 8.0, 4001)
+FEET = ("LF", "LH", "RF", "RH")  # role order: left fore, left hind, right fore, right hind
 
 
 def _stance_counts(sched):
@@ -13,15 +14,15 @@ def _stance_counts(sched):
 
 
 def test_static_walk_keeps_three_feet_down_and_lifts_every_leg():
-    sched = GaitScheduler(GAITS["static_walk"]())
+    sched = GaitScheduler(FEET, GAITS["static_walk"]())
     counts = _stance_counts(sched)
     assert counts.min() == 3
     lifted = {leg for t in TIMES for leg, p in sched.phases(t).items() if not p.stance}
-    assert lifted == {"LF", "LH", "RF", "RH"}
+    assert lifted == set(FEET)
 
 
 def test_trot_moves_diagonal_pairs_together():
-    sched = GaitScheduler(GAITS["trot"]())
+    sched = GaitScheduler(FEET, GAITS["trot"]())
     for t in TIMES:
         p = sched.phases(t)
         assert p["LF"].stance == p["RH"].stance
@@ -30,7 +31,7 @@ def test_trot_moves_diagonal_pairs_together():
 
 
 def test_gait_change_waits_for_all_feet_down():
-    sched = GaitScheduler(GAITS["trot"]())
+    sched = GaitScheduler(FEET, GAITS["trot"]())
     sched.request(GAITS["static_walk"]())
     t_switch = None
     for t in TIMES:
@@ -39,12 +40,12 @@ def test_gait_change_waits_for_all_feet_down():
             break
         assert sched.gait.name == "trot"
     assert t_switch is not None
-    assert GaitScheduler(GAITS["trot"]()).all_down(t_switch)
+    assert GaitScheduler(FEET, GAITS["trot"]()).all_down(t_switch)
     assert sched.gait.name == "static_walk" and sched.pending is None
 
 
 def test_stand_is_always_down():
-    sched = GaitScheduler()
+    sched = GaitScheduler(FEET)
     assert _stance_counts(sched).min() == 4
 
 

@@ -13,6 +13,7 @@ from pronghorn.planning import GAITS, GaitScheduler, swing_profile
 from pronghorn.planning.contact import ContactDetector, ContactState, DetectorParams
 
 KIND = {"stand": 0, "static_walk": 1, "trot": 2}
+FEET = ("LF", "LH", "RF", "RH")  # role order: the order of the core's answers
 STATES = {0: ContactState.SWING, 1: ContactState.STANCE, 2: ContactState.LATE, 3: ContactState.LOST}
 
 
@@ -21,11 +22,11 @@ def test_gait_phases_match_the_scheduler(name):
     rng = np.random.default_rng(1)
     gait = GAITS[name]()
     t0 = 0.37
-    sched = GaitScheduler(gait, t0=t0)
+    sched = GaitScheduler(FEET, gait, t0=t0)
     for t in np.concatenate([rng.uniform(-3.0, 30.0, 500), t0 + gait.period * np.arange(0, 5, 0.25)]):
         ref = sched.phases(t)
         got = _core.gait_phases(KIND[name], gait.period, gait.duty, gait.offsets, gait.step_height, t0, t)
-        for leg, (stance, phase, ttl) in zip(("LF", "LH", "RF", "RH"), got, strict=True):
+        for leg, (stance, phase, ttl) in zip(FEET, got, strict=True):
             assert stance == ref[leg].stance, (name, t, leg)
             assert phase == pytest.approx(ref[leg].swing_phase, abs=1e-12)
             assert ttl == pytest.approx(ref[leg].time_to_liftoff, abs=1e-12)

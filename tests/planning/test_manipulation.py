@@ -7,7 +7,7 @@ import pronghorn.scenarios as registry
 from conftest import standing
 from pronghorn import _core
 from pronghorn.control import core_model, make_controller
-from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
+from pronghorn.planning.manipulation import ManipulationMode, ManipulationParams, ManipulationRefused
 from pronghorn.runner import RunConfig, run
 from pronghorn.scenarios.teleop import Haptic
 
@@ -21,7 +21,7 @@ def mode(robot):
     ctrl = make_controller(robot)
     tasks = {"base": ctrl.add_task("base", [True] * 3 + [False] * 3, 1)}
     tasks["base_rot"] = ctrl.add_task("base", [False] * 3 + [True] * 3, 2)
-    ctrl.set_contacts(list(LEGS))
+    ctrl.set_contacts(list(robot.foot_names))
     return ManipulationMode(robot, ctrl, _core.Kinematics(core_model(robot)), tasks, "LF")
 
 
@@ -36,7 +36,7 @@ def test_a_moving_base_is_refused(mode, robot):
     q, v = standing(robot)
     v[0] = 0.3
     with pytest.raises(ManipulationRefused, match="moving"):
-        mode.start(0.0, q, v, list(LEGS))
+        mode.start(0.0, q, v, list(robot.foot_names))
 
 
 def test_a_support_triangle_too_small_for_the_margin_is_refused(robot):
@@ -46,15 +46,15 @@ def test_a_support_triangle_too_small_for_the_margin_is_refused(robot):
         robot, ctrl, _core.Kinematics(core_model(robot)), tasks, "LF", ManipulationParams(margin_m=0.3)
     )
     with pytest.raises(ManipulationRefused, match="too small"):
-        m.start(0.0, *standing(robot), list(LEGS))
+        m.start(0.0, *standing(robot), list(robot.foot_names))
 
 
 def test_a_second_request_is_refused_while_busy(mode, robot):
     q, v = standing(robot)
-    mode.start(0.0, q, v, list(LEGS))
+    mode.start(0.0, q, v, list(robot.foot_names))
     assert mode.state == "shift"
     with pytest.raises(ManipulationRefused, match="in progress"):
-        mode.start(0.1, q, v, list(LEGS))
+        mode.start(0.1, q, v, list(robot.foot_names))
 
 
 def test_targets_need_the_manipulate_state(mode):

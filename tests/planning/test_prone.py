@@ -6,7 +6,7 @@ import pytest
 from conftest import standing
 from pronghorn import _core
 from pronghorn.control import core_model, make_controller
-from pronghorn.planning.prone import LEGS, ProneMode, ProneRefused
+from pronghorn.planning.prone import ProneMode, ProneRefused
 
 
 @pytest.fixture
@@ -14,7 +14,7 @@ def mode(robot):
     ctrl = make_controller(robot)
     tasks = {"base": ctrl.add_task("base", [True] * 3 + [False] * 3, 1)}
     tasks["base_rot"] = ctrl.add_task("base", [False] * 3 + [True] * 3, 2)
-    ctrl.set_contacts(list(LEGS))
+    ctrl.set_contacts(list(robot.foot_names))
     return ProneMode(robot, ctrl, _core.Kinematics(core_model(robot)), tasks)
 
 
@@ -24,16 +24,16 @@ def test_lying_down_needs_four_feet_and_a_still_base(mode, robot):
         mode.lie_down(0.0, q, v, ["LH", "RF", "RH"])
     v[0] = 0.2
     with pytest.raises(ProneRefused, match="moving"):
-        mode.lie_down(0.0, q, v, list(LEGS))
+        mode.lie_down(0.0, q, v, list(robot.foot_names))
     assert mode.state == "stand"
 
 
 def test_a_second_request_is_refused_while_lowering(mode, robot):
     q, v = standing(robot)
-    mode.lie_down(0.0, q, v, list(LEGS))
+    mode.lie_down(0.0, q, v, list(robot.foot_names))
     assert mode.state == "lower"
     with pytest.raises(ProneRefused, match="busy"):
-        mode.lie_down(0.1, q, v, list(LEGS))
+        mode.lie_down(0.1, q, v, list(robot.foot_names))
 
 
 def test_fore_leg_references_are_validated(mode):

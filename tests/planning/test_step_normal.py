@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from pronghorn.planning.footstep import TerrainPlane
-from pronghorn.planning.locomotion import LEGS
 
 SLOPE = math.radians(20.0)
 P_PREV = np.array([0.35, 0.25, 0.02])
@@ -18,8 +17,8 @@ def _inclination(n):
 
 def test_feet_start_on_the_flat_plane(planner):
     np.testing.assert_allclose(planner._normal, [0.0, 0.0, 1.0])
-    assert set(planner.foot_normal) == set(LEGS)
-    for leg in LEGS:
+    assert set(planner.foot_normal) == set(planner.legs)
+    for leg in planner.legs:
         np.testing.assert_allclose(planner.foot_normal[leg], [0.0, 0.0, 1.0])
 
 

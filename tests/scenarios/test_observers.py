@@ -8,12 +8,15 @@ states where robot geoms other than the feet lie on the floor and on a prone run
 
 import numpy as np
 
+from pronghorn.model import load_robot
 from pronghorn.runner import RunConfig, build, build_params, run
 from pronghorn.scenarios import get_scenario
 from pronghorn.scenarios.common import contacts_now, off_limits_contacts, pyramid_violation, rot_error
-from pronghorn.scenarios.prong import FORE, REAR, Prong2
+from pronghorn.scenarios.prong import Prong2
 
-LEGS = ["LF", "LH", "RF", "RH"]
+ROBOT = load_robot("anymal_c")
+LEGS = list(ROBOT.foot_names)
+PRONGS = [c.name for c in ROBOT.prongs]
 
 
 def _built(name):
@@ -46,7 +49,7 @@ def _recorded(sim, allowed):
 
 
 def test_off_limits_contacts_count_what_the_contact_loop_lists():
-    for name, allowed in (("stand", LEGS), ("haptic", LEGS), ("prong", ["prong_left", *REAR])):
+    for name, allowed in (("stand", LEGS), ("haptic", LEGS), ("prong", [PRONGS[0], *ROBOT.hind])):
         _, ctx = _built(name)
         assert ctx.sim.contacts_pair_robot_with_world()  # ncon less the spheres' found counts
         recorded, truth, want = _recorded(ctx.sim, allowed)
@@ -77,7 +80,6 @@ def _body_on_floor_by_contact(sim, allowed_names) -> int:
 
 
 def test_push_box_floor_contacts_equal_the_per_contact_loop():
-    from pronghorn.planning.prone import PRONGS
     from pronghorn.scenarios.common import contacts_per_tick
 
     scenario, ctx = _built("push_box")
@@ -99,8 +101,8 @@ def test_prone_series_equal_the_per_tick_computation(monkeypatch):
         sim, R = ctx.sim, ctx.sim.base_rotation()
         per_tick["rot_err"].append(rot_error(R, self._R_d))
         per_tick["rot_exc"].append(rot_error(R, self.R_ref))
-        per_tick["fore_err"].append([sim.site_position(f) - self.foot_reference(t, f)[0] for f in FORE])
-        per_tick["slip"].append([sim.site_position(n) - self.contact0[n] for n in self.prongs + REAR])
+        per_tick["fore_err"].append([sim.site_position(f) - self.foot_reference(t, f)[0] for f in self.fore])
+        per_tick["slip"].append([sim.site_position(n) - self.contact0[n] for n in self.prongs + self.hind])
         lam = ctx.ctrl.contact_forces
         per_tick["lambda_z"].append(lam.reshape(-1, 3)[:, 2])
         per_tick["violation"].append(pyramid_violation(lam, ctx.ctrl.mu))

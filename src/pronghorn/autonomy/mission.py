@@ -15,7 +15,7 @@ steps:
   - prone_push: {strokes: 1}              # lie on the prongs, push with both fore legs, stand up
   - inspect: {}                           # the thermal image's hot spot, into the report
   - approach: {marker: estop_button, standoff: 0.75, lateral: 0.25}   # a base pose seen from a marker
-  - press: {marker: estop_button}         # on three legs, the LF foot presses the marker's target
+  - press: {marker: estop_button}         # on three legs, the left fore foot presses the marker's target
   - stand: {}
 ```
 

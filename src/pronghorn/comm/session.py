@@ -38,7 +38,7 @@ def declare_realtime_publisher(session, key: str):
 
 
 def keys(prefix: str) -> dict[str, str]:
-    """Every key expression of a robot under ``prefix`` (e.g. ``pronghorn/anymal_c``)."""
+    """Every key expression of a robot under ``prefix`` (``pronghorn/<robot name>``)."""
     if not prefix or prefix.endswith("/") or any(c in prefix for c in "*$?# "):
         raise ValueError(f"bad key prefix '{prefix}'")
     k = {

@@ -23,6 +23,7 @@ from pronghorn.comm.messages import (
     typestore,
 )
 from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, keys, open_session
+from pronghorn.model.description import DEFAULT_ROBOT
 
 __all__ = ["ConsoleClient", "LeaseRefused", "STALE_AFTER_S"]
 
@@ -48,7 +49,7 @@ class ConsoleClient:
     def __init__(
         self,
         name: str = "console",
-        prefix: str = "pronghorn/anymal_c",
+        prefix: str = f"pronghorn/{DEFAULT_ROBOT}",
         connect: list[str] | None = None,
         listen: list[str] | None = None,
         config: str | None = None,

@@ -131,10 +131,10 @@ class WebConsole:
         return out
 
     def skeleton(self) -> dict | None:
-        """The robot in 3D for the page (world): torso corners and each leg's chain.
+        """The robot in 3D for the page (world): torso corners, each leg's chain, the left feet.
 
-        Hip, thigh, shank and foot from the joint states and odometry by the robot model's
-        forward kinematics; None until both have arrived.
+        Each leg's joints (base first) and its foot from the joint states and odometry by the
+        robot model's forward kinematics; None until both have arrived.
         """
         joints, pose = self.client.joints, self.client.base_pose
         if joints is None or pose is None:
@@ -154,10 +154,12 @@ class WebConsole:
             if n in index:
                 q[7 + k] = positions[index[n]]
         self._kin.compute_motion(q, np.zeros(len(q) - 1))
+        robot, kin = self._robot, self._kin
+        around = (*robot.fore, *reversed(robot.hind))  # left fore, right fore, right hind, left hind
         legs = {
-            leg: [self._kin.frame_pose(f"{leg}_{part}")[0].tolist() for part in ("HIP", "THIGH", "SHANK")]
-            + [self._kin.frame_pose(leg)[0].tolist()]
-            for leg in ("LF", "RF", "RH", "LH")
+            leg: [kin.frame_pose(robot.joint_frame(j))[0].tolist() for j in robot.legs[leg]]
+            + [kin.frame_pose(leg)[0].tolist()]
+            for leg in around
         }
         p, R = self._kin.frame_pose("base")
         corners = [
@@ -173,7 +175,8 @@ class WebConsole:
                 (-1, 1, -1),
             )
         ]
-        return {"legs": legs, "torso": corners}
+        left = [leg for leg in around if robot.side(leg) > 0]
+        return {"legs": legs, "left": left, "torso": corners}
 
     def command(self, body: dict) -> dict:
         """Carry out one console request (ValueError with a reason when it is malformed)."""

@@ -137,7 +137,7 @@ class HapticMapping:
             state: The device's latest sample (``None``: none arrived; the target holds).
             t: Robot time [s] (for the rate limits).
             foot_W: Measured (estimated) shank position (world).
-            hip_W: The leg's hip (HFE joint) position (world): the centre of the reach limits.
+            hip_W: The leg's hip (``RobotDescription.hip_frame``) position (world): the reach's centre.
             R_WB: Base orientation: device axes are base axes.
         """
         p = self.params

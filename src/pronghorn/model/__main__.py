@@ -2,6 +2,6 @@
 
 import sys
 
-from pronghorn.model import load_robot
+from pronghorn.model.description import DEFAULT_ROBOT, load_robot
 
-print(load_robot(sys.argv[1] if len(sys.argv) > 1 else "anymal_c").urdf_path)
+print(load_robot(sys.argv[1] if len(sys.argv) > 1 else DEFAULT_ROBOT).urdf_path)

@@ -17,7 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CameraMount", "ContactPoint", "RobotDescription", "load_robot", "ROBOTS", "repair_inertias"]
+__all__ = [
+    "CameraMount",
+    "ContactPoint",
+    "RobotDescription",
+    "load_robot",
+    "ROBOTS",
+    "DEFAULT_ROBOT",
+    "repair_inertias",
+]
 
 
 @dataclass(frozen=True)
@@ -69,13 +77,15 @@ class RobotDescription:
     """Everything the controller and the simulator need to know about one robot.
 
     Attributes:
-        name: Registry name (``"anymal_c"``).
+        name: Registry name (the description file's ``name``).
         urdf_path: Path of the repaired URDF (shared by Pinocchio and MuJoCo).
         joint_names: Actuated joints in Pinocchio order (n,).
-        feet: Foot contact points, in leg order LF, LH, RF, RH.
+        feet: Foot contact points, in role order: left fore, left hind, right fore, right hind
+            (sorted at load by where each foot is at the stand).
         prongs: Body contact points under the torso.
         shank_frames: Foot name → frame used for 6D foot/shank tasks.
         q_stand: Nominal standing joint positions (n,), Pinocchio order.
+        standing_height: The base's nominal height over flat ground at the stand [m].
         imu_offset: IMU position in the base frame [m]; the simulated IMU is aligned with the base.
         effort_limit: Joint torque limits [N·m], (n,).
         repairs: Human-readable list of the inertia repairs applied.
@@ -93,10 +103,62 @@ class RobotDescription:
     effort_limit: np.ndarray
     position_limit: tuple[np.ndarray, np.ndarray]
     velocity_limit: np.ndarray
+    standing_height: float = 0.0
+    leg_length: float = 0.0  # hip flexion joint to foot at the stand, mean of the legs [m]
+    mass: float = 0.0  # the whole robot's [kg]
+    base_frame: str = "base"  # the URDF's floating-base link (the controller's ``base`` frame)
+    urdf_source: str = ""  # the URDF as given (its meshes' paths are relative to it)
     imu_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     repairs: tuple[str, ...] = field(default=())
     cameras: tuple[CameraMount, ...] = field(default=())
     legs: dict[str, tuple[str, ...]] = field(default_factory=dict)  # foot → its joints, base first
+    joint_frames: dict[str, str] = field(default_factory=dict)  # joint → a uniquely named frame at it
+
+    # ---- the legs by role (no robot's names in the code: these are the description's)
+    @property
+    def foot_names(self) -> tuple[str, ...]:
+        """The feet's names in role order: left fore, left hind, right fore, right hind."""
+        return tuple(c.name for c in self.feet)
+
+    @property
+    def fore(self) -> tuple[str, str]:
+        """The fore feet (left, right)."""
+        return self.feet[0].name, self.feet[2].name
+
+    @property
+    def hind(self) -> tuple[str, str]:
+        """The hind feet (left, right)."""
+        return self.feet[1].name, self.feet[3].name
+
+    @property
+    def manipulator(self) -> str:
+        """The foot that manipulates (presses buttons): the left fore."""
+        return self.feet[0].name
+
+    def side(self, foot: str) -> float:
+        """+1 for a left foot, -1 for a right one."""
+        return 1.0 if self.foot_names.index(foot) < 2 else -1.0
+
+    def leg_joints(self, foot: str) -> list[int]:
+        """The indices of the foot's leg joints (base first) in ``joint_names``."""
+        return [self.joint_names.index(j) for j in self.legs[foot]]
+
+    def knee_joint(self, foot: str) -> str:
+        """The leg's last joint (the knee)."""
+        return self.legs[foot][2]
+
+    def joint_frame(self, joint: str) -> str:
+        """A uniquely named frame at the joint: its child link's (a URDF link's frame is its joint's)."""
+        return self.joint_frames[joint]
+
+    def hip_frame(self, foot: str) -> str:
+        """The frame at the leg's second joint (hip flexion): the leg's shoulder."""
+        return self.joint_frame(self.legs[foot][1])
+
+    @property
+    def nq(self) -> int:
+        """Configuration size: the base's 7 (position, quaternion) and the joints."""
+        return 7 + len(self.joint_names)
 
     @property
     def contact_points(self) -> tuple[ContactPoint, ...]:
@@ -214,6 +276,7 @@ def from_file(path) -> RobotDescription:
     d = load_robot_file(path)
     source = Path(d.pop("urdf_source"))
     urdf, repairs = _repaired_urdf(source)
+    d["urdf_source"] = str(source)
     feet, prongs = (
         tuple(ContactPoint(f["name"], f["frame"], f["offset"], f["radius"], kind) for f in d.pop(key))
         for key, kind in (("feet", "foot"), ("prongs", "prong"))
@@ -237,9 +300,11 @@ def _shipped() -> dict[str, Path]:
 
 
 ROBOTS = tuple(sorted(_shipped()))  # the shipped descriptions' names (``model/robots/*.yaml``)
+# the robot a name-less call loads, and whose tunings the others scale from (``model/robots/default``)
+DEFAULT_ROBOT = (Path(__file__).parent / "robots" / "default").read_text().strip()
 
 
-def load_robot(name: str = "anymal_c") -> RobotDescription:
+def load_robot(name: str = DEFAULT_ROBOT) -> RobotDescription:
     """The description of a shipped robot (by name) or of a robot file (a ``.yaml`` path).
 
     Raises:

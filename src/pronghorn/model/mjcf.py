@@ -9,12 +9,16 @@ objects) added by the scene builder.
 
 from __future__ import annotations
 
+import re
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from pronghorn.model.description import RobotDescription
+from pronghorn.model.robot_file import erd_file
 
 __all__ = ["SimContactSettings", "robot_spec", "ROBOT_CONTYPE", "WORLD_CONTYPE"]
 
@@ -40,7 +44,7 @@ class SimContactSettings:
 
 _COMPILER = (
     '<mujoco><compiler discardvisual="true" balanceinertia="false" inertiafromgeom="false" '
-    'fusestatic="true" strippath="true" angle="radian"/></mujoco>'
+    'fusestatic="true" strippath="false" angle="radian"/></mujoco>'
 )
 
 
@@ -55,7 +59,7 @@ def robot_spec(robot: RobotDescription, contact: SimContactSettings | None = Non
         An editable spec; the base body is named ``"base"`` and has a free joint ``"root"``.
     """
     contact = contact or SimContactSettings()
-    text = open(robot.urdf_path).read()
+    text = _sim_urdf(robot)
     head_end = text.index(">", text.index("<robot")) + 1
     text = text[:head_end] + _COMPILER + text[head_end:]
     spec = mujoco.MjSpec.from_string(text)
@@ -65,7 +69,8 @@ def robot_spec(robot: RobotDescription, contact: SimContactSettings | None = Non
         mujoco.mjtCone.mjCONE_ELLIPTIC if contact.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
     )
     spec.option.impratio = contact.impratio
-    base = spec.body("base")
+    base = spec.body(_root_link(robot))
+    base.name = "base"  # the simulator's name for the floating base, whatever the URDF calls it
     base.add_freejoint(name="root")
     for g in spec.geoms:
         g.contype, g.conaffinity = ROBOT_CONTYPE, ROBOT_CONAFFINITY
@@ -132,28 +137,130 @@ def _imu_site(spec: mujoco.MjSpec, robot: RobotDescription) -> str:
     return "imu"
 
 
+def _pinocchio(robot: RobotDescription):
+    import pinocchio as pin
+
+    return pin.buildModelFromUrdf(robot.urdf_path, pin.JointModelFreeFlyer())
+
+
+def _root_link(robot: RobotDescription) -> str:
+    """The URDF's root link (MuJoCo's body for the floating base)."""
+    import pinocchio as pin
+
+    model = _pinocchio(robot)
+    return next(f.name for f in model.frames if f.parentJoint == 1 and f.type == pin.FrameType.BODY)
+
+
 def _body_of_frame(spec: mujoco.MjSpec, robot: RobotDescription, frame: str) -> mujoco.MjsBody:
-    """Bodies fused by ``fusestatic`` are found through their moving ancestor."""
-    chain = {"base": "base"}
-    for leg in ("LF", "LH", "RF", "RH"):
-        chain[f"{leg}_FOOT"] = f"{leg}_SHANK"
-    name = chain.get(frame, frame)
-    body = spec.body(name)
-    if body is None:
-        raise KeyError(f"no MuJoCo body for frame '{frame}'")
-    return body
+    """The MuJoCo body that carries ``frame``: the body of the joint that moves it.
+
+    Links fixed to it were fused into that body by ``fusestatic``.
+    """
+    model = _pinocchio(robot)
+    if not model.existFrame(frame):
+        raise KeyError(f"no frame '{frame}' in {robot.urdf_path}")
+    j = model.frames[model.getFrameId(frame)].parentJoint
+    return spec.body("base") if j == 1 else spec.joint(model.names[j]).parent
 
 
 def _point_in_body(spec: mujoco.MjSpec, robot: RobotDescription, frame: str, p: np.ndarray) -> np.ndarray:
-    """Position of point ``p`` (given in ``frame``) in its MuJoCo body (the fused static chain)."""
-    if frame == "base":
-        return p.copy()
+    """Position of point ``p`` (given in ``frame``) in its MuJoCo body.
+
+    The body's frame is that of the joint that moves it (the root link's for the base).
+    """
+    model = _pinocchio(robot)
+    return model.frames[model.getFrameId(frame)].placement.act(p)
+
+
+def _sim_urdf(robot: RobotDescription) -> str:
+    """The URDF as MuJoCo reads it.
+
+    Collision meshes by absolute path; in each foot's link the collision geometry at the foot
+    (within two radii of its contact point) dropped: the contact sphere replaces it.
+    """
+    text = open(robot.urdf_path).read()
+    source = Path(robot.urdf_source or robot.urdf_path)
+    text = _MESH_RE.sub(lambda m: f'filename="{_mesh_path(source, m.group(1))}"', text)
+    text = _COLLISION_RE.sub(_readable_collision, text)
+    for c in robot.feet:
+
+        def at_foot(m: re.Match[str], c=c) -> str:
+            origin = re.search(r'<origin[^>]*xyz="([^"]+)"', m.group(0))
+            xyz = np.array([float(x) for x in origin.group(1).split()]) if origin else np.zeros(3)
+            return "" if np.linalg.norm(xyz - np.asarray(c.offset)) < 2.0 * c.radius else m.group(0)
+
+        text = re.sub(
+            rf'<link\s+name="{re.escape(c.parent_frame)}"\s*>.*?</link>',
+            lambda m, f=at_foot: re.sub(r"<collision>.*?</collision>", f, m.group(0), flags=re.S),
+            text,
+            count=1,
+            flags=re.S,
+        )
+    return text
+
+
+_MESH_RE = re.compile(r'filename="([^"]+)"')
+_COLLISION_RE = re.compile(r"<collision>.*?</collision>", re.S)
+_MUJOCO_MESHES = (".stl", ".obj", ".msh")
+_REPORTED: set[str] = set()
+
+
+def _readable_collision(m: re.Match[str]) -> str:
+    """A collision mesh MuJoCo cannot decode (COLLADA ...) becomes the box that bounds it.
+
+    The mesh is read by coal, Pinocchio's collision library; the swap is reported once on stderr.
+    """
+    element = m.group(0)
+    mesh = re.search(r'<mesh\s+filename="([^"]+)"(?:\s+scale="([^"]+)")?', element)
+    if mesh is None or mesh.group(1).lower().endswith(_MUJOCO_MESHES):
+        return element
+    import coal
+
+    scale = np.array([float(x) for x in (mesh.group(2) or "1 1 1").split()])
+    bvh = coal.MeshLoader().load(mesh.group(1), scale)
+    bvh.computeLocalAABB()
+    lo, hi = np.asarray(bvh.aabb_local.min_), np.asarray(bvh.aabb_local.max_)
+    origin = re.search(r"<origin([^>]*)/>", element)
+    xyz, rpy = (_attr(origin.group(1) if origin else "", k) for k in ("xyz", "rpy"))
+    centre = xyz + _rpy_matrix(rpy) @ (0.5 * (lo + hi))
+    size = " ".join(f"{x:.6g}" for x in hi - lo)
+    if mesh.group(1) not in _REPORTED:
+        _REPORTED.add(mesh.group(1))
+        print(
+            f"pronghorn: warning: MuJoCo cannot read the collision mesh {Path(mesh.group(1)).name}: "
+            f"its bounding box ({size} m) collides in its place",
+            file=sys.stderr,
+        )
+    return (
+        f'<collision><origin xyz="{" ".join(f"{x:.6g}" for x in centre)}" rpy="{" ".join(map(str, rpy))}"/>'
+        f'<geometry><box size="{size}"/></geometry></collision>'
+    )
+
+
+def _attr(text: str, key: str) -> np.ndarray:
+    found = re.search(rf'{key}="([^"]+)"', text)
+    return np.array([float(x) for x in found.group(1).split()]) if found else np.zeros(3)
+
+
+def _rpy_matrix(rpy: np.ndarray) -> np.ndarray:
     import pinocchio as pin
 
-    model = pin.buildModelFromUrdf(robot.urdf_path)
-    fid = model.getFrameId(frame)
-    f = model.frames[fid]
-    parent_name = _body_of_frame(spec, robot, frame).name
-    pid = model.getFrameId(parent_name)
-    rel = model.frames[pid].placement.inverse() * f.placement
-    return rel.act(p)
+    return np.asarray(pin.rpy.rpyToMatrix(*rpy))
+
+
+def _mesh_path(source: Path, name: str) -> str:
+    """A mesh's file.
+
+    ``package://PKG/...`` from example-robot-data or a folder PKG above the URDF, else relative
+    to the URDF.
+    """
+    if name.startswith("package://"):
+        package, _, rest = name[len("package://") :].partition("/")
+        if package == "example-robot-data":
+            root = Path(str(erd_file(".")))
+            return str(root / rest.split("robots/", 1)[-1])
+        for parent in source.parents:
+            if parent.name == package:
+                return str(parent / rest)
+        return name
+    return name if Path(name).is_absolute() else str(source.parent / name)

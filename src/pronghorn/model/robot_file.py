@@ -30,9 +30,24 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-__all__ = ["RobotFileError", "load_robot_file", "shipped_robots", "TOP_KEYS"]
+__all__ = ["RobotFileError", "load_robot_file", "robot_name", "shipped_robots", "TOP_KEYS"]
 
-TOP_KEYS = ("name", "urdf", "base_frame", "imu_frame", "feet", "prongs", "q_stand", "cameras")
+TOP_KEYS = (
+    "name",
+    "urdf",
+    "base_frame",
+    "imu_frame",
+    "feet",
+    "prongs",
+    "standing_height",
+    "q_seed",
+    "foot_spread",
+    "q_stand",
+    "effort_limit",
+    "velocity_limit",
+    "cameras",
+)
+_REQUIRED = ("name", "urdf", "base_frame", "imu_frame", "feet", "standing_height")
 _POINT_KEYS = ("name", "frame", "radius", "offset")
 _CAMERA_KEYS = ("name", "frame", "width", "height", "fovy_deg", "kind")
 _ERD = "example-robot-data:"
@@ -107,6 +122,17 @@ def _urdf_file(path: Path, value) -> Path:
     return p
 
 
+def robot_name(path) -> str:
+    """The ``name`` a robot file gives (RobotFileError when it cannot be read or has none)."""
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise RobotFileError(f"{path}: cannot be read: {str(err).splitlines()[0]}") from None
+    if not isinstance(doc, dict) or "name" not in doc:
+        _fail(path, "name", "missing")
+    return _name(path, doc["name"])
+
+
 def load_robot_file(path) -> dict:
     """The checked description ``path``: ``RobotDescription``'s keyword arguments, in part.
 
@@ -114,19 +140,10 @@ def load_robot_file(path) -> dict:
     """
     import pinocchio as pin
 
+    from pronghorn.model.stand import leg_length
+
     path = Path(path)
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise RobotFileError(f"{path}: cannot be read: {str(err).splitlines()[0]}") from None
-    _keys(path, "", doc, TOP_KEYS, ("name", "urdf", "base_frame", "imu_frame", "feet", "q_stand"))
-    urdf = _urdf_file(path, doc["urdf"])
-    try:
-        model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
-    except Exception as err:  # Pinocchio's parser: one line of its message
-        raise RobotFileError(
-            f"{path}: urdf: Pinocchio cannot read {urdf}: {str(err).splitlines()[0]}"
-        ) from None
+    doc, urdf, model = _read(path)
     frames = {f.name for f in model.frames}
 
     def frame(key: str, name) -> str:
@@ -138,6 +155,8 @@ def load_robot_file(path) -> dict:
         return name
 
     base = frame("base_frame", doc["base_frame"])
+    if not model.frames[model.getFrameId(base)].placement.isIdentity():
+        _fail(path, "base_frame", f"frame '{base}' is not at the URDF's root link (the floating base)")
     feet = _points(path, "feet", doc["feet"], frame)
     if len(feet) != 4:
         _fail(path, "feet", f"a quadruped has 4 feet, got {len(feet)}")
@@ -149,20 +168,10 @@ def load_robot_file(path) -> dict:
         _fail(
             path, "feet", f"the legs' joints {used} are not the model's actuated joints {list(joint_names)}"
         )
-    effort = np.array(model.effortLimit[6:])
-    velocity = np.array(model.velocityLimit[6:])
-    lo, hi = np.array(model.lowerPositionLimit[7:]), np.array(model.upperPositionLimit[7:])
-    for key, values in (("effort", effort), ("velocity", velocity)):
-        if not (np.isfinite(values).all() and (values > 0).all()):
-            _fail(path, "urdf", f"a joint has no positive {key} limit ({values.tolist()})")
-    if not (np.isfinite(lo).all() and np.isfinite(hi).all() and (lo < hi).all()):
-        _fail(path, "urdf", "a joint has no position range")
-    masses = [float(model.inertias[i].mass) for i in range(1, model.njoints)]
-    if min(masses) < 0.0 or sum(masses) <= 0.0:
-        _fail(path, "urdf", f"non-positive masses {masses}")
-    q_stand = np.array(_vector(path, "q_stand", doc["q_stand"], len(joint_names)))
-    if ((q_stand < lo) | (q_stand > hi)).any():
-        _fail(path, "q_stand", "outside the joints' position limits")
+    effort, velocity, lo, hi = _limits(path, doc, model)
+    _check_bodies(path, model)
+    q_stand = _stand(path, doc, model, base, feet, legs)
+    feet = _by_role(path, model, base, feet, q_stand)
     data = model.createData()
     pin.framesForwardKinematics(model, data, pin.neutral(model))
 
@@ -177,13 +186,141 @@ def load_robot_file(path) -> dict:
         feet=feet,
         prongs=prongs,
         legs=legs,
+        joint_frames=_joint_frames(path, model, joint_names),
         q_stand=q_stand,
+        standing_height=float(doc["standing_height"]),
+        leg_length=leg_length(model, base, feet, legs, q_stand),
+        mass=float(sum(model.inertias[i].mass for i in range(1, model.njoints))),
+        base_frame=base,
         effort_limit=effort,
         position_limit=(lo, hi),
         velocity_limit=velocity,
         imu_offset=tuple(float(x) for x in imu_B),
         cameras=_cameras(path, doc.get("cameras", []), frame, in_base),
     )
+
+
+def _read(path: Path):
+    """(the file's mapping, its URDF's path, the URDF's Pinocchio model with a free flyer)."""
+    import pinocchio as pin
+
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise RobotFileError(f"{path}: cannot be read: {str(err).splitlines()[0]}") from None
+    _keys(path, "", doc, TOP_KEYS, _REQUIRED)
+    urdf = _urdf_file(path, doc["urdf"])
+    try:
+        model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    except Exception as err:  # Pinocchio's parser: one line of its message
+        raise RobotFileError(
+            f"{path}: urdf: Pinocchio cannot read {urdf}: {str(err).splitlines()[0]}"
+        ) from None
+    return doc, urdf, model
+
+
+def _limits(path, doc: dict, model) -> tuple[np.ndarray, ...]:
+    """(effort, velocity, lower, upper): the joints' limits, checked."""
+    effort = _limit(path, "effort_limit", doc, model.effortLimit[6:])
+    velocity = _limit(path, "velocity_limit", doc, model.velocityLimit[6:])
+    lo, hi = np.array(model.lowerPositionLimit[7:]), np.array(model.upperPositionLimit[7:])
+    for key, values in (("effort", effort), ("velocity", velocity)):
+        if not (np.isfinite(values).all() and (values > 0).all()):
+            _fail(path, "urdf", f"a joint has no positive {key} limit ({values.tolist()})")
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all() and (lo < hi).all()):
+        _fail(path, "urdf", "a joint has no position range")
+    return effort, velocity, lo, hi
+
+
+def _joint_frames(path, model, joints) -> dict[str, str]:
+    """Each joint's uniquely named frame at it: its child link's (a URDF link's frame is its joint's).
+
+    A link may share its joint's name (then the name alone matches two frames).
+    """
+    import pinocchio as pin
+
+    names = [f.name for f in model.frames]
+    at: dict[str, str] = {}
+    for f in model.frames:
+        if (
+            f.type == pin.FrameType.BODY
+            and f.placement.isIdentity()
+            and model.frames[f.parentFrame].type == pin.FrameType.JOINT
+            and names.count(f.name) == 1
+        ):
+            at.setdefault(model.names[f.parentJoint], f.name)
+    missing = [j for j in joints if j not in at]
+    if missing:
+        _fail(path, "urdf", f"no uniquely named link at joint(s) {missing}")
+    return {j: at[j] for j in joints}
+
+
+def _limit(path, key: str, doc: dict, from_urdf) -> np.ndarray:
+    """A joint limit: the file's (one number, or one per joint) where given, else the URDF's."""
+    n = len(from_urdf)
+    if key not in doc:
+        return np.array(from_urdf, dtype=float)
+    value = doc[key]
+    if isinstance(value, (int, float)):
+        value = [value] * n
+    limit = np.array(_vector(path, key, value, n))
+    if (limit <= 0.0).any():
+        _fail(path, key, "must be > 0")
+    return limit
+
+
+def _check_bodies(path, model) -> None:
+    """Every moving body has a positive mass and a positive-definite inertia."""
+    for i in range(1, model.njoints):
+        inertia = model.inertias[i]
+        if not inertia.mass > 0.0:
+            _fail(path, "urdf", f"the body on joint '{model.names[i]}' has mass {inertia.mass} (must be > 0)")
+        if np.linalg.eigvalsh(inertia.inertia)[0] <= 0.0:
+            _fail(path, "urdf", f"the body on joint '{model.names[i]}' has a non-positive inertia")
+
+
+def _stand(path, doc: dict, model, base: str, feet: list[dict], legs: dict) -> np.ndarray:
+    """The standing joints: ``q_stand`` as given (checked), else by inverse kinematics."""
+    from pronghorn.model.stand import feet_at, stand_ik
+
+    n = model.nq - 7
+    lo, hi = np.array(model.lowerPositionLimit[7:]), np.array(model.upperPositionLimit[7:])
+    height = _positive(path, "standing_height", doc["standing_height"])
+    if "q_stand" in doc:
+        q_stand = np.array(_vector(path, "q_stand", doc["q_stand"], n))
+        if ((q_stand < lo) | (q_stand > hi)).any():
+            _fail(path, "q_stand", "outside the joints' position limits")
+        at = feet_at(model, base, feet, q_stand)
+        stands = -float(np.mean([at[f["name"]][2] - f["radius"] for f in feet]))
+        if abs(stands - height) > 0.02:
+            _fail(path, "q_stand", f"stands the base at {stands:.3f} m, not standing_height {height:.3f} m")
+        return q_stand
+    seed = np.array(_vector(path, "q_seed", doc["q_seed"], n)) if "q_seed" in doc else 0.5 * (lo + hi)
+    spread = _vector(path, "foot_spread", doc.get("foot_spread", (0.0, 0.0)), 2)
+    q_stand, residual = stand_ik(model, base, feet, legs, height, seed, spread)
+    if residual > 1e-3:
+        _fail(
+            path,
+            "standing_height",
+            f"the legs cannot stand the base at {height:.3f} m "
+            f"(a foot misses its foothold by {residual * 1e3:.0f} mm)",
+        )
+    return q_stand
+
+
+def _by_role(path, model, base: str, feet: list[dict], q_stand: np.ndarray) -> list[dict]:
+    """The feet in role order (left fore, left hind, right fore, right hind), from the stand."""
+    from pronghorn.model.stand import feet_at
+
+    at = feet_at(model, base, feet, q_stand)
+    corner = {}
+    for f in feet:
+        x, y = at[f["name"]][0:2]
+        corner.setdefault((y < 0.0, x < 0.0), []).append(f)  # (right, hind)
+    order = [(False, False), (False, True), (True, False), (True, True)]
+    if any(len(corner.get(c, [])) != 1 for c in order):
+        _fail(path, "feet", "the stand does not put one foot at each corner of the base")
+    return [corner[c][0] for c in order]
 
 
 def _name(path, value) -> str:

@@ -11,7 +11,7 @@ __all__ = ["Press"]
 
 
 class Press:
-    """Press the target at ``marker`` with the teleoperation foot (the LF foot), on three legs.
+    """Press the target at ``marker`` with the teleoperation foot (the robot's manipulator), on three legs.
 
     The foot goes on straight min-jerk lines: to 5 cm in front of the target, in along the
     target's axis ``depth`` beyond its face, holds until the eq. 12 force along the axis has been

@@ -14,9 +14,13 @@ __all__ = ["HapticInput", "Teleop", "TeleopLink"]
 
 
 class TeleopLink:
-    """Device → bounded mapping → ``ManipulationMode.set_target``; eq. 12 estimate → device."""
+    """Device → bounded mapping → ``ManipulationMode.set_target``; eq. 12 estimate → device.
 
-    def __init__(self, device, params: MappingParams, foot: str = "LF", hip: str = "LF_THIGH") -> None:
+    ``foot`` is the teleoperated foot's frame, ``hip`` its leg's shoulder frame
+    (``RobotDescription.hip_frame``): the mapping bounds the foot's reach from it.
+    """
+
+    def __init__(self, device, params: MappingParams, foot: str, hip: str) -> None:
         self.device, self.params, self.foot, self.hip = device, params, foot, hip
         self.mapping: HapticMapping | None = None
         self.t_engaged: float | None = None
@@ -74,10 +78,14 @@ class HapticInput:
 
 
 class Teleop:
-    """Haptic teleoperation of ``foot`` on three legs (``ManipulationMode`` + ``TeleopLink``)."""
+    """Haptic teleoperation of ``foot`` on three legs (``ManipulationMode`` + ``TeleopLink``).
 
-    def __init__(self, body, foot: str = "LF") -> None:
+    ``foot`` defaults to the robot's ``manipulator``.
+    """
+
+    def __init__(self, body, foot: str | None = None) -> None:
         self.body = body
+        foot = body.robot.manipulator if foot is None else foot
         self.mode = ManipulationMode(
             body.robot,
             body.ctrl,
@@ -87,7 +95,9 @@ class Teleop:
             ManipulationParams(mask=(True,) * 3 + (False,) * 3),
         )
         self.device = HapticInput()
-        self.link = TeleopLink(self.device, MappingParams(force_scale=0.2), foot=foot, hip=f"{foot}_THIGH")
+        self.link = TeleopLink(
+            self.device, MappingParams(force_scale=0.2), foot=foot, hip=body.robot.hip_frame(foot)
+        )
         self.refusal = ""
 
     @property

@@ -11,7 +11,7 @@ import numpy as np
 
 from pronghorn.planning.gait import GAITS
 from pronghorn.planning.locomotion import LocomotionPlanner
-from pronghorn.planning.tuning import GAIT_TUNING, make_gait
+from pronghorn.planning.tuning import gait_tuning, make_gait
 
 __all__ = ["Walking", "make_planner", "ACCEL", "DECEL", "STAND_AFTER_S"]
 
@@ -27,7 +27,7 @@ STAND_AFTER_S = {"trot": 0.05, "static_walk": 1.0}
 
 def make_planner(robot, ctrl, kin, q0: np.ndarray, base_gains) -> LocomotionPlanner:
     """The locomotion planner at the estimated start q0, standing, with the base task gains."""
-    planner = LocomotionPlanner(robot, ctrl, kin, q0, make_gait("static_walk"))
+    planner = LocomotionPlanner(robot, ctrl, kin, q0, make_gait("static_walk", robot))
     for name in ("base", "base_rot"):
         ctrl.set_task_gains(planner.tasks[name], *base_gains)
     planner.request_gait(GAITS["stand"]())  # standing until a velocity is commanded
@@ -46,7 +46,7 @@ class Walking:
 
     def set_gait(self, name: str) -> None:
         """The gait to walk with (``stand``: stay standing); ValueError when unknown."""
-        gait = make_gait(name)
+        gait = make_gait(name, self.body.robot)
         self.walk_gait = name
         sched = self.body.planner.sched
         if name == "stand" or (sched.pending or sched.gait).name != "stand":
@@ -74,7 +74,7 @@ class Walking:
         gait = planner.sched.gait.name
         if gait != self._gait:  # switched (at an all-feet-down instant): its limits and gains
             self._gait = gait
-            g = GAIT_TUNING[gait]
+            g = gait_tuning(gait, body.robot)
             planner.limits = g.limits
             if gait != "stand":
                 kp, kd = np.full(6, g.swing_kp), np.full(6, g.swing_kd)
@@ -101,7 +101,7 @@ class Walking:
             self._t_moving = now
         if commanded:
             if current == "stand" and self.walk_gait != "stand":
-                self.body.planner.request_gait(make_gait(self.walk_gait))
+                self.body.planner.request_gait(make_gait(self.walk_gait, self.body.robot))
         elif current != "stand" and now - self._t_moving > STAND_AFTER_S.get(current, 1.0):
             self.body.stand()
 

@@ -3,11 +3,11 @@
 Gaits are periodic contact schedules over a cycle of ``period`` seconds:
 
 - ``stand``: all feet down.
-- ``static_walk``: one leg at a time (LH, LF, RH, RF), each swinging for
-  ``(1 − duty) · period`` with ``duty ≥ 0.75`` so that three feet are always
-  down; the planner shifts the base over the next support triangle before
-  each lift (``lift_delay`` of every leg slot is left for that).
-- ``trot``: diagonal pairs (LF + RH, then RF + LH), ``duty ≥ 0.5``.
+- ``static_walk``: one leg at a time (left hind, left fore, right hind, right
+  fore), each swinging for ``(1 − duty) · period`` with ``duty ≥ 0.75`` so that
+  three feet are always down; the planner shifts the base over the next support
+  triangle before each lift (``lift_delay`` of every leg slot is left for that).
+- ``trot``: diagonal pairs (left fore + right hind, then right fore + left hind), ``duty ≥ 0.5``.
 
 A gait change requested at any time takes effect at the next instant when
 all feet are down (``walk ↔ trot ↔ stand``), never mid-swing.
@@ -15,13 +15,12 @@ all feet are down (``walk ↔ trot ↔ stand``), never mid-swing.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 __all__ = ["Gait", "GaitScheduler", "GAITS", "FootPhase", "swing_profile"]
-
-LEGS = ("LF", "LH", "RF", "RH")
 
 
 @dataclass(frozen=True)
@@ -32,7 +31,8 @@ class Gait:
         name: ``stand``, ``static_walk`` or ``trot``.
         period: Cycle duration [s].
         duty: Fraction of the cycle each foot is down.
-        offsets: Lift-off time of each leg as a fraction of the cycle (LF, LH, RF, RH).
+        offsets: Lift-off time of each leg as a fraction of the cycle, in role order (left fore,
+            left hind, right fore, right hind: ``RobotDescription.foot_names``).
         step_height: Swing apex above the line between lift-off and touchdown [m].
     """
 
@@ -62,8 +62,8 @@ class Gait:
 
 
 def _static_walk(period: float = 4.0, duty: float = 0.8, step_height: float = 0.08) -> Gait:
-    # order LH, LF, RH, RF: each leg owns a quarter of the cycle; it lifts at the end of
-    # its slot so the first part of the slot is left for shifting the base
+    # order left hind, left fore, right hind, right fore: each leg owns a quarter of the cycle;
+    # it lifts at the end of its slot so the first part of the slot is left for shifting the base
     slot = 0.25
     lift = slot - (1.0 - duty)
     return Gait(
@@ -98,9 +98,17 @@ class FootPhase:
 
 
 class GaitScheduler:
-    """Runs a gait over time and applies gait changes only when all feet are down."""
+    """Runs a gait over time and applies gait changes only when all feet are down.
 
-    def __init__(self, gait: Gait | None = None, t0: float = 0.0) -> None:
+    Args:
+        feet: The feet's names in role order (``RobotDescription.foot_names``): the gaits'
+            offsets are in that order.
+        gait: The gait at ``t0`` (default: stand).
+        t0: Start of the first cycle [s].
+    """
+
+    def __init__(self, feet: Sequence[str], gait: Gait | None = None, t0: float = 0.0) -> None:
+        self.feet = tuple(feet)
         self.gait = gait or GAITS["stand"]()
         self._t0 = t0
         self._pending: Gait | None = None
@@ -123,7 +131,7 @@ class GaitScheduler:
         """Schedule of every foot at time t."""
         g = self.gait
         out = {}
-        for leg, off in zip(LEGS, g.offsets, strict=True):
+        for leg, off in zip(self.feet, g.offsets, strict=True):
             if g.name == "stand" or g.duty >= 1.0:
                 out[leg] = FootPhase(True, 0.0, float("inf"))
                 continue

@@ -20,19 +20,18 @@ terrain and contact normals at touchdown. ``GaitScheduler.phases``, ``swing_prof
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from pronghorn import _core
 from pronghorn.estimation.terrain import TerrainEstimator, gradient_normal, line_fit
+from pronghorn.model.scaling import Similarity
 from pronghorn.planning.contact import ContactDetector, DetectorParams
 from pronghorn.planning.footstep import VelocityLimits, clamp_command, raibert_foothold
 from pronghorn.planning.gait import GAITS, Gait, GaitScheduler
 
 __all__ = ["LocomotionPlanner", "LocomotionParams"]
-
-LEGS = ("LF", "LH", "RF", "RH")
 
 
 @dataclass
@@ -64,6 +63,54 @@ class LocomotionParams:
         object.__setattr__(self, "_version", self.__dict__.get("_version", 0) + 1)
 
 
+# the LocomotionParams' dimensions (``model.scaling``): the rest are ratios
+_PARAM_DIMENSIONS = {
+    "base_height": "length",
+    "shift_omega": "rate",
+    "margin": "length",
+    "liftoff_margin": "length",
+    "foot_kp": "stiffness",
+    "foot_kd": "damping",
+    "load_ramp_max": "time",
+    "reach_speed": "speed",
+    "reach_depth": "length",
+    "block_depth": "length",
+    "late_wait_s": "time",
+    "late_wait_trot_s": "time",
+    "settle_s": "time",
+    "touchdown_depth": "length",
+    "step_normal_min": "length",
+}
+_BASE_HEIGHT_RANGE = (0.25, 0.65)  # what ``set`` accepts, the reference robot's [m]
+_FOOTHOLD_REACH = 0.2  # the farthest a foothold moves from its nominal point [m]
+_VELOCITY_GAIN_S = 0.03  # the footholds' velocity feedback (Raibert's k_v) [s]
+# an on-time arrival needs 25 N: the eq. 12 estimate of a foot decelerating in the air reached
+# 18 N over 3 ticks above a mis-estimated platform, 4 cm up (measured)
+_DETECTOR = DetectorParams(confirm_ticks=3, arrive_force=25.0)
+
+
+def scaled_params(robot) -> tuple[LocomotionParams, DetectorParams]:
+    """The planner's and the contact detector's parameters for ``robot``.
+
+    The reference robot's, scaled by its size and mass (``model.scaling``): lengths, times,
+    speeds and gains by its legs, the detector's force thresholds by its weight.
+    """
+    s = Similarity.of(robot)
+    params = LocomotionParams()
+    for name, dimension in _PARAM_DIMENSIONS.items():
+        setattr(params, name, s.scale(dimension, getattr(params, name)))
+    d = _DETECTOR
+    detector = replace(
+        d,
+        force_on=s.scale("force", d.force_on),
+        force_off=s.scale("force", d.force_off),
+        arrive_force=s.scale("force", d.arrive_force),
+        speed_max=s.scale("speed", d.speed_max),
+        clearance_tol=s.scale("length", d.clearance_tol),
+    )
+    return params, detector
+
+
 class LocomotionPlanner:
     """Drives ``ctrl`` (a core WholeBodyController) from a gait and a velocity command."""
 
@@ -77,26 +124,26 @@ class LocomotionPlanner:
         detector: DetectorParams | None = None,
     ) -> None:
         self.robot, self.ctrl, self.kin = robot, ctrl, kin
-        self.params = LocomotionParams()
-        self.sched = GaitScheduler(gait or GAITS["stand"]())
+        self.legs = robot.foot_names  # role order: the gaits' offsets and the core's feet
+        self.params, detector_scaled = scaled_params(robot)
+        self._size = Similarity.of(robot)
+        self.sched = GaitScheduler(self.legs, gait or GAITS["stand"]())
         self.cmd = np.zeros(3)
         self.cmd_clamped = False
         self._last_raw = None
         self.limits = VelocityLimits(vx=0.2, vy=0.1, wz=0.3)
-        self._radius = {leg: robot.contact(leg).radius for leg in LEGS}
-        kin.compute(q0, np.zeros(18))
+        self._radius = {leg: robot.contact(leg).radius for leg in self.legs}
+        kin.compute(q0, np.zeros(kin.model.nv))
         self.base_p, yaw, self.anchor = self._stance_now()
         # nominal stance points relative to the base, in the base's yaw frame
         c, sn = math.cos(yaw), math.sin(yaw)
         R_yaw = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
-        self.nominal_B = {leg: R_yaw.T @ (self.anchor[leg] - self.base_p) for leg in LEGS}
+        self.nominal_B = {leg: R_yaw.T @ (self.anchor[leg] - self.base_p) for leg in self.legs}
         self.terrain = self._terrain_under(self.anchor)
-        # an on-time arrival needs 25 N: the eq. 12 estimate of a foot decelerating in the air
-        # reached 18 N over 3 ticks above a mis-estimated platform, 4 cm up (measured)
-        self.detector_params = detector or DetectorParams(confirm_ticks=3, arrive_force=25.0)
-        ContactDetector(list(LEGS), self.detector_params)  # validates the thresholds
+        self.detector_params = detector or detector_scaled
+        ContactDetector(list(self.legs), self.detector_params)  # validates the thresholds
         self._normal = np.array([0.0, 0.0, 1.0])
-        self.foot_normal = {leg: self._normal.copy() for leg in LEGS}
+        self.foot_normal = {leg: self._normal.copy() for leg in self.legs}
         self.weight = float(np.asarray(kin.mass_matrix())[0, 0]) * 9.81
         self.tasks = {}
         kp, kd = np.full(6, 100.0), np.full(6, 20.0)
@@ -109,12 +156,12 @@ class LocomotionPlanner:
         self.tasks["base"] = ctrl.add_task("base", [True, True, True, False, False, False], 2)
         for name in ("base", "base_rot"):
             ctrl.set_task_gains(self.tasks[name], kp, kd)
-        for leg in LEGS:
+        for leg in self.legs:
             i = ctrl.add_task(leg, [True, True, True, False, False, False], 0)
             ctrl.set_task_gains(i, np.full(6, self.params.foot_kp), np.full(6, self.params.foot_kd))
             ctrl.set_task_active(i, False)
             self.tasks[leg] = i
-        ctrl.set_contacts(list(LEGS))
+        ctrl.set_contacts(list(self.legs))
         dp = _core.ContactDetectorParams()
         for name in ("force_on", "force_off", "speed_max", "early_phase", "clearance_tol", "arrive_force"):
             setattr(dp, name, float(getattr(self.detector_params, name)))
@@ -123,14 +170,14 @@ class LocomotionPlanner:
         self._core = _core.LocomotionCore(
             kin.model,
             ctrl,
-            list(LEGS),
-            [self._radius[leg] for leg in LEGS],
-            [self.tasks[leg] for leg in LEGS],
+            list(self.legs),
+            [self._radius[leg] for leg in self.legs],
+            [self.tasks[leg] for leg in self.legs],
             self.tasks["base"],
             self.tasks["base_rot"],
             self.weight,
             dp,
-            np.array([self.anchor[leg] for leg in LEGS]),
+            np.array([self.anchor[leg] for leg in self.legs]),
             yaw,
             self.base_p[:2].copy(),
         )
@@ -171,9 +218,9 @@ class LocomotionPlanner:
         self.anchor.update(feet)
         self.terrain = self._terrain_under(feet)
         self._normal = np.asarray(self.terrain.plane.normal, dtype=float)
-        self.foot_normal = {leg: self._normal.copy() for leg in LEGS}
-        self._core.reanchor(np.array([feet[leg] for leg in LEGS]), yaw, q[0:2].copy())
-        self.sched = GaitScheduler(GAITS["stand"](), t0=self._core.clock)
+        self.foot_normal = {leg: self._normal.copy() for leg in self.legs}
+        self._core.reanchor(np.array([feet[leg] for leg in self.legs]), yaw, q[0:2].copy())
+        self.sched = GaitScheduler(self.legs, GAITS["stand"](), t0=self._core.clock)
         self.cmd = np.zeros(3)
         self._core.set_command(self.cmd)
         self._push_gait()
@@ -211,8 +258,9 @@ class LocomotionPlanner:
             if velocity.shape != (3,) or not np.all(np.isfinite(velocity)):
                 raise ValueError("velocity must be three finite values (v_x, v_y, ω_z)")
         height = changes.get("base_height")
-        if height is not None and not (np.isfinite(height) and 0.25 <= height <= 0.65):
-            raise ValueError(f"base_height must be in [0.25, 0.65] m, got {height}")
+        lo, hi = (self._size.scale("length", h) for h in _BASE_HEIGHT_RANGE)
+        if height is not None and not (np.isfinite(height) and lo <= height <= hi):
+            raise ValueError(f"base_height must be in [{lo:.3g}, {hi:.3g}] m, got {height}")
         if mu is not None:
             self.ctrl.mu = float(mu)
         if gait is not None:
@@ -225,13 +273,13 @@ class LocomotionPlanner:
     def _stance_now(self) -> tuple[np.ndarray, float, dict[str, np.ndarray]]:
         """Base position, yaw and foot-sphere centres (world) from the kinematics as last computed."""
         base_p, R = (np.array(x) for x in self.kin.frame_pose("base"))
-        feet = {leg: np.array(self.kin.frame_pose(leg)[0]) for leg in LEGS}
+        feet = {leg: np.array(self.kin.frame_pose(leg)[0]) for leg in self.legs}
         return base_p, float(np.arctan2(R[1, 0], R[0, 0])), feet
 
     def _terrain_under(self, feet: dict[str, np.ndarray]) -> TerrainEstimator:
         """A terrain estimate (the latest foothold of each foot) from the ground points under the spheres."""
         terrain = TerrainEstimator(history=1)
-        for leg in LEGS:
+        for leg in self.legs:
             terrain.add_foothold(leg, feet[leg] - np.array([0.0, 0.0, self._radius[leg]]))
         return terrain
 
@@ -263,13 +311,13 @@ class LocomotionPlanner:
             if events & _GAIT_SWITCHED:  # the requested gait took effect at an all-feet-down instant
                 s.gait, s._pending, s._t0 = s.pending, None, core.gait_t0
                 self._gait_pushed, self._pending_pushed = s.gait, None
-            for k, leg in enumerate(LEGS):
+            for k, leg in enumerate(self.legs):
                 if events & (1 << k):
                     self._lift_off(k, leg)
                     changed = True
         down = core.track(dt)
         if down:
-            for k, leg in enumerate(LEGS):
+            for k, leg in enumerate(self.legs):
                 if down & (1 << k):
                     self._touchdown(k, leg)
             changed = True
@@ -278,7 +326,7 @@ class LocomotionPlanner:
         core.finish(dt)
 
     def estimator_contacts(self) -> list[bool]:
-        """Feet the state estimator may treat as fixed, in ``LEGS`` order.
+        """Feet the state estimator may treat as fixed, in ``legs`` order.
 
         A stance foot, once ``settle_s`` has passed since its touchdown: a landing sphere
         sinks into the soft ground and rises back out of it over the first ~0.1 s of stance
@@ -292,11 +340,11 @@ class LocomotionPlanner:
     @property
     def stance(self) -> dict[str, bool]:
         """Which feet are in the controller's contact set."""
-        return dict(zip(LEGS, self._core.stance, strict=True))
+        return dict(zip(self.legs, self._core.stance, strict=True))
 
     @property
     def stance_flags(self) -> tuple[bool, ...]:
-        """``stance`` as flags in ``LEGS`` order (what a per-tick recorder keeps)."""
+        """``stance`` as flags in ``legs`` order (what a per-tick recorder keeps)."""
         return self._core.stance
 
     @property
@@ -322,7 +370,7 @@ class LocomotionPlanner:
     @property
     def t_down(self) -> dict[str, float]:
         """Schedule time of each foot's last touchdown [s]."""
-        return dict(zip(LEGS, self._core.t_down, strict=True))
+        return dict(zip(self.legs, self._core.t_down, strict=True))
 
     # ---------------------------------------------------------------- events
     def _push_params(self) -> None:
@@ -367,7 +415,8 @@ class LocomotionPlanner:
             g.duty * g.period,
             g.swing_time,
             self.terrain.plane,
-            reach=0.2,
+            k_v=self._size.scale("time", _VELOCITY_GAIN_S),
+            reach=self._size.scale("length", _FOOTHOLD_REACH),
         )
         local = self.terrain.local_height(p1[0], p1[1])
         if local is not None:  # where the ground bends the footholds know better than the plane
@@ -404,7 +453,7 @@ class LocomotionPlanner:
         return self._normal.copy() if fit is None else gradient_normal(fit[1])
 
     def _apply_contacts(self) -> None:
-        names = [leg for leg, down in zip(LEGS, self._core.stance, strict=True) if down]
+        names = [leg for leg, down in zip(self.legs, self._core.stance, strict=True) if down]
         self.ctrl.set_contacts(names)
         self._core.contacts_reset()  # set_contacts lifts every normal-force bound
         if names:  # friction pyramids about each foot's surface normal

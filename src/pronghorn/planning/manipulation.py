@@ -25,9 +25,7 @@ import numpy as np
 from pronghorn import _core
 from pronghorn.geometry import min_jerk, quat_matrix, quat_xyzw
 
-__all__ = ["ManipulationMode", "ManipulationParams", "ManipulationRefused", "LEGS"]
-
-LEGS = ("LF", "LH", "RF", "RH")
+__all__ = ["ManipulationMode", "ManipulationParams", "ManipulationRefused"]
 
 
 class ManipulationRefused(ValueError):
@@ -67,7 +65,7 @@ class ManipulationMode:
             present, ``tasks['base_rot']``).
         kin: The core's kinematics (``_core.Kinematics``) for the estimated state.
         tasks: The controller's base task indices.
-        foot: The manipulating foot.
+        foot: The manipulating foot (default: the robot's ``manipulator``).
         params: Mode parameters.
         normals: Contact normals of the feet (world); default +z.
     """
@@ -78,20 +76,22 @@ class ManipulationMode:
         ctrl,
         kin,
         tasks: dict[str, int],
-        foot: str = "LF",
+        foot: str | None = None,
         params: ManipulationParams | None = None,
         normals: dict[str, np.ndarray] | None = None,
     ) -> None:
-        if foot not in LEGS:
-            raise ValueError(f"unknown foot '{foot}' (valid: {', '.join(LEGS)})")
+        self.legs = robot.foot_names
+        foot = robot.manipulator if foot is None else foot
+        if foot not in self.legs:
+            raise ValueError(f"unknown foot '{foot}' (valid: {', '.join(self.legs)})")
         self.robot, self.ctrl, self.kin = robot, ctrl, kin
         self.params = params or ManipulationParams()
         if len(self.params.mask) != 6 or not any(self.params.mask):
             raise ValueError("the shank task mask needs 6 flags, at least one set")
         self.foot = foot
-        self.stance = [leg for leg in LEGS if leg != foot]
+        self.stance = [leg for leg in self.legs if leg != foot]
         self.base_tasks = [tasks[name] for name in ("base", "base_rot") if name in tasks]
-        self.normals = {leg: np.array([0.0, 0.0, 1.0]) for leg in LEGS}
+        self.normals = {leg: np.array([0.0, 0.0, 1.0]) for leg in self.legs}
         if normals:
             self.normals.update({k: np.asarray(v, dtype=float) for k, v in normals.items()})
         # lifting and placing track the position only: a 3-DoF leg holding its shank's world
@@ -107,7 +107,7 @@ class ManipulationMode:
         # filter hands the leg's bending mode over, and this task decides on which side of the
         # singularity the knee goes (measured in estop: without it, the knee bounced back or
         # crossed at random; without the filter, crossing made 160 N m torque steps)
-        self.knee_task = ctrl.add_joint_task([f"{foot}_KFE"], 3)
+        self.knee_task = ctrl.add_joint_task([robot.knee_joint(foot)], 3)
         ctrl.set_task_gains(self.knee_task, np.full(6, self.params.knee_kp), np.full(6, self.params.knee_kd))
         ctrl.set_task_active(self.knee_task, False)
         self.weight = 0.0  # m g [N], from M at start()
@@ -134,7 +134,7 @@ class ManipulationMode:
         """
         if self.state != "stand":
             raise ManipulationRefused(f"manipulation already in progress (state '{self.state}')")
-        missing = [leg for leg in LEGS if leg not in feet_down]
+        missing = [leg for leg in self.legs if leg not in feet_down]
         if missing:
             raise ManipulationRefused(f"not standing on all four feet (in the air: {', '.join(missing)})")
         if np.linalg.norm(v[0:3]) > 0.05 or np.linalg.norm(v[3:6]) > 0.1:
@@ -220,12 +220,12 @@ class ManipulationMode:
 
     def feet_down(self) -> list[str]:
         """The controller's contact set."""
-        return list(self.stance) if self.lifted else list(LEGS)
+        return list(self.stance) if self.lifted else list(self.legs)
 
     def estimator_contacts(self) -> list[bool]:
-        """Feet the state estimator may treat as fixed (``LEGS`` order)."""
+        """Feet the state estimator may treat as fixed (``legs`` order)."""
         trusted = self.state not in ("lift", "manipulate", "place", "load")
-        return [leg != self.foot or trusted for leg in LEGS]
+        return [leg != self.foot or trusted for leg in self.legs]
 
     def force_estimate(self) -> np.ndarray:
         """Eq. 12 force the environment exerts on the foot (world) [N]; zero when it is down."""
@@ -318,7 +318,7 @@ class ManipulationMode:
             blocked = self._foot_pos(self.foot)[2] - pos[2] > 0.015 and f_n > 0.5 * p.touch_force_n
             if self._touch >= 3 or blocked or depth >= p.lift_m + p.reach_down_m:
                 self.ctrl.set_task_active(self.task, False)
-                self._set_contacts(list(LEGS))
+                self._set_contacts(list(self.legs))
                 self._set_foot_bound(0.0)
                 self._enter("load", t)
             else:
@@ -400,8 +400,8 @@ class ManipulationMode:
         self.ctrl.set_contact_normals(np.array([self.normals[n] for n in names]))
 
     def _set_foot_bound(self, f_max: float) -> None:
-        # bounds are set only while all four feet are contacts (LEGS order)
-        self.ctrl.set_max_normal_force(LEGS.index(self.foot), max(f_max, 0.0))
+        # bounds are set only while all four feet are contacts (``legs`` order)
+        self.ctrl.set_max_normal_force(self.legs.index(self.foot), max(f_max, 0.0))
 
 
 _POSITION = (True, True, True, False, False, False)

@@ -24,11 +24,6 @@ from pronghorn.geometry import min_jerk, quat_matrix, quat_xyzw, rot_exp, rot_lo
 
 __all__ = ["ProneMode", "ProneParams", "ProneRefused", "PushStroke"]
 
-LEGS = ("LF", "LH", "RF", "RH")
-FORE = ("LF", "RF")
-REAR = ("LH", "RH")
-PRONGS = ("prong_left", "prong_right")
-
 
 class ProneRefused(ValueError):
     """A prone request that cannot be carried out now (the reason is the message)."""
@@ -57,25 +52,29 @@ class ProneParams:
 
 
 class ProneMode:
-    """Drives ``ctrl`` to lie on the prongs and back (base tasks ``tasks['base']``, ``tasks['base_rot']``)."""
+    """Drives ``ctrl`` to lie on the prongs and back (base tasks ``tasks['base']``, ``tasks['base_rot']``).
+
+    The feet (``legs``, ``fore``, ``hind``) and the ``prongs`` are the robot description's.
+    """
 
     def __init__(self, robot, ctrl, kin, tasks: dict[str, int], params: ProneParams | None = None) -> None:
         self.robot, self.ctrl, self.kin = robot, ctrl, kin
+        self.legs, self.fore, self.hind = robot.foot_names, robot.fore, robot.hind
+        self.prongs = tuple(c.name for c in robot.prongs)
         self.params = params or ProneParams()
         self.base_pos_task = tasks["base"]
         self.base_rot_task = tasks.get("base_rot")
         p = self.params
         self.fore_tasks, self.joint_tasks = {}, {}
-        names = list(robot.joint_names)
-        self._joint_idx = {f: [names.index(f"{f}_{j}") for j in ("HAA", "HFE", "KFE")] for f in FORE}
-        for f in FORE:
+        self._joint_idx = {f: robot.leg_joints(f) for f in self.fore}
+        for f in self.fore:
             i = ctrl.add_task(f, [True, True, True, False, False, False], 0)
             ctrl.set_task_gains(i, np.full(6, p.foot_kp), np.full(6, p.foot_kd))
             ctrl.set_task_active(i, False)
             self.fore_tasks[f] = i
             # prone, the fore legs move in joint space: the pushing posture (knee in front of
             # the hip) is reached over the top, through a singular leg a foot task cannot follow
-            j = ctrl.add_joint_task([f"{f}_{n}" for n in ("HAA", "HFE", "KFE")], 0)
+            j = ctrl.add_joint_task(list(robot.legs[f]), 0)
             ctrl.set_task_gains(j, np.full(6, p.joint_kp), np.full(6, p.joint_kd))
             ctrl.set_task_active(j, False)
             self.joint_tasks[f] = j
@@ -84,7 +83,7 @@ class ProneMode:
         self.state = "stand"
         self.targets: dict[str, np.ndarray] = {}
         self._t0 = 0.0
-        self.contacts = list(LEGS)
+        self.contacts = list(self.legs)
         self._rise_requested = False
         self._quat_of: tuple[np.ndarray, np.ndarray] | None = None  # (R, its quaternion): the last base pose
 
@@ -93,7 +92,7 @@ class ProneMode:
         """Begin lowering onto the prongs from a stand."""
         if self.state != "stand":
             raise ProneRefused(f"prone mode busy (state '{self.state}')")
-        missing = [leg for leg in LEGS if leg not in feet_down]
+        missing = [leg for leg in self.legs if leg not in feet_down]
         if missing:
             raise ProneRefused(f"not standing on all four feet (in the air: {', '.join(missing)})")
         if np.linalg.norm(v[0:3]) > 0.05:
@@ -106,14 +105,14 @@ class ProneMode:
         R0 = quat_matrix(q[3:7])
         yaw = math.atan2(R0[1, 0], R0[0, 0])
         self._stand_R = rot_exp(np.array([0.0, 0.0, yaw]))
-        self._footholds = {leg: self._pos(leg) for leg in LEGS}
+        self._footholds = {leg: self._pos(leg) for leg in self.legs}
         R = rot_exp(np.array([0.0, self.params.pitch, 0.0])) @ self._stand_R
         # base height at which the prongs are clearance_m above the ground with the torso pitched
         prong_B = np.mean(
             [np.array(c.offset) for c in self.robot.contact_points if c.kind == "prong"], axis=0
         )
-        ground = np.mean([self._footholds[leg][2] - self.radius[leg] for leg in LEGS])
-        z = ground + self.radius[PRONGS[0]] + self.params.clearance_m - (R @ prong_B)[2]
+        ground = np.mean([self._footholds[leg][2] - self.radius[leg] for leg in self.legs])
+        z = ground + self.radius[self.prongs[0]] + self.params.clearance_m - (R @ prong_B)[2]
         self._low_p = np.array([self._stand_p[0], self._stand_p[1], z])
         self._low_R = R
         self._enter("lower", t)
@@ -123,15 +122,15 @@ class ProneMode:
         self._rise_requested = True
 
     def set_fore_joints(self, foot: str, q, v=None, a=None) -> None:
-        """A fore leg's joint reference (HAA, HFE, KFE) while prone, with its velocity and acceleration.
+        """A fore leg's joint reference (its three joints, base first) while prone, with its rates.
 
         Raises:
             ValueError: Not prone, an unknown foot, non-finite values, or a jump over 0.05 rad.
         """
         if self.state != "prone":
             raise ValueError(f"set_fore_joints needs the 'prone' state (now '{self.state}')")
-        if foot not in FORE:
-            raise ValueError(f"unknown fore foot '{foot}' (valid: {', '.join(FORE)})")
+        if foot not in self.fore:
+            raise ValueError(f"unknown fore foot '{foot}' (valid: {', '.join(self.fore)})")
         q = np.asarray(q, dtype=float)
         v = np.zeros(3) if v is None else np.asarray(v, dtype=float)
         a = np.zeros(3) if a is None else np.asarray(a, dtype=float)
@@ -146,8 +145,8 @@ class ProneMode:
 
     # ---------------------------------------------------------------- state
     def estimator_contacts(self) -> list[bool]:
-        """Feet the state estimator may treat as fixed (``LEGS`` order)."""
-        return [leg in self.contacts for leg in LEGS]
+        """Feet the state estimator may treat as fixed (``legs`` order)."""
+        return [leg in self.contacts for leg in self.legs]
 
     def fore_force(self, foot: str) -> np.ndarray:
         """Eq. 12 force on a fore foot (world) while its foot task is active [N]."""
@@ -188,10 +187,10 @@ class ProneMode:
             self._base(pos, self._low_R, vel, _Z3, _Z3)
         else:
             self._base(pos, rot_exp(a * w) @ self._stand_R, da * d, dda * d, da * w)
-        heights = [self._pos(n)[2] - self.radius[n] for n in PRONGS]
+        heights = [self._pos(n)[2] - self.radius[n] for n in self.prongs]
         if e > p.lower_s and max(heights) - self._ground() <= p.touch_tol_m:
             self._hold_p = pos.copy()
-            self._set_contacts(list(LEGS) + list(PRONGS), bounds={n: 0.0 for n in PRONGS})
+            self._set_contacts(list(self.legs) + list(self.prongs), bounds={n: 0.0 for n in self.prongs})
             self._enter("load", t)
         elif e > p.lower_s + 3.0:
             self._enter("rise", t)  # never touched: give up, stand again
@@ -203,11 +202,11 @@ class ProneMode:
         self._hold()
         frac = min(e / p.load_s, 1.0)
         w = self.weight
-        self._bounds({**{n: w * frac for n in PRONGS}, **{f: w * (1.0 - frac) for f in FORE}})
+        self._bounds({**{n: w * frac for n in self.prongs}, **{f: w * (1.0 - frac) for f in self.fore}})
         if e >= p.load_s:
-            self._set_contacts(list(REAR) + list(PRONGS))
+            self._set_contacts(list(self.hind) + list(self.prongs))
             self.ctrl.set_task_active(self.base_pos_task, False)  # tied to the contacts
-            for f in FORE:
+            for f in self.fore:
                 jq = q[7 + np.array(self._joint_idx[f])]
                 self.joint_targets[f] = (jq.copy(), np.zeros(3), np.zeros(3))
                 self.ctrl.set_joint_task_reference(self.joint_tasks[f], *self.joint_targets[f])
@@ -217,17 +216,17 @@ class ProneMode:
     def _prone(self, t: float) -> None:
         """Lying on the prongs: the fore legs follow their joint references until a rise is asked."""
         self._hold()
-        for f in FORE:
+        for f in self.fore:
             self.ctrl.set_joint_task_reference(self.joint_tasks[f], *self.joint_targets[f])
         if self._rise_requested:
             self._rise_requested = False
-            for f in FORE:  # back to foot tasks to find the ground
+            for f in self.fore:  # back to foot tasks to find the ground
                 self.ctrl.set_task_active(self.joint_tasks[f], False)
                 self.targets[f] = self._pos(f)
                 self._foot(f, self.targets[f])
                 self.ctrl.set_task_active(self.fore_tasks[f], True)
-            self._place_from = {f: self.targets[f].copy() for f in FORE}
-            self._touch = dict.fromkeys(FORE, 0)
+            self._place_from = {f: self.targets[f].copy() for f in self.fore}
+            self._touch = dict.fromkeys(self.fore, 0)
             self._down = set()
             self._enter("reach_down", t)
 
@@ -235,7 +234,7 @@ class ProneMode:
         """Each fore foot over its foothold, then down until it feels the ground (3 ticks of force)."""
         p = self.params
         self._hold()
-        for f in FORE:
+        for f in self.fore:
             if f in self._down:
                 continue
             hold = self._footholds[f]
@@ -257,8 +256,8 @@ class ProneMode:
                     self.ctrl.set_task_active(self.fore_tasks[f], False)
                 else:
                     self._foot(f, target, np.array([0.0, 0.0, -0.05]))
-        if len(self._down) == len(FORE):
-            self._set_contacts(list(LEGS) + list(PRONGS), bounds={f: 0.0 for f in FORE})
+        if len(self._down) == len(self.fore):
+            self._set_contacts(list(self.legs) + list(self.prongs), bounds={f: 0.0 for f in self.fore})
             self._enter("unload", t)
 
     def _unload(self, t: float, e: float, q: np.ndarray) -> None:
@@ -267,9 +266,9 @@ class ProneMode:
         self._hold()
         frac = min(e / p.load_s, 1.0)
         w = self.weight
-        self._bounds({**{n: w * (1.0 - frac) for n in PRONGS}, **{f: w * frac for f in FORE}})
+        self._bounds({**{n: w * (1.0 - frac) for n in self.prongs}, **{f: w * frac for f in self.fore}})
         if e >= p.load_s:
-            self._set_contacts(list(LEGS))
+            self._set_contacts(list(self.legs))
             self.ctrl.set_task_active(self.base_pos_task, True)
             self._from_p, self._from_R = q[0:3].copy(), quat_matrix(q[3:7])
             self._enter("rise", t)
@@ -292,7 +291,7 @@ class ProneMode:
         return self.kin.frame_position(frame)
 
     def _ground(self) -> float:
-        return float(np.mean([self._footholds[leg][2] - self.radius[leg] for leg in LEGS]))
+        return float(np.mean([self._footholds[leg][2] - self.radius[leg] for leg in self.legs]))
 
     def _hold(self) -> None:
         """The base held where it lies (``_hold_p``, ``_low_R``), at rest."""
@@ -337,7 +336,7 @@ _Z3 = np.zeros(3)
 
 
 class PushStroke:
-    """One push of both fore legs while prone, in joint space (LF; RF mirrors HAA).
+    """One push of both fore legs while prone, in joint space (the right leg mirrors the first joint).
 
     Over the top to the knees-in-front posture, down in front of the box, out to push it (the
     feet reach ~0.97 m ahead of the base origin), hold, and back the same way: a box whose near
@@ -363,11 +362,11 @@ class PushStroke:
         self.mode = mode
         self._t0: float | None = None
         self._start: dict[str, np.ndarray] = {}
-        self._poses = {f: self._leg_poses(1.0 if f[0] == "L" else -1.0) for f in FORE}
+        self._poses = {f: self._leg_poses(mode.robot.side(f)) for f in mode.fore}
 
     @classmethod
     def _leg_poses(cls, sign: float) -> dict[str, np.ndarray]:
-        """The stroke's joint poses of one fore leg (``sign``: +1 left, -1 right: HAA mirrored)."""
+        """The stroke's joint poses of one fore leg (``sign``: +1 left, -1 right, for the first joint)."""
         return {
             name: np.array([sign * pose[0], *pose[1:]])
             for name, pose in (("over", cls.OVER), ("ready", cls.READY), ("push", cls.PUSH))
@@ -378,9 +377,9 @@ class PushStroke:
         mode = self.mode
         if self._t0 is None:
             self._t0 = t
-            self._start = {f: mode.joint_targets[f][0].copy() for f in FORE}
+            self._start = {f: mode.joint_targets[f][0].copy() for f in mode.fore}
         e = t - self._t0
-        for f in FORE:
+        for f in mode.fore:
             pose = {"start": self._start[f], **self._poses[f]}
             prev, s_ = self._start[f], e
             target, vel, acc = prev, np.zeros(3), np.zeros(3)

@@ -6,12 +6,13 @@ scenarios, which take their defaults from here.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+from pronghorn.model.scaling import Similarity
 from pronghorn.planning.footstep import VelocityLimits
 from pronghorn.planning.gait import GAITS, Gait
 
-__all__ = ["GaitTuning", "GAIT_TUNING", "make_gait"]
+__all__ = ["GaitTuning", "GAIT_TUNING", "gait_tuning", "make_gait"]
 
 
 @dataclass(frozen=True)
@@ -38,11 +39,34 @@ GAIT_TUNING = {
 }
 
 
-def make_gait(name: str) -> Gait:
-    """The gait ``name`` with its tuned timing (ValueError when unknown)."""
+def gait_tuning(name: str, robot=None) -> GaitTuning:
+    """The gait ``name``'s tuning for ``robot``, scaled by its size (``model.scaling``).
+
+    The reference robot's when ``robot`` is None; ValueError when ``name`` is unknown.
+    """
     if name not in GAIT_TUNING:
         raise ValueError(f"unknown gait '{name}' (valid: {', '.join(GAIT_TUNING)})")
+    g = GAIT_TUNING[name]
+    if robot is None or name == "stand":
+        return g
+    s = Similarity.of(robot)
+    return replace(
+        g,
+        period=s.scale("time", g.period),
+        step_height=s.scale("length", g.step_height),
+        swing_kp=s.scale("stiffness", g.swing_kp),
+        swing_kd=s.scale("damping", g.swing_kd),
+        limits=VelocityLimits(
+            vx=s.scale("speed", g.limits.vx),
+            vy=s.scale("speed", g.limits.vy),
+            wz=s.scale("rate", g.limits.wz),
+        ),
+    )
+
+
+def make_gait(name: str, robot=None) -> Gait:
+    """The gait ``name`` with its tuned timing for ``robot`` (ValueError when unknown)."""
+    g = gait_tuning(name, robot)
     if name == "stand":
         return GAITS["stand"]()
-    g = GAIT_TUNING[name]
     return GAITS[name](period=g.period, duty=g.duty, step_height=g.step_height)

@@ -27,7 +27,8 @@ from pronghorn.comm.authority import CommandGate, GateParams
 from pronghorn.control import CONTROLLER_DEFAULTS, controller_from_params, core_model, standing_on_ground
 from pronghorn.estimation.state import EkfEstimator
 from pronghorn.geometry import quat_matrix
-from pronghorn.model.description import RobotDescription, load_robot
+from pronghorn.model.description import DEFAULT_ROBOT, RobotDescription, load_robot
+from pronghorn.model.scaling import Similarity
 from pronghorn.modes.body import Body
 from pronghorn.modes.press import Press
 from pronghorn.modes.prone import Prone
@@ -55,7 +56,7 @@ MAX_QP_FAILURES = 20  # consecutive failed QPs (50 ms at 400 Hz): a category 1 s
 class NodeConfig:
     """The robot program's settings."""
 
-    robot: str = "anymal_c"
+    robot: str = DEFAULT_ROBOT
     control_rate: float = 400.0
     seed: int = 0
     overrides: list[tuple[str, str]] = field(default_factory=list)  # controller.* parameters
@@ -149,6 +150,7 @@ class RobotNode(CommandHandler):
         # (a gain bug), stall_s sleeps inside the tick (a stuck computation)
         self.faults = {"torque_scale": 1.0, "stall_s": 0.0}
         self.qp_failures = 0
+        self.qp_failure_log: list[str] = []  # the first few failures: when, and what was running
         self._qp_failed_run = 0
         self.ticks = 0
         # called with the node's clock after each tick (e.g. the course's stage tracker); its
@@ -232,6 +234,8 @@ class RobotNode(CommandHandler):
         if not self._unfolding and status is not None and status.name == "QP_FAILED":
             self.qp_failures += 1
             self._qp_failed_run += 1
+            if len(self.qp_failure_log) < 20:
+                self.qp_failure_log.append(f"{now:.3f}: {self._doing()}")
             if self._qp_failed_run == MAX_QP_FAILURES and not self.safety.stopped:
                 self.safety.trigger_estop(1, now, f"{MAX_QP_FAILURES} failed QPs in a row")
         else:
@@ -276,7 +280,8 @@ class RobotNode(CommandHandler):
         self._unfold = None  # the feet are under the body: the planner starts from there
         self.planner.reanchor(q)
         height = self.body.height_over(q, v, self.body.legs)
-        self.planner.params.base_height = float(np.clip(height, 0.25, self._base_height0))
+        lowest = Similarity.of(self.body.robot).scale("length", 0.25)  # the reference robot's 0.25 m
+        self.planner.params.base_height = float(np.clip(height, lowest, self._base_height0))
         return None
 
     def _press_tick(self, t: float, q: np.ndarray, v: np.ndarray) -> bool:
@@ -287,6 +292,15 @@ class RobotNode(CommandHandler):
             press.cancel("cancelled: teleop")
             return False
         return press.update(t, q, v)
+
+    def _doing(self) -> str:
+        """What the controller runs now, in words (for the QP failure log)."""
+        if self.prone.active:
+            return "prone"
+        if self.teleop.active:
+            return f"teleop {self.teleop.mode.state}"
+        swing = [leg for leg in self.body.legs if not self.planner.stance[leg]]
+        return f"{self.walking.gait_name}, swing {','.join(swing) or 'none'}"
 
     def _velocity_target(self, now: float) -> np.ndarray:
         """The base velocity commanded now: the mission's, or the operator's until it expires."""

@@ -24,6 +24,7 @@ import numpy as np
 
 from pronghorn.comm.messages import _header, encode_odometry, encode_status, encode_wrench, typestore
 from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, keys, open_session
+from pronghorn.model.description import DEFAULT_ROBOT
 from pronghorn.robot.node import RobotNode
 
 __all__ = ["RobotServer"]
@@ -38,7 +39,7 @@ class RobotServer:
     def __init__(
         self,
         node: RobotNode,
-        prefix: str = "pronghorn/anymal_c",
+        prefix: str = f"pronghorn/{DEFAULT_ROBOT}",
         listen: list[str] | None = None,
         connect: list[str] | None = None,
         config: str | None = None,

@@ -1,9 +1,10 @@
-"""``circle`` (paper §IV-A, Figs. 3–6): LF foot held in 5D while the base circles.
+"""``circle`` (paper §IV-A, Figs. 3–6): a fore foot held in 5D while the base circles.
 
-Phases: (1) on four feet, the base moves over the support triangle of LH, RF, RH
-and lowers; (2) LF leaves the contact set and its shank pose (5D, yaw relaxed)
-lifts the foot; (3) the foot is held fixed in the world while the base tracks a
-circle in x–y at constant height (feedforward velocity and acceleration).
+Phases: (1) on four feet, the base moves over the support triangle of the other three
+and lowers; (2) the robot's manipulator foot (the left fore) leaves the contact set and
+its shank pose (5D, yaw relaxed) lifts the foot; (3) the foot is held fixed in the world
+while the base tracks a circle in x–y at constant height (feedforward velocity and
+acceleration).
 """
 
 from __future__ import annotations
@@ -26,14 +27,12 @@ from pronghorn.scenarios.common import (
 )
 from pronghorn.scenarios.plotting import plot_series
 
-FOOT = "LF"
-STANCE = ["LH", "RF", "RH"]
 MASK_5D = [True, True, True, True, True, False]  # yaw relaxed
 
 
 class Circle(Scenario):
     name = "circle"
-    description = "LF foot held in 5D (yaw relaxed) while the base tracks a circle in x-y"
+    description = "left fore foot held in 5D (yaw relaxed) while the base tracks a circle in x-y"
 
     def default_params(self):
         return {
@@ -59,30 +58,33 @@ class Circle(Scenario):
 
     def initial_state(self, ctx: Context):
         q, v = standing_state(ctx)
+        self.foot = ctx.robot.manipulator  # lifted; the others stand
+        self.stance = [f for f in ctx.robot.foot_names if f != self.foot]
         self.q0 = q
         self.p_base0 = q[0:3].copy()
         feet = {f.name: frame_pose(ctx, q, f.name)[0] for f in ctx.robot.feet}
-        centroid = np.mean([feet[n] for n in STANCE], axis=0)
+        centroid = np.mean([feet[n] for n in self.stance], axis=0)
         p = ctx.params
         # circle centre over the support-triangle centroid; the circle starts at angle 0
         self.center = np.array([centroid[0] - p["circle.radius"], centroid[1], q[2] - p["circle.lower"]])
         self.p_start = self.center + np.array([p["circle.radius"], 0.0, 0.0])
-        self.p_foot0, self.R_foot0 = frame_pose(ctx, q, FOOT)
+        self.p_foot0, self.R_foot0 = frame_pose(ctx, q, self.foot)
         return q, v
 
     def setup(self, ctx: Context) -> None:
         add_base_tasks(ctx)
-        add_task(ctx, "LF", FOOT, MASK_5D, 0, foot_gains(ctx))
-        ctx.ctrl.set_task_active(ctx.tasks["LF"], False)
+        foot = self.foot
+        add_task(ctx, foot, foot, MASK_5D, 0, foot_gains(ctx))
+        ctx.ctrl.set_task_active(ctx.tasks[foot], False)
         ctx.set_contacts([f.name for f in ctx.robot.feet])
         self.lifted = False
         # the MuJoCo site frame differs from the controller's by a constant rotation
         ctx.sim.set_state(self.q0)
-        self.C_site = self.R_foot0.T @ ctx.sim.site_rotation(FOOT)
+        self.C_site = self.R_foot0.T @ ctx.sim.site_rotation(foot)
         # what observe appends to, and views of MuJoCo's buffers (they stay where they are)
         d, site = ctx.sim.data, ctx.sim.contact_sites
-        views = (d.qpos[0:3], d.site_xpos[site[FOOT]], d.site_xmat[site[FOOT]])
-        views += tuple(d.site_xpos[site[n]] for n in STANCE)
+        views = (d.qpos[0:3], d.site_xpos[site[foot]], d.site_xmat[site[foot]])
+        views += tuple(d.site_xpos[site[n]] for n in self.stance)
         series = tuple(ctx.log.setdefault(k, []) for k in ("time", "circle_refs", "circle_raw"))
         self._series = series + (views,)
 
@@ -118,17 +120,17 @@ class Circle(Scenario):
         if not self.lifted and t >= ctx.params["circle.shift_s"]:
             self.lifted = True
             # the foot is held at the pose it has when it leaves the ground
-            self.p_foot0, self.R_foot0 = frame_pose(ctx, q, FOOT)
-            ctx.set_contacts(STANCE)
-            ctx.ctrl.set_task_active(ctx.tasks["LF"], True)
+            self.p_foot0, self.R_foot0 = frame_pose(ctx, q, self.foot)
+            ctx.set_contacts(self.stance)
+            ctx.ctrl.set_task_active(ctx.tasks[self.foot], True)
         if self.lifted:
             fp, fv, fa = self.foot_reference(t)
-            set_ref(ctx, "LF", fp, self.R_foot0, np.r_[fv, 0, 0, 0], np.r_[fa, 0, 0, 0])
+            set_ref(ctx, self.foot, fp, self.R_foot0, np.r_[fv, 0, 0, 0], np.r_[fa, 0, 0, 0])
         self._ref = (pos, self.foot_reference(t)[0], self.R_foot0)  # what observe records
 
     def observe(self, ctx: Context, t) -> None:
         # raw snapshots only (``finish`` derives the series): the time, this tick's references
-        # (set by update) and one row of MuJoCo's buffers (base position, LF site pose, stance sites)
+        # (set by update) and one row of MuJoCo's buffers (base position, foot site pose, stance sites)
         times, refs, rows, views = self._series
         times.append(t)
         refs.append(self._ref)
@@ -147,7 +149,7 @@ class Circle(Scenario):
         log["foot_pos"], log["foot_ref"] = raw[:, 3:6], stack_rows(foot_ref, 3)
         R_foot = raw[:, 6:15].reshape(-1, 3, 3) @ self.C_site.T
         log["foot_rot_err"] = rotation_errors(R_foot, stack_rows(R_foot0, 3, 3))
-        log["stance_pos"] = raw[:, 15:24].reshape(-1, len(STANCE), 3)
+        log["stance_pos"] = raw[:, 15:24].reshape(-1, len(self.stance), 3)
 
     def evaluate(self, ctx: Context):
         p = ctx.params
@@ -197,7 +199,7 @@ class Circle(Scenario):
                 positions,
                 ["base x", "base y", "base z", "foot x", "foot y", "foot z"],
                 "position [m]",
-                "circle: base and LF foot positions (Fig. 3)",
+                f"circle: base and {self.foot} foot positions (Fig. 3)",
                 shade,
             ),
             plot_series(
@@ -207,7 +209,7 @@ class Circle(Scenario):
                 foot_err_mm,
                 ["x", "y", "z"],
                 "error [mm]",
-                "circle: LF foot position error (Fig. 4)",
+                f"circle: {self.foot} foot position error (Fig. 4)",
                 shade,
             ),
             plot_series(
@@ -217,7 +219,7 @@ class Circle(Scenario):
                 ctx.series("foot_rot_err"),
                 ["roll", "pitch", "yaw (relaxed)"],
                 "error [rad]",
-                "circle: LF foot orientation error (Fig. 5)",
+                f"circle: {self.foot} foot orientation error (Fig. 5)",
                 shade,
             ),
         ]

@@ -80,7 +80,7 @@ def set_ref(ctx: Context, name: str, p: np.ndarray, R: np.ndarray, v=ZERO6, a=ZE
 
 def frame_pose(ctx: Context, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
     """Pose of a frame at configuration q (kinematics of the core)."""
-    ctx.kin.compute(q, np.zeros(18))
+    ctx.kin.compute(q, np.zeros(ctx.robot.nq - 1))
     p, R = ctx.kin.frame_pose(frame)
     return np.array(p), np.array(R)
 

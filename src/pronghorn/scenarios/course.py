@@ -43,7 +43,7 @@ DEFAULTS = {
     "controller_mu": 0.2,  # what the mission sets before the bridge
     "deck_length": 1.6,
     "button_height": 0.40,  # above the deck [m]
-    "button_lateral": 0.25,  # left of the bridge's centre line (where the LF foot is) [m]
+    "button_lateral": 0.25,  # left of the bridge's centre line (where the left fore foot is) [m]
     "press_standoff": 0.72,  # the base's distance from the button's face when pressing [m]
     "hot_c": 85.0,  # the electrical box's hot component [°C]
     "mission": "",  # a mission file or shipped name; empty: the course's own

@@ -1,14 +1,15 @@
-"""``estop``: walk up to a panel, stand on three legs and press its E-stop button with the LF foot.
+"""``estop``: walk up to a panel, stand on three legs and press its E-stop button with a fore foot.
 
 The paper's intervention (§IV-C): the button is spring-loaded and latches once pushed in
 ``estop.latch`` (10 mm), which takes ``estop.stiffness · latch`` ≥ 15 N; its centre is
 ``estop.height`` above the floor. The robot walks ``estop.distance`` with the static walk,
-stops, goes on three legs (``ManipulationMode``), and a scripted operator drives the foot
-through the simulated haptic device and the bounded mapping. Its path to the front of the
-button passes through the fully stretched leg — the knee's singular configuration — to the
-knee's other side (the image of a smooth joint path, so the foot touches the edge of its reach
-with zero radial speed and leaves it); it presses the button in until it latches, holds, backs
-off, and crosses back the same way before the foot is put down and the robot stands again.
+stops, goes on three legs (``ManipulationMode``, with the robot's manipulator foot: the left
+fore), and a scripted operator drives the foot through the simulated haptic device and the
+bounded mapping. Its path to the front of the button passes through the fully stretched leg —
+the knee's singular configuration — to the knee's other side (the image of a smooth joint path,
+so the foot touches the edge of its reach with zero radial speed and leaves it); it presses the
+button in until it latches, holds, backs off, and crosses back the same way before the foot is
+put down and the robot stands again.
 While a path crosses, the operator also gives the mode the knee's branch (``set_knee``). The
 operator knows where the button is relative to the robot (as from the camera), not in the
 world. The EKF is the state source throughout.
@@ -33,22 +34,22 @@ import numpy as np
 from pronghorn import _core
 from pronghorn.haptics import MappingParams, ScriptedDevice
 from pronghorn.modes.teleop import TeleopLink
-from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
+from pronghorn.planning.manipulation import ManipulationMode, ManipulationParams, ManipulationRefused
 from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
 from pronghorn.scenarios.common import torque_steps
 from pronghorn.scenarios.tags import TAG_SIZE_M, Tag, facing, tag_plate
-from pronghorn.scenarios.teleop import FOOT, axes_mask, force_errors, force_plots
+from pronghorn.scenarios.teleop import axes_mask, force_errors, force_plots
 from pronghorn.scenarios.terrain import _box, estop_button
 from pronghorn.scenarios.walk import Walk
 from pronghorn.sim.world import flat_ground
 
 RADIUS = 0.03  # foot sphere [m]
-BUTTON_Y = 0.25  # the LF foot's lateral position in the stand [m]
+BUTTON_Y = 0.25  # the manipulator foot's lateral position in the default robot's stand [m]
 
 
 class EStop(Walk):
     name = "estop"
-    description = "walk to a panel, stand on three legs, press its E-stop button with the LF foot"
+    description = "walk to a panel, stand on three legs, press its E-stop button with the left fore foot"
     group = "estop"
     gait = "static_walk"
 
@@ -117,23 +118,20 @@ class EStop(Walk):
         super().setup(ctx)
         p = ctx.params
         sim = ctx.sim
+        robot = ctx.robot
         self._button_q = sim.model.jnt_qposadr[sim.model.joint("estop_button").id]
-        lf = [sim.model.jnt_qposadr[sim.model.joint(f"LF_{j}").id] for j in ("HAA", "HFE", "KFE")]
-        self._button_lf_qpos = np.array([self._button_q, *lf])
+        mask = axes_mask(self._p(p, "axes"))
         self.mode = ManipulationMode(
-            ctx.robot,
-            ctx.ctrl,
-            ctx.kin,
-            self.planner.tasks,
-            FOOT,
-            ManipulationParams(mask=axes_mask(self._p(p, "axes"))),
+            robot, ctx.ctrl, ctx.kin, self.planner.tasks, params=ManipulationParams(mask=mask)
         )
-        ctx.tasks["LF_shank"] = self.mode.task
+        foot = self.mode.foot
+        leg = [sim.model.jnt_qposadr[sim.model.joint(name).id] for name in robot.legs[foot]]
+        self._button_leg_qpos = np.array([self._button_q, *leg])
+        ctx.tasks[f"{foot}_shank"] = self.mode.task
         self._sim_t = 0.0
         self.device = ScriptedDevice(self._script, lambda: self._sim_t, float(self._p(p, "device_limit_n")))
-        self._fk = _LegFK(ctx.robot, "LF")
-        k0 = ctx.robot.joint_names.index("LF_HAA")
-        self._kfe_straight, reach = _full_stretch(self._fk, ctx.robot.q_stand[k0 : k0 + 3])
+        self._fk = _LegFK(robot, foot)
+        self._kfe_straight, reach = _full_stretch(self._fk, robot.q_stand[robot.leg_joints(foot)])
         self.link = TeleopLink(
             self.device,
             MappingParams(
@@ -146,8 +144,9 @@ class EStop(Walk):
                 box_lo_m=(-0.30, -0.30, -0.60),
                 box_hi_m=(0.70, 0.50, 0.50),
             ),
+            foot=foot,
+            hip=robot.hip_frame(foot),
         )
-        self._kfe = ctx.robot.joint_names.index("LF_KFE")
         self._manipulating = False
         self._t_ready = None
         self._stopped = False
@@ -174,9 +173,9 @@ class EStop(Walk):
         start = self.mode.target_p.copy()
         front = touch - R_est @ np.array([0.05, 0.0, 0.0])
         press = touch + R_est @ np.array([float(self._p(p, "press_depth")), 0.0, 0.0])
-        hip = np.asarray(ctx.kin.frame_pose("LF_THIGH")[0])
-        k0 = ctx.robot.joint_names.index("LF_HAA")
-        j_lift = _leg_ik(self._fk, R_est.T @ (start - hip), q[7 + k0 : 10 + k0])
+        foot = self.mode.foot
+        hip = np.asarray(ctx.kin.frame_pose(ctx.robot.hip_frame(foot))[0])
+        j_lift = _leg_ik(self._fk, R_est.T @ (start - hip), q[7 + np.array(ctx.robot.leg_joints(foot))])
         j_front = _other_knee_ik(self._fk, R_est.T @ (front - hip), j_lift, self._kfe_straight)
         cross = float(self._p(p, "cross_s"))
         self._segments = [
@@ -243,7 +242,7 @@ class EStop(Walk):
                 self._t_ready = t if self._t_ready is None else self._t_ready
                 if t - self._t_ready >= self._p(ctx.params, "settle_s"):
                     try:
-                        self.mode.start(t, q, v, list(LEGS))
+                        self.mode.start(t, q, v, list(self.mode.legs))
                         self._manipulating = True
                     except ManipulationRefused as refused:  # retried; the reason is reported
                         self.refusal = str(refused)
@@ -267,7 +266,7 @@ class EStop(Walk):
 
     def observe(self, ctx: Context, t) -> None:
         super().observe(ctx, t)
-        # raw per tick, in one record (finish derives the series): the button's and the LF leg's
+        # raw per tick, in one record (finish derives the series): the button's and the foot's leg's
         # true joints, and what only the robot side knows this tick (the mode, its force
         # estimate, the device's force, the foot task's error, the engagement time)
         mode, link = self.mode, self.link
@@ -275,7 +274,7 @@ class EStop(Walk):
             "estop_raw",
             (
                 mode.state if self._manipulating else "walk",
-                ctx.sim.data.qpos[self._button_lf_qpos],  # button, LF HAA HFE KFE
+                ctx.sim.data.qpos[self._button_leg_qpos],  # the button, the leg's joints (base first)
                 mode.force_estimate(),
                 self.device.forces[-1][1] if self.device.forces else _ZERO3,
                 ctx.ctrl.task_error(mode.task) if mode.lifted else None,
@@ -291,9 +290,9 @@ class EStop(Walk):
             return
         state, q, f_est, f_dev, errs, engaged = zip(*raw, strict=True)
         q = np.array(q)
-        log["state"], log["button"], log["lf_joints"] = np.array(state), q[:, 0], q[:, 1:4]
+        log["state"], log["button"], log["leg_joints"] = np.array(state), q[:, 0], q[:, 1:4]
         log["f_est"], log["f_dev"], log["engaged_t"] = np.array(f_est), np.array(f_dev), np.array(engaged)
-        log["f_sim"] = ctx.sim.decode_truth_forces(log["truth_rows"], [FOOT])[:, 0]
+        log["f_sim"] = ctx.sim.decode_truth_forces(log["truth_rows"], [self.mode.foot])[:, 0]
         log["tau_step"] = torque_steps(ctx.series("tau"))  # the controller's torques (the runner's series)
         foot_err = np.zeros(len(errs))
         lifted = [i for i, e in enumerate(errs) if e is not None]
@@ -315,7 +314,7 @@ class EStop(Walk):
         # steady press: the button held in at its stop, the foot still
         held = (button >= latch) & (np.linalg.norm(f_sim, axis=1) > 5.0)
         rel, rel_mean = force_errors(f_sim[held], f_est[held])
-        kfe = ctx.series("lf_joints")[:, 2]
+        kfe = ctx.series("leg_joints")[:, 2]
         dev = kfe[manip] - self._kfe_straight if manip.any() else np.array([np.inf])
         side = np.sign(dev)
         cross = np.flatnonzero(side[1:] != side[:-1]) if manip.any() else np.array([], dtype=int)
@@ -324,7 +323,8 @@ class EStop(Walk):
         for tc in t_cross:
             near |= np.abs(t - tc) <= 0.25
         foot_err = ctx.series("foot_err")
-        sigma = _leg_sigma_ratio(ctx, ctx.series("lf_joints")[manip][::4]) if manip.any() else np.array([1.0])
+        joints = ctx.series("leg_joints")[manip][::4]
+        sigma = _leg_sigma_ratio(ctx, self.mode.foot, joints) if manip.any() else np.array([1.0])
         steps = ctx.series("tau_step")
         f_dev = np.linalg.norm(ctx.series("f_dev"), axis=1)
         metrics = {
@@ -373,11 +373,13 @@ class EStop(Walk):
         if not manip.any():
             return paths
         fig, axes = plt.subplots(2, 1, figsize=(7, 4.6), sharex=True)
-        dev = ctx.series("lf_joints")[:, 2] - self._kfe_straight
+        dev = ctx.series("leg_joints")[:, 2] - self._kfe_straight
         axes[0].plot(t[manip], dev[manip], lw=1.2)
         axes[0].axhline(0.0, color="k", lw=0.8, ls=":")
         axes[0].set_ylabel("knee − stretched [rad]")
-        axes[0].set_title("estop: the LF knee through its fully stretched (singular) configuration")
+        axes[0].set_title(
+            f"estop: the {self.mode.foot} knee through its fully stretched (singular) configuration"
+        )
         axes[0].grid(alpha=0.3)
         axes[1].plot(t[manip], ctx.series("tau_step")[manip], lw=0.8, label="largest torque change in a tick")
         axes[1].axhline(0.25 * np.min(ctx.robot.effort_limit), color="r", ls=":", label="limit")
@@ -398,20 +400,20 @@ def _qp_failures(ctx: Context, window: np.ndarray) -> int:
     return int(np.sum(status[inside] == int(_core.Status.QP_FAILED.value)))
 
 
-def _leg_sigma_ratio(ctx: Context, joints: np.ndarray) -> np.ndarray:
-    """σ_min of the LF leg's foot Jacobian at each joint triple, over its value in the stand."""
+def _leg_sigma_ratio(ctx: Context, foot: str, joints: np.ndarray) -> np.ndarray:
+    """σ_min of the foot's leg Jacobian at each joint triple, over its value in the stand."""
     robot = ctx.robot
-    k0 = robot.joint_names.index("LF_HAA")
-    q = np.zeros(19)
+    k = np.array(robot.leg_joints(foot))
+    q = np.zeros(robot.nq)
     q[6], q[7:] = 1.0, robot.q_stand
 
     def sigma(j):
-        q[7 + k0 : 10 + k0] = j
-        ctx.kin.compute(q, np.zeros(18))
-        J = np.asarray(ctx.kin.frame_jacobian(FOOT))[:3, 6 + k0 : 9 + k0]
+        q[7 + k] = j
+        ctx.kin.compute(q, np.zeros(robot.nq - 1))
+        J = np.asarray(ctx.kin.frame_jacobian(foot))[:3, 6 + k]
         return float(np.linalg.svd(J, compute_uv=False)[-1])
 
-    stand = sigma(robot.q_stand[k0 : k0 + 3])
+    stand = sigma(robot.q_stand[k])
     return np.array([sigma(j) for j in joints]) / stand
 
 
@@ -428,23 +430,23 @@ def _full_stretch(fk: _LegFK, j_stand: np.ndarray) -> tuple[float, float]:
 
 
 class _LegFK:
-    """Foot-sphere centre from the hip (HFE joint), base frame, as a function of a leg's joints."""
+    """Foot-sphere centre from the hip (``hip_frame``), base frame, as a function of a leg's joints."""
 
     def __init__(self, robot, leg: str) -> None:
         from pronghorn import _core
         from pronghorn.control import core_model
 
         self._kin = _core.Kinematics(core_model(robot))
-        self._q = np.zeros(19)
+        self._q = np.zeros(robot.nq)
         self._q[6], self._q[7:] = 1.0, robot.q_stand
-        self._k = robot.joint_names.index(f"{leg}_HAA")
-        self._leg = leg
+        self._k = 7 + np.array(robot.leg_joints(leg))
+        self._leg, self._hip, self._v = leg, robot.hip_frame(leg), np.zeros(robot.nq - 1)
 
     def __call__(self, j: np.ndarray) -> np.ndarray:
-        self._q[7 + self._k : 10 + self._k] = j
-        self._kin.compute_motion(self._q, np.zeros(18))  # placements only
+        self._q[self._k] = j
+        self._kin.compute_motion(self._q, self._v)  # placements only
         foot = np.asarray(self._kin.frame_pose(self._leg)[0])
-        return foot - np.asarray(self._kin.frame_pose(f"{self._leg}_THIGH")[0])
+        return foot - np.asarray(self._kin.frame_pose(self._hip)[0])
 
 
 def _other_knee_ik(fk, target: np.ndarray, j_from: np.ndarray, straight: float) -> np.ndarray:

@@ -40,7 +40,7 @@ from pronghorn.scenarios.base import Scenario, quat_matrix
 from pronghorn.scenarios.course import DEFAULTS, LATCH_M, STAGES, Course, course_mission, layout
 from pronghorn.scenarios.perception_eval import DetectionTruth
 from pronghorn.scenarios.report import RunResult, document, fallen
-from pronghorn.scenarios.walk import LEGS, stance_slip
+from pronghorn.scenarios.walk import stance_slip
 from pronghorn.scenarios.worlds import plant_of, simulated_node
 
 __all__ = ["Course", "Orca", "course_mission", "STAGES", "DEFAULTS", "StageTracker"]
@@ -54,7 +54,8 @@ class StageTracker:
         m = sim.model
         self._box_q = m.jnt_qposadr[m.joint("box").id]
         self._button_q = m.jnt_qposadr[m.joint("estop_button").id]
-        self.radius = {leg: robot.contact(leg).radius for leg in LEGS}
+        self.legs = robot.foot_names
+        self.radius = {leg: robot.contact(leg).radius for leg in self.legs}
         self.times: dict[str, float | None] = dict.fromkeys(STAGES)
         self.button_max_m = 0.0
 
@@ -68,7 +69,7 @@ class StageTracker:
         return self.sim.data.qpos[self._box_q : self._box_q + 3].copy()
 
     def _feet_on(self, x_range, y_range, z) -> bool:
-        for leg in LEGS:
+        for leg in self.legs:
             p = self.sim.site_position(leg)
             if not (x_range[0] <= p[0] <= x_range[1] and y_range[0] <= p[1] <= y_range[1]):
                 return False
@@ -212,6 +213,7 @@ class _Trace:
 def _drive(node, sim, stages: StageTracker, n_max: int, progress: bool, seen: DetectionTruth) -> _Trace:
     """Tick the node until it falls, 2 s after its mission ends, or ``n_max`` ticks."""
     robot = node.robot
+    legs = robot.foot_names
     trace = _Trace(peak=np.zeros(len(robot.joint_names)))
     saturated = trace.saturated
     wall0, last = time.perf_counter(), time.perf_counter()
@@ -227,8 +229,8 @@ def _drive(node, sim, stages: StageTracker, n_max: int, progress: bool, seen: De
         seen.record(node.loop.frame)
         walking = not (node.prone.active or node.teleop.active)
         down = node.planner.stance
-        trace.stance.append([walking and down[leg] for leg in LEGS])
-        trace.slide.append([_nan3(sim.sliding_velocity(leg)) for leg in LEGS])
+        trace.stance.append([walking and down[leg] for leg in legs])
+        trace.slide.append([_nan3(sim.sliding_velocity(leg)) for leg in legs])
         if i % 40 == 0:
             trace.path.append(sim.state()[0][0:3].copy())
             trace.step_at.append((t, node.mission.step_name))

@@ -4,7 +4,7 @@ The robot starts lying on its prong(s) and rear feet, torso pitched nose-down
 (and, for ``prong``, rolled so that only the left prong reaches the ground), its
 fore feet in the air. The start posture is searched so that no other collision
 geometry touches the ground and no leg is near a singularity (a foot close to
-ANYmal's HAA axis, which runs along x, leaves a direction no task controls).
+the axis of its leg's first joint leaves a direction no task controls).
 The torso then rotates about the prong contact while the fore feet are held
 (``prong``: roll, pitch, yaw) or moved (``prong2``: pitch about the prong axis).
 The base task is orientation-only: on a prong the base position is tied to its
@@ -34,8 +34,17 @@ from pronghorn.scenarios.common import (
 )
 from pronghorn.scenarios.plotting import plot_series
 
-REAR = ["LH", "RH"]
-FORE = ["LF", "RF"]
+
+def _leg_slice(robot, leg: str) -> slice:
+    """The leg's joints among the actuated ones: consecutive, as Pinocchio numbers a chain depth-first.
+
+    A slice, not an index list: the IK's Jacobian columns as a view keep its rounding (an index
+    list changed the start posture by 1e-16 rad and the metrics in their last digits).
+    """
+    k = robot.leg_joints(leg)
+    if k != list(range(k[0], k[0] + len(k))):
+        raise ValueError(f"the joints of leg {leg} are not consecutive in the model: {k}")
+    return slice(k[0], k[0] + len(k))
 
 
 def _leg_ik(model, data, q, foot_frame: str, target: np.ndarray, joints: slice, guess: np.ndarray) -> bool:
@@ -51,7 +60,7 @@ def _leg_ik(model, data, q, foot_frame: str, target: np.ndarray, joints: slice, 
         J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)[:3, 6:][:, joints]
         dq = -np.linalg.solve(J.T @ J + 1e-6 * np.eye(3), J.T @ err)
         q[sl] += dq * min(1.0, 0.3 / max(np.abs(dq).max(), 1e-12))
-        # stay inside the joint limits (MuJoCo enforces the URDF's, e.g. HAA ∈ [−0.72, 0.49])
+        # stay inside the joint limits (MuJoCo enforces the URDF's)
         q[sl] = np.clip(q[sl], model.lowerPositionLimit[sl] + 0.02, model.upperPositionLimit[sl] - 0.02)
     return False
 
@@ -67,7 +76,7 @@ def _leg_clearance(sim, q: np.ndarray, leg: str, skip_foot: bool) -> float:
     """Smallest distance [m] between the leg's collision geoms and the world (MuJoCo)."""
     sim.set_state(q)
     m, d = sim.model, sim.data
-    bodies = {m.body(f"{leg}_{b}").id for b in ("HIP", "THIGH", "SHANK")}
+    bodies = {m.jnt_bodyid[m.joint(name).id] for name in sim.robot.legs[leg]}  # what its joints move
     world = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
     foot = sim.contact_geoms[leg]
     best = 1.0
@@ -80,14 +89,14 @@ def _leg_clearance(sim, q: np.ndarray, leg: str, skip_foot: bool) -> float:
     return best
 
 
-def _place_leg(model, data, sim, q, i: int, leg: str, targets, min_clearance: float, grounded: bool) -> None:
+def _place_leg(model, data, sim, q, leg: str, targets, min_clearance: float, grounded: bool) -> None:
     """First IK solution over targets × guesses that clears the ground and avoids singularities.
 
-    The smallest singular value of the leg Jacobian must be ≥ 0.12 m/rad: a foot near its
-    HAA axis would leave a direction that no task controls well.
+    The smallest singular value of the leg Jacobian must be ≥ 0.12 m/rad: a foot near the axis
+    of its leg's first joint would leave a direction that no task controls well.
     """
-    joints = slice(3 * i, 3 * i + 3)
-    nominal = q[7 + 3 * i : 10 + 3 * i].copy()
+    joints = _leg_slice(sim.robot, leg)
+    nominal = q[7 + joints.start : 7 + joints.stop].copy()
     grid = [
         np.array([a, h, k])
         for a in np.linspace(-1.2, 1.2, 7)
@@ -108,17 +117,24 @@ def _place_leg(model, data, sim, q, i: int, leg: str, targets, min_clearance: fl
     raise ValueError(f"prone pose: no collision-free, well-conditioned posture found for {leg}")
 
 
+def _lain_on(robot, one_prong: bool) -> list[str]:
+    """The prongs the torso lies on: the left one alone (the largest lateral offset), or all of them."""
+    if one_prong:
+        return [max(robot.prongs, key=lambda c: c.offset[1]).name]
+    return [c.name for c in robot.prongs]
+
+
 class _ProneBase(Scenario):
     """Shared prone set-up; subclasses define the contact set and the motion."""
 
-    prongs: list[str] = []
+    one_prong = False  # rolled onto the left prong alone, else lying on all of them
     group = "prong"
 
     def default_params(self):
         return {
             self.group: {
                 "pitch": 0.15,
-                "roll": -0.25 if len(self.prongs) == 1 else 0.0,
+                "roll": -0.25 if self.one_prong else 0.0,
                 "amplitude": 0.11,
                 "period": 3.0,
                 "settle_s": 0.5,
@@ -137,6 +153,8 @@ class _ProneBase(Scenario):
         p = ctx.params
         g = self.group
         robot = ctx.robot
+        self.fore, self.hind = list(robot.fore), list(robot.hind)
+        self.prongs = _lain_on(robot, self.one_prong)
         model = pin.buildModelFromUrdf(robot.urdf_path, pin.JointModelFreeFlyer())
         for c in robot.contact_points:
             parent = model.getFrameId(c.parent_frame)
@@ -145,7 +163,7 @@ class _ProneBase(Scenario):
             model.addFrame(pin.Frame(c.name, f.parentJoint, parent, placement, pin.FrameType.OP_FRAME))
         data = model.createData()
         R = rot_exp(np.array([p[f"{g}.roll"], 0, 0])) @ rot_exp(np.array([0, p[f"{g}.pitch"], 0]))
-        q = np.zeros(19)
+        q = np.zeros(robot.nq)
         q[3:7] = pin.Quaternion(R).coeffs()
         q[7:] = robot.q_stand
         pin.framesForwardKinematics(model, data, q)
@@ -153,13 +171,13 @@ class _ProneBase(Scenario):
         lowest = min(z, key=z.get)
         q[2] = robot.contact(lowest).radius - z[lowest]
         pin.framesForwardKinematics(model, data, q)
-        for i, f in enumerate(robot.feet):
-            hip = data.oMf[model.getFrameId(f"{f.name}_HAA", pin.FrameType.JOINT)].translation
-            lateral = hip[1] + (0.145 if f.name[0] == "L" else -0.145)
-            if f.name in FORE:
+        for f in robot.feet:
+            hip = data.oMf[model.getFrameId(robot.legs[f.name][0], pin.FrameType.JOINT)].translation
+            side = robot.side(f.name)
+            lateral = hip[1] + side * 0.145
+            if f.name in self.fore:
                 # fore feet out to the side and below the hip: a leg pointing forward keeps its
-                # foot close to the HAA axis (ANYmal's HAA runs along x), i.e. near-singular
-                side = 1.0 if f.name[0] == "L" else -1.0
+                # foot close to its first joint's axis (when that runs along x), i.e. near-singular
                 targets = [
                     np.array([hip[0] + dx, hip[1] + side * dy, hip[2] - p[f"{g}.fore_drop"]])
                     for dy in (
@@ -169,16 +187,14 @@ class _ProneBase(Scenario):
                     )
                     for dx in (p[f"{g}.fore_reach"], p[f"{g}.fore_reach"] + 0.1, p[f"{g}.fore_reach"] - 0.1)
                 ]
-                _place_leg(
-                    model, data, ctx.sim, q, i, f.name, targets, p[f"{g}.fore_clearance"], grounded=False
-                )
+                _place_leg(model, data, ctx.sim, q, f.name, targets, p[f"{g}.fore_clearance"], grounded=False)
             else:
                 d0 = p[f"{g}.rear_dx"]
                 offsets = (d0, d0 - 0.05, d0 + 0.05, d0 - 0.1, d0 - 0.15)
                 targets = [np.array([hip[0] + dx, lateral, f.radius]) for dx in offsets]
-                _place_leg(model, data, ctx.sim, q, i, f.name, targets, 0.015, grounded=True)
+                _place_leg(model, data, ctx.sim, q, f.name, targets, 0.015, grounded=True)
         self.R0 = R
-        return q, np.zeros(18)
+        return q, np.zeros(robot.nq - 1)
 
     def _times(self, p):
         t_rot = p[f"{self.group}.settle_s"]
@@ -195,21 +211,21 @@ class _ProneBase(Scenario):
         kp, kd = base_gains(ctx)
         # on a prong the base position is tied to its orientation: control the orientation only
         add_task(ctx, "base", "base", [False, False, False, True, True, True], 1, (kp, kd))
-        for f in FORE:
+        robot = ctx.robot
+        knee = {f: robot.joint_frame(robot.knee_joint(f)) for f in self.fore}
+        for f in self.fore:
             add_task(ctx, f, f, [True, True, True, False, False, False], 0, foot_gains(ctx))
-            # lowest level: hold the knee, so a leg whose foot lies near its HAA axis (a direction
-            # no other task sees) does not swing about it
-            add_task(
-                ctx, f"{f}_knee", f"{f}_SHANK", [True, True, True, False, False, False], 2, base_gains(ctx)
-            )
-        ctx.set_contacts(self.prongs + REAR)
+            # lowest level: hold the knee, so a leg whose foot lies near its first joint's axis
+            # (a direction no other task sees) does not swing about it
+            add_task(ctx, f"{f}_knee", knee[f], [True, True, True, False, False, False], 2, base_gains(ctx))
+        ctx.set_contacts(self.prongs + self.hind)
         q, _ = ctx.sim.state()
-        ctx.kin.compute(q, np.zeros(18))
+        ctx.kin.compute(q, np.zeros(robot.nq - 1))
         self.R_ref = np.array(ctx.kin.frame_pose("base")[1])
-        self.fore0 = {f: np.array(ctx.kin.frame_pose(f)[0]) for f in FORE}
-        for f in FORE:
-            set_ref(ctx, f"{f}_knee", np.array(ctx.kin.frame_pose(f"{f}_SHANK")[0]), np.eye(3))
-        self.contact0 = {n: ctx.sim.site_position(n) for n in self.prongs + REAR}
+        self.fore0 = {f: np.array(ctx.kin.frame_pose(f)[0]) for f in self.fore}
+        for f in self.fore:
+            set_ref(ctx, f"{f}_knee", np.array(ctx.kin.frame_pose(knee[f])[0]), np.eye(3))
+        self.contact0 = {n: ctx.sim.site_position(n) for n in self.prongs + self.hind}
         # what observe appends to, and views of MuJoCo's buffers (they stay where they are)
         views = (ctx.sim.data.qpos[3:7], ctx.sim.truth_view())
         series = tuple(ctx.log.setdefault(k, []) for k in ("prone_raw", "prone_ticks"))
@@ -244,7 +260,7 @@ class _ProneBase(Scenario):
         R_d, w_d, dw_d = self.base_orientation(t)
         set_ref(ctx, "base", np.zeros(3), R_d, np.r_[0, 0, 0, w_d], np.r_[0, 0, 0, dw_d])
         self._R_d = R_d
-        for f in FORE:
+        for f in self.fore:
             pos, vel, acc = self.foot_reference(t, f)
             set_ref(ctx, f, pos, np.eye(3), np.r_[vel, 0, 0, 0], np.r_[acc, 0, 0, 0])
 
@@ -285,14 +301,14 @@ class _ProneBase(Scenario):
             return
         raw, n = stack_rows(rows, -1), 4 + sim.truth_view().size  # quaternion, sensors | λ*
         t, R_d, contacts = zip(*log["prone_ticks"], strict=True)
-        t, truth, touching = np.array(t), raw[:, 4:n], self.prongs + REAR
+        t, truth, touching = np.array(t), raw[:, 4:n], self.prongs + self.hind
         R = wxyz_matrices(raw[:, 0:4])
         log["time"], log["rot_exc"] = t, rotation_errors(R, self.R_ref)
         log["rot_err"] = rotation_errors(R, stack_rows(R_d, 3, 3))
-        centres = sim.decode_truth_centres(truth, FORE + touching)
-        ref = np.stack([self._fore_references(ctx.params, t, f) for f in FORE], axis=1)
-        log["fore_err"] = centres[:, 0 : len(FORE)] - ref
-        log["slip"] = centres[:, len(FORE) :] - np.array([self.contact0[c] for c in touching])
+        centres = sim.decode_truth_centres(truth, self.fore + touching)
+        ref = np.stack([self._fore_references(ctx.params, t, f) for f in self.fore], axis=1)
+        log["fore_err"] = centres[:, 0 : len(self.fore)] - ref
+        log["slip"] = centres[:, len(self.fore) :] - np.array([self.contact0[c] for c in touching])
         log["others"] = off_limits_contacts(sim, list(contacts), truth, touching)
         lam = raw[:, n:].reshape(len(raw), -1, 3)
         log["lambda_z"] = lam[:, :, 2]
@@ -381,7 +397,7 @@ class _ProneBase(Scenario):
                 f"{n}_fore_feet_error",
                 t,
                 fore_err_mm,
-                FORE,
+                self.fore,
                 "error [mm]",
                 f"{n}: fore feet position error",
             ),
@@ -390,7 +406,7 @@ class _ProneBase(Scenario):
                 f"{n}_normal_forces",
                 t,
                 ctx.series("lambda_z"),
-                self.prongs + REAR,
+                self.prongs + self.hind,
                 "λ*_z [N]",
                 f"{n}: commanded normal forces",
             ),
@@ -402,7 +418,7 @@ class Prong(_ProneBase):
     description = (
         "torso on one prong + rear feet; fore feet held in the air; roll, pitch, yaw about the prong"
     )
-    prongs = ["prong_left"]
+    one_prong = True
     group = "prong"
     expected_rank = 9
     rotated_axes = ("roll", "pitch", "yaw")
@@ -420,7 +436,6 @@ class Prong2(_ProneBase):
     description = (
         "torso on both prongs + rear feet (rank 11); pitches about the prong axis while the fore feet move"
     )
-    prongs = ["prong_left", "prong_right"]
     group = "prong2"
     expected_rank = 11
     rotated_axes = ("pitch",)

@@ -4,7 +4,7 @@ The paper's box clearing (§IV-C): a box (``push_box.mass`` 5 kg, 0.4 × 0.6 × 
 ``push_box.friction`` 0.4 on the floor) stands ``push_box.gap`` ahead of the standing robot's front.
 ``ProneMode`` lowers the torso onto the prongs and frees the fore legs. Lying down the hips are
 0.25 m up: with the knees behind the hips (as standing) a fore foot reaches only ~0.13 m ahead of
-its hip, so each fore leg swings over the top in joint space (HFE +3.5 rad, through a singular leg
+its hip, so each fore leg swings over the top in joint space (hip flexion +3.5 rad, through a singular leg
 a foot task could not follow) to a knees-in-front posture, comes down in front of the box at 0.37 m,
 pushes out to ~0.97 m, and swings back; then the feet go down and the robot stands up. The EKF is
 the state source.
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pronghorn.planning.prone import LEGS, PRONGS, ProneMode, ProneParams, ProneRefused, PushStroke
+from pronghorn.planning.prone import ProneMode, ProneParams, ProneRefused, PushStroke
 from pronghorn.scenarios.base import Context
 from pronghorn.scenarios.common import contacts_per_tick, hold_stand, stack_rows, standing_state, torque_steps
 from pronghorn.scenarios.tags import TAG_SIZE_M, Tag, facing, tag_plate
@@ -87,7 +87,9 @@ class PushBox(EstimatedScenario):
         self._started = False
         # what observe appends to, and views of MuJoCo's buffers (they stay where they are)
         d, site = ctx.sim.data, ctx.sim.contact_sites
-        views = (d.qpos[self._box_q : self._box_q + 3],) + tuple(d.site_xpos[site[n]] for n in PRONGS)
+        views = (d.qpos[self._box_q : self._box_q + 3],) + tuple(
+            d.site_xpos[site[n]] for n in self.mode.prongs
+        )
         series = tuple(ctx.log.setdefault(k, []) for k in ("push_box_raw", "push_box_ticks"))
         self._series = series + (views, d)
 
@@ -99,7 +101,7 @@ class PushBox(EstimatedScenario):
         mode = self.mode
         if not self._started and t >= p["push_box.start_s"]:
             try:
-                mode.lie_down(t, q, v, list(LEGS))
+                mode.lie_down(t, q, v, list(mode.legs))
                 self._started = True
             except ProneRefused as refused:
                 self.refusal = str(refused)
@@ -131,7 +133,7 @@ class PushBox(EstimatedScenario):
         raw = stack_rows(rows, -1)
         t, state, pairs = zip(*log["push_box_ticks"], strict=True)
         log["time"], log["state"] = np.array(t), np.array(state)
-        log["box"], log["prongs"] = raw[:, 0:3], raw[:, 3:].reshape(len(raw), len(PRONGS), 3)
+        log["box"], log["prongs"] = raw[:, 0:3], raw[:, 3:].reshape(len(raw), len(self.mode.prongs), 3)
         log["prong_loaded"] = np.isin(log["state"], ("prone", "reach_down"))
         log["other_contacts"] = contacts_per_tick(list(pairs), self._body_on_floor(ctx.sim))
         log["tau_step"] = torque_steps(ctx.series("tau"))  # the controller's torques (the runner's series)
@@ -142,7 +144,7 @@ class PushBox(EstimatedScenario):
         A function of the recorded geom pairs (M × 2 → M flags), which ``contacts_per_tick`` counts.
         """
         m = sim.model
-        allowed = [sim.contact_geoms[n] for n in (*LEGS, *PRONGS)]
+        allowed = [sim.contact_geoms[n] for n in (*self.mode.legs, *self.mode.prongs)]
         floor = m.geom("floor").id
         counted = ~np.isin(m.geom_bodyid, (0, m.body("box").id))
         counted[allowed] = False

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from pronghorn.model.description import DEFAULT_ROBOT
 from pronghorn.params import Params
 from pronghorn.robot.loop import TickTimes
 from pronghorn.sim.world import Simulator
@@ -19,7 +20,7 @@ class RunConfig:
     """What ``pronghorn run`` was asked to do."""
 
     scenario: str
-    robot: str = "anymal_c"
+    robot: str = DEFAULT_ROBOT
     duration: float | None = None
     control_rate: float = 400.0
     overrides: list[tuple[str, str]] = field(default_factory=list)

@@ -1,9 +1,10 @@
-"""``haptic``: teleoperate the LF foot against a wall; the operator feels the eq. 12 estimate.
+"""``haptic``: teleoperate a fore foot against a wall; the operator feels the eq. 12 estimate.
 
-The robot stands in front of a plate, goes on three legs (``ManipulationMode``), and a
-simulated haptic device (``ScriptedDevice``) pushes the foot forward through the bounded
-mapping until it meets the plate, holds, and pulls back; the foot is then put down and the
-robot returns to a stand. The EKF on the simulated IMU and encoders is the state source.
+The robot stands in front of a plate, goes on three legs (``ManipulationMode``, with the
+robot's manipulator foot: the left fore), and a simulated haptic device (``ScriptedDevice``)
+pushes the foot forward through the bounded mapping until it meets the plate, holds, and pulls
+back; the foot is then put down and the robot returns to a stand. The EKF on the simulated IMU
+and encoders is the state source.
 
 Metrics: ``force_est_err_rel`` (|F̂ − F_sim| / |F_sim| averaged over the steady contact, the
 last ``haptic.hold_s − 0.5`` s of the hold), ``max_foot_force_n`` (the simulator's contact force
@@ -18,7 +19,7 @@ import numpy as np
 
 from pronghorn.haptics import MappingParams, ScriptedDevice
 from pronghorn.modes.teleop import TeleopLink
-from pronghorn.planning.manipulation import LEGS, ManipulationMode, ManipulationParams, ManipulationRefused
+from pronghorn.planning.manipulation import ManipulationMode, ManipulationParams, ManipulationRefused
 from pronghorn.scenarios.base import Context
 from pronghorn.scenarios.common import (
     contacts_now,
@@ -32,14 +33,13 @@ from pronghorn.scenarios.terrain import _box
 from pronghorn.scenarios.walk import EstimatedScenario
 from pronghorn.sim.world import flat_ground
 
-FOOT = "LF"
 _ZERO3 = np.zeros(3)  # no force sent to the device yet (read only)
 
 
 class Haptic(EstimatedScenario):
     name = "haptic"
     description = (
-        "teleoperate the LF foot against a wall with a simulated haptic device; eq. 12 force feedback"
+        "teleoperate the left fore foot against a wall with a simulated haptic device; eq. 12 force feedback"
     )
 
     def default_params(self):
@@ -71,9 +71,9 @@ class Haptic(EstimatedScenario):
     def scene(self, params):
         def build(spec):
             flat_ground(spec, params["sim.friction"])
-            # a plate in front of the LF foot only (beside the body), its face wall_gap ahead of
-            # the sphere of the lifted foot
-            x_face = _standing_foot(FOOT)[0] + 0.03 + params["haptic.wall_gap"]
+            # a plate in front of the manipulator foot only (beside the body), its face wall_gap
+            # ahead of the sphere of the lifted foot
+            x_face = _standing_manipulator()[0] + 0.03 + params["haptic.wall_gap"]
             _box(spec, "plate", (x_face + 0.05, 0.30, 0.20), (0.05, 0.13, 0.18), params["sim.friction"])
 
         return [build]
@@ -81,15 +81,12 @@ class Haptic(EstimatedScenario):
     def setup(self, ctx: Context) -> None:
         p = ctx.params
         hold_stand(ctx, self.q0)
+        mask = axes_mask(p["haptic.axes"])
         self.mode = ManipulationMode(
-            ctx.robot,
-            ctx.ctrl,
-            ctx.kin,
-            ctx.tasks,
-            FOOT,
-            ManipulationParams(mask=axes_mask(p["haptic.axes"])),
+            ctx.robot, ctx.ctrl, ctx.kin, ctx.tasks, params=ManipulationParams(mask=mask)
         )
-        ctx.tasks["LF"] = self.mode.task
+        foot = self.mode.foot
+        ctx.tasks[foot] = self.mode.task
         self.start_estimator(ctx)
         self._sim_t = 0.0
         limit = float(p["haptic.device_limit_n"])
@@ -99,6 +96,8 @@ class Haptic(EstimatedScenario):
             MappingParams(
                 force_scale=float(p["haptic.force_scale"]), max_offset_m=float(p["haptic.max_offset"])
             ),
+            foot=foot,
+            hip=ctx.robot.hip_frame(foot),
         )
         self._stopped = False
         # what observe appends to, and a view of MuJoCo's evaluation sensors (it stays where it is)
@@ -134,7 +133,7 @@ class Haptic(EstimatedScenario):
         mode = self.mode
         if mode.state == "stand" and not self._stopped and t >= p["haptic.start_s"]:
             try:
-                mode.start(t, q, v, list(LEGS))
+                mode.start(t, q, v, list(mode.legs))
             except ManipulationRefused as refused:  # retried each tick; the reason is reported
                 self.refusal = str(refused)
         mode.update(t, self._dt, q, v)
@@ -167,14 +166,15 @@ class Haptic(EstimatedScenario):
         t, state, f_est, f_dev, engaged, contacts = zip(*log["haptic_ticks"], strict=True)
         log["time"], log["state"] = np.array(t), np.array(state)
         log["f_est"], log["f_dev"] = stack_rows(f_est, 3), stack_rows(f_dev, 3)
-        log["f_sim"] = sim.decode_truth_forces(truth, [FOOT])[:, 0]
-        log["foot"] = sim.decode_truth_centres(truth, [FOOT])[:, 0]
+        foot = self.mode.foot
+        log["f_sim"] = sim.decode_truth_forces(truth, [foot])[:, 0]
+        log["foot"] = sim.decode_truth_centres(truth, [foot])[:, 0]
         log["tau_step"] = torque_steps(ctx.series("tau"))  # the controller's torques (the runner's series)
         engaged = np.array([np.nan if e is None else e for e in engaged])
         p = ctx.params
         s = log["time"] - engaged - 0.2 - p["haptic.approach_s"]  # from the hold's start
         log["holding"] = (0.5 <= s) & (s <= p["haptic.hold_s"])  # the steady contact (never before engaging)
-        log["other_contacts"] = off_limits_contacts(sim, list(contacts), truth, LEGS)
+        log["other_contacts"] = off_limits_contacts(sim, list(contacts), truth, ctx.robot.foot_names)
 
     def evaluate(self, ctx: Context):
         f_sim, f_est = ctx.series("f_sim"), ctx.series("f_est")
@@ -228,18 +228,21 @@ def axes_mask(spec: str) -> tuple[bool, ...]:
     return tuple(a in names for a in AXES)
 
 
-def _standing_foot(foot: str) -> np.ndarray:
-    """A foot's sphere centre in the nominal stand, base at the origin (before the sim exists)."""
+def _standing_manipulator() -> np.ndarray:
+    """The default robot's manipulator foot's sphere centre in the nominal stand, base at the origin.
+
+    The scene is built before the simulator (and its robot) exists: it is laid out for the default robot.
+    """
     from pronghorn import _core
     from pronghorn.control import core_model
     from pronghorn.model import load_robot
 
     robot = load_robot()
     kin = _core.Kinematics(core_model(robot))
-    q = np.zeros(19)
+    q = np.zeros(robot.nq)
     q[6], q[7:] = 1.0, robot.q_stand
-    kin.compute(q, np.zeros(18))
-    return np.asarray(kin.frame_pose(foot)[0])
+    kin.compute(q, np.zeros(robot.nq - 1))
+    return np.asarray(kin.frame_pose(robot.manipulator)[0])
 
 
 def force_errors(f_sim: np.ndarray, f_est: np.ndarray) -> tuple[float, float]:

@@ -21,7 +21,7 @@ import numpy as np
 
 from pronghorn.model.mjcf import WORLD_CONAFFINITY, WORLD_CONTYPE
 from pronghorn.scenarios.base import Context
-from pronghorn.scenarios.walk import LEGS, Walk
+from pronghorn.scenarios.walk import Walk
 from pronghorn.sim.world import flat_ground
 
 __all__ = ["Slope", "Bridge", "pushable_box", "estop_button"]
@@ -119,7 +119,7 @@ def estop_button(
 def _feet_stand_beyond(ctx: Context, x: float, height: float) -> bool:
     """Whether all four feet stand, at the end of the run, past x on ground at ``height``."""
     feet = ctx.series("feet")[-1]
-    radius = [ctx.robot.contact(leg).radius for leg in LEGS]
+    radius = [ctx.robot.contact(leg).radius for leg in ctx.robot.foot_names]
     return bool(
         all(f[0] > x + 0.02 and abs(f[2] - height - r) < 0.02 for f, r in zip(feet, radius, strict=True))
     )
@@ -156,7 +156,8 @@ class Slope(Walk):
 
     def target_distance(self, params) -> float:
         _, _, x1, _ = self._geometry(params)
-        return x1 + HIND_BEHIND + 0.15
+        size = self.similarity
+        return x1 + size.scale("length", HIND_BEHIND) + size.scale("length", 0.15)
 
     def scene(self, params):
         a, x0, x1, rise = self._geometry(params)
@@ -221,7 +222,8 @@ class Bridge(Walk):
 
     def target_distance(self, params) -> float:
         _, x1 = self._span(params)
-        return x1 + HIND_BEHIND + 0.15
+        size = self.similarity
+        return x1 + size.scale("length", HIND_BEHIND) + size.scale("length", 0.15)
 
     def scene(self, params):
         x0, x1 = self._span(params)

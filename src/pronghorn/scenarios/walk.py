@@ -14,14 +14,13 @@ import numpy as np
 
 from pronghorn.estimation.state import EkfEstimator, MocapEstimator
 from pronghorn.geometry import wxyz_matrices
+from pronghorn.model.scaling import Similarity
 from pronghorn.planning.footstep import VelocityLimits
 from pronghorn.planning.gait import GAITS
 from pronghorn.planning.locomotion import LocomotionPlanner
 from pronghorn.planning.tuning import GAIT_TUNING
 from pronghorn.scenarios.base import Context, Scenario
 from pronghorn.scenarios.common import base_gains, rotation_errors, stack_rows, standing_state
-
-LEGS = ("LF", "LH", "RF", "RH")
 
 
 class EstimatedScenario(Scenario):
@@ -46,7 +45,7 @@ class EstimatedScenario(Scenario):
         self._dt = 1.0 / ctx.control_rate
 
     def estimator_contacts(self) -> list[bool]:
-        """Stance flags of the EKF (``LEGS`` order)."""
+        """Stance flags of the EKF (the robot's feet, in role order)."""
         return [True] * 4
 
 
@@ -77,6 +76,8 @@ class Walk(EstimatedScenario):
             }
         }
 
+    similarity = Similarity()  # the reference robot's until ``initial_state`` knows the robot
+
     def _p(self, params, key):
         return params[f"{self.group}.{key}"]
 
@@ -98,6 +99,7 @@ class Walk(EstimatedScenario):
         return start + 2.0 * move + 1.0 + turn + 1.5
 
     def initial_state(self, ctx: Context):
+        self.similarity = Similarity.of(ctx.robot)  # the robot's size, for the robot-sized geometry
         self.q0, v0 = standing_state(ctx)
         return self.q0, v0
 
@@ -121,7 +123,7 @@ class Walk(EstimatedScenario):
             ctx.ctrl.set_task_gains(self.planner.tasks[name], kp, kd)
         # swing-foot gains and shape are the gait's (planning.tuning)
         kp, kd = np.full(6, float(self._p(p, "swing_kp"))), np.full(6, float(self._p(p, "swing_kd")))
-        for leg in LEGS:
+        for leg in self.planner.legs:
             ctx.ctrl.set_task_gains(self.planner.tasks[leg], kp, kd)
         h_end = float(self._p(p, "horizontal_end"))
         if not 0.0 < h_end <= 1.0:
@@ -129,7 +131,7 @@ class Walk(EstimatedScenario):
         if not (self._p(p, "swing_kp") > 0 and self._p(p, "swing_kd") > 0):
             raise ValueError(f"{self.group}.swing_kp and swing_kd must be > 0")
         self.planner.params.horizontal_end = h_end
-        ctx.contacts = list(LEGS)
+        ctx.contacts = list(self.planner.legs)
         self.start_estimator(ctx, in_loop=bool(self._p(p, "estimator_in_loop")))
         self._stopping = False
         # the command's schedule, read once (the tick runs at the control rate)
@@ -188,7 +190,7 @@ class Walk(EstimatedScenario):
         stance = self.planner.stance_flags
         if stance != self._stance_was:  # the contact set changes at lift-offs and touchdowns only
             self._stance_was = stance
-            ctx.contacts = [leg for leg, down in zip(LEGS, stance, strict=True) if down]
+            ctx.contacts = [leg for leg, down in zip(self.planner.legs, stance, strict=True) if down]
         cruising = self.planner.cmd[0] >= self._speed
         self._moving = self._phase == "move" and self._t_update >= self._times[0] + self._ramp and cruising
         plane = self.planner.terrain.plane
@@ -214,7 +216,7 @@ class Walk(EstimatedScenario):
         log["time"], log["moving"], log["turning"] = flags[:, 0], flags[:, 1] > 0, flags[:, 2] > 0
         log["terrain_slope"], log["stance"] = flags[:, 3], flags[:, 4:8] > 0
         log["base_pos"], log["base_vel_W"], log["cmd"] = qpos[:, 0:3], raw[:, 7:10], raw[:, 10 + n_truth :]
-        log["feet"], log["slide_vel"] = ctx.sim.decode_truth_contacts(truth, LEGS)
+        log["feet"], log["slide_vel"] = ctx.sim.decode_truth_contacts(truth, ctx.robot.foot_names)
         log["yaw"] = np.arctan2(R[:, 1, 0], R[:, 0, 0])
         log["tilt"] = np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0))
         qs, vs = zip(*est, strict=True)
@@ -287,7 +289,7 @@ def locomotion_plots(ctx: Context, out_dir: str, name: str) -> list[str]:
     # foot heights, stance phases shaded
     feet, stance = ctx.series("feet"), ctx.series("stance").astype(bool)
     fig, axes = plt.subplots(4, 1, figsize=(7, 6), sharex=True)
-    for k, (ax, leg) in enumerate(zip(axes, LEGS, strict=True)):
+    for k, (ax, leg) in enumerate(zip(axes, ctx.robot.foot_names, strict=True)):
         ax.plot(t, feet[:, k, 2] * 1000, lw=1.0)
         ax.fill_between(t, 0, 1, where=stance[:, k], transform=ax.get_xaxis_transform(), color="0.88", lw=0)
         ax.set_ylabel(f"{leg} z [mm]")

@@ -33,6 +33,7 @@ import numpy as np
 from pronghorn.comm.frames import decode_command, encode_frame, encode_image
 from pronghorn.comm.messages import MessageError, _header, encode_odometry, typestore
 from pronghorn.comm.session import declare_realtime_publisher, keys, open_session
+from pronghorn.model.description import DEFAULT_ROBOT
 from pronghorn.robot_io import JointCommand
 from pronghorn.sim.io import SimIO
 from pronghorn.sim.world import scene_geometry
@@ -47,7 +48,7 @@ class PlantServer:
         self,
         io: SimIO,
         perception,
-        prefix: str = "pronghorn/anymal_c",
+        prefix: str = f"pronghorn/{DEFAULT_ROBOT}",
         listen: list[str] | None = None,
         connect: list[str] | None = None,
         lockstep: bool = True,

@@ -14,7 +14,10 @@ feet:
 prongs:
   - {name: prong_left, frame: base, radius: 0.02, offset: [0.22, 0.09, -0.26]}
   - {name: prong_right, frame: base, radius: 0.02, offset: [0.22, -0.09, -0.26]}
-# the stand, in the model's joint order (LF, LH, RF, RH; HAA, HFE, KFE each)
+# the base's height over flat ground at the stand [m]
+standing_height: 0.54
+# the stand, in the model's joint order (given: the paper's posture; without it, found by inverse
+# kinematics for standing_height) (LF, LH, RF, RH; HAA, HFE, KFE each)
 q_stand: [-0.1, 0.7, -1.0, -0.1, -0.7, 1.0, 0.1, 0.7, -1.0, 0.1, -0.7, 1.0]
 # the front wide-angle camera's place, modelled as a pinhole (a real one's lens is wider and needs
 # its distortion model); the thermal camera beside it, at its frame too
