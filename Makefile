@@ -53,9 +53,11 @@ bench: build
 	$(VENV)/bin/pronghorn bench controller --json $(OUT)/bench.json
 
 # The README's scenario table rerun: every scenario, seeds 0-9, 2 runs at a time; metrics in
-# out/results/, the table in docs/results.md (scripts/results.py --help for a subset).
+# out/results/, the table in docs/results.md (scripts/results.py --help for a subset). Then the
+# robots x scenarios table, seeds 0-4: docs/robots.md (scripts/robots.py).
 results: build
 	$(PY) scripts/results.py
+	$(PY) scripts/robots.py
 
 clean:
 	rm -rf build $(OUT)

@@ -53,9 +53,9 @@ def _time(fn, ticks: int) -> np.ndarray:
     return out
 
 
-def _scenario_case(name: str, seconds: float, overrides=()):
+def _scenario_case(name: str, seconds: float, overrides=(), robot: str = DEFAULT_ROBOT):
     """The scenario's controller and the simulated state after ``seconds``."""
-    result = run(RunConfig(name, duration=seconds, overrides=list(overrides)))
+    result = run(RunConfig(name, robot=robot, duration=seconds, overrides=list(overrides)))
     ctrl = result.ctx.ctrl
     q, v = result.ctx.sim.state()
     return ctrl, q, v
@@ -123,16 +123,20 @@ def _tsid_case(robot, contacts: list[str], swing: list, q: np.ndarray, v: np.nda
     return tick
 
 
-def bench_controller(json_path: str | None = None, ticks: int = 3000) -> int:
-    """Print the table; write it as JSON when asked. Returns the exit status."""
-    robot = load_robot()
+def bench_controller(json_path: str | None = None, ticks: int = 3000, robot_name: str = DEFAULT_ROBOT) -> int:
+    """Print the table; write it as JSON when asked. Returns the exit status.
+
+    ``robot_name``: a shipped robot or a robot file; the prone case runs on robots with prongs.
+    """
+    robot = load_robot(robot_name)
     rows = {}
     statuses = {}
     kin = _core.Kinematics(core_model(robot))
-    ctrl, q, v = _scenario_case("stand", 0.5)
+    ctrl, q, v = _scenario_case("stand", 0.5, robot=robot_name)
     rows["floor_pinocchio_dynamics"] = floor = _time(lambda: kin.compute(q, v), ticks)
-    for name, (scenario, seconds, overrides) in CASES.items():
-        ctrl, q, v = _scenario_case(scenario, seconds, overrides)
+    cases = {k: c for k, c in CASES.items() if robot.prongs or not c[0].startswith("prong")}
+    for name, (scenario, seconds, overrides) in cases.items():
+        ctrl, q, v = _scenario_case(scenario, seconds, overrides, robot_name)
         rows[name] = _time(lambda c=ctrl, q=q, v=v: c.compute(q, v), ticks)
         statuses[name] = ctrl.compute(q, v).name
     tsid_note = "tsid not importable: TSID columns skipped (bench/README.md says how to build it)"
@@ -148,11 +152,14 @@ def bench_controller(json_path: str | None = None, ticks: int = 3000) -> int:
     if tsid is not None:
         for name, (contacts, swing) in _tsid_cases(robot).items():
             scenario, seconds, overrides = CASES[name]
-            _, q, v = _scenario_case(scenario, seconds, overrides)
+            _, q, v = _scenario_case(scenario, seconds, overrides, robot_name)
             tsid_rows[name] = _time(_tsid_case(robot, contacts, swing, q, v), ticks)
     f_med = float(np.median(floor))
     table = {}
-    print(f"machine: {platform.processor() or platform.machine()}, {ticks} ticks per case, median / p99 [us]")
+    print(
+        f"robot: {robot.name}; machine: {platform.processor() or platform.machine()}, {ticks} ticks per case"
+    )
+    print("median / p99 [us]")
     print(f"{'case':28s} {'median':>8s} {'p99':>8s} {'x floor':>8s}")
     for name, t in rows.items():
         med, p99 = float(np.median(t)), float(np.percentile(t, 99))
@@ -170,7 +177,7 @@ def bench_controller(json_path: str | None = None, ticks: int = 3000) -> int:
     print(tsid_note)
     if json_path:
         with open(json_path, "w") as f:
-            json.dump({"cases": table, "tsid": tsid_note, "ticks": ticks}, f, indent=2)
+            json.dump({"robot": robot.name, "cases": table, "tsid": tsid_note, "ticks": ticks}, f, indent=2)
     return 0
 
 
@@ -183,13 +190,13 @@ EKF_CASES = {
 }
 
 
-def bench_ekf(json_path: str | None = None, ticks: int = 3000) -> int:
+def bench_ekf(json_path: str | None = None, ticks: int = 3000, robot_name: str = DEFAULT_ROBOT) -> int:
     """Print the EKF step table (C++ wrapper vs NumPy reference); JSON when asked."""
     from pronghorn.estimation import LeggedEkf
     from pronghorn.estimation.ekf_reference import ReferenceEkf
     from pronghorn.sim.sensors import SensorReading
 
-    robot = load_robot()
+    robot = load_robot(robot_name)
     n = len(robot.joint_names)
     q = np.zeros(robot.nq)
     q[2] = 0.55

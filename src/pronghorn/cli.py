@@ -118,6 +118,7 @@ def _add_tools(sub) -> None:
     b.add_argument("what", choices=["controller", "ekf", "loop"])
     b.add_argument("--json", metavar="FILE")
     b.add_argument("--ticks", type=int, default=3000)
+    b.add_argument("--robot", default=DEFAULT_ROBOT, help=_ROBOT_HELP + " (controller and ekf)")
 
 
 def _cmd_run(args) -> int:
@@ -329,8 +330,8 @@ def _cmd_bench(args) -> int:
     if args.what == "loop":
         return bench_loop(args.json)
     if args.what == "ekf":
-        return bench_ekf(args.json, args.ticks)
-    return bench_controller(args.json, args.ticks)
+        return bench_ekf(args.json, args.ticks, args.robot)
+    return bench_controller(args.json, args.ticks, args.robot)
 
 
 def _cmd_robots(args) -> int:

@@ -165,3 +165,24 @@ def test_the_readmes_python_example_builds_a_controller_for_a_urdf_that_stands(t
     q0 = scope["q"]
     assert np.linalg.norm(q[0:3] - q0[0:3]) < 1e-3  # stood still 2 s within 1 mm
     assert scope["ctrl"].status.name == "OK"
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_leg_reach_is_the_farthest_the_foot_gets_from_its_hip(name):
+    """Against a sweep of the leg's knee over a full turn in Pinocchio's kinematics (no limits)."""
+    import pinocchio as pin
+
+    robot = load_robot(name)
+    model = pin.buildModelFromUrdf(robot.urdf_path, pin.JointModelFreeFlyer())
+    data = model.createData()
+    foot = robot.feet[0]
+    knee = model.idx_qs[model.getJointId(robot.knee_joint(foot.name))]
+    far = 0.0
+    for angle in np.linspace(-np.pi, np.pi, 3601):
+        q = pin.neutral(model)
+        q[knee] = angle
+        pin.framesForwardKinematics(model, data, q)
+        p = data.oMf[model.getFrameId(foot.parent_frame)].act(np.asarray(foot.offset))
+        hip = data.oMi[model.getJointId(robot.legs[foot.name][1])].translation
+        far = max(far, float(np.linalg.norm(p - hip)))
+    assert robot.leg_reach[foot.name] == pytest.approx(far, abs=1e-4)

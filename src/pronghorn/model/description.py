@@ -113,6 +113,7 @@ class RobotDescription:
     cameras: tuple[CameraMount, ...] = field(default=())
     legs: dict[str, tuple[str, ...]] = field(default_factory=dict)  # foot → its joints, base first
     joint_frames: dict[str, str] = field(default_factory=dict)  # joint → a uniquely named frame at it
+    leg_reach: dict[str, float] = field(default_factory=dict)  # foot → hip flexion joint to foot, stretched
 
     # ---- the legs by role (no robot's names in the code: these are the description's)
     @property

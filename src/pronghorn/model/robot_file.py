@@ -140,7 +140,7 @@ def load_robot_file(path) -> dict:
     """
     import pinocchio as pin
 
-    from pronghorn.model.stand import leg_length
+    from pronghorn.model.stand import leg_length, leg_reach
 
     path = Path(path)
     doc, urdf, model = _read(path)
@@ -187,6 +187,7 @@ def load_robot_file(path) -> dict:
         prongs=prongs,
         legs=legs,
         joint_frames=_joint_frames(path, model, joint_names),
+        leg_reach={f["name"]: leg_reach(model, f, legs[f["name"]]) for f in feet},
         q_stand=q_stand,
         standing_height=float(doc["standing_height"]),
         leg_length=leg_length(model, base, feet, legs, q_stand),

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["stand_ik", "feet_at", "leg_length"]
+__all__ = ["stand_ik", "feet_at", "leg_length", "leg_reach"]
 
 _TOL_M = 1e-4  # a leg reaches its foothold to 0.1 mm or the height is refused
 
@@ -113,3 +113,26 @@ def leg_length(model, base_frame: str, feet: list[dict], legs: dict, q_joints: n
         for f in feet
     ]
     return float(np.mean(lengths))
+
+
+def leg_reach(model, foot: dict, chain: tuple[str, ...]) -> float:
+    """The farthest the foot's contact point gets from the leg's hip-flexion joint [m].
+
+    Only the knee changes that distance, as d²(θ) = c₀ + c₁ cos θ + c₂ sin θ (a point turning
+    about an axis, seen from a fixed point): three knee angles give c, and the maximum is
+    c₀ + √(c₁² + c₂²). The legs' joint limits are not applied (the leg stretched, if it can).
+    """
+    import pinocchio as pin
+
+    data = model.createData()
+    knee = model.idx_qs[model.getJointId(chain[2])]
+    fid, hip = model.getFrameId(foot["frame"]), model.getJointId(chain[1])
+    d2 = []
+    for angle in (0.0, 0.5 * np.pi, np.pi):
+        q = pin.neutral(model)
+        q[knee] = angle
+        pin.framesForwardKinematics(model, data, q)
+        p = data.oMf[fid].act(np.asarray(foot["offset"]))
+        d2.append(float(np.sum((p - data.oMi[hip].translation) ** 2)))
+    c0, c1, c2 = 0.5 * (d2[0] + d2[2]), 0.5 * (d2[0] - d2[2]), d2[1] - 0.5 * (d2[0] + d2[2])
+    return float(np.sqrt(c0 + np.hypot(c1, c2)))

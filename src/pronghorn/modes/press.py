@@ -94,6 +94,10 @@ class Press:
             if t - self._t_still >= 0.8 + self.LOOK_S:
                 self.state, self.reason = "failed", self.why(self.marker)
             return False
+        out_of_reach = self._out_of_reach(q, v, seen[0])
+        if out_of_reach:
+            self.state, self.reason = "failed", out_of_reach
+            return False
         try:
             self.mode.start(t, q, v, body.legs)
         except ManipulationRefused as why:
@@ -101,6 +105,18 @@ class Press:
             return False
         self.state = "lifting"
         return True
+
+    def _out_of_reach(self, q: np.ndarray, v: np.ndarray, face: np.ndarray) -> str:
+        """Why the foot cannot reach the target's face from this stand ("" when it can)."""
+        body, foot = self.body, self.mode.foot
+        body.kin.compute(q, v)
+        hip = np.array(body.kin.frame_pose(body.robot.hip_frame(foot))[0])
+        far = float(np.linalg.norm(face - hip)) - self.RADIUS
+        reach = body.robot.leg_reach[foot]
+        if far <= reach:
+            return ""
+        why = f"the target is out of reach: {far:.2f} m from the {foot} foot's hip"
+        return f"{why}, its leg reaches {reach:.2f} m"
 
     def _make_plan(self, t: float):
         seen = self.perceive(self.marker)

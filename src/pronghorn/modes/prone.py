@@ -35,7 +35,12 @@ class Prone:
         return not self.active and not self.pending
 
     def request(self, strokes: int, stand_after: bool) -> None:
-        """Lie down (when standing still), push ``strokes`` times, then stand up if asked."""
+        """Lie down (when standing still), push ``strokes`` times, then stand up if asked.
+
+        Raises ProneRefused on a robot without prongs.
+        """
+        if self.mode.refusal:
+            raise ProneRefused(self.mode.refusal)
         self.pending = not self.active
         self.strokes_left += strokes
         self.stand_after = stand_after

@@ -25,7 +25,7 @@ import numpy as np
 from pronghorn import _core
 from pronghorn.geometry import min_jerk, quat_matrix, quat_xyzw
 
-__all__ = ["ManipulationMode", "ManipulationParams", "ManipulationRefused"]
+__all__ = ["ManipulationMode", "ManipulationParams", "ManipulationRefused", "height_refusal"]
 
 
 class ManipulationRefused(ValueError):
@@ -54,6 +54,22 @@ class ManipulationParams:
     knee_kp: float = 100.0  # the knee-branch task (set_knee), lowest priority
     knee_kd: float = 20.0
     settle_s: float = 0.3  # hold after each base move before the next phase [s]
+
+
+def height_refusal(robot, kin, q: np.ndarray, foot: str, height: float) -> str:
+    """Why ``foot`` cannot reach a target ``height`` above the ground from the stand ``q`` ("" if it can).
+
+    The ground is z = 0; the foot reaches ``robot.leg_reach`` from its hip-flexion joint.
+    """
+    kin.compute(q, np.zeros(robot.nq - 1))
+    hip_z = float(kin.frame_pose(robot.hip_frame(foot))[0][2])
+    reach = robot.leg_reach[foot]
+    if height <= hip_z + reach:
+        return ""
+    return (
+        f"a target {height:.2f} m up is beyond {robot.name}'s {foot} foot "
+        f"(its hip {hip_z:.2f} m up at the stand, the leg {reach:.2f} m long)"
+    )
 
 
 class ManipulationMode:

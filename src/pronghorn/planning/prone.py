@@ -22,7 +22,7 @@ import numpy as np
 
 from pronghorn.geometry import min_jerk, quat_matrix, quat_xyzw, rot_exp, rot_log
 
-__all__ = ["ProneMode", "ProneParams", "ProneRefused", "PushStroke"]
+__all__ = ["ProneMode", "ProneParams", "ProneRefused", "PushStroke", "prone_refusal"]
 
 
 class ProneRefused(ValueError):
@@ -49,6 +49,13 @@ class ProneParams:
     # moved 0.258 m; at 3000/110, 0.306 m)
     joint_kp: float = 3000.0
     joint_kd: float = 110.0
+
+
+def prone_refusal(robot) -> str:
+    """Why ``robot`` cannot lie on its body at all ("" when it can: it has prongs)."""
+    if robot.prongs:
+        return ""
+    return f"{robot.name} has no prongs (its description lists none): it cannot lie on its body"
 
 
 class ProneMode:
@@ -88,8 +95,15 @@ class ProneMode:
         self._quat_of: tuple[np.ndarray, np.ndarray] | None = None  # (R, its quaternion): the last base pose
 
     # ---------------------------------------------------------------- requests
+    @property
+    def refusal(self) -> str:
+        """Why this robot cannot lie on its body at all ("" when it can)."""
+        return prone_refusal(self.robot)
+
     def lie_down(self, t: float, q: np.ndarray, v: np.ndarray, feet_down: list[str]) -> None:
         """Begin lowering onto the prongs from a stand."""
+        if self.refusal:
+            raise ProneRefused(self.refusal)
         if self.state != "stand":
             raise ProneRefused(f"prone mode busy (state '{self.state}')")
         missing = [leg for leg in self.legs if leg not in feet_down]

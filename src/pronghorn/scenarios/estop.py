@@ -34,7 +34,12 @@ import numpy as np
 from pronghorn import _core
 from pronghorn.haptics import MappingParams, ScriptedDevice
 from pronghorn.modes.teleop import TeleopLink
-from pronghorn.planning.manipulation import ManipulationMode, ManipulationParams, ManipulationRefused
+from pronghorn.planning.manipulation import (
+    ManipulationMode,
+    ManipulationParams,
+    ManipulationRefused,
+    height_refusal,
+)
 from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
 from pronghorn.scenarios.common import torque_steps
 from pronghorn.scenarios.tags import TAG_SIZE_M, Tag, facing, tag_plate
@@ -88,8 +93,8 @@ class EStop(Walk):
         friction = params["sim.friction"]
         x_face, h = self._panel_x(params), float(self._p(params, "height"))
         k, travel = float(self._p(params, "stiffness")), float(self._p(params, "travel"))
-        if not (0.2 <= h <= 0.6):
-            raise ValueError(f"estop.height must be in [0.2, 0.6] m, got {h}")
+        if not (0.0 < h <= 2.0):  # the robot's own reach is checked at setup (``_check_reach``)
+            raise ValueError(f"estop.height must be in (0, 2] m, got {h}")
         if not (0.0 < self._p(params, "latch") < travel):
             raise ValueError("estop.latch must be in (0, estop.travel)")
 
@@ -125,6 +130,9 @@ class EStop(Walk):
             robot, ctx.ctrl, ctx.kin, self.planner.tasks, params=ManipulationParams(mask=mask)
         )
         foot = self.mode.foot
+        too_high = height_refusal(robot, ctx.kin, self.q0, foot, self._p(p, "height"))
+        if too_high:
+            raise ValueError(f"estop.height: {too_high}")
         leg = [sim.model.jnt_qposadr[sim.model.joint(name).id] for name in robot.legs[foot]]
         self._button_leg_qpos = np.array([self._button_q, *leg])
         ctx.tasks[f"{foot}_shank"] = self.mode.task

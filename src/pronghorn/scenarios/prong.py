@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from pronghorn.geometry import wxyz_matrices
+from pronghorn.planning.prone import prone_refusal
 from pronghorn.scenarios.base import Context, Scenario, rot_exp
 from pronghorn.scenarios.common import (
     add_task,
@@ -153,6 +154,8 @@ class _ProneBase(Scenario):
         p = ctx.params
         g = self.group
         robot = ctx.robot
+        if prone_refusal(robot):
+            raise ValueError(prone_refusal(robot))
         self.fore, self.hind = list(robot.fore), list(robot.hind)
         self.prongs = _lain_on(robot, self.one_prong)
         model = pin.buildModelFromUrdf(robot.urdf_path, pin.JointModelFreeFlyer())

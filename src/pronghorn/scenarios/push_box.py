@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pronghorn.planning.prone import ProneMode, ProneParams, ProneRefused, PushStroke
+from pronghorn.planning.prone import ProneMode, ProneParams, ProneRefused, PushStroke, prone_refusal
 from pronghorn.scenarios.base import Context
 from pronghorn.scenarios.common import contacts_per_tick, hold_stand, stack_rows, standing_state, torque_steps
 from pronghorn.scenarios.tags import TAG_SIZE_M, Tag, facing, tag_plate
@@ -69,6 +69,8 @@ class PushBox(EstimatedScenario):
         return [build]
 
     def initial_state(self, ctx: Context):
+        if prone_refusal(ctx.robot):
+            raise ValueError(prone_refusal(ctx.robot))
         self.q0, v0 = standing_state(ctx)
         return self.q0, v0
 
