@@ -17,10 +17,12 @@ stand) and m its mass:
 then ``pronghorn bench controller --robot R`` once per robot, alone (case (a), four feet and the
 base: target ≤ 3× the Pinocchio floor). It writes ``docs/robots.md``: a row per robot, each cell
 the measured figures (min-max over seeds) and whether the target was met, computed here from the
-metrics files. Nothing in it is written by hand.
+metrics files, and puts the same table into the README (between its robots-table markers).
+Nothing in either is written by hand.
 
     .venv/bin/python scripts/robots.py                         # everything, 2 jobs
-    .venv/bin/python scripts/robots.py --robots go2 --seeds 0 --output /tmp/robots.md
+    .venv/bin/python scripts/robots.py --robots go2 --seeds 0 --output /tmp/robots.md --readme ""
+    .venv/bin/python scripts/robots.py --from-dir                 # the table again, from out/robots
 """
 
 from __future__ import annotations
@@ -167,8 +169,15 @@ def document(rows: dict, facts: dict, seeds: list[int], started, wall_s: float) 
         f"- machine: {machine()}\n"
         f"- date: {started.strftime('%Y-%m-%d %H:%M %Z').strip()}\n"
         f"- commit: {commit()}\n"
-        f"- seeds: {seed_text}; {wall_s / 60:.1f} min of runs\n"
-        f"- every target met: {'yes' if met_all else 'no'}\n\n" + "\n".join(lines) + "\n"
+        f"- seeds: {seed_text}; "
+        + (
+            f"{wall_s / 60:.1f} min of runs\n"
+            if math.isfinite(wall_s)
+            else "tabulated from the metrics files\n"
+        )
+        + f"- every target met: {'yes' if met_all else 'no'}\n\n"
+        + "\n".join(lines)
+        + "\n"
     )
 
 
@@ -183,27 +192,67 @@ def main(argv=None) -> int:
     ap.add_argument("--out-dir", default=str(ROOT / "out" / "robots"))
     ap.add_argument("--output", default=str(ROOT / "docs" / "robots.md"))
     ap.add_argument("--timeout", type=float, default=900.0)
+    ap.add_argument("--from-dir", action="store_true", help="tabulate the metrics in --out-dir (no runs)")
+    ap.add_argument("--readme", default=str(ROOT / "README.md"), help="write the table there too ('' not)")
     args = ap.parse_args(argv)
     out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     started, t0 = datetime.datetime.now().astimezone(), time.perf_counter()
     facts = {r: robot_facts(r) for r in args.robots}
     jobs = [(r, s, seed) for r in args.robots for s in SCENARIOS for seed in args.seeds]
-    with ThreadPoolExecutor(args.jobs) as pool:
-        docs = list(pool.map(lambda j: run_one(*j, facts[j[0]], out_dir, args.timeout), jobs))
+    if args.from_dir:  # the table from the metrics files already there (no simulation)
+        docs = [_read(out_dir / f"{r}_{s}_{seed}.json") for r, s, seed in jobs]
+    else:
+        with ThreadPoolExecutor(args.jobs) as pool:
+            docs = list(pool.map(lambda j: run_one(*j, facts[j[0]], out_dir, args.timeout), jobs))
     wall = time.perf_counter() - t0
-    by = {
-        (r, s): [d for (rr, ss, _), d in zip(jobs, docs, strict=True) if (rr, ss) == (r, s)]
-        for r, s, _ in jobs
-    }
+    by: dict[tuple[str, str], list[dict]] = {}
+    for (robot, scenario, _), doc in zip(jobs, docs, strict=True):
+        by.setdefault((robot, scenario), []).append(doc)
     rows = {}
     for robot in args.robots:
         cells = [cell(s, by[(robot, s)], facts[robot]) for s in SCENARIOS]
-        rows[robot] = [*cells, bench_cell(bench(robot, out_dir))]  # alone: nothing else runs now
+        timing = _read(out_dir / f"{robot}_bench.json") if args.from_dir else bench(robot, out_dir)
+        rows[robot] = [*cells, bench_cell(timing)]  # the bench alone: nothing else runs now
         print(f"{robot}: " + "; ".join(t for t, _ in rows[robot]), flush=True)
-    Path(args.output).write_text(document(rows, facts, args.seeds, started, wall))
+    if args.from_dir:  # the runs' own time: the newest metrics file's
+        newest = max((out_dir / f"{r}_{sc}_{seed}.json" for r, sc, seed in jobs), key=_mtime)
+        started = datetime.datetime.fromtimestamp(_mtime(newest)).astimezone()
+        wall = float("nan")
+    text = document(rows, facts, args.seeds, started, wall)
+    Path(args.output).write_text(text)
     print(f"wrote {args.output}")
+    if args.readme:
+        _into_readme(Path(args.readme), text)
     return 0
+
+
+def _mtime(path: Path) -> float:
+    return path.stat().st_mtime if path.exists() else 0.0
+
+
+def _read(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        return {"error": f"no metrics: {e}"}
+
+
+README_MARKERS = ("<!-- robots-table: scripts/robots.py writes what follows -->", "<!-- /robots-table -->")
+
+
+def _into_readme(readme: Path, text: str) -> None:
+    """The generated table (the document less its title) between the README's markers."""
+    start, end = README_MARKERS
+    body = readme.read_text()
+    if start not in body or end not in body:
+        print(f"{readme}: no robots-table markers, left as it is")
+        return
+    head, rest = body.split(start, 1)
+    _, tail = rest.split(end, 1)
+    table = text.split("\n", 2)[2].strip()  # without the "# ..." title
+    readme.write_text(f"{head}{start}\n{table}\n{end}{tail}")
+    print(f"wrote the table into {readme}")
 
 
 if __name__ == "__main__":

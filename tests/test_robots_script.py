@@ -57,3 +57,15 @@ def test_the_bench_target_is_three_times_the_floor():
     assert R.bench_cell(doc)[1]
     doc["cases"]["a_4feet_base"]["ratio_to_floor"] = 3.1
     assert not R.bench_cell(doc)[1]
+
+
+def test_the_table_goes_between_the_readmes_markers_and_nowhere_else(tmp_path):
+    start, end = R.README_MARKERS
+    readme = tmp_path / "README.md"
+    readme.write_text(f"intro\n{start}\nold table\n{end}\noutro\n")
+    R._into_readme(readme, "# title\n\nnew table\n")
+    assert readme.read_text() == f"intro\n{start}\nnew table\n{end}\noutro\n"
+    plain = tmp_path / "plain.md"
+    plain.write_text("no markers\n")
+    R._into_readme(plain, "# title\n\nnew table\n")
+    assert plain.read_text() == "no markers\n"
