@@ -217,18 +217,29 @@ def _press(op: ConsoleClient, up: float) -> float:
     raised = np.array([0.0, 0.0, up])
     path((zero, zero), 0.5)
     path((zero, raised), 3.0)
-    x, felt = raised.copy(), 0.0
+    # 4 cm/s forward until the button pushes back steadily (0.2 s over 2 N: a person does not
+    # stop at a single jolt of a noisy force), then on until it pushes back as a latching button
+    # does (3.4 N on the device, 17 N at the foot) or 3 cm more. The device may go past the leg's
+    # reach (the mapping bounds the foot): on a loaded machine the foot lags the device, and in
+    # CI a first version's 0.5 m cap ended a push 7.4 mm into the 10 mm latch.
+    x, felt, firm = raised.copy(), 0.0, 0
     t0 = time.time()
-    while x[0] < 0.5 and time.time() - t0 < 30:  # 4 cm/s forward until the button pushes back
+    while x[0] < 0.8 and time.time() - t0 < 40 and firm < 10:
         x[0] += 0.04 * 0.02
         op.haptic(x)
-        felt = max(felt, float(np.linalg.norm(op.force)))
-        if felt >= 2.0:
-            break
+        force = float(np.linalg.norm(op.force))
+        felt, firm = max(felt, force), firm + 1 if force >= 2.0 else 0
         time.sleep(0.02)
-    hold = x + np.array([0.02, 0.0, 0.0])
-    path((x, hold), 1.0)
-    path((hold, hold), 1.5)
-    path((hold, zero), 3.0)
+    x_felt, end = x[0], x[0] + 0.03
+    while x[0] < end and float(np.linalg.norm(op.force)) < 3.4:
+        x[0] += 0.02 * 0.02
+        op.haptic(x)
+        felt = max(felt, float(np.linalg.norm(op.force)))
+        time.sleep(0.02)
+    print(
+        f"operator: felt the button {x_felt * 100:.1f} cm forward, in to {x[0] * 100:.1f} cm ({felt:.1f} N)"
+    )
+    path((x, x), 1.5)
+    path((x.copy(), zero), 3.0)
     op.haptic(zero, engaged=False)
     return felt
