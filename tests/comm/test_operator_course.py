@@ -164,7 +164,10 @@ def test_an_operator_drives_the_whole_course_over_the_console_link(course_robot)
         op.action("gait", argument="static_walk")
         op.action("mu", value=g["controller_mu"])
         print(f"operator: on the platform {np.round(drive.pose()[:3], 3)} (line y = {top:.3f})")
-        stop_x = g["panel_face"] - g["press_standoff"]
+        # 2 cm closer than the autonomous press's standoff: the teleoperated foot's workspace ends
+        # at the stretched leg (the mapping's reach bound), and in CI, 2 mm short of the stop, two
+        # runs pressed the 10 mm latch only 7.3-7.4 mm in with the device pushed past the reach
+        stop_x = g["panel_face"] - g["press_standoff"] + 0.02
         drive.along(0.0, (xc, top), 0.1, lambda p: p[0] >= stop_x, 120, "across the bridge")
         drive.settle(3.0)
         print(f"operator: at the panel {np.round(drive.pose()[:3], 3)} (stop at x = {stop_x:.3f})")

@@ -47,3 +47,16 @@ def test_a_press_target_beyond_the_legs_reach_is_refused_with_the_figures():
     far = hip + np.array([0.6, 0.0, 0.2])
     why = press._out_of_reach(q, v, far)
     assert why.startswith("the target is out of reach: 0.60 m from the LF foot's hip") and "0.43 m" in why
+
+
+def test_the_teleoperation_workspace_is_scaled_inside_each_robots_reach():
+    from pronghorn.haptics.mapping import MappingParams
+    from pronghorn.model import ROBOTS, load_robot
+    from pronghorn.modes.teleop import scaled_mapping
+
+    assert scaled_mapping(load_robot("anymal_c")) == MappingParams(force_scale=0.2)  # the reference's
+    for name in ROBOTS:
+        robot = load_robot(name)
+        m = scaled_mapping(robot)
+        m.validate()
+        assert m.reach_max_m <= robot.leg_reach[robot.manipulator], name

@@ -44,7 +44,7 @@ class MappingParams:
     max_rate_rps: float = 1.0  # fastest target rotation [rad/s]
     max_jump_m: float = 0.03  # a sample this far from the previous one is rejected [m]
     reach_min_m: float = 0.20  # target distance from the hip [m]
-    reach_max_m: float = 0.62  # ANYmal C's stretched leg is 0.623 m from the hip to the sphere centre
+    reach_max_m: float = 0.62  # the reference robot's stretched leg: 0.623 m from hip to sphere centre
     reach_band_m: float = 0.03  # outward motion slows down over this band inside reach_max_m [m]
     box_lo_m: tuple[float, float, float] = (-0.25, -0.25, -0.60)  # target − hip, base frame [m]
     box_hi_m: tuple[float, float, float] = (0.45, 0.25, 0.30)

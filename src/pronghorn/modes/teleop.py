@@ -8,9 +8,30 @@ from pronghorn.comm.messages import MessageError
 from pronghorn.geometry import quat_matrix
 from pronghorn.haptics.mapping import HapticMapping, MappingParams
 from pronghorn.haptics.network import accept_sample
+from pronghorn.model.scaling import Similarity
 from pronghorn.planning.manipulation import ManipulationMode, ManipulationParams, ManipulationRefused
 
 __all__ = ["HapticInput", "Teleop", "TeleopLink"]
+
+
+def scaled_mapping(robot) -> MappingParams:
+    """The mapping's defaults (the reference robot's) scaled to ``robot``'s size.
+
+    Its reach and workspace bounds as lengths, its speed limit as a speed (``model.scaling``);
+    the device side (its force scale) is the operator's.
+    """
+    s, d = Similarity.of(robot), MappingParams()
+    return MappingParams(
+        max_speed_mps=s.scale("speed", d.max_speed_mps),
+        max_jump_m=s.scale("length", d.max_jump_m),
+        reach_min_m=s.scale("length", d.reach_min_m),
+        reach_max_m=s.scale("length", d.reach_max_m),
+        reach_band_m=s.scale("length", d.reach_band_m),
+        box_lo_m=tuple(s.scale("length", x) for x in d.box_lo_m),
+        box_hi_m=tuple(s.scale("length", x) for x in d.box_hi_m),
+        max_offset_m=s.scale("length", d.max_offset_m),
+        force_scale=0.2,
+    )
 
 
 class TeleopLink:
@@ -96,7 +117,7 @@ class Teleop:
         )
         self.device = HapticInput()
         self.link = TeleopLink(
-            self.device, MappingParams(force_scale=0.2), foot=foot, hip=body.robot.hip_frame(foot)
+            self.device, scaled_mapping(body.robot), foot=foot, hip=body.robot.hip_frame(foot)
         )
         self.refusal = ""
 
