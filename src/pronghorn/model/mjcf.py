@@ -69,7 +69,8 @@ def robot_spec(robot: RobotDescription, contact: SimContactSettings | None = Non
         mujoco.mjtCone.mjCONE_ELLIPTIC if contact.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
     )
     spec.option.impratio = contact.impratio
-    base = spec.body(_root_link(robot))
+    model = _pinocchio(robot)  # the frames' tree, read once
+    base = spec.body(_root_link(model))
     base.name = "base"  # the simulator's name for the floating base, whatever the URDF calls it
     base.add_freejoint(name="root")
     for g in spec.geoms:
@@ -77,8 +78,8 @@ def robot_spec(robot: RobotDescription, contact: SimContactSettings | None = Non
         g.friction = np.array([contact.friction, 0.005, 0.0001])
         g.condim = 3
     for c in robot.contact_points:
-        body = _body_of_frame(spec, robot, c.parent_frame)
-        pos = _point_in_body(spec, robot, c.parent_frame, np.asarray(c.offset))
+        body = _body_of_frame(spec, model, c.parent_frame)
+        pos = _point_in_body(model, c.parent_frame, np.asarray(c.offset))
         geom = body.add_geom(
             name=f"contact_{c.name}",
             type=mujoco.mjtGeom.mjGEOM_SPHERE,
@@ -143,32 +144,29 @@ def _pinocchio(robot: RobotDescription):
     return pin.buildModelFromUrdf(robot.urdf_path, pin.JointModelFreeFlyer())
 
 
-def _root_link(robot: RobotDescription) -> str:
+def _root_link(model) -> str:
     """The URDF's root link (MuJoCo's body for the floating base)."""
     import pinocchio as pin
 
-    model = _pinocchio(robot)
     return next(f.name for f in model.frames if f.parentJoint == 1 and f.type == pin.FrameType.BODY)
 
 
-def _body_of_frame(spec: mujoco.MjSpec, robot: RobotDescription, frame: str) -> mujoco.MjsBody:
+def _body_of_frame(spec: mujoco.MjSpec, model, frame: str) -> mujoco.MjsBody:
     """The MuJoCo body that carries ``frame``: the body of the joint that moves it.
 
     Links fixed to it were fused into that body by ``fusestatic``.
     """
-    model = _pinocchio(robot)
     if not model.existFrame(frame):
-        raise KeyError(f"no frame '{frame}' in {robot.urdf_path}")
+        raise KeyError(f"no frame '{frame}' in the URDF")
     j = model.frames[model.getFrameId(frame)].parentJoint
     return spec.body("base") if j == 1 else spec.joint(model.names[j]).parent
 
 
-def _point_in_body(spec: mujoco.MjSpec, robot: RobotDescription, frame: str, p: np.ndarray) -> np.ndarray:
+def _point_in_body(model, frame: str, p: np.ndarray) -> np.ndarray:
     """Position of point ``p`` (given in ``frame``) in its MuJoCo body.
 
     The body's frame is that of the joint that moves it (the root link's for the base).
     """
-    model = _pinocchio(robot)
     return model.frames[model.getFrameId(frame)].placement.act(p)
 
 

@@ -96,11 +96,7 @@ class Similarity:
         out = {}
         for group, values in groups.items():
             out[group] = {
-                k: (
-                    self.scale(DIMENSIONS[k], v)
-                    if k in DIMENSIONS and isinstance(v, float) and not isinstance(v, bool)
-                    else v
-                )
+                k: self.scale(DIMENSIONS[k], v) if k in DIMENSIONS and isinstance(v, float) else v
                 for k, v in values.items()
             }
         return out
