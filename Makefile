@@ -58,6 +58,7 @@ bench: build
 results: build
 	$(PY) scripts/results.py
 	$(PY) scripts/robots.py
+	$(PY) scripts/friction_plot.py
 
 clean:
 	rm -rf build $(OUT)

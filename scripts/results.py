@@ -43,7 +43,11 @@ LOCOMOTION = [
     "est_rot_err_max_rad",
     "max_base_tilt_rad",
     "qp_failures",
+    "mu_est_min",
+    "torque_clipped_ticks",
 ]
+# the friction estimate on the ice (issue 17)
+FRICTION = ["mu_est_at_1s", "mu_est_err_at_1s", "mu_est_min_before_ice", "mu_est_min", "slip_detections"]
 SCENARIOS: dict[str, dict] = {
     "stand": {
         "args": ["--set", "stand.push_n=100", "--set", "stand.push_s=0.2"],
@@ -91,7 +95,26 @@ SCENARIOS: dict[str, dict] = {
     "walk": {"args": [], "metrics": LOCOMOTION},
     "trot": {"args": [], "metrics": [*LOCOMOTION, "yaw_err_rad"]},
     "slope": {"args": [], "metrics": ["climbed", *LOCOMOTION]},
-    "bridge": {"args": [], "metrics": ["crossed", *LOCOMOTION]},
+    "bridge": {"args": [], "metrics": ["crossed", *LOCOMOTION, *FRICTION]},
+    "bridge_ice01": {
+        "scenario": "bridge",
+        "args": ["--set", "bridge.friction=0.1"],
+        "metrics": ["crossed", *LOCOMOTION, *FRICTION],
+    },
+    "trot_ice005": {
+        "scenario": "trot",
+        "args": ["--set", "sim.friction=0.05", "--duration", "8"],
+        "metrics": ["stopped_upright", "grip_stopped", "mu_est_final", "max_base_tilt_rad", "distance_m"],
+    },
+    **{
+        f"slope{deg}{'_down' if down else ''}": {
+            "scenario": "slope",
+            "args": ["--set", f"slope.deg={deg}", *(["--set", "slope.descend=true"] if down else [])],
+            "metrics": ["climbed", "terrain_slope_err_deg", *LOCOMOTION, "torque_clipped_ticks"],
+        }
+        for deg in (25, 30)
+        for down in (False, True)
+    },
     "haptic": {
         "args": [],
         "metrics": [
@@ -142,6 +165,11 @@ SCENARIOS: dict[str, dict] = {
             "perception.normal_error_max_rad",
             "perception.render_per_frame_s",
             "perception.detect_per_frame_s",
+            "torque_clipped_ticks",
+            "max_torque_ratio",
+            "mu_est_min_dry",
+            "mu_est_on_ice_min",
+            "mu_recovered_s",
         ],
     },
 }
@@ -187,8 +215,10 @@ def run_one(scenario: str, seed: int, out_dir: Path, timeout_s: float | None) ->
     """Run one scenario and seed; returns its outcome (never raises for a failed run)."""
     path = metrics_path(out_dir, scenario, seed)
     path.unlink(missing_ok=True)  # a stale file must not stand in for a crashed run
-    extra = SCENARIOS.get(scenario, {}).get("args", [])
-    cmd = [*pronghorn_command(), "run", scenario, *extra, "--seed", str(seed), "--metrics", str(path)]
+    spec = SCENARIOS.get(scenario, {})
+    extra = spec.get("args", [])
+    name = spec.get("scenario", scenario)  # a row's key may name a variant of a scenario
+    cmd = [*pronghorn_command(), "run", name, *extra, "--seed", str(seed), "--metrics", str(path)]
     t0 = time.perf_counter()
     try:
         p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout_s)
@@ -300,8 +330,8 @@ def summarize(path: str, docs: list[dict]) -> str:
 
 def scenario_label(scenario: str) -> str:
     """The scenario with its extra arguments, as in the README's table."""
-    extra = SCENARIOS.get(scenario, {}).get("args", [])
-    return f"`{shlex.join([scenario, *extra])}`"
+    spec = SCENARIOS.get(scenario, {})
+    return f"`{shlex.join([spec.get('scenario', scenario), *spec.get('args', [])])}`"
 
 
 def table(runs: list[Run], scenarios: list[str]) -> str:

@@ -349,6 +349,29 @@ NB_MODULE(_core, m) {
           },
           "normals"_a)
       .def(
+          "set_contact_mu",
+          [](WholeBodyController& c, const Eigen::Ref<const Eigen::VectorXd>& mu) {
+            if (mu.size() != c.num_contacts())
+              throw nb::value_error("contact friction coefficients must be k values for the k active contacts");
+            std::string err;
+            for (int i = 0; i < c.num_contacts(); ++i) raise_if(c.set_contact_mu(i, mu(i), &err), err);
+          },
+          "mu"_a,
+          "Each active contact's friction coefficient (the QP uses min(mu, it); inf: mu; set_contacts resets all).")
+      .def(
+          "set_contact_force_references",
+          [](WholeBodyController& c, const Eigen::Ref<const Eigen::MatrixXd>& f) {
+            if (f.rows() != c.num_contacts() || f.cols() != 3)
+              throw nb::value_error("contact force references must be k × 3 for the k active contacts");
+            if (!f.allFinite()) throw nb::value_error("contact force references contain NaN or Inf");
+            std::string err;
+            for (int i = 0; i < c.num_contacts(); ++i)
+              raise_if(c.set_contact_force_reference(i, f.row(i).transpose(), &err), err);
+          },
+          "forces"_a,
+          "Each active contact's tangential force reference (k × 3, world axes) [N], pursued with the "
+          "tangential weight: a friction probe's sideways load (set_contacts resets all to 0).")
+      .def(
           "set_max_normal_force",
           [](WholeBodyController& c, int index, double f_max) {
             std::string err;
@@ -722,6 +745,9 @@ NB_MODULE(_core, m) {
           },
           "leg"_a, "Contact evidence of the last track(): (normal force, speed, clearance, blocked).")
       .def_prop_ro("base_position", [](const LocomotionCore& c) { return Eigen::Vector3d(c.base_position()); })
+      .def_prop_ro(
+          "contact_velocities", [](const LocomotionCore& c) { return Eigen::MatrixXd(c.contact_velocities()); },
+          "Each foot's contact-point velocity (4 × 3, world) at the last begin: v − r ω × n.")
       .def_prop_ro("base_velocity_world",
                    [](const LocomotionCore& c) { return Eigen::Vector3d(c.base_velocity_world()); })
       .def_prop_ro("command_velocity_world",

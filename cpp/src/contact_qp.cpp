@@ -121,9 +121,30 @@ void add_tangential_weight(Eigen::MatrixXd& H, int off, int k, const BMat<kMaxCo
   for (int c = 0; c < k; ++c)
     H.block<3, 3>(off + 3 * c, off + 3 * c) += tangential_block(normals.row(c).transpose(), w);
 }
+
+// g[off + 3c ..] −= w (I − n_c n_cᵀ) f_ref,c: the linear term of ½ w ‖(I − n nᵀ)(λ_c − f_ref,c)‖².
+void add_tangential_reference(Eigen::VectorXd& g, int off, int k, const BMat<kMaxContacts, 3>& normals,
+                              const ContactQp::Settings& s) {
+  if (s.tangential_weight <= 0.0) return;
+  for (int c = 0; c < k; ++c) {
+    const Vec3& f = s.f_ref[static_cast<std::size_t>(c)];
+    if (f.isZero(0.0)) continue;
+    g.segment<3>(off + 3 * c).noalias() -= tangential_block(normals.row(c).transpose(), s.tangential_weight) * f;
+  }
+}
 }  // namespace
 
 void contact_tangents(const Vec3& n, Vec3& t1, Vec3& t2) {
+  // On a slope (the normal more than ~3° from vertical) the faces sit at 45° to its gradient: the
+  // inscribed pyramid reaches the full μ along the diagonals, and the gradient is where a foot
+  // needs it (a stance on a θ ramp pushes at tan θ down it: 0.58 at 30°, past 0.6/√2 = 0.42).
+  const Vec3 up = Vec3::UnitZ() - n.z() * n;  // uphill, in the tangent plane
+  if (up.norm() > 0.05) {
+    const Vec3 d = up.normalized();
+    t1 = (d + n.cross(d)).normalized();
+    t2 = n.cross(t1);
+    return;
+  }
   const Vec3 ref = std::abs(n.x()) < 0.9 ? Vec3::UnitX() : Vec3::UnitY();
   t1 = (ref - n.dot(ref) * n).normalized();
   t2 = n.cross(t1);
@@ -168,14 +189,17 @@ bool ContactQp::structured_equality(int k, const BMat<kMaxContactDim, kMaxNv>& J
     const Mat36 Jb = Jc.block<3, 6>(3 * c, 0);
     HiAt[c] = Hinv[c] * Jb;
     S.noalias() += Jb.transpose() * HiAt[c];
-    Hig[c] = Hinv[c] * (-(Jcc[c] * r0c));  // g_c = −J_cc r0_c
+    Vec3 g = -(Jcc[c] * r0c);  // g_c = −J_cc r0_c − w (I − n nᵀ) f_ref,c
+    if (s.tangential_weight > 0.0)
+      g.noalias() -=
+          tangential_block(normals.row(c).transpose(), s.tangential_weight) * s.f_ref[static_cast<std::size_t>(c)];
+    Hig[c] = Hinv[c] * g;
     rhs.noalias() += Jb.transpose() * Hig[c];
   }
   const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(S);
   if (ldlt.info() != Eigen::Success) return false;
   const Vec6 nu = ldlt.solve(rhs);
   Vec6 residual = r0.head<6>();
-  const double mu_s = s.mu / std::sqrt(2.0);
   lambda.resize(3 * k);
   tau_c = r0.tail(nj_);
   for (int c = 0; c < k; ++c) {
@@ -188,6 +212,7 @@ bool ContactQp::structured_equality(int k, const BMat<kMaxContactDim, kMaxNv>& J
     const Vec3 n = normals.row(c).transpose();
     contact_tangents(n, t1, t2);
     const double fn = n.dot(f);
+    const double mu_s = s.mu_of(c) / std::sqrt(2.0);
     if (!(fn >= s.f_min && fn <= s.f_max[static_cast<std::size_t>(c)] && std::abs(t1.dot(f)) <= mu_s * fn &&
           std::abs(t2.dot(f)) <= mu_s * fn))
       return false;
@@ -213,12 +238,13 @@ QpOutcome ContactQp::solve_hard(int k, const BMat<kMaxContactDim, kMaxNv>& Jc, c
   p.H.diagonal().array() += s.eps_lambda;
   add_tangential_weight(p.H, 0, k, normals, s.tangential_weight);
   p.g.noalias() = -(Jcj * r0j);
+  add_tangential_reference(p.g, 0, k, normals, s);
   // base rows: J_c,bᵀ λ = r0_b
   p.A = Jc.leftCols(6).transpose();
   p.b = r0.head(6);
   for (int c = 0; c < k; ++c) {
     const auto cc = static_cast<std::size_t>(c);
-    friction_rows(p, c, 5 * c, 3 * c, normals.row(c).transpose(), s.mu, s.f_min, s.f_max[cc]);
+    friction_rows(p, c, 5 * c, 3 * c, normals.row(c).transpose(), s.mu_of(c), s.f_min, s.f_max[cc]);
     // A warm start from a solve where this bound was lower can stop at once on the old λ: its
     // multiplier still balances the dual residual, and proxsuite does not check complementarity
     // (measured: a bound raised from 0 to 60 N kept λ_n = 0 after 0 iterations). Loosened
@@ -258,6 +284,7 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
   add_tangential_weight(p.H, nj_, k, normals, s.tangential_weight);
   p.H.bottomRightCorner(k, k).diagonal().setConstant(s.slack_weight);
   p.g.setZero();
+  add_tangential_reference(p.g, nj_, k, normals, s);
   // constrained-space rows (padded with 0 = 0 up to 3k rows)
   p.A.setZero();
   p.b.setZero();
@@ -266,7 +293,7 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
   p.b.head(r) = e;
   p.C.setZero();
   for (int c = 0; c < k; ++c) {
-    friction_rows(p, c, 5 * c, nj_ + 3 * c, normals.row(c).transpose(), s.mu, 0.0);
+    friction_rows(p, c, 5 * c, nj_ + 3 * c, normals.row(c).transpose(), s.mu_of(c), 0.0);
     p.C(5 * c, s0 + c) = 1.0;                                   // nᵀλ + σ ≥ 0
     for (int f = 1; f < 5; ++f) p.C(5 * c + f, s0 + c) = -1.0;  // (±t − μ' n)ᵀλ − σ ≤ 0
   }

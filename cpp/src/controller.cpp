@@ -53,6 +53,34 @@ bool WholeBodyController::set_contacts(const std::vector<std::string>& names, st
   normals_.resize(k_, 3);
   for (int i = 0; i < k_; ++i) normals_.row(i) = Vec3::UnitZ().transpose();
   opt_.qp.f_max.fill(1e20);
+  opt_.qp.contact_mu.fill(1e20);
+  for (auto& f : opt_.qp.f_ref) f.setZero();
+  return true;
+}
+
+bool WholeBodyController::set_contact_mu(int i, double mu, std::string* error) {
+  if (i < 0 || i >= k_) {
+    *error = "contact index out of range";
+    return false;
+  }
+  if (!(mu > 0.0) || std::isnan(mu)) {  // +inf: the global mu alone
+    *error = "a contact's friction coefficient must be > 0 (inf for the global mu)";
+    return false;
+  }
+  opt_.qp.contact_mu[static_cast<std::size_t>(i)] = std::min(mu, 1e20);
+  return true;
+}
+
+bool WholeBodyController::set_contact_force_reference(int i, const Vec3& f, std::string* error) {
+  if (i < 0 || i >= k_) {
+    *error = "contact index out of range";
+    return false;
+  }
+  if (!f.allFinite()) {
+    *error = "a contact force reference must be finite";
+    return false;
+  }
+  opt_.qp.f_ref[static_cast<std::size_t>(i)] = f;
   return true;
 }
 

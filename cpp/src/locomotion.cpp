@@ -338,6 +338,11 @@ void LocomotionCore::start_swing(int leg, const Vec3& p1) {
 int LocomotionCore::track(double dt) {
   int events = 0;
   const Vec3& n = normal_;
+  for (int leg = 0; leg < kLegs; ++leg) {
+    const auto i = static_cast<std::size_t>(leg);
+    const Vec6 tw = model_->frame_velocity(setup_.foot_frames[i], *data_);
+    contact_vel_.row(leg) = (tw.head<3>() - setup_.radius[i] * tw.tail<3>().cross(n)).transpose();
+  }
   std::string err;
   for (int leg = 0; leg < kLegs; ++leg) {
     const auto i = static_cast<std::size_t>(leg);

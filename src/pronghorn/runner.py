@@ -160,6 +160,7 @@ def run(cfg: RunConfig) -> RunResult:
     metrics["joint_limit_ticks"] = safety.guarded_ticks
     torques = ctx.series("tau")
     metrics["max_torque_ratio"] = float(np.max(np.abs(torques) / robot.effort_limit)) if len(torques) else 0.0
+    metrics["torque_clipped_ticks"] = loop.clipped_ticks
     success = bool(success and not fell and done == n_ticks)
     doc = document(cfg, params, sim.time, success, fell, loop.times, wall, metrics)
     doc["estimator"] = ctx.estimator.name

@@ -162,7 +162,7 @@ def test_an_operator_drives_the_whole_course_over_the_console_link(course_robot)
         drive.turn_to(0.0, 0.5, 30)
         drive.settle(2.0)
         op.action("gait", argument="static_walk")
-        op.action("mu", value=g["controller_mu"])
+        op.action("mu", value=0.2)  # the operator knows the ice: the robot's bound (it finds μ itself)
         print(f"operator: on the platform {np.round(drive.pose()[:3], 3)} (line y = {top:.3f})")
         # 2 cm closer than the autonomous press's standoff: the teleoperated foot's workspace ends
         # at the stretched leg (the mapping's reach bound), and in CI, 2 mm short of the stop, two

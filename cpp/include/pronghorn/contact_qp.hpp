@@ -23,6 +23,7 @@
 // says QP_RELAXED and the safety layer decides).
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <memory>
 #include <vector>
@@ -53,7 +54,14 @@ class ContactQp {
       a.fill(value);
       return a;
     }
+    static std::array<Vec3, kMaxContacts> zeros3() {
+      std::array<Vec3, kMaxContacts> a{};
+      for (auto& v : a) v.setZero();
+      return a;
+    }
     double mu = 0.6;
+    /// The friction coefficient of contact c: min(mu, contact_mu[c]).
+    double mu_of(int c) const { return std::min(mu, contact_mu[static_cast<std::size_t>(c)]); }
     double f_min = 0.0;
     double eps_lambda = 1e-6;
     /// Weight of ½ w Σ‖(I − n nᵀ) λ_c‖², the tangential part of each contact force, in the cost
@@ -61,6 +69,12 @@ class ContactQp {
     /// on soft ground (measured in MuJoCo: 0.64 of μ 0.8 slid at 0.16 m/s); this keeps them
     /// nearer the normal at little cost in torque.
     double tangential_weight = 0.0;
+    /// Each active contact's own friction coefficient; the pyramid uses min(mu, contact_mu[c])
+    /// (``mu`` is the bound over all contacts: the operator's, an estimator lowers it per foot).
+    std::array<double, kMaxContacts> contact_mu = filled(1e20);
+    /// Each active contact's tangential force reference (world axes) [N]: the tangential cost is
+    /// ½ w Σ‖(I − n nᵀ)(λ_c − f_ref,c)‖² (0 by default; a friction probe asks for a sideways load).
+    std::array<Vec3, kMaxContacts> f_ref = zeros3();
     double relax_weight = 1e4;
     double slack_weight = 1e6;  ///< relaxed QP: weight of the friction slack
     /// Upper bound of each active contact's normal force [N] (hard QP only; the relaxed QP
@@ -102,7 +116,8 @@ class ContactQp {
   int last_iter_ = 0;
 };
 
-/// Two unit tangents orthogonal to n (t1 lies in the plane of n and world x when possible).
+/// Two unit tangents orthogonal to n: on a slope (n over ~3° from vertical) at 45° to its gradient,
+/// else t1 in the plane of n and world x (world y for a normal near x).
 void contact_tangents(const Vec3& n, Vec3& t1, Vec3& t2);
 
 }  // namespace pronghorn

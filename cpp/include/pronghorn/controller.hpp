@@ -96,6 +96,12 @@ class WholeBodyController {
   /// Upper bound of the normal force of the i-th active contact [N] (≥ 0; +inf lifts it).
   /// ``set_contacts`` resets every bound to +inf (and every normal to +z).
   bool set_max_normal_force(int i, double f_max, std::string* error);
+  /// Friction coefficient of the i-th active contact (> 0; the QP uses min(mu, this); +inf: mu).
+  /// ``set_contacts`` resets every one to +inf.
+  bool set_contact_mu(int i, double mu, std::string* error);
+  /// Tangential force reference of the i-th active contact (world axes) [N], pursued with the
+  /// tangential weight (a friction probe). ``set_contacts`` resets every one to 0.
+  bool set_contact_force_reference(int i, const Vec3& f, std::string* error);
   /// Adds a task on a frame or contact point; returns its index or -1.
   int add_task(const std::string& frame, const std::array<bool, 6>& mask, int priority, std::string* error);
   bool set_task_active(int i, bool active, std::string* error);

@@ -159,6 +159,9 @@ class LocomotionCore {
   // quantities of the last begin(), for the planner's footholds
   const Vec3& base_position() const { return base_W_; }
   const Vec3& base_velocity_world() const { return v_W_; }
+  /// Each foot's contact-point velocity (world) at the last ``begin``: the sphere's lowest point,
+  /// v − r ω × n with the terrain normal (what a slip detector reads; rows in leg order).
+  const Eigen::Matrix<double, kLegs, 3>& contact_velocities() const { return contact_vel_; }
   const Vec3& command_velocity_world() const { return v_cmd_W_; }
   double tick_yaw() const { return tick_yaw_; }  ///< the yaw before this tick's increment
   const Vec3& command() const { return cmd_; }
@@ -196,6 +199,7 @@ class LocomotionCore {
   std::array<Evidence, kLegs> evidence_{};
   std::array<double, kLegs> swing_T_{};
   Vec3 base_W_ = Vec3::Zero(), v_W_ = Vec3::Zero(), v_cmd_W_ = Vec3::Zero(), c_B_ = Vec3::Zero();
+  Eigen::Matrix<double, kLegs, 3> contact_vel_ = Eigen::Matrix<double, kLegs, 3>::Zero();
   Eigen::Vector2d com_offset_xy_ = Eigen::Vector2d::Zero(), ref_xy_, ref_vel_ = Eigen::Vector2d::Zero(), path_xy_;
   Eigen::Vector2d stop_dir_ = Eigen::Vector2d::Zero();  // the last commanded direction of motion
 };

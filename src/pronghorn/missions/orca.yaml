@@ -20,7 +20,7 @@ steps:
   - gait: trot
   - turn: {deg: -90, rate: 0.5}             # in place at a trot
   - gait: static_walk
-  - mu: {value: 0.20, shift_omega: 4.0}   # before the ice
+  # (no `mu` step before the ice: the robot finds its friction itself, estimation.friction)
   - approach: {marker: estop_button, standoff: 0.950, lateral: 0.250, speed: 0.1}
   - inspect: {}                             # the electrical box's hot component
   - approach: {marker: estop_button, standoff: 0.720, lateral: 0.250}

@@ -30,6 +30,7 @@ from pronghorn.model.scaling import Similarity
 from pronghorn.planning.contact import ContactDetector, DetectorParams
 from pronghorn.planning.footstep import VelocityLimits, clamp_command, raibert_foothold
 from pronghorn.planning.gait import GAITS, Gait, GaitScheduler
+from pronghorn.planning.grip import Grip
 
 __all__ = ["LocomotionPlanner", "LocomotionParams"]
 
@@ -162,6 +163,8 @@ class LocomotionPlanner:
             ctrl.set_task_active(i, False)
             self.tasks[leg] = i
         ctrl.set_contacts(list(self.legs))
+        self._t = 0.0  # the last tick's time [s]
+        self.grip = Grip(self)  # friction found online: slip detection, probes, per-foot μ
         dp = _core.ContactDetectorParams()
         for name in ("force_on", "force_off", "speed_max", "early_phase", "clearance_tol", "arrive_force"):
             setattr(dp, name, float(getattr(self.detector_params, name)))
@@ -195,15 +198,16 @@ class LocomotionPlanner:
             ValueError: On NaN/Inf (the last valid command is kept).
         """
         last = self._last_raw  # validate and clamp only when the command or the limits change
-        if last is None or last[3] is not self.limits or (vx, vy, wz) != last[:3]:
-            self.cmd, self.cmd_clamped = clamp_command([vx, vy, wz], self.limits)
-            self._last_raw = (vx, vy, wz, self.limits)
+        limits = self.grip.limits(self.limits)  # slower on low friction, zero once it stopped
+        if last is None or last[3] is not limits or (vx, vy, wz) != last[:3]:
+            self.cmd, self.cmd_clamped = clamp_command([vx, vy, wz], limits)
+            self._last_raw = (vx, vy, wz, limits)
             self._core.set_command(self.cmd)
         return self.cmd_clamped
 
     def request_gait(self, gait: Gait) -> None:
-        """Change gait at the next all-feet-down instant."""
-        self.sched.request(gait)
+        """Change gait at the next all-feet-down instant (as the friction estimate allows: ``Grip``)."""
+        self.sched.request(self.grip.admit(gait))
 
     def reanchor(self, q: np.ndarray) -> None:
         """Start again from the robot's pose ``q``: standing, all four feet down where they are.
@@ -261,10 +265,11 @@ class LocomotionPlanner:
         lo, hi = (self._size.scale("length", h) for h in _BASE_HEIGHT_RANGE)
         if height is not None and not (np.isfinite(height) and lo <= height <= hi):
             raise ValueError(f"base_height must be in [{lo:.3g}, {hi:.3g}] m, got {height}")
-        if mu is not None:
+        if mu is not None:  # the operator's bound: no foot's estimate goes above it
             self.ctrl.mu = float(mu)
+            self.grip.set_upper(float(mu))
         if gait is not None:
-            self.sched.request(gait)
+            self.sched.request(self.grip.admit(gait))
         if velocity is not None:
             self.set_command(*velocity)
         if height is not None:
@@ -306,11 +311,15 @@ class LocomotionPlanner:
         if s.gait is not self._gait_pushed or s.pending is not self._pending_pushed:
             self._push_gait()
         changed = False
+        self._t = t
         events = core.begin(q, v, dt)
+        self.grip.observe(t)  # (after ``begin``: its kinematics at this (q, v))
+        self.grip.govern(t)
         if events:
             if events & _GAIT_SWITCHED:  # the requested gait took effect at an all-feet-down instant
                 s.gait, s._pending, s._t0 = s.pending, None, core.gait_t0
                 self._gait_pushed, self._pending_pushed = s.gait, None
+                self.grip.gait_switched(s.gait.name)
             for k, leg in enumerate(self.legs):
                 if events & (1 << k):
                     self._lift_off(k, leg)
@@ -323,6 +332,7 @@ class LocomotionPlanner:
             changed = True
         if changed:
             self._apply_contacts()
+        self.grip.apply(t)
         core.finish(dt)
 
     def estimator_contacts(self) -> list[bool]:
@@ -425,6 +435,7 @@ class LocomotionPlanner:
         # on time presses with a few newtons and the detector sees the contact at once
         p1 = p1 + self._normal * (self._radius[leg] - self.params.touchdown_depth)
         core.start_swing(k, p1)
+        self.grip.liftoff(k)
 
     def _touchdown(self, k: int, leg: str) -> None:
         """A confirmed touchdown (early, on time or late): terrain and the foot's normal."""
@@ -439,6 +450,7 @@ class LocomotionPlanner:
         local = self.terrain.local_normal(p_foot - self._normal * radius)
         self.foot_normal[leg] = local if local is not None else self._step_normal(previous, p_foot)
         self._push_terrain()
+        self.grip.touchdown(k, self._t, p_foot)
 
     def _step_normal(self, p_prev: np.ndarray, p_new: np.ndarray) -> np.ndarray:
         """Surface normal under a foot that stepped from p_prev to p_new.
@@ -458,6 +470,7 @@ class LocomotionPlanner:
         self._core.contacts_reset()  # set_contacts lifts every normal-force bound
         if names:  # friction pyramids about each foot's surface normal
             self.ctrl.set_contact_normals(np.array([self.foot_normal[leg] for leg in names]))
+        self.grip.contacts_applied()
 
 
 _GAIT_SWITCHED = 1 << 4

@@ -87,6 +87,9 @@ class ControlLoop:
         self.tau = np.zeros(0)  # sent, after the safety layer
         self.tau_planned = np.zeros(0)  # the controller's (or the program's own), before it
         self.ticks = 0
+        # ticks whose torque was clipped (by the controller's saturation or the safety layer's):
+        # torques the controller's QP did not plan within the limits
+        self.clipped_ticks = 0
         self.stage_s = (0.0,) * len(STAGES)  # the last tick's stage durations [s]
         self.last_tick_s = 0.0  # the control tick: estimate to safety (the I/O is the robot's)
         self.times = TickTimes(np.zeros((keep_times, len(STAGES))))
@@ -115,13 +118,17 @@ class ControlLoop:
         t2 = pc()
         tau = self.program.plan(now, self.frame.stamp, q, v)
         t3 = pc()
+        clipped = False
         if tau is None:
             self.status = self.ctrl.compute(q, v)
             tau = self.ctrl.tau
+            clipped = self.ctrl.saturated
         t4 = pc()
         self.tau_planned = tau
         tau = self.program.supervise(now, q, v, self.status, tau)
+        saturated = self.safety.saturated_ticks
         tau = self.safety.filter(tau, self.frame.q_j, self.frame.qd_j)
+        self.clipped_ticks += clipped or self.safety.saturated_ticks != saturated
         self.tau = tau
         t5 = pc()
         self.last_tick_s = t5 - t1

@@ -40,7 +40,6 @@ DEFAULTS = {
     "bridge_length": 2.5,
     "bridge_width": 1.0,
     "bridge_friction": 0.2,
-    "controller_mu": 0.2,  # what the mission sets before the bridge
     "deck_length": 1.6,
     "button_height": 0.40,  # above the deck [m]
     "button_lateral": 0.25,  # left of the bridge's centre line (where the left fore foot is) [m]
@@ -117,7 +116,7 @@ steps:
   - gait: trot
   - turn: {{deg: {g["turn_deg"]:.0f}, rate: 0.5}}             # in place at a trot
   - gait: static_walk
-  - mu: {{value: {g["controller_mu"]:.2f}, shift_omega: 4.0}}   # before the ice
+  # (no `mu` step before the ice: the robot finds its friction itself, estimation.friction)
   - approach: {{marker: estop_button, standoff: {standoff:.3f}, lateral: {side:.3f}, speed: 0.1}}
   - inspect: {{}}                             # the electrical box's hot component
   - approach: {{marker: estop_button, standoff: {g["press_standoff"]:.3f}, lateral: {side:.3f}}}

@@ -11,8 +11,9 @@ starting at the origin facing +x:
 2. it turns to the corridor (+y), steps sideways onto its centre line and climbs the ramp
    (``slope_deg`` 20°, ``slope_length`` along its surface) onto a platform with a static walk;
 3. on the platform it turns ``turn_deg`` (-90°) in place at a trot;
-4. it lowers the controller's μ to 0.2 and crosses the bridge (``bridge_length`` 2.5 m,
-   ``bridge_width``, friction ``bridge_friction`` 0.2: artificial ice) onto an end deck;
+4. it crosses the bridge (``bridge_length`` 2.5 m,
+   ``bridge_width``, friction ``bridge_friction`` 0.2: artificial ice, found by the robot itself)
+   onto an end deck;
 5. it inspects the electrical box with the thermal camera (a component at ``hot_c``), walks up to
    it from the button's marker and presses its E-stop button with the left-fore foot.
 
@@ -162,7 +163,7 @@ class Orca(Scenario):
         n_max = int(round(duration * cfg.control_rate))
         node.loop.times = TickTimes(np.zeros((n_max, len(STAGE_NAMES))))
         seen = DetectionTruth(sim, plant.params)
-        trace = _drive(node, sim, stages, n_max, cfg.progress, seen)
+        trace = _drive(node, sim, stages, n_max, cfg.progress, seen, _ice_test(stages.g, node.robot))
         metrics = _metrics(node, plant, stages, trace, cfg.control_rate)
         metrics["perception"] = seen.metrics(node.vision, plant.io)
         success = bool(all(metrics["stages"].values()) and not trace.fell and node.mission.state == "done")
@@ -205,12 +206,33 @@ class _Trace:
     slide: list = field(default_factory=list)  # per tick: each foot's sliding velocity (NaN: none)
     taus: list = field(default_factory=list)
     saturated: list = field(default_factory=lambda: [0.0, 0.0, ""])  # largest torque / limit, when, step
+    peak_by_step: dict = field(default_factory=dict)  # the largest torque / limit in each mission step
+    mu: list = field(default_factory=list)  # per tick: the robot's friction estimate
+    on_ice: list = field(default_factory=list)  # per tick: a foot stands on the bridge's slab
     fell: bool = False
     end_t: float | None = None  # when the mission ended (done or aborted)
     wall_s: float = 0.0
 
 
-def _drive(node, sim, stages: StageTracker, n_max: int, progress: bool, seen: DetectionTruth) -> _Trace:
+def _ice_test(g, robot):
+    """Whether a foot sphere (centres, k × 3) stands wholly over the bridge's slab."""
+    lo, hi = sorted((g["bridge_from"], g["deck_from"]))
+    radius = np.array([robot.contact(leg).radius for leg in robot.foot_names])
+    y0, half, z0 = g["platform_centre"][1], 0.5 * g["bridge_width"], g["rise"]
+
+    def on_ice(feet: np.ndarray) -> bool:
+        x, y, z = feet[:, 0], feet[:, 1], feet[:, 2]
+        over = (
+            (x > lo + radius) & (x < hi - radius) & (np.abs(y - y0) < half) & (np.abs(z - z0 - radius) < 0.01)
+        )
+        return bool(over.any())
+
+    return on_ice
+
+
+def _drive(
+    node, sim, stages: StageTracker, n_max: int, progress: bool, seen: DetectionTruth, on_ice
+) -> _Trace:
     """Tick the node until it falls, 2 s after its mission ends, or ``n_max`` ticks."""
     robot = node.robot
     legs = robot.foot_names
@@ -223,8 +245,13 @@ def _drive(node, sim, stages: StageTracker, n_max: int, progress: bool, seen: De
         trace.taus.append(node.tau)
         trace.peak = np.maximum(trace.peak, np.abs(node.tau))
         ratio = float(np.max(np.abs(node.tau) / robot.effort_limit))
+        step = node.mission.step_name
         if ratio > saturated[0] + 1e-9:
-            saturated[:] = [ratio, t, node.mission.step_name]
+            saturated[:] = [ratio, t, step]
+        if ratio > trace.peak_by_step.get(step, 0.0):
+            trace.peak_by_step[step] = ratio
+        trace.mu.append(node.planner.grip.mu)
+        trace.on_ice.append(on_ice(sim.decode_truth_centres(sim.truth_view()[None], legs)[0]))
         stages.update(t)
         seen.record(node.loop.frame)
         walking = not (node.prone.active or node.teleop.active)
@@ -278,8 +305,32 @@ def _metrics(node, plant, stages: StageTracker, trace: _Trace, control_rate: flo
         "peak_torque_nm": {n: round(float(x), 1) for n, x in zip(robot.joint_names, peak, strict=True)},
         "max_torque_ratio": float(np.max(peak / robot.effort_limit)),
         "max_torque_ratio_at": f"{saturated[1]:.2f} s, step {saturated[2]}",
+        "torque_ratio_by_step": {k: round(v, 3) for k, v in trace.peak_by_step.items()},
+        "torque_clipped_ticks": node.loop.clipped_ticks,
+        **_friction_metrics(np.array(trace.mu), np.array(trace.on_ice, dtype=bool), 1.0 / control_rate),
         "safety_state": node.safety.state,
     }
+
+
+def _friction_metrics(mu: np.ndarray, on_ice: np.ndarray, dt: float) -> dict:
+    """The robot's friction estimate over the course: on dry ground, and after the ice.
+
+    Dry ground is before the first foot stands on the bridge's slab; after its last foot leaves
+    the slab the estimate recovers as the feet's probes hold on the end deck (``mu_recovered_s``:
+    how long until it is back at 0.5 or more; None: not before the run ended).
+    """
+    if not len(mu):
+        return {}
+    out = {"mu_est_min": float(mu.min()), "mu_est_final": float(mu[-1])}
+    ice = np.flatnonzero(on_ice)
+    if not len(ice):
+        out["mu_est_min_dry"] = float(mu.min())
+        return out
+    out["mu_est_min_dry"] = float(mu[: ice[0]].min()) if ice[0] else float(mu[0])
+    out["mu_est_on_ice_min"] = float(mu[ice[0] : ice[-1] + 1].min())
+    after = np.flatnonzero(mu[ice[-1] :] >= 0.5)
+    out["mu_recovered_s"] = round(float(after[0] * dt), 2) if len(after) else None
+    return out
 
 
 def _draw_course(ax, g) -> None:

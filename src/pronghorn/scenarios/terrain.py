@@ -1,12 +1,15 @@
 """``slope`` and ``bridge``: static walks over the paper's course elements (§IV-C).
 
-* ``slope``: flat ground, a ramp rising at ``slope.deg`` (20° by default) over
+* ``slope``: flat ground, a ramp rising at ``slope.deg`` (20° by default, up to 30°) over
   ``slope.length`` along its surface, then a flat platform. ``climbed`` is true when all
-  four feet stand on the platform at the end.
+  four feet stand on the platform at the end. ``slope.descend=true``: the same ramp going
+  down from a start deck, ``climbed`` when all four feet stand on the ground below it.
 * ``bridge``: a start deck, a slab ``bridge.length`` long and ``bridge.width`` wide over
   a 0.5 m deep ditch, with friction ``bridge.friction`` (0.2: artificial ice), and an end
-  deck. The controller's μ is set to ``bridge.controller_mu`` before the walk, as the
-  paper's operator does. ``crossed`` is true when all four feet stand on the end deck.
+  deck. The robot finds the ice's friction itself (``estimation.friction``); the operator's
+  bound ``bridge.controller_mu`` is left at the controller's default (0.6), as if never set
+  (the paper's operator set it to 0.2 by hand). ``crossed`` is true when all four feet stand
+  on the end deck.
 
 Both reuse the ``walk`` machinery (planner, EKF in the loop, metrics); the distance to
 walk follows from the geometry.
@@ -140,6 +143,7 @@ class Slope(Walk):
                 "platform": 2.0,
                 "width": 1.6,
                 "speed": 0.1,
+                "descend": False,  # start on a deck at the ramp's top and walk down it
             }
         )
         d["slope"].pop("distance")
@@ -165,6 +169,8 @@ class Slope(Walk):
         width = self._p(params, "width")
         length = self._p(params, "length")
         t = 0.05  # half thickness of the ramp slab
+        if self._p(params, "descend"):
+            return [lambda spec: self._descent(spec, a, x0, x1, rise, mu, width, length, t)]
 
         def build(spec):
             flat_ground(spec, mu)
@@ -178,21 +184,46 @@ class Slope(Walk):
 
         return [build]
 
+    def _descent(self, spec, a, x0, x1, rise, mu, width, length, t) -> None:
+        """The same ramp going down.
+
+        A start deck at z = 0 (where the robot stands), the ramp from its edge at x0 down to the
+        ground at x1, ``rise`` below it.
+        """
+        spec.worldbody.add_geom(
+            name="floor",
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[20, 20, 0.1],
+            pos=[0.0, 0.0, -rise],
+            contype=WORLD_CONTYPE,
+            conaffinity=WORLD_CONAFFINITY,
+            friction=[mu, 0.005, 0.0001],
+            rgba=[0.6, 0.6, 0.65, 1],
+        )
+        deck = 3.0
+        _box(spec, "deck", (x0 - 0.5 * deck, 0.0, -0.5 * rise), (0.5 * deck, 0.5 * width, 0.5 * rise), mu)
+        n = np.array([math.sin(a), 0.0, math.cos(a)])
+        mid = np.array([0.5 * (x0 + x1), 0.0, -0.5 * rise]) - t * n
+        quat = (math.cos(a / 2), 0.0, math.sin(a / 2), 0.0)
+        _box(spec, "ramp", mid, (0.5 * length, 0.5 * width, t), mu, quat)
+
     def duration(self, params):
         return super().duration(params) + 1.0
 
     def evaluate(self, ctx: Context):
         metrics, ok = super().evaluate(ctx)
         _, _, x1, rise = self._geometry(ctx.params)
-        metrics["climbed"] = _feet_stand_beyond(ctx, x1, rise)
+        down = bool(self._p(ctx.params, "descend"))
+        metrics["climbed"] = _feet_stand_beyond(ctx, x1, -rise if down else rise)  # (descended, going down)
         metrics["slope_deg"] = float(self._p(ctx.params, "deg"))
         metrics["terrain_slope_est_deg"] = float(np.degrees(np.max(ctx.series("terrain_slope"))))
+        metrics["terrain_slope_err_deg"] = abs(metrics["terrain_slope_est_deg"] - metrics["slope_deg"])
         return metrics, bool(ok and metrics["climbed"])
 
 
 class Bridge(Walk):
     name = "bridge"
-    description = "static walk across a slippery bridge (bridge.friction, μ 0.2), controller μ set for it"
+    description = "static walk across a slippery bridge (bridge.friction, μ 0.2), its friction found online"
     group = "bridge"
 
     def default_params(self):
@@ -200,7 +231,7 @@ class Bridge(Walk):
         d["bridge"].update(
             {
                 "friction": 0.2,
-                "controller_mu": 0.2,
+                "controller_mu": 0.6,  # the operator's bound (0.6: the controller's default, not set)
                 "speed": 0.1,
                 "shift_omega": 4.0,  # a gentler base shift on ice
                 "start": 0.6,  # bridge start, ahead of the base's start [m]
@@ -264,8 +295,35 @@ class Bridge(Walk):
 
     def evaluate(self, ctx: Context):
         metrics, ok = super().evaluate(ctx)
-        _, x1 = self._span(ctx.params)
+        x0, x1 = self._span(ctx.params)
         metrics["crossed"] = _feet_stand_beyond(ctx, x1, 0.0)
         metrics["bridge_friction"] = float(self._p(ctx.params, "friction"))
         metrics["controller_mu"] = float(self._p(ctx.params, "controller_mu"))
+        metrics.update(friction_metrics(ctx, x0, x1, metrics["bridge_friction"]))
         return metrics, bool(ok and metrics["crossed"])
+
+
+def friction_metrics(ctx: Context, x0: float, x1: float, mu_true: float) -> dict:
+    """How the robot's friction estimate (``mu_est``, recorded per tick) met the ice.
+
+    The first foot on the ice is the first tick a foot sphere stands wholly over the slab (its
+    centre a radius past the slab's start, within a centimetre of its surface): before that
+    the robot is on the start deck. ``mu_est_at_1s`` is the estimate 1 s later.
+    """
+    t, mu, feet = ctx.series("time"), ctx.series("mu_est"), ctx.series("feet")
+    radius = np.array([ctx.robot.contact(leg).radius for leg in ctx.robot.foot_names])
+    on = (
+        (feet[:, :, 0] > x0 + radius)
+        & (feet[:, :, 0] < x1 - radius)
+        & (np.abs(feet[:, :, 2] - radius) < 0.01)
+    )
+    first = np.flatnonzero(on.any(axis=1))
+    out = {"mu_est_min": float(mu.min()), "mu_est_final": float(mu[-1])}
+    if len(first):
+        i0 = int(first[0])
+        i1 = min(int(np.searchsorted(t, t[i0] + 1.0)), len(t) - 1)
+        out["first_on_ice_s"] = float(t[i0])
+        out["mu_est_at_1s"] = float(mu[i1])
+        out["mu_est_err_at_1s"] = float(abs(mu[i1] - mu_true))
+        out["mu_est_min_before_ice"] = float(mu[: i0 + 1].min())
+    return out

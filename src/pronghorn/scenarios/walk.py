@@ -199,7 +199,16 @@ class Walk(EstimatedScenario):
         raw, est, flags, views = self._series
         raw.append(np.concatenate(views + (self.planner.cmd,)))
         est.append(self._ekf_estimator.state())  # this tick's (q, v), a new pair each tick
-        flags.append((t, self._moving, self._phase in ("turn", "done"), self._slope_of[1], *stance))
+        flags.append(
+            (
+                t,
+                self._moving,
+                self._phase in ("turn", "done"),
+                self._slope_of[1],
+                self.planner.grip.mu,
+                *stance,
+            )
+        )
 
     def finish(self, ctx: Context) -> None:
         """The series the metrics and plots read, from the raw rows (vectorized, once)."""
@@ -211,10 +220,10 @@ class Walk(EstimatedScenario):
         n_truth = raw.shape[1] - 13
         qpos, truth = raw[:, 0:7], raw[:, 10 : 10 + n_truth]
         log["truth_rows"] = truth  # the evaluation sensors (Simulator.decode_truth_*)
-        flags = np.fromiter(chain.from_iterable(log["flags"]), float, count=8 * len(raw)).reshape(-1, 8)
+        flags = np.fromiter(chain.from_iterable(log["flags"]), float, count=9 * len(raw)).reshape(-1, 9)
         R = wxyz_matrices(qpos[:, 3:7])  # MuJoCo's (w x y z)
         log["time"], log["moving"], log["turning"] = flags[:, 0], flags[:, 1] > 0, flags[:, 2] > 0
-        log["terrain_slope"], log["stance"] = flags[:, 3], flags[:, 4:8] > 0
+        log["terrain_slope"], log["mu_est"], log["stance"] = flags[:, 3], flags[:, 4], flags[:, 5:9] > 0
         log["base_pos"], log["base_vel_W"], log["cmd"] = qpos[:, 0:3], raw[:, 7:10], raw[:, 10 + n_truth :]
         log["feet"], log["slide_vel"] = ctx.sim.decode_truth_contacts(truth, ctx.robot.foot_names)
         log["yaw"] = np.arctan2(R[:, 1, 0], R[:, 0, 0])
@@ -250,6 +259,7 @@ class Walk(EstimatedScenario):
             "est_yaw_drift_rad": float(abs(rot[-1, 2])),
             "estimator_in_loop": bool(self._p(p, "estimator_in_loop")),
             "max_base_tilt_rad": float(ctx.series("tilt").max()),  # the true base's, from the vertical
+            **grip_metrics(ctx, self.planner.grip),
         }
         # the walk stops where the estimator says the distance is covered, so the true distance
         # may fall short by the estimator's drift, which may be up to 5 % of it
@@ -265,6 +275,26 @@ class Walk(EstimatedScenario):
 
     def plots(self, ctx: Context, out_dir: str):
         return locomotion_plots(ctx, out_dir, self.name)
+
+
+def grip_metrics(ctx: Context, grip) -> dict:
+    """The friction estimate (``mu_est`` per tick), its slip detections, and a stop it made.
+
+    ``stopped_upright``: the run ends with the true base at rest (under 5 cm/s) and less than
+    0.35 rad from upright (a controlled stop, or simply the walk's end).
+    """
+    mu = ctx.series("mu_est")
+    events = grip.estimator.slip_events
+    tilt, vel = ctx.series("tilt"), ctx.series("base_vel_W")
+    return {
+        "mu_est_min": float(mu.min()),
+        "mu_est_final": float(mu[-1]),
+        "slip_detections": len(events),
+        "probe_slips": sum(1 for e in events if e[3]),
+        "grip_stop": grip.stopped,  # why it stopped ("": it did not)
+        "grip_stopped": bool(grip.stopped),
+        "stopped_upright": bool(tilt[-1] < 0.35 and np.linalg.norm(vel[-1]) < 0.05),
+    }
 
 
 def locomotion_plots(ctx: Context, out_dir: str, name: str) -> list[str]:

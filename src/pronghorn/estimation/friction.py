@@ -1,0 +1,440 @@
+"""Friction found online: per-foot bounds on μ from the forces a foot holds and where it slips.
+
+A stance foot that holds a tangential-to-normal force ratio r shows μ ≥ r; one that starts to
+slide at r shows μ ≈ r (Coulomb). Each tick the estimator reads, for every stance foot, the
+controller's contact force λ* (what the robot pushes with) and the velocity of its contact point
+over the ground from the joint encoders and the state estimate, and keeps:
+
+- a **slip detector**: the contact point's tangential speed, relative to the other stance feet
+  where there are at least three (what the kinematics alone say, immune to the estimator's own
+  use of the feet), else over the estimated base motion, above ``slip_speed`` for
+  ``slip_ticks`` ticks in a row (7.5 ms at 400 Hz);
+- a **probe** (``start_probe``): right after a touchdown the planner asks the foot for a
+  tangential load rising to ``probe_ratio`` of its normal force over ``probe_s``; the probe stops
+  at the first sign of slip;
+- **patches**: each foothold's estimate is remembered where it stood; a foot landing within
+  ``patch_radius`` of remembered footholds starts from the lowest of them, elsewhere from the
+  prior (the operator's bound).
+
+A foot's estimate is the prior until it slips; then the ratio it slipped at (the ratio
+``onset_ticks`` before the detection, when it began to move). A probe that holds the full
+``probe_ratio`` clears the patch back to the prior: that ground is not slippery. The robot's
+estimate (what the planner adapts to) is the lowest over its feet.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FrictionParams", "FrictionEstimator"]
+
+
+@dataclass
+class FrictionParams:
+    """Thresholds of the slip detector and the probe (the reference robot's; scaled by size)."""
+
+    prior: float = 0.6  # μ of untested ground, and the highest the estimate goes
+    floor: float = 0.03  # the lowest estimate (a foot that slides at any load)
+    slip_speed: float = 0.05  # filtered contact-point speed over the ground that is slip [m/s]
+    hold_speed: float = 0.03  # ... below which the foot holds [m/s]
+    slip_distance: float = 0.003  # ... and how far it must have moved since [m]
+    agree_speed: float = 0.05  # feet whose filtered velocities differ less move together [m/s]
+    filter_alpha: float = 0.3  # the velocity's low-pass (per tick; 0.3: ~7 ms at 400 Hz)
+    # nothing is learnt this soon after a foot's λ* reaches min_load: a landing foot slides to a
+    # stop at up to 1.1 m/s at λ* ratios far inside the cone (measured, walk on μ 0.8) [s]
+    settle_s: float = 0.05
+    min_load: float = 40.0  # a foot's normal force below which nothing is learnt [N]
+    probe_ratio: float = 0.4  # the probe's largest tangential-to-normal ratio
+    probe_s: float = 0.3  # ... reached after this long [s]
+    probe_step: float = 0.05  # on a foothold known slippery, the probe tests this above its estimate
+    ratchet_s: float = 0.05  # a foot still sliding this long after its estimate was lowered ...
+    ratchet: float = 0.85  # ... has it lowered again, to this fraction of its force ratio
+    # a foothold this close to a remembered slippery one starts from its estimate [m] (0.6: the
+    # width of the robot's stance, so the other foot of a pair lands knowing what the first found)
+    patch_radius: float = 0.6
+    clear_radius: float = 0.25  # a foothold that held the probe clears the memory this close [m]
+    patches: int = 24  # footholds remembered
+
+    def validate(self) -> None:
+        """ValueError (one line) on a threshold out of range."""
+        if not (0.0 < self.floor < self.prior <= 10.0):
+            raise ValueError(f"friction: need 0 < floor < prior <= 10, got {self.floor}, {self.prior}")
+        if not (0.0 < self.hold_speed < self.slip_speed):
+            raise ValueError("friction: need 0 < hold_speed < slip_speed")
+        if not (self.slip_distance > 0.0 and 0.0 < self.filter_alpha <= 1.0 and self.patches >= 1):
+            raise ValueError("friction: need slip_distance > 0, filter_alpha in (0, 1], patches >= 1")
+        if not (0.0 < self.probe_ratio < self.prior and self.probe_s > 0.0 and self.probe_step > 0.0):
+            raise ValueError("friction: need 0 < probe_ratio < prior, probe_s > 0, probe_step > 0")
+        if not (self.ratchet_s > 0.0 and 0.0 < self.ratchet < 1.0):
+            raise ValueError("friction: need ratchet_s > 0 and ratchet in (0, 1)")
+        if not (self.patch_radius > 0.0 and self.clear_radius > 0.0):
+            raise ValueError("friction: need patch_radius > 0 and clear_radius > 0")
+
+
+_HISTORY = 80  # ticks of force ratios and speeds kept per foot (0.2 s at 400 Hz)
+_HOLD_CONFIRM = 12  # holding ticks after which a ratio counts as held (30 ms at 400 Hz)
+
+
+def holding_reference(vel: np.ndarray, tol: float) -> np.ndarray:
+    """The velocity the standing feet would have if only they stood still (n × 3 → 3).
+
+    Feet on the ground do not move; all of them but at most one agreeing (within ``tol`` of
+    one another) are taken to hold, and their mean velocity is the estimated base motion's error,
+    which every foot's is measured against: what the kinematics alone say, immune to a slipping
+    foot dragging the estimate. With two feet, or no such majority, zero: the estimated base motion.
+    """
+    return np.array(_reference([list(map(float, v)) for v in np.asarray(vel, dtype=float)], tol))
+
+
+def _reference(vel: list, tol: float) -> list:
+    """``holding_reference`` on Python floats (it runs every tick: NumPy's calls cost more on 4 × 3)."""
+    n = len(vel)
+    if n < 3:
+        return [0.0, 0.0, 0.0]
+    tol2 = tol * tol
+    near = [[(a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2 < tol2 for b in vel] for a in vel]
+    counts = [sum(row) for row in near]
+    best = max(counts)
+    if best < n - 1:
+        return [0.0, 0.0, 0.0]
+    if best == n:
+        group = vel
+    else:
+        tied = [i for i, c in enumerate(counts) if c == best]
+        i = min(tied, key=lambda j: vel[j][0] ** 2 + vel[j][1] ** 2 + vel[j][2] ** 2)  # nearest rest
+        group = [v for v, close in zip(vel, near[i], strict=True) if close]
+    m = len(group)
+    return [sum(v[0] for v in group) / m, sum(v[1] for v in group) / m, sum(v[2] for v in group) / m]
+
+
+def slip_onset(
+    ratios: np.ndarray, speeds: np.ndarray, alpha: float, floor: float, step: float = 0.0025
+) -> float:
+    """The friction coefficient that best explains a foot's speed growing with its force ratio.
+
+    Coulomb: a foot slides once its force ratio r exceeds μ, and the excess accelerates it, so
+    its speed is v_k = c + β Σ_{j ≤ k} max(r_j − μ, 0) (β: the unknown inverse mass over the
+    tick; c: the noise's floor, a speed being a norm), seen through the same low-pass filter as
+    the measured speeds. For each μ on a grid from ``floor`` to the largest ratio, (c, β) is the
+    least-squares fit; the μ with the smallest residual wins. Ticks oldest first.
+    """
+    ratios, speeds = np.asarray(ratios, dtype=float), np.asarray(speeds, dtype=float)
+    hi = float(ratios.max()) if len(ratios) else floor
+    if len(ratios) < 4 or hi <= floor:
+        return max(floor, hi)
+    grid = np.arange(floor, hi, step)
+    excess = np.maximum(ratios[None, :] - grid[:, None], 0.0)  # (grid, ticks)
+    drive = np.cumsum(excess, axis=1)
+    model = np.empty_like(drive)  # the filter's output for each candidate
+    acc = np.zeros(len(grid))
+    for j in range(drive.shape[1]):
+        acc += alpha * (drive[:, j] - acc)
+        model[:, j] = acc
+    # v ≈ c + β m for each candidate (c: the noise's floor, a speed being a norm), least squares
+    n = model.shape[1]
+    m1, mm, mv = model.sum(axis=1), np.einsum("gt,gt->g", model, model), model @ speeds
+    v1 = speeds.sum()
+    det = n * mm - m1 * m1
+    ok = det > 1e-12
+    beta = np.where(ok, (n * mv - m1 * v1) / np.where(ok, det, 1.0), 0.0)
+    beta = np.maximum(beta, 0.0)
+    c = (v1 - beta * m1) / n
+    fit = c[:, None] + beta[:, None] * model
+    residual = np.einsum("gt,gt->g", speeds[None, :] - fit, speeds[None, :] - fit)
+    return float(grid[int(np.argmin(residual))])
+
+
+class _Foot:
+    __slots__ = (
+        "mu",
+        "held",
+        "pending",
+        "ratios",
+        "speeds",
+        "moved",
+        "t_down",
+        "probe_t0",
+        "probe_dir",
+        "probe_top",
+        "reprobe",
+        "slipping",
+        "t_slip",
+        "xy",
+        "slips",
+    )
+
+    def __init__(self, mu: float) -> None:
+        self.mu = mu  # this foothold's estimate
+        self.held = 0.0  # the largest ratio held in this stance
+        # ratios of the last holding ticks, not yet counted as held: a ratio counts once the foot
+        # held on for ``_HOLD_CONFIRM`` ticks more (a creep starts under the filtered speed's
+        # threshold, and its ratios read as held pushed a slip's μ up by 0.08, measured)
+        self.pending: deque = deque(maxlen=_HOLD_CONFIRM)
+        self.ratios: deque = deque(maxlen=_HISTORY)  # the last ticks' force ratios, newest last
+        self.speeds: deque = deque(maxlen=_HISTORY)  # ... and filtered speeds
+        self.moved = [
+            0.0,
+            0.0,
+            0.0,
+        ]  # its filtered tangential velocity, integrated since it began to move [m]
+        self.t_down = np.inf  # since when it carries min_load (inf: it does not)
+        self.probe_t0 = None  # the probe's start [s], None: not probing
+        self.probe_top = 0.0  # the ratio it rises to
+        self.reprobe = False  # probe again once it holds: the last slip gave only a bound
+        self.t_slip = -np.inf  # the last time its estimate was lowered for a slip [s]
+        self.probe_dir = np.zeros(3)
+        self.slipping = False
+        self.xy = np.zeros(2)
+        self.slips = 0  # slip detections in this stance
+
+
+class FrictionEstimator:
+    """Per-foot friction estimates, slip detection and touchdown probes (see the module doc).
+
+    Args:
+        legs: Foot names (the planner's order).
+        params: Thresholds.
+        upper: The operator's bound on μ (None: the prior).
+    """
+
+    def __init__(self, legs, params: FrictionParams | None = None, upper: float | None = None) -> None:
+        self.params = params or FrictionParams()
+        self.params.validate()
+        self.legs = list(legs)
+        self._upper = self.params.prior
+        if upper is not None:
+            self.set_upper(upper)
+        self._feet = [_Foot(self._upper) for _ in self.legs]
+        self._vel = [[0.0, 0.0, 0.0] for _ in self.legs]  # each foot's filtered contact-point velocity
+        self._t: float | None = None
+        self._patches: deque = deque(maxlen=self.params.patches)  # (x, y, μ)
+        self.slip_events: list[tuple[float, str, float, bool]] = []  # (t, foot, μ read, in a probe)
+        self.t_last_slip = -np.inf
+        self.slip_speed = [0.0] * len(self.legs)  # the last tick's, per foot [m/s]
+        self.ratio = [0.0] * len(self.legs)  # ... tangential-to-normal ratio of λ*
+
+    # ------------------------------------------------------------------ interface
+    def set_upper(self, mu: float) -> None:
+        """The operator's bound: no estimate goes above it (it replaces the prior)."""
+        if not (np.isfinite(mu) and 0.0 < mu <= 10.0):
+            raise ValueError(f"mu must be in (0, 10], got {mu}")
+        self._upper = min(float(mu), 10.0)
+        for foot in getattr(self, "_feet", ()):
+            foot.mu = min(foot.mu, self._upper)
+
+    @property
+    def upper(self) -> float:
+        """The operator's bound (the prior until set)."""
+        return self._upper
+
+    def foot_mu(self, k: int) -> float:
+        """Foot k's estimate (its foothold's)."""
+        return self._feet[k].mu
+
+    @property
+    def estimate(self) -> float:
+        """The robot's conservative estimate: the lowest over its feet."""
+        return min(f.mu for f in self._feet)
+
+    def state_key(self) -> tuple:
+        """What the controller's per-foot μ depends on (the feet's estimates, which are probed)."""
+        return tuple(f.mu for f in self._feet) + tuple(f.probe_t0 is None for f in self._feet)
+
+    def probing(self, k: int) -> bool:
+        """Whether foot k is being probed."""
+        return self._feet[k].probe_t0 is not None
+
+    def touchdown(self, k: int, t: float, p_foot: np.ndarray) -> float:
+        """Foot k stands at ``p_foot`` (world) from time t: its estimate from the patches around it."""
+        foot = self._feet[k]
+        foot.xy = np.asarray(p_foot[:2], dtype=float).copy()
+        foot.mu = self._patch_mu(foot.xy)
+        foot.held, foot.slipping, foot.slips, foot.reprobe = 0.0, False, 0, False
+        foot.pending.clear()
+        foot.moved = [0.0, 0.0, 0.0]
+        foot.probe_t0 = None
+        return foot.mu
+
+    def stance_begins(self, k: int, t: float) -> None:
+        """Foot k joined the contact set at time t (its landing is not a slip)."""
+        foot = self._feet[k]
+        foot.t_down = np.inf
+        foot.moved = [0.0, 0.0, 0.0]
+        self._vel[k] = [0.0, 0.0, 0.0]
+        foot.slipping = False
+
+    def liftoff(self, k: int) -> None:
+        """Foot k leaves its foothold (what it found there was remembered when it slipped)."""
+        self._feet[k].probe_t0 = None
+
+    def start_probe(self, k: int, t: float, direction: np.ndarray) -> None:
+        """A tangential load on foot k rising from now, along ``direction`` (world, tangent)."""
+        d = np.asarray(direction, dtype=float)
+        norm = float(np.linalg.norm(d))
+        if not np.isfinite(norm) or norm < 1e-9:
+            raise ValueError("a probe needs a finite, non-zero direction")
+        foot = self._feet[k]
+        p = self.params
+        foot.probe_t0, foot.probe_dir = float(t), d / norm
+        # untested ground: the whole probe; a foothold known slippery: a step above its estimate
+        foot.probe_top = (
+            p.probe_ratio if foot.mu >= self._upper else min(p.probe_ratio, foot.mu + p.probe_step)
+        )
+
+    def probe_level(self, k: int, t: float) -> float:
+        """The ratio foot k's probe tests now (0: not probing), rising to its top over ``probe_s``."""
+        foot = self._feet[k]
+        if foot.probe_t0 is None:
+            return 0.0
+        return min((t - foot.probe_t0) / self.params.probe_s, 1.0) * foot.probe_top
+
+    def probe_force(self, k: int, t: float, normal_force: float) -> np.ndarray | None:
+        """The probe's tangential force reference for foot k now (None: not probing).
+
+        The reference rises to twice the probe's top ratio of the normal force over ``probe_s``
+        (the controller's cost trades it against torque, and reaches about 60 % of it,
+        measured). The probe ends when the foot held its top (untested ground that held
+        ``probe_ratio`` is not slippery: the memory around it is cleared; a slippery foothold
+        that held a step above its estimate raises it to that), or slipped (``update``), or after
+        1.5 ``probe_s`` without either (nothing learnt).
+        """
+        foot = self._feet[k]
+        if foot.probe_t0 is None:
+            return None
+        p = self.params
+        s = (t - foot.probe_t0) / p.probe_s
+        if foot.held >= foot.probe_top:
+            foot.probe_t0 = None
+            self._clear_patch(foot.xy)
+            foot.mu = self._upper if foot.probe_top >= p.probe_ratio else max(foot.mu, foot.probe_top)
+            return None
+        if s >= 1.5:
+            foot.probe_t0 = None
+            return None
+        return 2.0 * min(s, 1.0) * foot.probe_top * max(normal_force, 0.0) * foot.probe_dir
+
+    def update(
+        self, t: float, stance, forces: np.ndarray, normals: np.ndarray, contact_vel: np.ndarray
+    ) -> None:
+        """One tick.
+
+        Args:
+            t: Time [s].
+            stance: Which feet stand (``legs`` order), the set ``forces`` was computed for.
+            forces: λ* of the standing feet (one row each, in ``legs`` order), world axes [N].
+            normals: Their contact normals (rows, unit).
+            contact_vel: Velocity of every foot's contact point (4 × 3, world) from the joint
+                encoders and the estimated base motion [m/s].
+        """
+        p = self.params
+        down = [k for k, s in enumerate(stance) if s]
+        dt = t - self._t if self._t is not None else 0.0
+        self._t = t
+        if not down:
+            return
+        # on Python floats: this runs every tick, and NumPy's calls cost more than the arithmetic
+        a = p.filter_alpha
+        cv = contact_vel.tolist() if hasattr(contact_vel, "tolist") else contact_vel
+        fl = np.asarray(forces, dtype=float).ravel().tolist()
+        nl = normals.tolist() if hasattr(normals, "tolist") else normals
+        filt = []
+        for k in down:
+            v, c = self._vel[k], cv[k]
+            v[0] += a * (c[0] - v[0])
+            v[1] += a * (c[1] - v[1])
+            v[2] += a * (c[2] - v[2])
+            filt.append(v)
+        ref = _reference(filt, p.agree_speed)
+        for i, k in enumerate(down):
+            foot = self._feet[k]
+            n, f, v = nl[i], fl[3 * i : 3 * i + 3], filt[i]
+            fn = n[0] * f[0] + n[1] * f[1] + n[2] * f[2]
+            t0, t1, t2 = f[0] - fn * n[0], f[1] - fn * n[1], f[2] - fn * n[2]
+            ratio = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2) / fn if fn > 1e-6 else 0.0
+            r0, r1, r2 = v[0] - ref[0], v[1] - ref[1], v[2] - ref[2]
+            rn = n[0] * r0 + n[1] * r1 + n[2] * r2
+            vt = (r0 - rn * n[0], r1 - rn * n[1], r2 - rn * n[2])
+            speed = math.sqrt(vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2])
+            self.slip_speed[k], self.ratio[k] = speed, ratio
+            foot.ratios.append(ratio)
+            foot.speeds.append(speed)
+            if fn < p.min_load:
+                foot.t_down = np.inf  # (re)loaded from the next tick on
+                foot.moved = [0.0, 0.0, 0.0]
+                continue
+            if foot.t_down == np.inf:
+                foot.t_down = t
+            if t - foot.t_down < p.settle_s:
+                foot.moved = [0.0, 0.0, 0.0]
+                continue
+            if speed > p.hold_speed:  # moving: how far since it began
+                foot.pending.clear()
+                mv = foot.moved
+                mv[0] += vt[0] * dt
+                mv[1] += vt[1] * dt
+                mv[2] += vt[2] * dt
+                moved = math.sqrt(mv[0] * mv[0] + mv[1] * mv[1] + mv[2] * mv[2])
+                if not foot.slipping and speed > p.slip_speed and moved > p.slip_distance:
+                    self._slipped(t, k, foot)
+                elif foot.slipping and speed > p.slip_speed and t - foot.t_slip >= p.ratchet_s:
+                    # still sliding at the lowered μ: it is lower still (the foot slides at its ratio)
+                    foot.mu = max(min(foot.mu, p.ratchet * ratio), p.floor)
+                    foot.t_slip = t
+            else:  # holding (a single tick under is often the filtered noise: the distance halves)
+                mv = foot.moved
+                mv[0], mv[1], mv[2] = 0.5 * mv[0], 0.5 * mv[1], 0.5 * mv[2]
+                foot.slipping = False
+                if len(foot.pending) == _HOLD_CONFIRM:
+                    foot.held = max(foot.held, foot.pending[0])
+                foot.pending.append(ratio)
+                if foot.reprobe:  # from rest, up to a step above the bound the slide gave
+                    foot.reprobe, foot.held = False, 0.0
+                    foot.pending.clear()
+                    foot.probe_t0, foot.probe_top = t, min(p.probe_ratio, foot.mu + p.probe_step)
+
+    # ------------------------------------------------------------------ internals
+    def _slipped(self, t: float, k: int, foot: _Foot) -> None:
+        """Foot k slips: μ from how its speed grew with the force ratio (``slip_onset``).
+
+        A natural slip (not a probe's) read below a ratio the foot held in this stance is taken
+        at the held ratio: the foot showed μ ≥ that (λ* is not the ground's force while a foot
+        loads or the body jolts).
+        """
+        p = self.params
+        ratios, speeds = np.array(foot.ratios), np.array(foot.speeds)
+        onset = slip_onset(ratios, speeds, p.filter_alpha, p.floor)
+        if onset <= p.floor + 0.005:  # the window never saw it hold: it slid at its lowest ratio since
+            run = len(speeds) - 1
+            while run > 0 and speeds[run - 1] > p.hold_speed:
+                run -= 1
+            onset = max(float(ratios[run:].min()), foot.held, p.floor)
+            foot.reprobe = foot.probe_t0 is not None  # μ is below that: probe again from a hold
+        if foot.probe_t0 is None:
+            onset = max(onset, foot.held)
+        mu = float(np.clip(onset, p.floor, self._upper))
+        probing = foot.probe_t0 is not None
+        foot.mu = mu if probing else min(foot.mu, mu)
+        foot.slipping, foot.probe_t0, foot.t_slip = True, None, t
+        foot.slips += 1
+        self.t_last_slip = t
+        self.slip_events.append((t, self.legs[k], onset, probing))
+        self._remember(foot)
+
+    def _patch_mu(self, xy: np.ndarray) -> float:
+        r2 = self.params.patch_radius**2
+        near = [mu for x, y, mu in self._patches if (x - xy[0]) ** 2 + (y - xy[1]) ** 2 <= r2]
+        return min([self._upper, *near])
+
+    def _remember(self, foot: _Foot) -> None:
+        if foot.mu < self._upper:
+            self._patches.append((float(foot.xy[0]), float(foot.xy[1]), foot.mu))
+
+    def _clear_patch(self, xy: np.ndarray) -> None:
+        r2 = self.params.clear_radius**2
+        keep = [(x, y, mu) for x, y, mu in self._patches if (x - xy[0]) ** 2 + (y - xy[1]) ** 2 > r2]
+        self._patches.clear()
+        self._patches.extend(keep)

@@ -1,0 +1,169 @@
+"""Online friction estimation (pronghorn.estimation.friction) on synthetic NumPy data, no simulator."""
+
+import numpy as np
+import pytest
+
+from pronghorn.estimation.friction import FrictionEstimator, FrictionParams, holding_reference, slip_onset
+
+RATE = 400.0
+DT = 1.0 / RATE
+LEGS = ["LF", "RF", "LH", "RH"]
+FEET_XY = np.array([[0.3, 0.2, 0.0], [0.3, -0.2, 0.0], [-0.3, 0.2, 0.0], [-0.3, -0.2, 0.0]])
+NORMAL_N = 120.0
+
+
+def _forces(ratios):
+    """λ* rows: NORMAL_N along +z, a tangential ratio·NORMAL_N along +x per foot."""
+    f = np.zeros((len(ratios), 3))
+    f[:, 2] = NORMAL_N
+    f[:, 0] = np.asarray(ratios) * NORMAL_N
+    return f
+
+
+def _stand(est, t0=0.0):
+    """All four feet touch down at t0."""
+    for k in range(len(LEGS)):
+        est.touchdown(k, t0, FEET_XY[k])
+
+
+def _tick(est, t, ratios, vel):
+    est.update(t, [True] * 4, _forces(ratios), np.tile([0.0, 0.0, 1.0], (4, 1)), vel)
+
+
+def test_holding_reference_majority_and_fallbacks():
+    """The mean of the agreeing majority (one outlier ignored); zeros with 2 feet or a 2/2 split."""
+    rng = np.random.default_rng(1)
+    v0 = np.array([0.12, -0.05, 0.02])
+    vel = v0 + rng.normal(0.0, 0.005, (4, 3))
+    vel[2] = v0 + [0.3, 0.0, 0.0]  # one foot slides along x
+    np.testing.assert_allclose(holding_reference(vel, 0.05), v0, atol=1e-2)
+    # the outlier must not be averaged in (it would move x by ~0.075)
+    assert abs(holding_reference(vel, 0.05)[0] - v0[0]) < 1e-2
+    np.testing.assert_array_equal(holding_reference(vel[:2], 0.05), np.zeros(3))
+    split = np.array([[0.0, 0, 0], [0.001, 0, 0], [0.5, 0, 0], [0.501, 0, 0]])
+    np.testing.assert_array_equal(holding_reference(split, 0.05), np.zeros(3))
+
+
+@pytest.mark.parametrize("mu", [0.1, 0.2, 0.3])
+def test_slip_onset_recovers_mu_from_model_data(mu):
+    """Speeds made by the Coulomb model itself (+0.015 floor, σ 0.005 noise) give μ within 0.02."""
+    alpha, ticks = 0.3, 80
+    ratios = np.linspace(0.05, 0.35, ticks)
+    drive = np.cumsum(np.maximum(ratios - mu, 0.0))
+    ema, acc = np.empty(ticks), 0.0
+    for j in range(ticks):
+        acc += alpha * (drive[j] - acc)
+        ema[j] = acc
+    beta = 0.3 / ema[-1]  # the foot reaches 0.3 m/s at the window's end
+    rng = np.random.default_rng(int(mu * 100))
+    speeds = beta * ema + 0.015 + rng.normal(0.0, 0.005, ticks)
+    est = slip_onset(ratios, speeds, alpha, floor=0.03)
+    assert abs(est - mu) < 0.02, f"slip_onset {est:.4f} vs true μ {mu}"
+
+
+def test_slip_onset_below_floor_returns_floor():
+    """Ratios that never reach the floor: the floor (no fit, no error)."""
+    ratios = np.linspace(0.005, 0.02, 40)
+    speeds = np.linspace(0.0, 0.2, 40)
+    est = slip_onset(ratios, speeds, 0.3, floor=0.03)
+    assert np.isfinite(est) and est >= 0.03
+    assert est == pytest.approx(0.03)
+
+
+def test_estimator_detects_one_slip_and_reads_mu():
+    """A foot loaded past μ = 0.2 slides: one event on it, soon after, reading ≈ 0.2; others at the prior.
+
+    Foot 0's ratio ramps 0 → 0.4 over 0.1–0.4 s; once it exceeds μ its true velocity along x is
+    GAIN·∫(r − μ)dt (≈ 0.3 m/s at 0.4 s). Slip start: the first tick its true speed exceeds the
+    module's own ``slip_speed`` (0.05 m/s); detection must follow within 0.05 s.
+    """
+    mu_true, gain = 0.2, 20.0
+    params = FrictionParams()
+    est = FrictionEstimator(LEGS, params)
+    _stand(est)
+    rng = np.random.default_rng(7)
+    v0, t_start, t_cross = 0.0, None, None
+    for i in range(int(round(0.4 * RATE)) + 1):
+        t = i * DT
+        r0 = float(np.clip((t - 0.1) / 0.3, 0.0, 1.0) * 0.4)
+        ratios = [r0, 0.05, 0.05, 0.05]
+        vel = np.zeros((4, 3))
+        vel[1:] = rng.normal(0.0, 0.01, (3, 3))
+        v0 += gain * max(r0 - mu_true, 0.0) * DT
+        vel[0, 0] = v0
+        if t_start is None and v0 > 0.01:
+            t_start = t
+        if t_cross is None and v0 > params.slip_speed:
+            t_cross = t
+        _tick(est, t, ratios, vel)
+    assert 0.25 < v0 < 0.35  # the synthetic slide is as intended
+    events = est.slip_events
+    assert len(events) == 1, events
+    t_det, foot, mu_read, probing = events[0]
+    assert foot == "LF" and not probing
+    assert t_cross <= t_det <= t_cross + 0.05, (t_start, t_cross, t_det)
+    assert abs(est.estimate - mu_true) < 0.05, (est.estimate, mu_read, t_start, t_cross, t_det)
+    assert est.estimate == est.foot_mu(0)
+    for k in (1, 2, 3):
+        assert est.foot_mu(k) == params.prior
+
+
+def test_no_false_alarm_on_encoder_noise():
+    """20 s of four holding feet with σ 0.03 m/s velocity noise per axis: no slip, estimate = prior."""
+    params = FrictionParams()
+    est = FrictionEstimator(LEGS, params)
+    _stand(est)
+    rng = np.random.default_rng(3)
+    ratios = [0.1] * 4
+    for i in range(int(20.0 * RATE)):
+        _tick(est, i * DT, ratios, rng.normal(0.0, 0.03, (4, 3)))
+    assert len(est.slip_events) == 0, f"{len(est.slip_events)} false alarms: {est.slip_events[:5]}"
+    assert est.estimate == params.prior
+
+
+def test_bad_input_rejected():
+    """Inconsistent params, a non-finite bound and a zero probe direction raise ValueError."""
+    with pytest.raises(ValueError):
+        FrictionParams(floor=0.7).validate()
+    est = FrictionEstimator(LEGS, upper=0.5)
+    with pytest.raises(ValueError):
+        est.set_upper(float("nan"))
+    assert est.upper == 0.5
+    _stand(est)
+    with pytest.raises(ValueError):
+        est.start_probe(0, 0.0, np.zeros(3))
+    assert not est.probing(0)
+
+
+def test_probe_ramp_force_and_hold_ends_it():
+    """The probe's level rises linearly to probe_ratio; its force is 2·level·N along the direction;
+    a foot holding the full probe_ratio at rest ends the probe and keeps the prior."""
+    params = FrictionParams()
+    est = FrictionEstimator(LEGS, params)
+    _stand(est)
+    still = np.zeros((4, 3))
+    t = 0.0
+    while t < 2 * params.settle_s:  # past settle, holding a small ratio
+        _tick(est, t, [0.05] * 4, still)
+        t += DT
+    t0 = t
+    est.start_probe(0, t0, [1.0, 0.0, 0.0])
+    assert est.probing(0)
+    half = t0 + params.probe_s / 2
+    assert est.probe_level(0, half) == pytest.approx(params.probe_ratio / 2)
+    f = est.probe_force(0, half, NORMAL_N)
+    np.testing.assert_allclose(f, [2.0 * params.probe_ratio / 2 * NORMAL_N, 0.0, 0.0])
+    # holding less than the top does not end it
+    for _ in range(10):
+        _tick(est, t, [0.1, 0.05, 0.05, 0.05], still)
+        assert est.probe_force(0, t, NORMAL_N) is not None
+        t += DT
+    assert est.probing(0)
+    for _ in range(30):  # the controller calls probe_force every tick (a hold counts after 30 ms)
+        _tick(est, t, [params.probe_ratio + 0.02, 0.05, 0.05, 0.05], still)
+        est.probe_force(0, t, NORMAL_N)
+        t += DT
+    assert not est.probing(0)
+    assert t - t0 < params.probe_s  # ended by the hold, not the 1.5·probe_s timeout
+    assert est.foot_mu(0) == params.prior
+    assert est.slip_events == []

@@ -1,0 +1,41 @@
+"""Issue 17's friction targets, shortened: the robot finds the ice's friction itself.
+
+The controller's μ is never set (the bridge's ``controller_mu``, the operator's bound, stays at the
+controller's default 0.6). Full figures (seeds 0-9, the whole bridge) are ``make results``'.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pronghorn.runner import RunConfig, run
+
+SHORT_BRIDGE = [("bridge.start", "0.5"), ("bridge.length", "0.8")]
+
+
+@pytest.mark.parametrize("ice", [0.2, 0.1])
+def test_bridge_shortened_finds_the_ice_and_crosses(ice):
+    """Crossed, no fall, stance slip ≤ 2 cm, the estimate within ±0.05 of the ice's μ 1 s after
+    the first foot stands on it, and never under 0.5 on the start deck before."""
+    overrides = SHORT_BRIDGE + [("bridge.friction", str(ice))]
+    doc = run(RunConfig("bridge", overrides=overrides)).document
+    m = doc["metrics"]
+    assert doc["success"] and not doc["fell"] and m["crossed"], m
+    assert m["controller_mu"] == pytest.approx(0.6)  # never set: the controller's default
+    assert m["max_stance_slip_m"] <= 0.02
+    assert m["mu_est_err_at_1s"] <= 0.05, (m["mu_est_at_1s"], ice)
+    assert m["mu_est_min_before_ice"] >= 0.5
+    assert m["mu_est_min"] < ice + 0.05  # it did find the ice
+    assert m["qp_failures"] == 0
+
+
+def test_trot_on_ice_stops_upright():
+    """On ground at μ 0.05 a trot cannot go on: the robot stops, standing upright, never falls."""
+    doc = run(RunConfig("trot", duration=6.0, overrides=[("sim.friction", "0.05")])).document
+    m = doc["metrics"]
+    assert not doc["fell"]
+    assert m["grip_stop"], m
+    assert m["stopped_upright"]
+    assert m["mu_est_final"] <= 0.1
+    assert m["max_base_tilt_rad"] <= np.deg2rad(20.0)
