@@ -343,6 +343,9 @@ NB_MODULE(_core, m) {
           [](WholeBodyController& c, const Eigen::Ref<const Eigen::MatrixXd>& normals) {
             if (normals.rows() != c.num_contacts() || normals.cols() != 3)
               throw nb::value_error("contact normals must be k × 3 for the k active contacts");
+            for (int i = 0; i < c.num_contacts(); ++i)  // all checked before any is set
+              if (!normals.row(i).allFinite() || normals.row(i).norm() < 1e-6)
+                throw nb::value_error("contact normal must be finite and non-zero");
             std::string err;
             for (int i = 0; i < c.num_contacts(); ++i)
               raise_if(c.set_contact_normal(i, normals.row(i).transpose(), &err), err);
@@ -353,6 +356,9 @@ NB_MODULE(_core, m) {
           [](WholeBodyController& c, const Eigen::Ref<const Eigen::VectorXd>& mu) {
             if (mu.size() != c.num_contacts())
               throw nb::value_error("contact friction coefficients must be k values for the k active contacts");
+            for (int i = 0; i < c.num_contacts(); ++i)  // all checked before any is set
+              if (!(mu(i) > 0.0) || std::isnan(mu(i)))
+                throw nb::value_error("a contact's friction coefficient must be > 0 (inf for the global mu)");
             std::string err;
             for (int i = 0; i < c.num_contacts(); ++i) raise_if(c.set_contact_mu(i, mu(i), &err), err);
           },

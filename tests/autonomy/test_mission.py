@@ -106,7 +106,7 @@ def test_every_shipped_mission_and_the_generated_course_mission_load():
         [("orca.turn_deg", "90"), ("orca.approach", "0.8")],
     ):  # the default course, a changed one
         mission = load_mission(course_mission(build_params(Orca(), over)))
-        assert mission.name == "orca" and len(mission.steps) == 18
+        assert mission.name == "orca" and len(mission.steps) == 17  # (no `mu` step: issue 17)
     # the docstring's example: every step kind with its arguments
     import pronghorn.autonomy.mission as module
 

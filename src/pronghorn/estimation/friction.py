@@ -184,7 +184,7 @@ class _Foot:
         self.t_down = np.inf  # since when it carries min_load (inf: it does not)
         self.probe_t0 = None  # the probe's start [s], None: not probing
         self.probe_top = 0.0  # the ratio it rises to
-        self.reprobe = False  # probe again once it holds: the last slip gave only a bound
+        self.reprobe = False  # probe again once it holds: the first probe's reading is checked
         self.t_slip = -np.inf  # the last time its estimate was lowered for a slip [s]
         self.probe_dir = np.zeros(3)
         self.slipping = False
@@ -391,10 +391,10 @@ class FrictionEstimator:
                 if len(foot.pending) == _HOLD_CONFIRM:
                     foot.held = max(foot.held, foot.pending[0])
                 foot.pending.append(ratio)
-                if foot.reprobe:  # from rest, up to a step above the bound the slide gave
+                if foot.reprobe:  # from rest, up to the first reading
                     foot.reprobe, foot.held = False, 0.0
                     foot.pending.clear()
-                    foot.probe_t0, foot.probe_top = t, min(p.probe_ratio, foot.mu + p.probe_step)
+                    foot.probe_t0, foot.probe_top = t, min(p.probe_ratio, foot.mu)
 
     # ------------------------------------------------------------------ internals
     def _slipped(self, t: float, k: int, foot: _Foot) -> None:
@@ -412,9 +412,10 @@ class FrictionEstimator:
             while run > 0 and speeds[run - 1] > p.hold_speed:
                 run -= 1
             onset = max(float(ratios[run:].min()), foot.held, p.floor)
-            foot.reprobe = foot.probe_t0 is not None  # μ is below that: probe again from a hold
         if foot.probe_t0 is None:
             onset = max(onset, foot.held)
+        elif foot.slips == 0:  # a foothold's first probe: once more from a hold, to read μ again
+            foot.reprobe = True  # (a first reading on ice at μ 0.1 was 0.16, measured; a second 0.11)
         mu = float(np.clip(onset, p.floor, self._upper))
         probing = foot.probe_t0 is not None
         foot.mu = mu if probing else min(foot.mu, mu)

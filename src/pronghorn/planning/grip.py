@@ -27,7 +27,7 @@ from pronghorn.planning.tuning import gait_tuning, make_gait
 __all__ = ["Grip", "scaled_friction"]
 
 USE_FRACTION = 0.9  # the controller's μ for a foot: this fraction of its estimate
-TROT_MIN_MU = 0.35  # below this estimate a trot becomes a static walk
+TROT_MIN_MU = 0.25  # below this estimate a trot becomes a static walk (the square mission trots at 0.3)
 STOP_MU = 0.04  # below this estimate the robot stops and stands
 SLIP_STOP = (3, 1.0)  # this many slips (not a probe's) within this long [s]: a controlled stop
 FULL_SPEED_MU = 0.5  # the velocity limits scale with the estimate over this, down to ...
