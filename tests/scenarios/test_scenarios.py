@@ -97,18 +97,19 @@ def _locomotion_targets(doc, distance):
     assert m["est_pos_drift_m"] <= 0.05 * m["distance_m"]
     assert m["est_rot_err_max_rad"] <= np.deg2rad(2.0)
     assert m["qp_failures"] == 0
-    assert m["mu_est_min"] >= 0.5  # dry ground (μ 0.8): no false alarm of slippery ground
     return m
 
 
 def test_walk_shortened_meets_the_locomotion_targets():
     doc = run(RunConfig("walk", overrides=[("walk.distance", "0.6")])).document
-    _locomotion_targets(doc, 0.6)
+    m = _locomotion_targets(doc, 0.6)
+    assert m["mu_est_min"] >= 0.5  # dry ground (μ 0.8): no false alarm of slippery ground
 
 
 def test_trot_shortened_and_turn_in_place_with_the_estimator_in_the_loop():
     doc = run(RunConfig("trot", overrides=[("trot.distance", "1.5")])).document
     m = _locomotion_targets(doc, 1.5)
+    assert m["mu_est_min"] >= 0.5  # dry ground (μ 0.8): no false alarm of slippery ground
     assert abs(m["yaw_err_rad"]) <= np.deg2rad(5.0)
     # the torso stays level: on two feet the hierarchy runs on what the joints can produce (the
     # least-squares torque before rolled it 0.61 rad at 0.5 m/s)

@@ -43,7 +43,8 @@ class FrictionParams:
     hold_speed: float = 0.03  # ... below which the foot holds [m/s]
     slip_distance: float = 0.003  # ... and how far it must have moved since [m]
     agree_speed: float = 0.05  # feet whose filtered velocities differ less move together [m/s]
-    filter_alpha: float = 0.3  # the velocity's low-pass (per tick; 0.3: ~7 ms at 400 Hz)
+    filter_alpha: float = 0.3  # the velocity's low-pass per 400 Hz tick (0.3: ~7 ms)
+    rate_hz: float = 400.0  # how often ``update`` runs (the filter and the windows keep their times)
     # nothing is learnt this soon after a foot's λ* reaches min_load: a landing foot slides to a
     # stop at up to 1.1 m/s at λ* ratios far inside the cone (measured, walk on μ 0.8) [s]
     settle_s: float = 0.05
@@ -67,6 +68,17 @@ class FrictionParams:
             raise ValueError("friction: need 0 < hold_speed < slip_speed")
         if not (self.slip_distance > 0.0 and 0.0 < self.filter_alpha <= 1.0 and self.patches >= 1):
             raise ValueError("friction: need slip_distance > 0, filter_alpha in (0, 1], patches >= 1")
+        if not (10.0 <= self.rate_hz <= 10000.0):
+            raise ValueError(f"friction: rate_hz must be in [10, 10000], got {self.rate_hz}")
+
+    @property
+    def alpha(self) -> float:
+        """The filter's coefficient per ``update`` at ``rate_hz``."""
+        return 1.0 - (1.0 - self.filter_alpha) ** (400.0 / self.rate_hz)
+
+    def ticks(self, seconds: float) -> int:
+        """``seconds`` in ``update`` calls."""
+        return max(2, int(round(seconds * self.rate_hz)))
         if not (0.0 < self.probe_ratio < self.prior and self.probe_s > 0.0 and self.probe_step > 0.0):
             raise ValueError("friction: need 0 < probe_ratio < prior, probe_s > 0, probe_step > 0")
         if not (self.ratchet_s > 0.0 and 0.0 < self.ratchet < 1.0):
@@ -75,8 +87,8 @@ class FrictionParams:
             raise ValueError("friction: need patch_radius > 0 and clear_radius > 0")
 
 
-_HISTORY = 80  # ticks of force ratios and speeds kept per foot (0.2 s at 400 Hz)
-_HOLD_CONFIRM = 12  # holding ticks after which a ratio counts as held (30 ms at 400 Hz)
+_HISTORY_S = 0.2  # force ratios and speeds kept per foot [s]
+_HOLD_CONFIRM_S = 0.03  # holding this long, a ratio counts as held [s]
 
 
 def holding_reference(vel: np.ndarray, tol: float) -> np.ndarray:
@@ -167,15 +179,15 @@ class _Foot:
         "slips",
     )
 
-    def __init__(self, mu: float) -> None:
+    def __init__(self, mu: float, confirm: int, history: int) -> None:
         self.mu = mu  # this foothold's estimate
         self.held = 0.0  # the largest ratio held in this stance
         # ratios of the last holding ticks, not yet counted as held: a ratio counts once the foot
-        # held on for ``_HOLD_CONFIRM`` ticks more (a creep starts under the filtered speed's
+        # held on for ``_HOLD_CONFIRM_S`` more (a creep starts under the filtered speed's
         # threshold, and its ratios read as held pushed a slip's μ up by 0.08, measured)
-        self.pending: deque = deque(maxlen=_HOLD_CONFIRM)
-        self.ratios: deque = deque(maxlen=_HISTORY)  # the last ticks' force ratios, newest last
-        self.speeds: deque = deque(maxlen=_HISTORY)  # ... and filtered speeds
+        self.pending: deque = deque(maxlen=confirm)
+        self.ratios: deque = deque(maxlen=history)  # the last ticks' force ratios, newest last
+        self.speeds: deque = deque(maxlen=history)  # ... and filtered speeds
         self.moved = [
             0.0,
             0.0,
@@ -208,7 +220,8 @@ class FrictionEstimator:
         self._upper = self.params.prior
         if upper is not None:
             self.set_upper(upper)
-        self._feet = [_Foot(self._upper) for _ in self.legs]
+        p = self.params
+        self._feet = [_Foot(self._upper, p.ticks(_HOLD_CONFIRM_S), p.ticks(_HISTORY_S)) for _ in self.legs]
         self._vel = [[0.0, 0.0, 0.0] for _ in self.legs]  # each foot's filtered contact-point velocity
         self._t: float | None = None
         self._patches: deque = deque(maxlen=self.params.patches)  # (x, y, μ)
@@ -337,7 +350,7 @@ class FrictionEstimator:
         if not down:
             return
         # on Python floats: this runs every tick, and NumPy's calls cost more than the arithmetic
-        a = p.filter_alpha
+        a = p.alpha
         cv = contact_vel.tolist() if hasattr(contact_vel, "tolist") else contact_vel
         fl = np.asarray(forces, dtype=float).ravel().tolist()
         nl = normals.tolist() if hasattr(normals, "tolist") else normals
@@ -388,7 +401,7 @@ class FrictionEstimator:
                 mv = foot.moved
                 mv[0], mv[1], mv[2] = 0.5 * mv[0], 0.5 * mv[1], 0.5 * mv[2]
                 foot.slipping = False
-                if len(foot.pending) == _HOLD_CONFIRM:
+                if len(foot.pending) == foot.pending.maxlen:
                     foot.held = max(foot.held, foot.pending[0])
                 foot.pending.append(ratio)
                 if foot.reprobe:  # from rest, up to the first reading
@@ -406,7 +419,7 @@ class FrictionEstimator:
         """
         p = self.params
         ratios, speeds = np.array(foot.ratios), np.array(foot.speeds)
-        onset = slip_onset(ratios, speeds, p.filter_alpha, p.floor)
+        onset = slip_onset(ratios, speeds, p.alpha, p.floor)
         if onset <= p.floor + 0.005:  # the window never saw it hold: it slid at its lowest ratio since
             run = len(speeds) - 1
             while run > 0 and speeds[run - 1] > p.hold_speed:

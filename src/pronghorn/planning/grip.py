@@ -14,6 +14,7 @@ as they happen.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -30,17 +31,20 @@ USE_FRACTION = 0.9  # the controller's μ for a foot: this fraction of its estim
 TROT_MIN_MU = 0.25  # below this estimate a trot becomes a static walk (the square mission trots at 0.3)
 STOP_MU = 0.04  # below this estimate the robot stops and stands
 SLIP_STOP = (3, 1.0)  # this many slips (not a probe's) within this long [s]: a controlled stop
-FULL_SPEED_MU = 0.5  # the velocity limits scale with the estimate over this, down to ...
+FULL_SPEED_MU = 0.5  # a trot's velocity limits scale with the estimate over this, down to ...
 MIN_SPEED_SCALE = 0.3  # ... this fraction
 SQRT2 = 2.0**0.5
+EVERY = 2  # the estimator runs every this many control ticks
+SLOPE_MARGIN = 1.3  # a probed foot on a slope starts at this times tan θ
 
 
-def scaled_friction(robot) -> FrictionParams:
+def scaled_friction(robot, rate_hz: float = 200.0) -> FrictionParams:
     """The estimator's thresholds for ``robot``: speeds, lengths and forces by its size and mass."""
     s = Similarity.of(robot)
     p = FrictionParams()
     return replace(
         p,
+        rate_hz=rate_hz,
         slip_speed=s.scale("speed", p.slip_speed),
         hold_speed=s.scale("speed", p.hold_speed),
         agree_speed=s.scale("speed", p.agree_speed),
@@ -60,7 +64,11 @@ class Grip:
     def __init__(self, planner) -> None:
         self.planner = planner
         self.legs = planner.legs
-        self.estimator = FrictionEstimator(self.legs, scaled_friction(planner.robot), upper=planner.ctrl.mu)
+        # at 400 Hz control until the first tick says otherwise (``observe``)
+        self.estimator = FrictionEstimator(
+            self.legs, scaled_friction(planner.robot, 400.0 / EVERY), upper=planner.ctrl.mu
+        )
+        self._n = 0
         self.probes = True  # static-walk touchdowns are probed
         self._applied: tuple[bool, ...] = tuple(True for _ in self.legs)  # the set λ* was solved for
         self._mu_sent: tuple | None = None
@@ -72,8 +80,21 @@ class Grip:
         self._limits = (None, None, None)  # (the planner's limits, them scaled, the scale)
 
     # ------------------------------------------------------------------ planner hooks
-    def observe(self, t: float) -> None:
-        """The last solve's forces and this tick's contact-point velocities into the estimator."""
+    def observe(self, t: float, dt: float) -> None:
+        """The last solve's forces and this tick's contact-point velocities into the estimator.
+
+        Every ``EVERY``-th tick (the estimator's windows and filter keep their times): it costs
+        ~25 µs in Python, a third of a walk's tick (measured).
+        """
+        self._n += 1
+        if self._n == 1 and dt > 0.0 and abs(1.0 / (EVERY * dt) - self.estimator.params.rate_hz) > 1.0:
+            rate = 1.0 / (EVERY * dt)  # another control rate: the estimator's windows for it
+            upper = self.estimator.upper
+            self.estimator = FrictionEstimator(
+                self.legs, scaled_friction(self.planner.robot, rate), upper=upper
+            )
+        if self._n % EVERY:
+            return
         p = self.planner
         names = [leg for leg, down in zip(self.legs, self._applied, strict=True) if down]
         if not names:
@@ -126,7 +147,12 @@ class Grip:
         """
         est = self.estimator
         if est.probing(k):
-            return round(max(est.params.floor, min(est.upper, SQRT2 * est.probe_level(k, t))), 3)
+            # from what its ground's slope asks of it (tan θ: a stance on a ramp pushes down it; a
+            # 20° ramp's feet at 0.03 threw the load on the others, which slid, measured)
+            n_z = float(self.planner.foot_normal[self.legs[k]][2])
+            slope = math.sqrt(max(1.0 - n_z * n_z, 0.0)) / max(n_z, 0.1)
+            need = max(SQRT2 * est.probe_level(k, t), SLOPE_MARGIN * slope)
+            return round(max(est.params.floor, min(est.upper, need)), 3)
         return round(max(USE_FRACTION * est.estimate, est.params.floor), 3)
 
     def contacts_applied(self) -> None:
@@ -199,7 +225,11 @@ class Grip:
 
     def limits(self, limits: VelocityLimits) -> VelocityLimits:
         """``limits`` scaled down on low friction (zero once stopped); the same object while unchanged."""
-        scale = 0.0 if self.stopped else self._scale
+        # a trot's limits scale with the estimate; a static walk is the careful gait already (its
+        # 0.15 m/s scaled to 0.06 on the operator's μ 0.2 took the operator's walk past 120 s on
+        # the course's bridge, measured)
+        trot = (self.planner.sched.pending or self.planner.sched.gait).name == "trot"
+        scale = 0.0 if self.stopped else (self._scale if trot else 1.0)
         if self._limits[0] is not limits or self._limits[2] != scale:
             scaled = VelocityLimits(vx=limits.vx * scale, vy=limits.vy * scale, wz=limits.wz * scale)
             self._limits = (limits, scaled, scale)

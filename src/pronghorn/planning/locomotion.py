@@ -313,7 +313,7 @@ class LocomotionPlanner:
         changed = False
         self._t = t
         events = core.begin(q, v, dt)
-        self.grip.observe(t)  # (after ``begin``: its kinematics at this (q, v))
+        self.grip.observe(t, dt)  # (after ``begin``: its kinematics at this (q, v))
         self.grip.govern(t)
         if events:
             if events & _GAIT_SWITCHED:  # the requested gait took effect at an all-feet-down instant
