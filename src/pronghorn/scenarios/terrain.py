@@ -190,16 +190,7 @@ class Slope(Walk):
         A start deck at z = 0 (where the robot stands), the ramp from its edge at x0 down to the
         ground at x1, ``rise`` below it.
         """
-        spec.worldbody.add_geom(
-            name="floor",
-            type=mujoco.mjtGeom.mjGEOM_PLANE,
-            size=[20, 20, 0.1],
-            pos=[0.0, 0.0, -rise],
-            contype=WORLD_CONTYPE,
-            conaffinity=WORLD_CONAFFINITY,
-            friction=[mu, 0.005, 0.0001],
-            rgba=[0.6, 0.6, 0.65, 1],
-        )
+        flat_ground(spec, mu, z=-rise)
         deck = 3.0
         _box(spec, "deck", (x0 - 0.5 * deck, 0.0, -0.5 * rise), (0.5 * deck, 0.5 * width, 0.5 * rise), mu)
         n = np.array([math.sin(a), 0.0, math.cos(a)])
@@ -264,16 +255,7 @@ class Bridge(Walk):
         depth = 0.5
 
         def build(spec):
-            spec.worldbody.add_geom(
-                name="ditch",
-                type=mujoco.mjtGeom.mjGEOM_PLANE,
-                size=[20, 20, 0.1],
-                pos=[0, 0, -depth],
-                contype=WORLD_CONTYPE,
-                conaffinity=WORLD_CONAFFINITY,
-                friction=[mu, 0.005, 0.0001],
-                rgba=[0.35, 0.35, 0.4, 1],
-            )
+            flat_ground(spec, mu, z=-depth, name="ditch", rgba=(0.35, 0.35, 0.4, 1))
             _box(spec, "deck_start", (x0 - 1.5, 0.0, -0.5 * depth), (1.5, 1.0, 0.5 * depth), mu)
             _box(
                 spec,

@@ -22,16 +22,23 @@ __all__ = ["Simulator", "SceneBuilder", "flat_ground", "scene_geometry"]
 SceneBuilder = Callable[[mujoco.MjSpec], None]
 
 
-def flat_ground(spec: mujoco.MjSpec, friction: float = 0.8) -> None:
-    """A flat floor at z = 0."""
+def flat_ground(
+    spec: mujoco.MjSpec,
+    friction: float = 0.8,
+    z: float = 0.0,
+    name: str = "floor",
+    rgba=(0.6, 0.6, 0.65, 1),
+) -> None:
+    """A flat floor at height z (20 m each way)."""
     spec.worldbody.add_geom(
-        name="floor",
+        name=name,
         type=mujoco.mjtGeom.mjGEOM_PLANE,
         size=[20, 20, 0.1],
+        pos=[0.0, 0.0, z],
         contype=WORLD_CONTYPE,
         conaffinity=WORLD_CONAFFINITY,
         friction=[friction, 0.005, 0.0001],
-        rgba=[0.6, 0.6, 0.65, 1],
+        rgba=list(rgba),
     )
 
 
