@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.deps-stamp
 OUT    ?= out
 
-.PHONY: demo test build lint format cpp-test py-test bench results clean
+.PHONY: demo test test-long build lint format cpp-test py-test bench results clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -38,6 +38,10 @@ py-test: build
 	$(PY) -m pytest
 
 test: lint cpp-test py-test
+
+# The tests too long for every run (marker `long`: the operator-driven course against a plant process)
+test-long: build
+	$(PY) -m pytest -m long
 
 # The main job: the ORCA course. HEADLESS=1: the autonomous mission on simulated time, no browser;
 # it prints the stage times and the inspection report (metrics and the path plot in $(OUT)/).

@@ -82,6 +82,25 @@ def _parser() -> argparse.ArgumentParser:
         help="run against a `pronghorn plant` listening here (no simulator in this process)",
     )
     rb.add_argument("--free-running", action="store_true", help="with --io: the plant runs on wall time")
+    rb.add_argument(
+        "--deadline-stop", action="store_true", help="stop on 8 missed deadlines on a lockstep plant too"
+    )
+    _add_plant(sub)
+    co = sub.add_parser("console", help="the operator console (--headless: commands from stdin)")
+    co.add_argument("--headless", action="store_true")
+    co.add_argument("--name", default="console")
+    co.add_argument("--prefix", default=f"pronghorn/{DEFAULT_ROBOT}")
+    co.add_argument("--connect", action="append", default=None, metavar="ENDPOINT")
+    co.add_argument("--zenoh-config", default=None, metavar="FILE")
+    co.add_argument("--token", default="", help="robot lease token; and the web page's (default: random)")
+    co.add_argument("--host", default="127.0.0.1", help="web console address")
+    co.add_argument("--port", type=int, default=8080, help="web console port")
+    _add_tools(sub)
+    return p
+
+
+def _add_plant(sub) -> None:
+    """``pronghorn plant``: the simulated robot behind the seam."""
     pt = sub.add_parser("plant", help="the simulated robot as its own process (the hardware seam on Zenoh)")
     pt.add_argument("--world", choices=["flat", "orca"], default="flat")
     pt.add_argument(
@@ -95,17 +114,6 @@ def _parser() -> argparse.ArgumentParser:
     pt.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="sim.* and world keys")
     pt.add_argument("--seed", type=int, default=0)
     pt.add_argument("--stages", metavar="FILE.json", help="with --world orca: the course's stages at exit")
-    co = sub.add_parser("console", help="the operator console (--headless: commands from stdin)")
-    co.add_argument("--headless", action="store_true")
-    co.add_argument("--name", default="console")
-    co.add_argument("--prefix", default=f"pronghorn/{DEFAULT_ROBOT}")
-    co.add_argument("--connect", action="append", default=None, metavar="ENDPOINT")
-    co.add_argument("--zenoh-config", default=None, metavar="FILE")
-    co.add_argument("--token", default="", help="robot lease token; and the web page's (default: random)")
-    co.add_argument("--host", default="127.0.0.1", help="web console address")
-    co.add_argument("--port", type=int, default=8080, help="web console port")
-    _add_tools(sub)
-    return p
 
 
 def _add_tools(sub) -> None:

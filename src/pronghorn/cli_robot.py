@@ -103,6 +103,7 @@ def _start_robot(args, overrides: list[tuple[str, str]], prefix: str) -> _RobotP
         overrides=overrides,
         gate=GateParams(tokens=tuple(args.token)),
         mode=args.mode,
+        deadline_stop=True if args.deadline_stop else None,
     )
     node, plant, cameras = _robot_node(args, cfg)
     if args.mission == "orca" and args.world == "orca":

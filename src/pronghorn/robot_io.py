@@ -28,6 +28,7 @@ __all__ = [
     "CameraControl",
     "CameraImage",
     "JointCommand",
+    "Lockstep",
     "RobotIO",
     "SensorFrame",
     "MOCAP_SIZE",
@@ -156,6 +157,16 @@ class RobotIO(Protocol):
 
     def now(self) -> float:
         """The drivers' clock now [s]: what a frame's stamp is compared with to judge its age."""
+
+
+class Lockstep(Protocol):
+    """A ``RobotIO`` whose robot waits for each command when ``lockstep`` (a simulation it steps).
+
+    A late tick delays the robot's time with it, so a missed deadline is counted only. A
+    ``RobotIO`` without the attribute is a robot that runs on (hardware): misses stop it.
+    """
+
+    lockstep: bool
 
 
 class CameraControl(Protocol):

@@ -31,7 +31,9 @@ from test_orca import SHORT  # noqa: E402
 TOKEN = "operator-course"
 
 
-@pytest.fixture(params=["in_process", "plant_process"])
+# against a plant process the lockstep round trip (3.1-3.8 ms median here, Zenoh's Python
+# ping-pong alone 0.5-0.9 ms) runs the course at 0.4x wall time: 374 s, `make test-long`
+@pytest.fixture(params=["in_process", pytest.param("plant_process", marks=pytest.mark.long)])
 def course_robot(request, tmp_path):
     """The robot on the course: simulated in its own process, or the robot program (``--io``)
     against a ``pronghorn plant`` process in lockstep; (robot endpoint, endpoints the operator
@@ -197,13 +199,10 @@ def test_an_operator_drives_the_whole_course_over_the_console_link(course_robot)
     )
     assert doc["stages"] == dict.fromkeys(STAGES, True), doc
     assert doc["qp_failures"] == 0
-    # no fall, no E-stop, no lost link. A deadline stop is the one stop allowed: the robot's
-    # Python tick shares these 2 cores with the operator's process, and 8 missed 2.5 ms deadlines
-    # in a row stop it (measured in CI: once, after the press, 326 misses in the run). Such a stop
-    # is logged; the stages above are the simulation's, not the stop's.
-    stops = [e for e in doc["safety_events"] if "deadline" not in e and "sat down" not in e]
-    assert not stops, doc["safety_events"]
-    assert doc["safety"] == "ok" or any("deadline" in e for e in doc["safety_events"]), doc
+    # no fall, no E-stop, no lost link, no deadline stop: the plant (in process or in lockstep)
+    # waits for each tick, so the misses this shared machine causes are counted only
+    print("deadline misses:", doc["deadline_misses"])
+    assert not doc["safety_events"] and doc["safety"] == "ok", doc
 
 
 def _press(op: ConsoleClient, up: float) -> float:

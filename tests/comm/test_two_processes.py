@@ -28,6 +28,11 @@ def test_a_console_drives_the_robot_and_stops_it(robot):
         with pytest.raises(LeaseRefused, match="held by 'op1'"):
             intruder.acquire()
         op.action("gait", argument="trot")
+        t0 = time.time()  # the trot starts at the next all-feet-down instant: the window starts then
+        while op.status()["gait"] != "trot" and time.time() - t0 < 5.0:
+            op.velocity(0.3)
+            time.sleep(0.05)
+        assert op.status()["gait"] == "trot", op.status()
         x0 = op.status()["base_position"][0]
         t0 = time.time()
         while time.time() - t0 < 3.0:

@@ -4,6 +4,8 @@ The node runs in process on simulated time (commands are stamped with it); the n
 tested in ``tests/comm``.
 """
 
+import time
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,7 @@ from pronghorn import _core
 from pronghorn.comm.messages import decode_command, encode_command
 from pronghorn.robot.node import MAX_QP_FAILURES, NodeConfig, RobotNode
 from pronghorn.scenarios.base import quat_matrix
-from pronghorn.scenarios.worlds import plant_of, simulated_node
+from pronghorn.scenarios.worlds import make_plant, plant_of, simulated_node
 
 RATE = 400
 
@@ -294,6 +296,35 @@ def test_stalls_are_counted_and_repeated_misses_stop_the_robot():
     run(node, 0.02)
     assert node.safety.state == "stopping"
     assert any("deadline" in e.what for e in node.safety.events)
+
+
+class _RunsOn:
+    """The simulated robot seen as hardware: the same io without ``lockstep`` (it runs on)."""
+
+    def __init__(self, io) -> None:
+        self._io = io
+
+    def __getattr__(self, name):
+        if name == "lockstep":
+            raise AttributeError(name)
+        return getattr(self._io, name)
+
+
+def test_on_wall_time_misses_stop_a_robot_that_runs_on_and_are_counted_where_the_plant_waits():
+    """RELIABILITY.md: the deadline stop's default. A lockstep plant (the simulation in process,
+    as in ``pronghorn robot``) waits for the stalled tick; a robot without ``lockstep`` does not."""
+    waits = simulated_node(NodeConfig(seed=1), clock=time.time)
+    waits.faults["stall_s"] = 0.005
+    run(waits, 0.05)  # 20 misses in a row
+    assert waits.safety.deadline_misses == 20 and waits.safety.state == "ok"
+
+    plant = make_plant("flat", NodeConfig().robot, RATE, [], 1)
+    runs_on = RobotNode(NodeConfig(seed=1), _RunsOn(plant.io), plant.perception, clock=time.time)
+    runs_on.faults["stall_s"] = 0.005
+    for _ in range(20):
+        runs_on.tick()
+    assert any("8 deadline misses in a row" in e.what for e in runs_on.safety.events)
+    assert runs_on.safety.state != "ok"
 
 
 def test_a_fall_is_detected_within_50_ms_and_the_joints_are_only_damped(node):

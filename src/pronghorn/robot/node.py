@@ -63,9 +63,13 @@ class NodeConfig:
     gate: GateParams = field(default_factory=GateParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
     mode: str = "semi"
-    # whether repeated deadline misses stop the robot; None: only when the node runs on wall time
-    # (a clock is given). On simulated time the wall-clock duration of a tick says nothing about
-    # the robot (measured: a CI build beside the in-process tests made them stop at random).
+    # whether repeated deadline misses stop the robot; None: only when the robot runs on without
+    # the program, i.e. the node is on wall time (a clock is given) and its io is not lockstep (a
+    # real robot, a free-running plant). A plant the program steps (the simulation in process, a
+    # lockstep plant process) waits for each command, so a late tick delays the robot's time with
+    # it and cannot harm it: the misses are counted only (measured: on this shared 2-core machine
+    # the host stole the CPU in 10-60 ms bursts, and 8 misses in a row sat the robot down
+    # mid-course in 2 of 3 operator-driven runs under the full test suite)
     deadline_stop: bool | None = None
 
 
@@ -133,7 +137,9 @@ class RobotNode(CommandHandler):
         self.loop.first_frame = frame  # the first tick acts on it: no frame is read twice
         # the robot's clock: the frames' stamps (simulated time) unless a clock is given
         self.clock = clock or (lambda: self.loop.frame.stamp if self.loop.frame is not None else frame.stamp)
-        self._deadline_stop = cfg.deadline_stop if cfg.deadline_stop is not None else clock is not None
+        self._deadline_stop = cfg.deadline_stop
+        if self._deadline_stop is None:
+            self._deadline_stop = clock is not None and not getattr(io, "lockstep", False)
         self.mode = cfg.mode
         self.mission: MissionExecutor | None = None
         self.gate = CommandGate(cfg.gate)

@@ -62,6 +62,7 @@ class SimIO:
         self.control_rate = float(control_rate)
         self.n_sub = max(1, int(round(1.0 / (control_rate * contact.timestep))))
         self.mocap = False
+        self.lockstep = True  # the physics waits for each command (``robot_io.Lockstep``)
         self.clock = None  # the drivers' clock when set (wall time); default: the simulated time
         self.sensors: SensorSuite | None = None
         self.writes = 0
