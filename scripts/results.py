@@ -115,6 +115,10 @@ SCENARIOS: dict[str, dict] = {
         for deg in (25, 30)
         for down in (False, True)
     },
+    "slope_trot": {
+        "args": [],
+        "metrics": ["climbed", "terrain_slope_err_deg", *LOCOMOTION, "torque_clipped_ticks"],
+    },
     "haptic": {
         "args": [],
         "metrics": [

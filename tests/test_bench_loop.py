@@ -13,4 +13,5 @@ def test_bench_loop_reports_every_part_and_they_add_up(tmp_path, capsys):
         c = cases[name]
         assert all(c[k] > 0.0 for k in ("physics", "sensors", "core", "python", "tick", "real_time_factor"))
         assert abs(c["plant"] - c["physics"] - c["sensors"]) < 1e-9
+        assert c["tick"] <= c["tick_p99"] <= c["tick_max"] and 0 <= c["over_period"] <= 100
     assert "node_orca" in capsys.readouterr().out

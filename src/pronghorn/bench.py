@@ -355,7 +355,11 @@ def bench_loop(json_path: str | None = None, cases=None, seconds: float | None =
     overhead = _proxy_overhead_s()
     print(f"machine: {platform.processor() or platform.machine()}, 400 Hz, median per tick [us]")
     columns = ("plant", "physics", "sensors", "core", "python", "tick")
-    print(f"{'case':10s} {'ticks':>6s} " + " ".join(f"{c:>8s}" for c in columns) + "  x real time")
+    print(
+        f"{'case':10s} {'ticks':>6s} "
+        + " ".join(f"{c:>8s}" for c in columns)
+        + "  x real time  p99 max >2.5ms"
+    )
     for name in cases or LOOP_CASES:
         n = int((seconds or LOOP_CASES[name]) * 400)
         _, loop, planner, holders, tick = _loop_case(name)
@@ -382,13 +386,18 @@ def bench_loop(json_path: str | None = None, cases=None, seconds: float | None =
         }
         med["plant"] = med["sensors"] + med["physics"]
         med["tick"] = float(np.median(ticks) * 1e6)
+        med["tick_p99"] = float(np.percentile(ticks, 99) * 1e6)
+        med["tick_max"] = float(ticks.max() * 1e6)
+        med["over_period"] = int((ticks > 1.0 / 400.0).sum())  # the deadline monitor's misses
         med["real_time_factor"] = n / 400.0 / wall
         table[name] = med
         cells = " ".join(f"{med[c]:8.1f}" for c in columns)
-        print(f"{name:10s} {n:6d} {cells}  {med['real_time_factor']:11.2f}")
+        tail = f"{med['tick_p99']:6.0f} {med['tick_max']:6.0f} {med['over_period']:5d}"
+        print(f"{name:10s} {n:6d} {cells}  {med['real_time_factor']:11.2f}  {tail}")
     print("plant: the simulated robot (MuJoCo steps and the simulated sensors); core: the C++ calls")
     print("(controller, EKF, locomotion core, kinematics); python: the rest of the robot program's tick;")
-    print(f"tick: estimate to safety, uninstrumented (proxy cost {overhead * 1e6:.2f} us/call removed)")
+    print(f"tick: estimate to safety, uninstrumented (proxy cost {overhead * 1e6:.2f} us/call removed);")
+    print("p99, max: of that tick [us]; >2.5ms: ticks over the 400 Hz period (the deadline monitor's misses)")
     if json_path:
         with open(json_path, "w") as f:
             json.dump({"cases": table, "proxy_overhead_us": overhead * 1e6}, f, indent=2)

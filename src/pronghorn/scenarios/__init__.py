@@ -13,12 +13,26 @@ def _registry() -> dict[str, type[Scenario]]:
     from pronghorn.scenarios.push_box import PushBox
     from pronghorn.scenarios.stand import Stand
     from pronghorn.scenarios.teleop import Haptic
-    from pronghorn.scenarios.terrain import Bridge, Slope
+    from pronghorn.scenarios.terrain import Bridge, Slope, SlopeTrot
     from pronghorn.scenarios.walk import Trot, Walk
 
     return {
         s.name: s
-        for s in (Stand, Circle, Prong, Prong2, Walk, Trot, Slope, Bridge, Haptic, EStop, PushBox, Orca)
+        for s in (
+            Stand,
+            Circle,
+            Prong,
+            Prong2,
+            Walk,
+            Trot,
+            Slope,
+            SlopeTrot,
+            Bridge,
+            Haptic,
+            EStop,
+            PushBox,
+            Orca,
+        )
     }
 
 

@@ -135,7 +135,7 @@ class Slope(Walk):
 
     def default_params(self):
         d = super().default_params()
-        d["slope"].update(
+        d[self.group].update(
             {
                 "deg": 20.0,
                 "start": 0.8,  # ramp foot, ahead of the base's start [m]
@@ -146,13 +146,13 @@ class Slope(Walk):
                 "descend": False,  # start on a deck at the ramp's top and walk down it
             }
         )
-        d["slope"].pop("distance")
+        d[self.group].pop("distance")
         return d
 
     def _geometry(self, params):
         a = math.radians(self._p(params, "deg"))
         if not (0.0 <= self._p(params, "deg") <= 30.0):
-            raise ValueError(f"slope.deg must be in [0, 30], got {self._p(params, 'deg')}")
+            raise ValueError(f"{self.group}.deg must be in [0, 30], got {self._p(params, 'deg')}")
         x0 = self._p(params, "start")
         run = self._p(params, "length") * math.cos(a)
         rise = self._p(params, "length") * math.sin(a)
@@ -210,6 +210,18 @@ class Slope(Walk):
         metrics["terrain_slope_est_deg"] = float(np.degrees(np.max(ctx.series("terrain_slope"))))
         metrics["terrain_slope_err_deg"] = abs(metrics["terrain_slope_est_deg"] - metrics["slope_deg"])
         return metrics, bool(ok and metrics["climbed"])
+
+
+class SlopeTrot(Slope):
+    name = "slope_trot"
+    description = "trot up a 15° slope (slope_trot.deg) onto a platform"
+    group = "slope_trot"
+    gait = "trot"
+
+    def default_params(self):
+        d = super().default_params()
+        d["slope_trot"].update({"deg": 15.0, "speed": 0.3, "ramp_s": 1.0})
+        return d
 
 
 class Bridge(Walk):
