@@ -125,6 +125,9 @@ def test_bad_input_rejected():
     """Inconsistent params, a non-finite bound and a zero probe direction raise ValueError."""
     with pytest.raises(ValueError):
         FrictionParams(floor=0.7).validate()
+    for bad in (dict(probe_ratio=0.7), dict(ratchet=1.0), dict(clear_radius=0.0), dict(rate_hz=5.0)):
+        with pytest.raises(ValueError, match="friction: "):
+            FrictionParams(**bad).validate()
     est = FrictionEstimator(LEGS, upper=0.5)
     with pytest.raises(ValueError):
         est.set_upper(float("nan"))

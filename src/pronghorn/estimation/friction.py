@@ -70,6 +70,12 @@ class FrictionParams:
             raise ValueError("friction: need slip_distance > 0, filter_alpha in (0, 1], patches >= 1")
         if not (10.0 <= self.rate_hz <= 10000.0):
             raise ValueError(f"friction: rate_hz must be in [10, 10000], got {self.rate_hz}")
+        if not (0.0 < self.probe_ratio < self.prior and self.probe_s > 0.0 and self.probe_step > 0.0):
+            raise ValueError("friction: need 0 < probe_ratio < prior, probe_s > 0, probe_step > 0")
+        if not (self.ratchet_s > 0.0 and 0.0 < self.ratchet < 1.0):
+            raise ValueError("friction: need ratchet_s > 0 and ratchet in (0, 1)")
+        if not (self.patch_radius > 0.0 and self.clear_radius > 0.0):
+            raise ValueError("friction: need patch_radius > 0 and clear_radius > 0")
 
     @property
     def alpha(self) -> float:
@@ -79,12 +85,6 @@ class FrictionParams:
     def ticks(self, seconds: float) -> int:
         """``seconds`` in ``update`` calls."""
         return max(2, int(round(seconds * self.rate_hz)))
-        if not (0.0 < self.probe_ratio < self.prior and self.probe_s > 0.0 and self.probe_step > 0.0):
-            raise ValueError("friction: need 0 < probe_ratio < prior, probe_s > 0, probe_step > 0")
-        if not (self.ratchet_s > 0.0 and 0.0 < self.ratchet < 1.0):
-            raise ValueError("friction: need ratchet_s > 0 and ratchet in (0, 1)")
-        if not (self.patch_radius > 0.0 and self.clear_radius > 0.0):
-            raise ValueError("friction: need patch_radius > 0 and clear_radius > 0")
 
 
 _HISTORY_S = 0.2  # force ratios and speeds kept per foot [s]
