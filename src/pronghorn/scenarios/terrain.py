@@ -220,7 +220,7 @@ class SlopeTrot(Slope):
 
     def default_params(self):
         d = super().default_params()
-        d["slope_trot"].update({"deg": 15.0, "speed": 0.3, "ramp_s": 1.0})
+        d[self.group].update({"deg": 15.0, "speed": 0.3, "ramp_s": 1.0})
         return d
 
 
