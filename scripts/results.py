@@ -1,13 +1,14 @@
 #!/usr/bin/env python3
 """Rerun the README's scenario table from ``pronghorn run`` metrics and write ``docs/results.md``.
 
-``make results`` runs every scenario of ``SCENARIOS`` below for seeds 0-9, ``--jobs`` runs at a
-time, each as ``pronghorn run SC --seed S --metrics OUT_DIR/SC_S.json`` (the ``pronghorn`` entry
-point next to this interpreter), then reads the metrics files (the contract of
-``docs/SCENARIOS.md``) and writes one table row per scenario: the seeds run, how many succeeded
-(``success``), how many fell (``fell``), the min-max over seeds of the scenario's key metrics and
-of the tick's median and the real-time factor. A run that exits 2, crashes (any other exit
-status, or no metrics file) or times out gets an error row with the last line of its stderr.
+``make results`` runs every scenario of ``SCENARIOS`` below for seeds 0-9 as one ``pronghorn
+sweep`` (``pronghorn.sweep``: Ray tasks, ``--jobs`` at a time, each ``pronghorn run``'s code path;
+the sweep's table and journal in ``OUT_DIR``, each run's metrics document also as
+``OUT_DIR/SC_S.json``), then writes one table row per scenario from the metrics documents (the
+contract of ``docs/SCENARIOS.md``): the seeds run, how many succeeded (``success``), how many fell
+(``fell``), the min-max over seeds of the scenario's key metrics and of the tick's median and the
+real-time factor. A run that raises, loses its worker or times out gets an error row with its
+reason.
 
 Figures in ``docs/results.md`` come only from these runs; nothing in it is written by hand.
 
@@ -26,7 +27,6 @@ import shlex
 import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -211,29 +211,67 @@ def pronghorn_command() -> list[str]:
 
 
 def metrics_path(out_dir: Path, scenario: str, seed: int) -> Path:
-    """Where the run of ``scenario`` with ``seed`` writes its metrics."""
+    """Where the run of ``scenario`` with ``seed`` has its metrics file."""
     return out_dir / f"{scenario}_{seed}.json"
 
 
-def run_one(scenario: str, seed: int, out_dir: Path, timeout_s: float | None) -> Run:
-    """Run one scenario and seed; returns its outcome (never raises for a failed run)."""
-    path = metrics_path(out_dir, scenario, seed)
-    path.unlink(missing_ok=True)  # a stale file must not stand in for a crashed run
-    spec = SCENARIOS.get(scenario, {})
-    extra = spec.get("args", [])
-    name = spec.get("scenario", scenario)  # a row's key may name a variant of a scenario
-    cmd = [*pronghorn_command(), "run", name, *extra, "--seed", str(seed), "--metrics", str(path)]
-    t0 = time.perf_counter()
-    try:
-        p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        return Run(scenario, seed, error=f"timed out after {timeout_s:g} s", wall_s=time.perf_counter() - t0)
-    wall = time.perf_counter() - t0
-    (out_dir / f"{scenario}_{seed}.stderr").write_text(p.stderr)
-    crashed = p.returncode == 1 and "Traceback" in p.stderr  # Python's status for an exception
-    if p.returncode in (0, 1) and path.exists() and not crashed:
-        return load_run(out_dir, scenario, seed, wall)
-    return Run(scenario, seed, error=f"exit {p.returncode}: {last_line(p.stderr)}", wall_s=wall)
+def split_args(args: list[str]) -> tuple[list[tuple[str, str]], float | None]:
+    """A row's ``pronghorn run`` arguments (``--set K=V``, ``--duration S``) as (overrides, duration)."""
+    overrides, duration = [], None
+    it = iter(args)
+    for a in it:
+        if a == "--set":
+            key, value = next(it).split("=", 1)
+            overrides.append((key, value))
+        elif a == "--duration":
+            duration = float(next(it))
+        else:
+            raise ValueError(f"SCENARIOS: '{a}' is not --set or --duration")
+    return overrides, duration
+
+
+def sweep_runs(scenarios: list[str], seeds: list[int]) -> list[tuple[str, object]]:
+    """(row, ``pronghorn.sweep`` run) for every row and seed."""
+    from pronghorn.model import DEFAULT_ROBOT
+    from pronghorn.sweep import SweepPlan
+
+    out = []
+    for key in scenarios:
+        spec = SCENARIOS[key]
+        overrides, duration = split_args(spec.get("args", []))
+        plan = SweepPlan(
+            spec.get("scenario", key), DEFAULT_ROBOT, list(seeds), fixed=overrides, duration=duration
+        )
+        plan.validate()
+        out += [(key, r) for r in plan.runs()]
+    return out
+
+
+def run_all(scenarios: list[str], seeds: list[int], out_dir: Path, jobs: int, timeout_s: float) -> list[Run]:
+    """Every row's seeds as one ``pronghorn sweep`` (Ray tasks, ``jobs`` at a time), from scratch.
+
+    The sweep's journal is cleared first: the page's figures are this code's, never a previous
+    run's. Each run's metrics document is also written as ``ROW_SEED.json`` (``table_from_dir``).
+    """
+    from pronghorn.sweep.engine import execute
+
+    pairs = sweep_runs(scenarios, seeds)
+    (out_dir / "runs.jsonl").unlink(missing_ok=True)
+    for key, r in pairs:
+        metrics_path(out_dir, key, r.seed).unlink(missing_ok=True)  # no stale file stands in for a run
+    outcome = execute([r for _, r in pairs], out_dir, workers=jobs, timeout_s=timeout_s, log=sys.stdout)
+    rows = {row["run_id"]: row for row in outcome.rows}
+    runs = []
+    for key, r in pairs:
+        row = rows.get(r.run_id)
+        if row is None:
+            runs.append(Run(key, r.seed, error="not run (the sweep was interrupted)"))
+        elif row.get("document") is not None:
+            metrics_path(out_dir, key, r.seed).write_text(json.dumps(row["document"], indent=2))
+            runs.append(Run(key, r.seed, doc=row["document"], wall_s=row["wall_s"]))
+        else:
+            runs.append(Run(key, r.seed, error=row["failure"], wall_s=row["wall_s"]))
+    return runs
 
 
 def last_line(text: str) -> str:
@@ -458,16 +496,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out_dir.mkdir(parents=True, exist_ok=True)
     command = shlex.join(["scripts/results.py", *(sys.argv[1:] if argv is None else argv)])
     started = datetime.datetime.now().astimezone()
-    jobs = [(sc, s) for sc in args.scenarios for s in args.seeds]
     t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(run_one, sc, s, args.out_dir, args.timeout) for sc, s in jobs]
-        runs = []
-        for f in futures:
-            r = f.result()
-            status = r.error or ("success" if r.doc.get("success") else "failed")
-            print(f"  {r.scenario} seed {r.seed}: {status} ({r.wall_s:.1f} s)", flush=True)
-            runs.append(r)
+    runs = run_all(args.scenarios, args.seeds, args.out_dir, args.jobs, args.timeout)
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(document(runs, args.scenarios, command, started))
     errors = sum(r.error is not None for r in runs)

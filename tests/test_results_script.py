@@ -43,3 +43,24 @@ def test_the_row_shows_the_range_over_seeds_and_the_success_count(tmp_path):
     assert "`max_base_tilt_rad` —" in row  # in no file
     assert "| 51.2–96 | 6 |" in row  # tick median [µs], real-time factor
     assert any(line.startswith("| `walk` seed 2 | error |") for line in text.splitlines())
+
+
+def test_the_page_is_made_from_a_sweep_on_ray(tmp_path):
+    """``make results`` runs its rows as one ``pronghorn sweep``: the row, the metrics file and the
+    sweep's table agree, and a rerun starts from scratch (no row of an older run is kept)."""
+    import pyarrow.parquet as pq
+
+    results = _load()
+    out, page = tmp_path / "runs", tmp_path / "results.md"
+    args = ["--scenarios", "stand", "--seeds", "0", "--out-dir", str(out), "--output", str(page)]
+    assert results.main(args) == 0
+    doc = json.loads((out / "stand_0.json").read_text())
+    (row,) = pq.read_table(out / "runs.parquet").to_pylist()
+    assert row["success"] == doc["success"] and row["p.stand.push_n"] == 100
+    assert row["m.recovery_time_s"] == doc["metrics"]["recovery_time_s"]
+    line = next(s for s in page.read_text().splitlines() if s.startswith("| `stand` |"))
+    assert f"| {int(doc['success'])}/1 |" in line
+    started = row["started"]
+    assert results.main(args) == 0
+    (again,) = pq.read_table(out / "runs.parquet").to_pylist()
+    assert again["started"] > started  # ran again

@@ -1,4 +1,4 @@
-"""``pronghorn bench controller | ekf | loop``: per-tick cost of the core and of the control loop.
+"""``pronghorn bench controller | ekf | loop | sweep``: per-tick cost of the core and of the control loop.
 
 ``loop``: the robot program's ``ControlLoop`` on the ``walk`` and ``trot`` scenarios and on the robot
 node running the ORCA course's mission (its first 40 s: the walk to the box and the prone push),
@@ -13,6 +13,9 @@ same binding. TSID's tick is measured in the same run when ``tsid`` is importabl
 
 ``ekf``: one ``LeggedEkf.step`` (C++ core through the Python wrapper) per stance set, on
 the readings of a standing robot, against the NumPy ``ReferenceEkf`` of the same maths.
+
+``sweep``: a 20-run ``stand`` sweep on 1 and on 2 local Ray workers: the speedup, and Ray's
+overhead per run.
 """
 
 from __future__ import annotations
@@ -401,4 +404,54 @@ def bench_loop(json_path: str | None = None, cases=None, seconds: float | None =
     if json_path:
         with open(json_path, "w") as f:
             json.dump({"cases": table, "proxy_overhead_us": overhead * 1e6}, f, indent=2)
+    return 0
+
+
+def bench_sweep(json_path: str | None = None, runs: int = 20, scenario: str = "stand") -> int:
+    """The same ``runs``-run sweep (seeds 0..runs-1) on 1 then on 2 local Ray workers.
+
+    Reports each sweep's wall time (Ray's start and stop included) and its runs' span (the first
+    submission to the last row), the speedups, and Ray's overhead per run (a task's submission to
+    its result, less the run's own time): over all runs, and over the runs after each worker's first
+    (whose own time includes the worker's imports and model load).
+    """
+    import tempfile
+
+    from pronghorn.sweep.engine import execute
+    from pronghorn.sweep.plan import SweepPlan
+
+    plan = SweepPlan(scenario=scenario, robot=DEFAULT_ROBOT, seeds=list(range(runs)))
+    plan.validate()
+    out: dict = {"machine": platform.processor() or platform.machine(), "scenario": scenario, "runs": runs}
+    for workers in (1, 2):
+        with tempfile.TemporaryDirectory() as tmp:
+            o = execute(plan.runs(), tmp, workers=workers)
+        over = np.array(o.overhead_s)
+        out[f"{workers}_workers"] = {
+            "wall_s": o.wall_s,
+            "span_s": o.span_s,
+            "succeeded": sum(1 for r in o.rows if r.get("success")),
+            "overhead_mean_s": float(over.mean()),
+            "overhead_max_s": float(over.max()),
+            "overhead_after_first_mean_s": float(over[workers:].mean())
+            if len(over) > workers
+            else float("nan"),
+        }
+    one, two = out["1_workers"], out["2_workers"]
+    out["speedup_wall"] = one["wall_s"] / two["wall_s"]
+    out["speedup_span"] = one["span_s"] / two["span_s"]
+    for w in ("1", "2"):
+        r = out[f"{w}_workers"]
+        print(
+            f"{w} worker(s): {r['wall_s']:.1f} s in all, runs' span {r['span_s']:.1f} s, "
+            f"{r['succeeded']}/{runs} succeeded; Ray's overhead per run mean {r['overhead_mean_s']:.3f} s "
+            f"(max {r['overhead_max_s']:.3f} s), after each worker's first run "
+            f"{r['overhead_after_first_mean_s']:.3f} s"
+        )
+    print(
+        f"speedup 2 vs 1 worker: {out['speedup_wall']:.2f}x in all, {out['speedup_span']:.2f}x over the runs"
+    )
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump(out, f, indent=2)
     return 0

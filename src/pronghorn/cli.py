@@ -1,4 +1,4 @@
-"""``pronghorn`` command line: run | robot | plant | console | plot | bench.
+"""``pronghorn`` command line: run | sweep | robot | plant | console | plot | bench.
 
 ``robot`` and ``plant`` (the processes on Zenoh) are in :mod:`pronghorn.cli_robot`.
 
@@ -44,6 +44,9 @@ def _parser() -> argparse.ArgumentParser:
         "--viewer", action="store_true", help="replay the run in the MuJoCo viewer (needs a display)"
     )
     r.add_argument("--seed", type=int, default=0)
+    from pronghorn.sweep.command import add_arguments as sweep_arguments
+
+    sweep_arguments(sub.add_parser("sweep", help="a scenario over seeds and parameters, as Ray tasks"))
     rb = sub.add_parser("robot", help="the robot program on Zenoh (on a simulated robot, or --io a plant)")
     rb.add_argument(
         "--robot", default=DEFAULT_ROBOT, help="a shipped robot (pronghorn robots) or a PATH.yaml"
@@ -123,7 +126,7 @@ def _add_tools(sub) -> None:
     pl.add_argument("--out", required=True)
     sub.add_parser("robots", help="the shipped robot descriptions (--robot NAME, or a .yaml path)")
     b = sub.add_parser("bench", help="benchmarks")
-    b.add_argument("what", choices=["controller", "ekf", "loop"])
+    b.add_argument("what", choices=["controller", "ekf", "loop", "sweep"])
     b.add_argument("--json", metavar="FILE")
     b.add_argument("--ticks", type=int, default=3000)
     b.add_argument("--robot", default=DEFAULT_ROBOT, help=_ROBOT_HELP + " (controller and ekf)")
@@ -333,13 +336,21 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from pronghorn.bench import bench_controller, bench_ekf, bench_loop
+    from pronghorn.bench import bench_controller, bench_ekf, bench_loop, bench_sweep
 
+    if args.what == "sweep":
+        return bench_sweep(args.json)
     if args.what == "loop":
         return bench_loop(args.json)
     if args.what == "ekf":
         return bench_ekf(args.json, args.ticks, args.robot)
     return bench_controller(args.json, args.ticks, args.robot)
+
+
+def _cmd_sweep(args) -> int:
+    from pronghorn.sweep.command import cmd_sweep
+
+    return cmd_sweep(args)
 
 
 def _cmd_robots(args) -> int:
@@ -371,6 +382,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     handlers = {
         "run": _cmd_run,
+        "sweep": _cmd_sweep,
         "robot": cmd_robot,
         "plant": cmd_plant,
         "console": _cmd_console,

@@ -28,6 +28,7 @@ DEFAULTS = {
     "box_z": 0.4,
     "box_mass": 5.0,
     "box_friction": 0.4,
+    "box_lateral": 0.0,  # the box's centre beside the robot's start line (+y, left) [m]
     "corridor_half_width": 0.35,  # the robot's half width (feet 0.28 m) and a margin [m]
     "box_overlap": 0.25,  # how far the box reaches into the corridor [m]
     "slope_deg": 20.0,
@@ -45,6 +46,7 @@ DEFAULTS = {
     "button_lateral": 0.25,  # left of the bridge's centre line (where the left fore foot is) [m]
     "press_standoff": 0.72,  # the base's distance from the button's face when pressing [m]
     "hot_c": 85.0,  # the electrical box's hot component [°C]
+    "tell_mu": False,  # the mission tells the robot the bridge's μ before it (a `mu` step: its bound)
     "mission": "",  # a mission file or shipped name; empty: the course's own
 }
 
@@ -64,12 +66,14 @@ def layout(params) -> dict:
         raise ValueError("orca.bridge_length must be in [0.5, 10] m and orca.bridge_width in [0.4, 2] m")
     if not (0.0 < g["bridge_friction"] <= 2.0):
         raise ValueError(f"orca.bridge_friction must be in (0, 2], got {g['bridge_friction']}")
+    if not (-0.3 <= g["box_lateral"] <= 0.3):
+        raise ValueError(f"orca.box_lateral must be in [-0.3, 0.3] m, got {g['box_lateral']}")
     if not (0.2 <= g["button_height"] <= 0.6):
         raise ValueError(f"orca.button_height must be in [0.2, 0.6] m, got {g['button_height']}")
     if not (0.3 <= g["slope_length"] <= 5.0 and g["platform_length"] >= 1.2 and g["platform_width"] >= 1.2):
         raise ValueError("orca.slope_length must be in [0.3, 5] m and the platform at least 1.2 × 1.2 m")
     a = math.radians(g["slope_deg"])
-    g["box_centre"] = (g["approach"] + FACE_X + g["box_x"] / 2, 0.0)
+    g["box_centre"] = (g["approach"] + FACE_X + g["box_x"] / 2, g["box_lateral"])
     g["corridor_x"] = g["approach"] + FACE_X + g["box_overlap"] - g["corridor_half_width"]
     g["run"], g["rise"] = g["slope_length"] * math.cos(a), g["slope_length"] * math.sin(a)
     g["y_top"] = g["slope_gap"] + g["run"]  # the ramp's top edge, where the platform begins
@@ -93,6 +97,11 @@ def course_mission(params) -> str:
     # the hot breaker 0.2 m beside the robot's line left its view at 0.75 m (measured: 21 °C)
     standoff = g["deck_length"] - 0.1 - HIND_BEHIND - 0.1
     side = g["button_lateral"]
+    told = (
+        f"  - mu: {{value: {g['bridge_friction']:.3f}}}   # told the ice's μ (orca.tell_mu): the robot's bound\n"
+        if g["tell_mu"]
+        else "  # (no `mu` step before the ice: the robot finds its friction itself, estimation.friction)\n"
+    )
     return f"""\
 # The ORCA course (pronghorn.scenarios.orca), written by course_mission() for its parameters.
 # (*) the paper's robot trotted there; after a trot the feet stand off their nominal places and
@@ -116,8 +125,7 @@ steps:
   - gait: trot
   - turn: {{deg: {g["turn_deg"]:.0f}, rate: 0.5}}             # in place at a trot
   - gait: static_walk
-  # (no `mu` step before the ice: the robot finds its friction itself, estimation.friction)
-  - approach: {{marker: estop_button, standoff: {standoff:.3f}, lateral: {side:.3f}, speed: 0.1}}
+{told}  - approach: {{marker: estop_button, standoff: {standoff:.3f}, lateral: {side:.3f}, speed: 0.1}}
   - inspect: {{}}                             # the electrical box's hot component
   - approach: {{marker: estop_button, standoff: {g["press_standoff"]:.3f}, lateral: {side:.3f}}}
   - press: {{marker: estop_button, depth: 0.05}}   # on three legs, with the left-fore foot (**)
