@@ -98,7 +98,7 @@ def course_mission(params) -> str:
     standoff = g["deck_length"] - 0.1 - HIND_BEHIND - 0.1
     side = g["button_lateral"]
     told = (
-        f"  - mu: {{value: {g['bridge_friction']:.3f}}}   # told the ice's μ (orca.tell_mu): the robot's bound\n"
+        f"  - mu: {{value: {g['bridge_friction']:.3f}}}  # told (orca.tell_mu): the robot's bound\n"
         if g["tell_mu"]
         else "  # (no `mu` step before the ice: the robot finds its friction itself, estimation.friction)\n"
     )
