@@ -21,7 +21,11 @@ __all__ = ["add_arguments", "cmd_sweep", "plan_of"]
 def add_arguments(p) -> None:
     """The ``sweep`` subcommand's arguments on parser ``p``."""
     p.add_argument("scenario")
-    p.add_argument("--robot", default=None, help="a shipped robot or a PATH.yaml (default anymal_c)")
+    from pronghorn.model.description import DEFAULT_ROBOT
+
+    p.add_argument(
+        "--robot", default=DEFAULT_ROBOT, help=f"a shipped robot or a PATH.yaml (default {DEFAULT_ROBOT})"
+    )
     p.add_argument("--seeds", default="0", help="seeds: 0-99, 0,3,7 or a mix (default 0)")
     p.add_argument("--grid", action="append", default=[], metavar="KEY=v1,v2,...", help="a swept parameter")
     p.add_argument(
@@ -49,8 +53,6 @@ def add_arguments(p) -> None:
 
 def plan_of(args) -> SweepPlan:
     """The plan the arguments describe (SweepError on malformed ones; ``validate`` checks the rest)."""
-    from pronghorn.model.description import DEFAULT_ROBOT
-
     fixed = []
     for item in args.set:
         if "=" not in item:
@@ -67,7 +69,7 @@ def plan_of(args) -> SweepPlan:
         raise SweepError(f"{sorted(overlap)[0]}: both fixed (--set) and swept")
     return SweepPlan(
         scenario=args.scenario,
-        robot=args.robot or DEFAULT_ROBOT,
+        robot=args.robot,
         seeds=parse_seeds(args.seeds),
         fixed=fixed,
         grid=grid,
