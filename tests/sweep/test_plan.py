@@ -111,3 +111,34 @@ def test_wilson_interval_matches_its_closed_form():
     assert lo == pytest.approx(0.8882, abs=1e-4) and hi == pytest.approx(0.9785, abs=1e-4)
     assert wilson(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
     assert wilson(10, 10) == pytest.approx((0.7225, 1.0), abs=1e-4)
+
+
+def test_the_summary_lists_rates_with_intervals_and_every_failed_run(tmp_path):
+    from pronghorn.sweep.report import main_metrics, write_plots, write_summary
+
+    rows = []
+    for i in range(40):  # success falls with the drawn mass: the binned table must show it
+        mass = 3.0 + 5.0 * i / 39
+        ok = mass < 6.0
+        rows.append(
+            {
+                "run_id": f"r{i}",
+                "seed": i,
+                "variant": "",
+                "success": ok,
+                "failure": "" if ok else "stage box_cleared not reached",
+                "p.orca.box_mass": mass,
+                "m.max_button_travel_m": 0.01 + 0.001 * i,
+                "wall_s": 2.0,
+            }
+        )
+    meta = {"scenario": "orca", "robot": "r", "random_keys": ["orca.box_mass"], "overhead_s": [0.1, 0.3]}
+    text = write_summary(tmp_path, rows, meta).read_text()
+    lo, hi = wilson(24, 40)
+    assert f"**24/40 succeeded (60.0 %, 95 % Wilson interval {100 * lo:.1f}–{100 * hi:.1f} %).**" in text
+    bins = [line for line in text.splitlines() if line.startswith("| [")]
+    assert len(bins) == 5 and "| 8 | 8 | 100.0 % |" in bins[0] and "| 8 | 0 | 0.0 % |" in bins[-1]
+    assert text.count("stage box_cleared not reached") == 16
+    assert "mean 0.200 s, max 0.300 s" in text
+    paths = write_plots(tmp_path, rows, ["orca.box_mass"], main_metrics(rows))
+    assert [p.name for p in paths] == ["success_vs_orca_box_mass.png", "metrics.png"]
