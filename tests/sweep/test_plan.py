@@ -65,6 +65,10 @@ def test_a_runs_draw_and_id_do_not_depend_on_the_other_runs_of_the_sweep():
         assert r.run_id in by_id and by_id[r.run_id].overrides == r.overrides
     # and the draws differ between seeds and between samples
     assert len({r.overrides for r in wide}) == 10
+    # nor on the other random keys or their order
+    two = {"stand.push_s": parse_distribution("stand.push_s", "uniform(0.1, 0.3)"), **dist}
+    for r, r2 in zip(small, SweepPlan("stand", "anymal_c", [3], random=two, samples=2).runs(), strict=True):
+        assert dict(r2.overrides)["stand.push_n"] == dict(r.overrides)["stand.push_n"]
     other = SweepPlan("stand", "anymal_c", [3], random=dist, samples=2, sample_seed=1).runs()
     assert {r.run_id for r in other}.isdisjoint(r.run_id for r in small)
 
@@ -130,15 +134,17 @@ def test_the_summary_lists_rates_with_intervals_and_every_failed_run(tmp_path):
                 "p.orca.box_mass": mass,
                 "m.max_button_travel_m": 0.01 + 0.001 * i,
                 "wall_s": 2.0,
+                "latency_s": 2.1 if i < 20 else 2.3,
             }
         )
-    meta = {"scenario": "orca", "robot": "r", "random_keys": ["orca.box_mass"], "overhead_s": [0.1, 0.3]}
+    meta = {"scenario": "orca", "robot": "r", "random_keys": ["orca.box_mass"], "runs": 50}
     text = write_summary(tmp_path, rows, meta).read_text()
     lo, hi = wilson(24, 40)
     assert f"**24/40 succeeded (60.0 %, 95 % Wilson interval {100 * lo:.1f}–{100 * hi:.1f} %).**" in text
     bins = [line for line in text.splitlines() if line.startswith("| [")]
     assert len(bins) == 5 and "| 8 | 8 | 100.0 % |" in bins[0] and "| 8 | 0 | 0.0 % |" in bins[-1]
     assert text.count("stage box_cleared not reached") == 16
-    assert "mean 0.200 s, max 0.300 s" in text
+    assert "40 runs): mean 0.200 s, max 0.300 s" in text
+    assert "**Partial: 40 of the sweep's 50 runs are in the table**" in text
     paths = write_plots(tmp_path, rows, ["orca.box_mass"], main_metrics(rows))
     assert [p.name for p in paths] == ["success_vs_orca_box_mass.png", "metrics.png"]

@@ -48,6 +48,11 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--plot-metrics", default=None, metavar="A,B", help="metrics to plot (default: 6 that vary)"
     )
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="the table, summary and plots from DIR's runs; runs nothing",
+    )
     p.add_argument("--out", required=True, metavar="DIR")
 
 
@@ -95,10 +100,21 @@ def cmd_sweep(args, argv: list[str] | None = None) -> int:
         return 2
     runs = plan.runs()
     out = Path(args.out)
+    if args.report_only and not (out / "runs.jsonl").exists():
+        print(f"pronghorn: error: --report-only: {out} has no runs (no runs.jsonl)", file=sys.stderr)
+        return 2
     workers = args.workers or (None if args.address else os.cpu_count() or 1)
     who = f"{workers} workers" if workers else "the cluster's workers"
-    print(f"sweep: {plan.scenario}, {len(runs)} runs, {who} -> {out}", file=sys.stderr)
-    outcome = execute(runs, out, workers=workers, address=args.address, timeout_s=args.timeout)
+    if args.report_only:
+        from pronghorn.sweep.engine import SweepOutcome
+        from pronghorn.sweep.table import Journal, write_table
+
+        journal = Journal(out)
+        outcome = SweepOutcome(rows=[journal.rows[r.run_id] for r in runs if r.run_id in journal.rows])
+        write_table(out, outcome.rows)
+    else:
+        print(f"sweep: {plan.scenario}, {len(runs)} runs, {who} -> {out}", file=sys.stderr)
+        outcome = execute(runs, out, workers=workers, address=args.address, timeout_s=args.timeout)
     meta = {
         "command": "pronghorn sweep " + shlex.join(argv if argv is not None else sys.argv[2:]),
         "scenario": plan.scenario,
@@ -112,7 +128,6 @@ def cmd_sweep(args, argv: list[str] | None = None) -> int:
         "wall_s": outcome.wall_s,
         "span_s": outcome.span_s,
         "ran": outcome.ran,
-        "overhead_s": outcome.overhead_s,
         "interrupted": outcome.interrupted,
     }
     (out / "sweep.json").write_text(json.dumps(meta, indent=2) + "\n")

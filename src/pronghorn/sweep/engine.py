@@ -71,6 +71,7 @@ def execute(
         )
     t0 = time.time()
     if todo:
+        _interrupt_on_signals()
         started_here = address is None
         ray.init(
             address=address,
@@ -95,6 +96,24 @@ def execute(
     outcome.wall_s = time.time() - t0
     progress.done(outcome)
     return outcome
+
+
+def _interrupt_on_signals() -> None:
+    """SIGINT and SIGTERM stop the sweep as Ctrl-C does: with a valid partial table.
+
+    From the main thread only; a background job's SIGINT, which its shell ignores, is taken back.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, stop)
 
 
 def _loop(ray, remote, todo, slots, timeout_s, journal, out_dir, runs, progress, outcome) -> None:

@@ -3,10 +3,11 @@
 A sweep is a list of ``Run``: one scenario, its robot, a set of ``--set`` overrides and a seed.
 The runs are the grid's points (the product of every ``--grid KEY=v1,v2,…``) times ``--samples``
 draws of the ``--random`` parameters times the seeds. A random parameter is drawn per run, from a
-generator seeded by the sweep's ``sample_seed``, the run's seed and its sample index, so a run's
-parameters do not depend on which other runs the sweep holds (a resumed or widened sweep draws the
-same values). A run's id is a hash of everything that defines it: a rerun with the same output
-folder finds the runs it already has by their ids.
+generator seeded by the sweep's ``sample_seed``, the run's seed, its sample index and the key, so
+a run's parameters do not depend on which other runs the sweep holds, nor on the other keys or
+their order (a resumed or widened sweep draws the same values). A run's id is a hash of
+everything that defines it: a rerun with the same output folder finds the runs it already has
+by their ids.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import itertools
 import json
 import math
 import re
+import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -207,8 +209,11 @@ class SweepPlan:
     def _draw(self, seed: int, sample: int) -> tuple[tuple[str, str], ...]:
         if not self.random:
             return ()
-        rng = np.random.default_rng([self.sample_seed, seed, sample])
-        return tuple((k, d.draw(rng)) for k, d in self.random.items())
+        # one generator per key: a key's values do not depend on the other keys or their order
+        return tuple(
+            (k, d.draw(np.random.default_rng([self.sample_seed, seed, sample, zlib.crc32(k.encode())])))
+            for k, d in self.random.items()
+        )
 
     def validate(self) -> None:
         """SweepError (one line) for anything a run would refuse, before any run starts."""

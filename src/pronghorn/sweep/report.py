@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main_metrics", "wilson", "write_plots", "write_summary"]
+__all__ = ["main_metrics", "overheads", "wilson", "write_plots", "write_summary"]
 
 Z95 = 1.959963984540054
 
@@ -93,6 +93,12 @@ def write_summary(out_dir: Path, rows: list[dict], meta: dict) -> Path:
     lines += [f"`{meta['command']}`", ""] if meta.get("command") else []
     k = sum(1 for r in rows if r.get("success"))
     lo, hi = wilson(k, len(rows))
+    if meta.get("runs") and len(rows) < meta["runs"]:
+        lines += [
+            f"**Partial: {len(rows)} of the sweep's {meta['runs']} runs are in the table** "
+            "(rerun the command to run the rest).",
+            "",
+        ]
     lines += [
         f"**{k}/{len(rows)} succeeded ({100 * k / max(len(rows), 1):.1f} %, 95 % Wilson interval "
         f"{100 * lo:.1f}–{100 * hi:.1f} %).**",
@@ -133,19 +139,31 @@ def write_summary(out_dir: Path, rows: list[dict], meta: dict) -> Path:
     return path
 
 
+def overheads(rows: list[dict]) -> np.ndarray:
+    """Ray's overhead per run: its task's submission to its result, less the run's own time."""
+    return np.array(
+        [
+            max(0.0, r["latency_s"] - r["wall_s"])
+            for r in rows
+            if r.get("latency_s") is not None and r.get("wall_s")
+        ]
+    )
+
+
 def _figures(rows: list[dict], meta: dict) -> list[str]:
     walls = _numbers(rows, "wall_s")
-    over = np.array(meta.get("overhead_s", []), dtype=float)
+    over = overheads(rows)
     lines = ["## The sweep", ""]
     if len(walls):
         lines.append(f"- Runs' wall time: median {np.median(walls):.1f} s, max {np.max(walls):.1f} s.")
     if len(over):
         lines.append(
-            f"- Ray's overhead per run (a task's submission to its result, less the run's own time, "
-            f"this invocation's {len(over)} runs): mean {np.mean(over):.3f} s, max {np.max(over):.3f} s."
+            f"- Ray's overhead per run (a task's submission to its result, less the run's own time; "
+            f"{len(over)} runs): mean {np.mean(over):.3f} s, max {np.max(over):.3f} s."
         )
-    if meta.get("workers"):
-        lines.append(f"- {meta['workers']} workers; this invocation took {meta.get('wall_s', 0.0):.1f} s.")
+    codes = sorted({str(r.get("code")) for r in rows if r.get("code")})
+    if codes:
+        lines.append(f"- Code: {', '.join(codes)}.")
     return lines + [""]
 
 

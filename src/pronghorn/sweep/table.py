@@ -65,10 +65,10 @@ def write_table(out_dir: Path, rows: list[dict]) -> tuple[Path, Path]:
     data = {c: _column([r.get(c) for r in rows]) for c in columns}
     table = pa.table({c: pa.array(v, type=_type(v)) for c, v in data.items()})
     parquet, text = out_dir / "runs.parquet", out_dir / "runs.csv"
-    tmp = parquet.with_suffix(".parquet.tmp")
+    tmp = parquet.with_suffix(f".parquet.{os.getpid()}.tmp")  # a reader in another process writes its own
     pq.write_table(table, tmp)
     os.replace(tmp, parquet)
-    tmp = text.with_suffix(".csv.tmp")
+    tmp = text.with_suffix(f".csv.{os.getpid()}.tmp")
     with open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(columns)
