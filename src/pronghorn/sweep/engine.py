@@ -71,7 +71,6 @@ def execute(
         )
     t0 = time.time()
     if todo:
-        _interrupt_on_signals()
         started_here = address is None
         ray.init(
             address=address,
@@ -83,6 +82,7 @@ def execute(
                 "env_vars": {"OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
             },
         )
+        _interrupt_on_signals()  # after ray.init, whose core worker installs its own SIGTERM handler
         try:
             slots = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
             remote = ray.remote(num_cpus=1, max_retries=0)(task)
