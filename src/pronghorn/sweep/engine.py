@@ -82,7 +82,7 @@ def execute(
                 "env_vars": {"OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
             },
         )
-        _interrupt_on_signals()  # after ray.init, whose core worker installs its own SIGTERM handler
+        previous = _interrupt_on_signals()  # after ray.init: its core worker installs a SIGTERM handler
         try:
             slots = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
             remote = ray.remote(num_cpus=1, max_retries=0)(task)
@@ -90,7 +90,11 @@ def execute(
         except KeyboardInterrupt:
             outcome.interrupted = True
         finally:
-            ray.shutdown()
+            try:
+                ray.shutdown()
+            except KeyboardInterrupt:  # a second signal while Ray goes down: the table still follows
+                outcome.interrupted = True
+            _restore(previous)
     outcome.rows = [journal.rows[r.run_id] for r in runs if r.run_id in journal.rows]
     write_table(out_dir, outcome.rows)
     outcome.wall_s = time.time() - t0
@@ -98,7 +102,7 @@ def execute(
     return outcome
 
 
-def _interrupt_on_signals() -> None:
+def _interrupt_on_signals() -> dict | None:
     """SIGINT and SIGTERM stop the sweep as Ctrl-C does: with a valid partial table.
 
     From the main thread only; a background job's SIGINT, which its shell ignores, is taken back.
@@ -107,13 +111,22 @@ def _interrupt_on_signals() -> None:
     import threading
 
     if threading.current_thread() is not threading.main_thread():
-        return
+        return None
 
     def stop(signum, frame):
         raise KeyboardInterrupt(signal.Signals(signum).name)
 
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, stop)
+    return previous
+
+
+def _restore(previous: dict | None) -> None:
+    import signal
+
+    for sig, handler in (previous or {}).items():
+        signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 def _loop(ray, remote, todo, slots, timeout_s, journal, out_dir, runs, progress, outcome) -> None:
