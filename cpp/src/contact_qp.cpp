@@ -310,13 +310,7 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
   // A warm start from a quite different problem occasionally ends in a false infeasibility
   // verdict after a few iterations (measured: 0-4 per 10 000 ticks of a static walk); the
   // problem is always feasible, so retry once from a cold start before reporting a failure.
-  if (!p.solve(s, last_iter_) && !p.solve(s, last_iter_)) {
-    // ill-conditioned by the quadratic slack weight where the pyramids need a large σ: the same
-    // problem with the slack's exact ℓ1 penalty, from a cold start (contact_qp.hpp)
-    p.H.bottomRightCorner(k, k).diagonal().setConstant(1.0);
-    p.g.tail(k).setConstant(s.slack_l1_weight);
-    if (!p.solve(s, last_iter_)) return QpOutcome::kFailed;
-  }
+  if (!p.solve(s, last_iter_) && !p.solve(s, last_iter_)) return QpOutcome::kFailed;
   tau_c = p.qp.results.x.head(nj_);
   lambda = p.qp.results.x.segment(nj_, n3);
   return QpOutcome::kSolved;

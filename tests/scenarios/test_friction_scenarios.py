@@ -54,12 +54,3 @@ def test_trot_on_ice_stops_upright():
     assert m["mu_est_final"] <= 0.1
     assert m["max_base_tilt_rad"] <= np.deg2rad(20.0)
 
-
-def test_the_relaxed_qp_is_solved_where_its_quadratic_slack_stalls_proxsuite():
-    """The trot up 15° (it falls: issue 17) needs friction slack of hundreds of N on its way down:
-    with the quadratic slack alone proxsuite hit its iteration cap on 188 ticks of seed 0 (every
-    one of its failed QPs); with the ℓ1 fallback the relaxed QP is solved on all but a few."""
-    doc = run(RunConfig("slope_trot", duration=8.0)).document
-    m = doc["metrics"]
-    assert m["qp_relaxed"] > 300  # the regime: the hard QP fails for hundreds of ticks
-    assert m["qp_failures"] <= 5, m["qp_failures"]

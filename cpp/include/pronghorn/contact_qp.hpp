@@ -18,8 +18,7 @@
 // variables [τ_c; λ], q̈ = q̈_m + M_c⁻¹ P B τ_c, the constrained-space rows
 // Uᵀ(M q̈ + h − B τ − J_cᵀλ) = 0 kept, P B τ_c = 0 moved into the cost with a
 // large weight, torque limits kept hard, and the pyramids (f_min = 0) softened by one slack
-// per contact with a much larger weight (where proxsuite cannot solve that, an exact ℓ1 penalty
-// instead): tracking yields to physics first, and the
+// per contact with a much larger weight: tracking yields to physics first, and the
 // problem is always feasible, so a relaxed solution exists on every tick (the status
 // says QP_RELAXED and the safety layer decides).
 #pragma once
@@ -77,13 +76,7 @@ class ContactQp {
     /// ½ w Σ‖(I − n nᵀ)(λ_c − f_ref,c)‖² (0 by default; a friction probe asks for a sideways load).
     std::array<Vec3, kMaxContacts> f_ref = zeros3();
     double relax_weight = 1e4;
-    double slack_weight = 1e6;  ///< relaxed QP: weight of the friction slack (½ w σ²)
-    /// Where proxsuite cannot solve the relaxed QP (twice, warm then cold), it is solved once
-    /// more with the slack's exact (ℓ1) penalty w σ + ½ σ² instead. (The quadratic weight makes
-    /// cond(H) 10¹² where the pyramids need σ* of 30-1400 N: every one of slope_trot seed 0's 188
-    /// failed relaxed solves had reached the iteration cap; the ℓ1 form solved all 30 of them
-    /// dumped, in 14-45 iterations.)
-    double slack_l1_weight = 1e6;
+    double slack_weight = 1e6;  ///< relaxed QP: weight of the friction slack
     /// Upper bound of each active contact's normal force [N] (hard QP only; the relaxed QP
     /// ignores it). The locomotion planner ramps it to load a foot gradually after touchdown
     /// and to unload it before lift-off, so the forces do not jump when the contact set changes.

@@ -86,7 +86,9 @@ def execute(
         try:
             slots = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
             remote = ray.remote(num_cpus=1, max_retries=0)(task)
-            _loop(ray, remote, todo, slots, timeout_s, journal, out_dir, runs, progress, outcome)
+            _loop(
+                ray, remote, todo, slots, timeout_s, journal, out_dir, runs, progress, outcome, started_here
+            )
         except KeyboardInterrupt:
             outcome.interrupted = True
         finally:
@@ -129,7 +131,9 @@ def _restore(previous: dict | None) -> None:
         signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
-def _loop(ray, remote, todo, slots, timeout_s, journal, out_dir, runs, progress, outcome) -> None:
+def _loop(
+    ray, remote, todo, slots, timeout_s, journal, out_dir, runs, progress, outcome, started_here
+) -> None:
     pending = list(reversed(todo))  # popped from the end: plan order
     inflight: dict = {}  # ref -> (run, submitted at)
     first = last_table = time.time()
@@ -159,11 +163,15 @@ def _loop(ray, remote, todo, slots, timeout_s, journal, out_dir, runs, progress,
             progress.tick()
             outcome.span_s = time.time() - first
     finally:
-        for ref in inflight:  # Ctrl-C or an error of the sweep itself: no run is left running
-            try:
-                ray.cancel(ref, force=True)
-            except Exception:  # noqa: BLE001, S110 - Ray itself may be going down (Ctrl-C reaches it too)
-                pass
+        # Ctrl-C or an error of the sweep itself: the runs in flight are left to ray.shutdown, which
+        # ends a local instance's workers (force-cancelling them here as well crashed Ray's core
+        # worker once: "Tried to complete task that was not pending"); on a cluster, ask them to stop
+        if not started_here:
+            for ref in inflight:
+                try:
+                    ray.cancel(ref)
+                except Exception:  # noqa: BLE001, S110 - the cluster may be going down with us
+                    pass
 
 
 def _result(ray, ref, run: Run, latency_s: float) -> dict:
