@@ -59,7 +59,7 @@ def test_the_page_is_made_from_a_sweep_on_ray(tmp_path):
     assert row["success"] == doc["success"] and row["p.stand.push_n"] == 100
     assert row["m.recovery_time_s"] == doc["metrics"]["recovery_time_s"]
     line = next(s for s in page.read_text().splitlines() if s.startswith("| `stand --set stand.push_n=100"))
-    assert f"| 0 | {int(doc['success'])}/1 |" in line  # seeds run, succeeded
+    assert f"| 1 (0) | {int(doc['success'])}/1 |" in line  # seeds run (which), succeeded
     started = row["started"]
     assert results.main(args) == 0
     (again,) = pq.read_table(out / "runs.parquet").to_pylist()
