@@ -53,4 +53,3 @@ def test_trot_on_ice_stops_upright():
     assert m["stopped_upright"]
     assert m["mu_est_final"] <= 0.1
     assert m["max_base_tilt_rad"] <= np.deg2rad(20.0)
-
