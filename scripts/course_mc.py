@@ -10,7 +10,7 @@ Each course draws the box's mass (3-8 kg), the slope (15-22°), the bridge's μ 
 robot told it before the bridge: ``orca.tell_mu``), the button's height (0.3-0.5 m), the box
 and the button ±5 cm sideways; its seed seeds the sensors.
 
-    .venv/bin/python scripts/course_mc.py                  # all 100 (about 2.7 h on 2 cores)
+    .venv/bin/python scripts/course_mc.py                  # all 100 (0.6-2.7 h on 2 cores here)
     .venv/bin/python scripts/course_mc.py --report-only    # the docs from the runs there are
 """
 
