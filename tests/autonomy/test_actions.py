@@ -47,3 +47,16 @@ def test_press_needs_a_marker_the_world_has():
     assert node.press is None
     assert any("unknown marker 'estop_button'" in w for w in node.warnings)
     assert np.isfinite(node.tau).all()
+
+
+def test_a_trot_the_friction_estimate_refuses_is_reported_to_the_operator():
+    node = simulated_node(NodeConfig(seed=0))
+    op = Operator(node)
+    op.acquire()
+    op.send("action", name="mu", value=0.2)  # the operator's bound: the estimate stays under it
+    op.send("action", name="gait", argument="trot")
+    run(node, 1.5, op, every={"velocity": dict(velocity=[0.2, 0.0, 0.0], expiry_s=0.5)})
+    status = node.status()
+    assert status["walk_gait"] == "trot" and status["gait"] == "static_walk"
+    assert status["mu_estimate"] <= 0.2
+    assert any(w.startswith("trot refused on the friction estimate 0.20") for w in status["warnings"])

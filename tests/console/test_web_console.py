@@ -99,13 +99,23 @@ def test_the_console_page_drives_the_robot(robot_process, browser, tmp_path):
         _wait_text(browser, "mode", lambda t: t == "semi")
         _wait_text(browser, "teleop", lambda t: t == "stand", timeout=12.0)
         browser.find_element(By.CSS_SELECTOR, '.gait[data-gait="trot"]').click()
+        # the robot's status names the gait a velocity command walks with: the button lights up
+        selected = "return document.querySelector('.gait.on')?.dataset.gait || ''"
+        end = time.time() + 5.0
+        while time.time() < end and browser.execute_script(selected) != "trot":
+            time.sleep(0.05)
+        assert browser.execute_script(selected) == "trot", web.status()["warnings"]
         speed = browser.find_element(By.ID, "speed")
         browser.execute_script("arguments[0].value = 0.3; arguments[0].oninput()", speed)
         body = browser.find_element(By.TAG_NAME, "body")
         ActionChains(browser).move_to_element(body).key_down("w").perform()
         # the trot starts at the next all-feet-down instant once commanded (later in wall time on a
         # slow host: in CI the 3 s from the key press covered 0.197 m): the window starts with it
-        _wait_text(browser, "gait-now", lambda t: t == "trot", timeout=10.0)
+        try:
+            _wait_text(browser, "gait-now", lambda t: t == "trot", timeout=10.0)
+        except AssertionError as err:  # a trot the friction estimate refused says why in the status
+            s = web.status()
+            raise AssertionError(f"{err}; μ estimate {s['mu_estimate']}, warnings {s['warnings']}") from None
         x0 = float(_wait_text(browser, "pos", lambda t: "," in t).split(",")[0])
         time.sleep(3.0)
         ActionChains(browser).key_up("w").perform()

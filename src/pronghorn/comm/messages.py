@@ -33,7 +33,7 @@ __all__ = [
     "decode_wrench",
 ]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 HAPTIC_COMMAND = "pronghorn_msgs/msg/HapticCommand"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
@@ -101,8 +101,12 @@ string op
 uint32 schema_version
 std_msgs/Header header
 string mode
+# the gait running (or the one it changes to), and the gait a velocity command walks with
 string gait
+string walk_gait
+# the controller's friction bound, and the robot's own conservative estimate of the ground's
 float64 mu
+float64 mu_estimate
 string lease_holder
 # none | cat0 | cat1 (latched)
 string estop
@@ -387,7 +391,9 @@ def encode_status(stamp: float, **fields) -> bytes:
     defaults = dict(
         mode="",
         gait="",
+        walk_gait="",
         mu=0.0,
+        mu_estimate=0.0,
         lease_holder="",
         estop="none",
         safety="ok",
@@ -412,7 +418,7 @@ def encode_status(stamp: float, **fields) -> bytes:
     defaults["warnings"] = [str(w) for w in defaults["warnings"]]
     for key in ("accepted", "rejected", "ignored", "deadline_misses"):
         defaults[key] = int(defaults[key])
-    for key in ("mu", "max_torque", "thermal_max_c"):
+    for key in ("mu", "mu_estimate", "max_torque", "thermal_max_c"):
         defaults[key] = float(defaults[key])
     msg = ts.types[STATUS](schema_version=SCHEMA_VERSION, header=_header(ts, stamp, "robot"), **defaults)
     return bytes(ts.serialize_cdr(msg, STATUS))

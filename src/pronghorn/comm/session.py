@@ -9,7 +9,13 @@ from __future__ import annotations
 
 import json
 
-__all__ = ["open_session", "keys", "declare_realtime_publisher", "DEFAULT_ROBOT_ENDPOINT"]
+__all__ = [
+    "open_session",
+    "keys",
+    "declare_realtime_publisher",
+    "declare_command_publisher",
+    "DEFAULT_ROBOT_ENDPOINT",
+]
 
 DEFAULT_ROBOT_ENDPOINT = "tcp/127.0.0.1:7447"
 
@@ -35,6 +41,18 @@ def declare_realtime_publisher(session, key: str):
     import zenoh
 
     return session.declare_publisher(key, priority=zenoh.Priority.REAL_TIME, express=True)
+
+
+def declare_command_publisher(session, key: str, stream: bool = False):
+    """A publisher for operator commands.
+
+    A command sent once (a mode, an action, an E-stop) must arrive, so its publisher blocks on a
+    full queue where Zenoh's default drops; a ``stream`` (re-sent, expiring: the velocity) drops.
+    """
+    import zenoh
+
+    cc = zenoh.CongestionControl.DROP if stream else zenoh.CongestionControl.BLOCK
+    return session.declare_publisher(key, congestion_control=cc)
 
 
 def keys(prefix: str) -> dict[str, str]:

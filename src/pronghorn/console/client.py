@@ -22,7 +22,7 @@ from pronghorn.comm.messages import (
     encode_haptic_command,
     typestore,
 )
-from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, keys, open_session
+from pronghorn.comm.session import DEFAULT_ROBOT_ENDPOINT, declare_command_publisher, keys, open_session
 from pronghorn.model.description import DEFAULT_ROBOT
 
 __all__ = ["ConsoleClient", "LeaseRefused", "STALE_AFTER_S"]
@@ -80,7 +80,7 @@ class ConsoleClient:
             for name in ("rgb", "thermal")
         ]
         self._pubs = {
-            kind: self._session.declare_publisher(self.k[f"cmd/{kind}"])
+            kind: declare_command_publisher(self._session, self.k[f"cmd/{kind}"], stream=kind == "velocity")
             for kind in ("velocity", "mode", "action", "estop")
         }
         self._status: dict | None = None

@@ -101,7 +101,13 @@ class Walking:
             self._t_moving = now
         if commanded:
             if current == "stand" and self.walk_gait != "stand":
-                self.body.planner.request_gait(make_gait(self.walk_gait, self.body.robot))
+                planner = self.body.planner
+                planner.request_gait(make_gait(self.walk_gait, self.body.robot))
+                admitted = (planner.sched.pending or planner.sched.gait).name
+                if admitted != self.walk_gait:  # the friction estimate's care: the operator is told
+                    self.body.warnings.append(
+                        f"{self.walk_gait} refused on the friction estimate {planner.grip.mu:.2f}: {admitted}"
+                    )
         elif current != "stand" and now - self._t_moving > STAND_AFTER_S.get(current, 1.0):
             self.body.stand()
 

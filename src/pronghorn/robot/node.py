@@ -421,7 +421,9 @@ class RobotNode(CommandHandler):
         return dict(
             mode=self.mode,
             gait=self.walking.gait_name,
+            walk_gait=self.walking.walk_gait,
             mu=float(self.ctrl.mu),
+            mu_estimate=float(self.planner.grip.mu),
             lease_holder=self.gate.holder,
             estop=self.safety.estop,
             safety=self.safety.state,
