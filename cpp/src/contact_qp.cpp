@@ -6,6 +6,11 @@
 #include <proxsuite/proxqp/dense/dense.hpp>
 
 namespace pronghorn {
+namespace {
+constexpr int kRelaxedRetryIter = 20;  // the relaxed QP's cold retry: this many times max_iter
+constexpr double kNearPrimal = 1e-5;   // [N, N m]: a capped relaxed solve this feasible ...
+constexpr double kNearDual = 1e-3;     // ... and this near optimal is taken
+}  // namespace
 
 namespace pq = proxsuite::proxqp;
 
@@ -72,7 +77,9 @@ struct QpProblemBuffers {
     return true;
   }
 
-  bool solve(const ContactQp::Settings& s, int& iterations) {
+  // `near_enough`: a solve stopped by the iteration cap is taken when its residuals are within
+  // kNearPrimal and kNearDual (the relaxed QP: see solve_relaxed)
+  bool solve(const ContactQp::Settings& s, int& iterations, bool near_enough = false) {
     qp.settings.eps_abs = s.eps_abs;
     qp.settings.max_iter = s.max_iter;
     if (!initialized) {
@@ -85,7 +92,10 @@ struct QpProblemBuffers {
     }
     qp.solve();
     iterations = static_cast<int>(qp.results.info.iter);
-    const bool ok = qp.results.info.status == pq::QPSolverOutput::PROXQP_SOLVED && qp.results.x.allFinite();
+    const auto& info = qp.results.info;
+    const bool near = near_enough && info.status == pq::QPSolverOutput::PROXQP_MAX_ITER_REACHED &&
+                      info.pri_res <= kNearPrimal && info.dua_res <= kNearDual;
+    const bool ok = (info.status == pq::QPSolverOutput::PROXQP_SOLVED || near) && qp.results.x.allFinite();
     if (!ok) initialized = false;  // never warm-start from a failed solve
     return ok;
   }
@@ -310,7 +320,17 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
   // A warm start from a quite different problem occasionally ends in a false infeasibility
   // verdict after a few iterations (measured: 0-4 per 10 000 ticks of a static walk); the
   // problem is always feasible, so retry once from a cold start before reporting a failure.
-  if (!p.solve(s, last_iter_) && !p.solve(s, last_iter_)) return QpOutcome::kFailed;
+  // The slack's weight makes it ill-conditioned (cond(H) ~1e12): the failures that remained
+  // were all at the iteration cap, with primal residuals of 0.16-2 N after 200 iterations, so
+  // the retry may take kRelaxedRetryIter times as many (on slope_trot seed 0 this took the
+  // failures from 188 to 1, and the run from a fall to a controlled stop), and a solve the cap
+  // stops within kNearPrimal / kNearDual of optimal is taken (one in the operator-driven
+  // course stopped at 4.3e-7 N and 4.3e-5).
+  if (!p.solve(s, last_iter_, true)) {
+    Settings retry = s;
+    retry.max_iter = kRelaxedRetryIter * s.max_iter;
+    if (!p.solve(retry, last_iter_, true)) return QpOutcome::kFailed;
+  }
   tau_c = p.qp.results.x.head(nj_);
   lambda = p.qp.results.x.segment(nj_, n3);
   return QpOutcome::kSolved;

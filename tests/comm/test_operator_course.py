@@ -198,7 +198,7 @@ def test_an_operator_drives_the_whole_course_over_the_console_link(course_robot)
         "operator-driven course:", doc["stage_times_s"], f"button {doc['max_button_travel_m'] * 1e3:.1f} mm"
     )
     assert doc["stages"] == dict.fromkeys(STAGES, True), doc
-    assert doc["qp_failures"] == 0
+    assert doc["qp_failures"] == 0, doc.get("qp_failure_log")
     # no fall, no E-stop, no lost link, no deadline stop: the plant (in process or in lockstep)
     # waits for each tick, so the misses this shared machine causes are counted only
     print("deadline misses:", doc["deadline_misses"])

@@ -83,3 +83,45 @@ def test_step_normal_min_is_a_runtime_parameter(planner):
     np.testing.assert_allclose(planner._step_normal(P_PREV, p_new), [0.0, 0.0, 1.0], atol=0.0)
     planner.params.step_normal_min = 0.15
     assert _inclination(planner._step_normal(P_PREV, p_new)) == pytest.approx(SLOPE, abs=1e-9)
+
+
+def _pyramid_edges(n, mu):
+    """The four edge directions of the inscribed friction pyramid about unit normal n."""
+    t1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(n, t1)
+    s = mu / math.sqrt(2.0)
+    return [n + s * (a * t1 + b * t2) for a in (-1, 1) for b in (-1, 1)]
+
+
+def test_a_foot_just_past_a_ramps_edge_gets_a_cone_inside_both_surfaces():
+    from pronghorn.planning.locomotion import NORMAL_DOUBT_MIN, _doubtful_normal
+
+    flat = np.array([0.0, 0.0, 1.0])
+    ramp = np.array([0.0, -math.sin(math.radians(21.6)), math.cos(math.radians(21.6))])
+    n, doubt = _doubtful_normal(flat, ramp)  # the step says flat, the plane says ramp
+    assert doubt == pytest.approx(math.radians(10.8))
+    np.testing.assert_allclose(n, (flat + ramp) / np.linalg.norm(flat + ramp))
+    # the grip's narrowed μ: every force of the pyramid about n with it lies in both true cones
+    mu, mu_true = 0.54, 0.6
+    narrowed = math.tan(math.atan(mu) - doubt)
+    for edge in _pyramid_edges(n, narrowed):
+        for surface in (flat, ramp):
+            along = edge @ surface
+            assert np.linalg.norm(edge - along * surface) <= mu_true * along
+    # without the doubt, the cone about the flat's normal is not inside the ramp's
+    assert any(np.linalg.norm(e - (e @ ramp) * ramp) > mu_true * (e @ ramp) for e in _pyramid_edges(flat, mu))
+    # agreeing normals (within NORMAL_DOUBT_MIN) are left as the step measured them
+    near = np.array([0.0, -math.sin(NORMAL_DOUBT_MIN * 0.9), math.cos(NORMAL_DOUBT_MIN * 0.9)])
+    n, doubt = _doubtful_normal(near, flat)
+    assert doubt == 0.0 and n is near
+
+
+def test_the_grip_narrows_the_cone_of_a_foot_in_doubt(planner):
+    leg = planner.legs[0]
+    mu = planner.grip._contact_mu(0, 0.0)
+    planner.normal_doubt[leg] = math.radians(10.0)
+    narrowed = planner.grip._contact_mu(0, 0.0)
+    assert narrowed == pytest.approx(math.tan(math.atan(mu) - math.radians(10.0)), abs=1e-3)
+    planner.normal_doubt[leg] = 0.0
+    assert planner.grip._contact_mu(0, 0.0) == mu

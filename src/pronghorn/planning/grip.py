@@ -152,8 +152,15 @@ class Grip:
             n_z = float(self.planner.foot_normal[self.legs[k]][2])
             slope = math.sqrt(max(1.0 - n_z * n_z, 0.0)) / max(n_z, 0.1)
             need = max(SQRT2 * est.probe_level(k, t), SLOPE_MARGIN * slope)
-            return round(max(est.params.floor, min(est.upper, need)), 3)
-        return round(max(USE_FRACTION * est.estimate, est.params.floor), 3)
+            mu = max(est.params.floor, min(est.upper, need))
+        else:
+            mu = max(USE_FRACTION * est.estimate, est.params.floor)
+        # a foot whose surface is in doubt (at a bend: ``LocomotionPlanner.normal_doubt``): the cone
+        # about its bisector normal narrowed by the doubt, inside the cones of both surfaces
+        doubt = self.planner.normal_doubt[self.legs[k]]
+        if doubt > 0.0:
+            mu = math.tan(max(math.atan(mu) - doubt, math.atan(est.params.floor)))
+        return round(mu, 3)
 
     def contacts_applied(self) -> None:
         """The planner gave the controller a new contact set (its μ and references were reset)."""
