@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.deps-stamp
 OUT    ?= out
 
-.PHONY: demo test test-long build lint format cpp-test py-test bench results clean
+.PHONY: demo test test-long build lint format cpp-test py-test bench results clean ros-msgs
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -55,6 +55,11 @@ endif
 
 bench: build
 	$(VENV)/bin/pronghorn bench controller --json $(OUT)/bench.json
+
+# ros/pronghorn_msgs (a ROS 2 interface package for colcon) from comm/messages.py's definitions;
+# a test fails while the checked-in copy is stale
+ros-msgs: build
+	$(PY) -m pronghorn.comm.ros_package ros/pronghorn_msgs
 
 # The README's scenario table rerun: every scenario, seeds 0-9, 2 runs at a time; metrics in
 # out/results/, the table in docs/results.md (scripts/results.py --help for a subset). Then the
