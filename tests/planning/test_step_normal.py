@@ -95,11 +95,11 @@ def _pyramid_edges(n, mu):
 
 
 def test_a_foot_just_past_a_ramps_edge_gets_a_cone_inside_both_surfaces():
-    from pronghorn.planning.locomotion import NORMAL_DOUBT_MIN, _doubtful_normal
+    from pronghorn.estimation.terrain import NORMAL_DOUBT_MIN, doubtful_normal
 
     flat = np.array([0.0, 0.0, 1.0])
     ramp = np.array([0.0, -math.sin(math.radians(21.6)), math.cos(math.radians(21.6))])
-    n, doubt = _doubtful_normal(flat, ramp)  # the step says flat, the plane says ramp
+    n, doubt = doubtful_normal(flat, ramp)  # the step says flat, the plane says ramp
     assert doubt == pytest.approx(math.radians(10.8))
     np.testing.assert_allclose(n, (flat + ramp) / np.linalg.norm(flat + ramp))
     # the grip's narrowed μ: every force of the pyramid about n with it lies in both true cones
@@ -113,7 +113,7 @@ def test_a_foot_just_past_a_ramps_edge_gets_a_cone_inside_both_surfaces():
     assert any(np.linalg.norm(e - (e @ ramp) * ramp) > mu_true * (e @ ramp) for e in _pyramid_edges(flat, mu))
     # agreeing normals (within NORMAL_DOUBT_MIN) are left as the step measured them
     near = np.array([0.0, -math.sin(NORMAL_DOUBT_MIN * 0.9), math.cos(NORMAL_DOUBT_MIN * 0.9)])
-    n, doubt = _doubtful_normal(near, flat)
+    n, doubt = doubtful_normal(near, flat)
     assert doubt == 0.0 and n is near
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from pronghorn.geometry import TerrainPlane
 
-__all__ = ["TerrainEstimator", "gradient_normal", "line_fit"]
+__all__ = ["TerrainEstimator", "doubtful_normal", "gradient_normal", "line_fit", "NORMAL_DOUBT_MIN"]
 
 
 def line_fit(points: np.ndarray, plane_normal, min_spread: float):
@@ -43,6 +43,29 @@ def gradient_normal(g) -> np.ndarray:
     """Unit normal (pointing up) of the surface z = g · (x, y) + c."""
     out = np.array([-g[0], -g[1], 1.0])
     return out / np.linalg.norm(out)
+
+
+# a foot's step and the four-feet plane disagreeing by more than this is a foot at a bend
+NORMAL_DOUBT_MIN = math.radians(5.0)
+
+
+def doubtful_normal(step: np.ndarray, plane: np.ndarray) -> tuple[np.ndarray, float]:
+    """A foot's normal where its step and the terrain plane disagree, and the doubt about it [rad].
+
+    With no footholds around it to fit, a foot's surface is either what its own step measured or
+    the four-feet plane. Just past a ramp's bottom edge the step (from the flat) says flat and the
+    plane says ramp, and the ramp is right: a cone about the step's normal pushed a hind foot up
+    the 21.6° ramp at 0.92 of its true normal force, and it slid (measured, the course at seed 7).
+    Just onto a ramp the plane is wrong instead. Where they differ by more than
+    ``NORMAL_DOUBT_MIN`` the foot gets their bisector and a doubt of half the angle between
+    them: a friction cone about the bisector narrowed by the doubt (``planning.grip.Grip``) lies inside the
+    cones about both.
+    """
+    angle = math.acos(min(max(float(step @ plane), -1.0), 1.0))
+    if angle <= NORMAL_DOUBT_MIN:
+        return step, 0.0
+    mid = step + plane
+    return mid / np.linalg.norm(mid), 0.5 * angle
 
 
 class TerrainEstimator:

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from pronghorn import _core
-from pronghorn.estimation.terrain import TerrainEstimator, gradient_normal, line_fit
+from pronghorn.estimation.terrain import TerrainEstimator, doubtful_normal, gradient_normal, line_fit
 from pronghorn.model.scaling import Similarity
 from pronghorn.planning.contact import ContactDetector, DetectorParams
 from pronghorn.planning.footstep import VelocityLimits, clamp_command, raibert_foothold
@@ -450,23 +450,20 @@ class LocomotionPlanner:
         self.terrain.add_foothold(leg, p_foot - self._normal * radius)
         self._normal = np.asarray(self.terrain.plane.normal, dtype=float)
         local = self.terrain.local_normal(p_foot - self._normal * radius)
-        if local is not None:
-            self.foot_normal[leg], self.normal_doubt[leg] = local, 0.0
-        else:
-            self.foot_normal[leg], self.normal_doubt[leg] = _doubtful_normal(
-                self._step_normal(previous, p_foot), self._normal
-            )
+        step = None if local is not None else self._step_normal(previous, p_foot)
+        self.foot_normal[leg], self.normal_doubt[leg] = (
+            (local, 0.0) if step is None else doubtful_normal(step, self._normal)
+        )
         self._push_terrain()
         self.grip.touchdown(k, self._t, p_foot)
 
     def _step_normal(self, p_prev: np.ndarray, p_new: np.ndarray) -> np.ndarray:
         """Surface normal under a foot that stepped from p_prev to p_new.
 
-        The terrain plane averages all four feet, so on the way onto a ramp it is tilted
-        by about half the ramp while the front feet already stand on it, and a friction
-        pyramid about it lets a front foot slide down (measured: 20° ramp, plane at 10°,
-        the foot slid off). The foot's own step measures the slope along its direction;
-        the plane gives the slope across it.
+        The terrain plane averages all four feet, so on the way onto a ramp it is tilted by about
+        half the ramp while the front feet already stand on it, and a friction pyramid about it
+        lets a front foot slide down (measured: 20° ramp, plane at 10°, the foot slid off). The
+        step measures the slope along it; the plane, the slope across it.
         """
         fit = line_fit(np.array([p_prev, p_new], dtype=float), self._normal, self.params.step_normal_min)
         return self._normal.copy() if fit is None else gradient_normal(fit[1])
@@ -478,29 +475,6 @@ class LocomotionPlanner:
         if names:  # friction pyramids about each foot's surface normal
             self.ctrl.set_contact_normals(np.array([self.foot_normal[leg] for leg in names]))
         self.grip.contacts_applied()
-
-
-# a foot's step and the four-feet plane disagreeing by more than this is a foot at a bend
-NORMAL_DOUBT_MIN = math.radians(5.0)
-
-
-def _doubtful_normal(step: np.ndarray, plane: np.ndarray) -> tuple[np.ndarray, float]:
-    """A foot's normal where its step and the terrain plane disagree, and the doubt about it [rad].
-
-    With no footholds around it to fit, a foot's surface is either what its own step measured or
-    the four-feet plane. Just past a ramp's bottom edge the step (from the flat) says flat and the
-    plane says ramp, and the ramp is right: a cone about the step's normal pushed a hind foot up
-    the 21.6° ramp at 0.92 of its true normal force, and it slid (measured, the course at seed 7).
-    Just onto a ramp the plane is wrong instead. Where they differ by more than
-    ``NORMAL_DOUBT_MIN`` the foot gets their bisector and a doubt of half the angle between
-    them: a friction cone about the bisector narrowed by the doubt (``Grip``) lies inside the
-    cones about both.
-    """
-    angle = math.acos(min(max(float(step @ plane), -1.0), 1.0))
-    if angle <= NORMAL_DOUBT_MIN:
-        return step, 0.0
-    mid = step + plane
-    return mid / np.linalg.norm(mid), 0.5 * angle
 
 
 _GAIT_SWITCHED = 1 << 4
