@@ -19,12 +19,16 @@ import math
 
 import numpy as np
 
-__all__ = ["Approach", "base_velocity", "yaw_of", "wrap", "SEARCH_AFTER_S", "SEARCH_RATE"]
+__all__ = ["Approach", "base_velocity", "yaw_of", "wrap", "GAIN", "SEARCH_AFTER_S", "SEARCH_RATE"]
 
 SEARCH_AFTER_S = 2.0  # an approach looks this long before it turns to search [s]
 # the search's turn rate [rad/s]: a static walk turning in place fell at 0.2 rad/s (after 5 s,
 # flat ground) and held at 0.15; the search turns slower still, on ice too
 SEARCH_RATE = 0.12
+# the position loop's gain [1/s]: a static walk moves its base only as its support triangles
+# allow, about a second behind the command, and at 1.0 the course's last approach swung ±7 cm
+# sideways at the button's stand-off for 45 s without settling (seed 8 of the Monte Carlo)
+GAIN = 0.5
 
 
 class Approach:
@@ -57,7 +61,7 @@ class Approach:
         if known and np.linalg.norm(err) < 0.015 and abs(yaw_err) < 0.03:
             self.velocity = np.zeros(3)
             return True, ""
-        v_W = err * 1.0
+        v_W = err * GAIN
         n = float(np.linalg.norm(v_W))
         if n > args["speed"]:
             v_W *= args["speed"] / n
