@@ -7,9 +7,13 @@
 
 namespace pronghorn {
 namespace {
-constexpr int kRelaxedRetryIter = 20;  // the relaxed QP's cold retry: this many times max_iter
-constexpr double kNearPrimal = 1e-5;   // [N, N m]: a capped relaxed solve this feasible ...
-constexpr double kNearDual = 1e-3;     // ... and this near optimal is taken
+constexpr double kNearPrimal = 1e-5;  // [N, N m]: a capped relaxed solve this feasible ...
+constexpr double kNearDual = 1e-3;    // ... and this near optimal is taken
+// The relaxed QP is feasible by construction, so proxsuite's infeasibility verdict on it is
+// always false: its certificate tolerance (default 1e-4) is set this small. Measured on 167
+// relaxed QPs dumped from an operator-driven course: 4 false verdicts cold at 1e-4, none at
+// 1e-8, each solved in at most 35 iterations.
+constexpr double kRelaxedPrimalInf = 1e-10;
 }  // namespace
 
 namespace pq = proxsuite::proxqp;
@@ -82,6 +86,7 @@ struct QpProblemBuffers {
   bool solve(const ContactQp::Settings& s, int& iterations, bool near_enough = false) {
     qp.settings.eps_abs = s.eps_abs;
     qp.settings.max_iter = s.max_iter;
+    qp.settings.eps_primal_inf = near_enough ? kRelaxedPrimalInf : 1e-4;  // 1e-4: proxsuite's default
     if (!initialized) {
       qp.settings.initial_guess = pq::InitialGuessStatus::EQUALITY_CONSTRAINED_INITIAL_GUESS;
       qp.init(H, g, A, b, C, l, u);
@@ -286,7 +291,7 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
                                    BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c) {
   auto& p = *relaxed_[static_cast<std::size_t>(k - 1)];
   const int n3 = 3 * k, s0 = nj_ + n3;  // slack columns s0 .. s0 + k
-  // cost ½‖τ_c‖² + ½w‖Wᵀ B τ_c‖² + ½ε‖λ‖² + ½w_σ‖σ‖²
+  // cost ½‖τ_c‖² + ½w‖Wᵀ B τ_c‖² + ½ε‖λ‖² + p_σ Σσ + ½w_σ‖σ‖² (σ ≥ 0: an exact penalty)
   p.H.setZero();
   p.H.topLeftCorner(nj_, nj_).setIdentity();
   p.H.topLeftCorner(nj_, nj_).noalias() += s.relax_weight * (G.transpose() * G);
@@ -295,6 +300,7 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
   p.H.bottomRightCorner(k, k).diagonal().setConstant(s.slack_weight);
   p.g.setZero();
   add_tangential_reference(p.g, nj_, k, normals, s);
+  p.g.segment(s0, k).setConstant(s.slack_penalty);
   // constrained-space rows (padded with 0 = 0 up to 3k rows)
   p.A.setZero();
   p.b.setZero();
@@ -319,18 +325,11 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
   }
   // A warm start from a quite different problem occasionally ends in a false infeasibility
   // verdict after a few iterations (measured: 0-4 per 10 000 ticks of a static walk); the
-  // problem is always feasible, so retry once from a cold start before reporting a failure.
-  // The slack's weight makes it ill-conditioned (cond(H) ~1e12): the failures that remained
-  // were all at the iteration cap, with primal residuals of 0.16-2 N after 200 iterations, so
-  // the retry may take kRelaxedRetryIter times as many (on slope_trot seed 0 this took the
-  // failures from 188 to 1, and the run from a fall to a controlled stop), and a solve the cap
-  // stops within kNearPrimal / kNearDual of optimal is taken (one in the operator-driven
-  // course stopped at 4.3e-7 N and 4.3e-5).
-  if (!p.solve(s, last_iter_, true)) {
-    Settings retry = s;
-    retry.max_iter = kRelaxedRetryIter * s.max_iter;
-    if (!p.solve(retry, last_iter_, true)) return QpOutcome::kFailed;
-  }
+  // problem is always feasible, so retry once from a cold start, at the same iteration cap
+  // (the tick's time is bounded: a 20x cap once stalled a tick for 5.4 s and lost the operator
+  // link), before reporting a failure. A solve the cap stops within kNearPrimal / kNearDual of
+  // optimal is taken.
+  if (!p.solve(s, last_iter_, true) && !p.solve(s, last_iter_, true)) return QpOutcome::kFailed;
   tau_c = p.qp.results.x.head(nj_);
   lambda = p.qp.results.x.segment(nj_, n3);
   return QpOutcome::kSolved;

@@ -18,7 +18,7 @@
 // variables [τ_c; λ], q̈ = q̈_m + M_c⁻¹ P B τ_c, the constrained-space rows
 // Uᵀ(M q̈ + h − B τ − J_cᵀλ) = 0 kept, P B τ_c = 0 moved into the cost with a
 // large weight, torque limits kept hard, and the pyramids (f_min = 0) softened by one slack
-// per contact with a much larger weight: tracking yields to physics first, and the
+// per contact under an exact (L1) penalty: tracking yields to physics first, and the
 // problem is always feasible, so a relaxed solution exists on every tick (the status
 // says QP_RELAXED and the safety layer decides).
 #pragma once
@@ -76,7 +76,16 @@ class ContactQp {
     /// ½ w Σ‖(I − n nᵀ)(λ_c − f_ref,c)‖² (0 by default; a friction probe asks for a sideways load).
     std::array<Vec3, kMaxContacts> f_ref = zeros3();
     double relax_weight = 1e4;
-    double slack_weight = 1e6;  ///< relaxed QP: weight of the friction slack
+    /// Relaxed QP: the friction slacks' cost slack_penalty Σσ + ½ slack_weight Σσ² [N⁻¹, N⁻²].
+    /// An exact (L1) penalty: above the friction rows' multipliers it keeps σ = 0 wherever the
+    /// pyramids can hold, and elsewhere violates them as little as the dynamics allow before
+    /// any tracking cost is weighed. It replaced a quadratic weight of 1e6 alone (cond(H)
+    /// ~1e12), on which proxsuite stalled at 0.1-3 N primal residuals: 57 of 106 relaxed QPs
+    /// from an operator-driven course failed cold at 200 iterations, and a 4000-iteration
+    /// retry took up to 37 s; with these weights 105 of those 106 solve in ≤ 50 iterations
+    /// (≤ 1.6 ms), 77 within 0.1 % of the least total slack (a linear program's, scipy HiGHS).
+    double slack_penalty = 1e7;
+    double slack_weight = 1e2;
     /// Upper bound of each active contact's normal force [N] (hard QP only; the relaxed QP
     /// ignores it). The locomotion planner ramps it to load a foot gradually after touchdown
     /// and to unload it before lift-off, so the forces do not jump when the contact set changes.
