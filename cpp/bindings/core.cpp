@@ -477,6 +477,10 @@ NB_MODULE(_core, m) {
           "actuated_hierarchy", [](WholeBodyController& c) { return c.options().actuated_hierarchy; },
           [](WholeBodyController& c, bool b) { c.options().actuated_hierarchy = b; },
           "Run the hierarchy on the accelerations the joints can produce (False: least-squares τ_m).")
+      .def_prop_rw(
+          "relaxed_keeps_swing", [](WholeBodyController& c) { return c.options().relaxed_keeps_swing; },
+          [](WholeBodyController& c, bool b) { c.options().relaxed_keeps_swing = b; },
+          "The relaxed QP leaves the joints no contact moves (a swing leg's) to their task.")
       .def_prop_ro("passive_dim", &WholeBodyController::passive_dim)
       .def(
           "compute",

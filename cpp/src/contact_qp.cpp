@@ -1,6 +1,7 @@
 // Constrained-space QP with proxsuite (dense). See contact_qp.hpp for the maths.
 #include "pronghorn/contact_qp.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <proxsuite/proxqp/dense/dense.hpp>
@@ -43,6 +44,7 @@ struct QpProblemBuffers {
     qp.settings.initial_guess = pq::InitialGuessStatus::WARM_START_WITH_PREVIOUS_RESULT;
   }
   std::array<double, kMaxContacts> prev_f_max;  // normal-force bounds of the last solve
+  std::array<bool, kMaxNv> prev_fixed{};        // relaxed QP: the joints whose τ_c it fixed
   pq::dense::QP<double> qp;
   Eigen::MatrixXd H;
   Eigen::VectorXd g;
@@ -288,7 +290,7 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
                                    const BMat<kMaxNv, kMaxContactDim>& E_lambda, const VecNv& e,
                                    const BMat<kMaxNv, kMaxNv>& G, const BMat<kMaxContacts, 3>& normals,
                                    const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max, const Settings& s,
-                                   BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c) {
+                                   BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c, const bool* free_joint) {
   auto& p = *relaxed_[static_cast<std::size_t>(k - 1)];
   const int n3 = 3 * k, s0 = nj_ + n3;  // slack columns s0 .. s0 + k
   // cost ½‖τ_c‖² + ½w‖Wᵀ B τ_c‖² + ½ε‖λ‖² + p_σ Σσ + ½w_σ‖σ‖² (σ ≥ 0: an exact penalty)
@@ -317,6 +319,33 @@ QpOutcome ContactQp::solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_t
   p.C.block(t0, 0, nj_, nj_).setIdentity();
   p.l.segment(t0, nj_) = -tau_max - tau_m;
   p.u.segment(t0, nj_) = tau_max - tau_m;
+  // A joint no contact moves (a swing leg's) changes no contact force; its τ_c only bends its
+  // own task, the top of the hierarchy, to throw reaction forces at the base. Left free, the
+  // relaxed QP did so: a fore foot teleoperated on three legs on ice swung its hip from 0.33 to
+  // its −0.72 rad limit in 0.4 s, and the leg folded when it was put down. Its τ_c is fixed at
+  // the saturation τ_m needs (0 within the limits) where the caller asks (a manipulating limb:
+  // ControllerOptions::relaxed_keeps_swing).
+  // Bounds loosened from a fixed τ_c start cold (a warm start stayed on the old solution, as
+  // with a raised f_max in solve_hard).
+  for (int j = 0; j < nj_; ++j) {
+    const auto jj = static_cast<std::size_t>(j);
+    const bool fixed = free_joint != nullptr && free_joint[j];
+    if (p.prev_fixed[jj] && !fixed) p.initialized = false;
+    p.prev_fixed[jj] = fixed;
+    if (!fixed) continue;
+    // τ_c,j = value, eliminated rather than bounded (l = u rows slowed proxsuite: 971-1308
+    // deadline misses in an operator-driven course, against 9-28): its column leaves the
+    // equalities (into b) and the cost's coupling, and ½τ² − value·τ puts its optimum there
+    const double value = std::clamp(0.0, p.l(t0 + j), p.u(t0 + j));
+    p.b.head(r) -= E_tau.col(j) * value;
+    p.A.col(j).setZero();
+    p.H.row(j).setZero();
+    p.H.col(j).setZero();
+    p.H(j, j) = 1.0;
+    p.g(j) = -value;
+    p.l(t0 + j) = -kInf;
+    p.u(t0 + j) = kInf;
+  }
   const int s_rows = t0 + nj_;
   for (int c = 0; c < k; ++c) {  // σ ≥ 0
     p.C(s_rows + c, s0 + c) = 1.0;

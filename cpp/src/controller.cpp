@@ -620,8 +620,10 @@ void WholeBodyController::solve_relaxed_qp() {
   E_tau_.noalias() = U.transpose() * MAB;
   E_lambda_.noalias() = -(U.transpose() * Jc_.transpose());
   e_.noalias() = -(U.transpose() * r0_);
-  if (qp_.solve_relaxed(k_, r, E_tau_, E_lambda_, e_, G_, normals_, tau_m_, tau_max_, opt_.qp, lambda_, tau_c_) ==
-      QpOutcome::kSolved) {
+  std::array<bool, kMaxNv> free_joint{};  // joints no contact's Jacobian moves (a swing leg's)
+  for (int j = 0; j < nj_; ++j) free_joint[static_cast<std::size_t>(j)] = Jc_.col(6 + j).head(3 * k_).isZero(0.0);
+  if (qp_.solve_relaxed(k_, r, E_tau_, E_lambda_, e_, G_, normals_, tau_m_, tau_max_, opt_.qp, lambda_, tau_c_,
+                        opt_.relaxed_keeps_swing ? free_joint.data() : nullptr) == QpOutcome::kSolved) {
     status_ = Status::kQpRelaxed;
     qdd_.noalias() += A_.rightCols(nj_) * tau_c_;
   } else {

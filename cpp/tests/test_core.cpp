@@ -164,6 +164,35 @@ TEST_F(Fixture, OutputClosesTheFullDynamicsAndDecouples) {
   }
 }
 
+TEST_F(Fixture, RelaxedQpLeavesTheSwingLegToItsTask) {
+  // On three legs at μ 0.05 the hard QP is infeasible; the relaxed QP may trade tracking for
+  // friction with the stance legs, never with a joint no contact moves (the lifted leg's)
+  std::string err;
+  const std::vector<std::string> names{"LH", "RF", "RH"};
+  ASSERT_TRUE(ctrl->set_contacts(names, &err)) << err;
+  ASSERT_TRUE(ctrl->set_mu(0.05, &err)) << err;
+  const Eigen::VectorXd v0 = Eigen::VectorXd::Zero(18);
+  ctrl->options().relaxed_keeps_swing = true;
+  ASSERT_EQ(ctrl->compute(q, v0), Status::kQpRelaxed);
+  const auto Jc = contact_jacobian(*model, names, q, v0);
+  int free = 0;
+  for (int j = 0; j < 12; ++j) {
+    if (!Jc.col(6 + j).isZero(0.0)) continue;
+    ++free;
+    ASSERT_LE(std::abs(ctrl->tau_m()(j)), 80.0);
+    EXPECT_NEAR(ctrl->tau_c()(j), 0.0, 1e-9) << "joint " << j;
+  }
+  EXPECT_EQ(free, 3);
+  EXPECT_GT(ctrl->tau_c().norm(), 1e-3);  // the stance legs' τ_c did change
+  // locomotion's default: the relaxed QP may bend the swing leg
+  ctrl->options().relaxed_keeps_swing = false;
+  ASSERT_EQ(ctrl->compute(q, v0), Status::kQpRelaxed);
+  double swing_tau_c = 0.0;
+  for (int j = 0; j < 12; ++j)
+    if (Jc.col(6 + j).isZero(0.0)) swing_tau_c = std::max(swing_tau_c, std::abs(ctrl->tau_c()(j)));
+  EXPECT_GT(swing_tau_c, 0.1);
+}
+
 TEST_F(Fixture, SwingTaskIsUnaffectedByTheBaseTask) {
   std::string err;
   // Lying on both prongs and the rear feet (the hard QP is feasible there), LF in the air in 3D.

@@ -104,11 +104,12 @@ class ContactQp {
                        BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c, const int (*leg_cols)[3] = nullptr);
 
   /// Relaxed QP. E_tau = Uᵀ(M A B − B) (r × nj), E_lambda = −Uᵀ J_cᵀ (r × 3k),
-  /// e = −Uᵀ r0 (r), G = Wᵀ B (m × nj).
+  /// e = −Uᵀ r0 (r), G = Wᵀ B (m × nj). `free_joint` (nj; optional): the joints no contact
+  /// moves (a swing leg's): their τ_c is fixed at the saturation τ_m needs (0 inside the limits).
   QpOutcome solve_relaxed(int k, int r, const BMat<kMaxNv, kMaxNv>& E_tau, const BMat<kMaxNv, kMaxContactDim>& E_lambda,
                           const VecNv& e, const BMat<kMaxNv, kMaxNv>& G, const BMat<kMaxContacts, 3>& normals,
                           const BVec<kMaxNv>& tau_m, const BVec<kMaxNv>& tau_max, const Settings& s,
-                          BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c);
+                          BVec<kMaxContactDim>& lambda, BVec<kMaxNv>& tau_c, const bool* free_joint = nullptr);
 
   /// The block-diagonal equality-constrained minimiser (feet on separate legs); true when it
   /// satisfies the pyramids and the torque limits, i.e. when it is the hard QP's solution.

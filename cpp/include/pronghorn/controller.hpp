@@ -52,6 +52,13 @@ struct ControllerOptions {
   /// produce, and that direction keeps its passive acceleration; false: every task asks for it
   /// too and the torque is a least-squares fit that realizes no level exactly.
   bool actuated_hierarchy = true;
+  /// The relaxed QP leaves the joints no contact moves (a swing leg's) to their task: their τ_c
+  /// is fixed at the saturation τ_m needs (0 within the limits). false (locomotion): the relaxed
+  /// QP may bend a swing leg to throw reaction forces at the base. A manipulating limb sets it:
+  /// free, a teleoperated fore foot on three legs on ice swung its hip from 0.33 rad to its
+  /// −0.72 rad limit in 0.4 s, and when put down the folded leg threw the base 5 cm up. Kept off
+  /// in walking: on, a trot's stop (safety watchdog test, seed 4) settled in 1.02 s, over 1.0 s.
+  bool relaxed_keeps_swing = false;
   double force_filter_hz = 30.0;  ///< eq. 12 estimate low-pass cut-off
   ContactQp::Settings qp;
 };

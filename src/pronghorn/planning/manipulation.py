@@ -364,6 +364,9 @@ class ManipulationMode:
 
     def _enter(self, state: str, t: float) -> None:
         self.state, self._t0 = state, t
+        # while the foot is off the ground the relaxed QP leaves its leg to its task (free, it
+        # swung the hip to its limit to push the base about: ``relaxed_keeps_swing``)
+        self.ctrl.relaxed_keeps_swing = state in ("lift", "manipulate", "place")
 
     def _kinematics(self, q: np.ndarray, v: np.ndarray, full: bool = False) -> None:
         # poses every tick; M (for the CoM, which moves slowly relative to the base) at 50 Hz
