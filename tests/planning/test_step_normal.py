@@ -125,3 +125,20 @@ def test_the_grip_narrows_the_cone_of_a_foot_in_doubt(planner):
     assert narrowed == pytest.approx(math.tan(math.atan(mu) - math.radians(10.0)), abs=1e-3)
     planner.normal_doubt[leg] = 0.0
     assert planner.grip._contact_mu(0, 0.0) == mu
+
+
+def test_a_foot_in_doubt_is_judged_about_the_surface_that_reads_the_larger_ratio():
+    from pronghorn.planning.grip import _judged_normal
+
+    flat = np.array([0.0, 0.0, 1.0])
+    ramp = np.array([-math.sin(math.radians(25.0)), 0.0, math.cos(math.radians(25.0))])
+    mid = (flat + ramp) / np.linalg.norm(flat + ramp)
+    weight = np.array([0.0, 0.0, 120.0])  # a foot holding the robot up: its force is vertical
+    # about the ramp it is at tan 25° (0.47) of its normal force, about the bisector at tan 12.5°
+    assert _judged_normal(mid, (ramp, flat), weight) == pytest.approx(ramp.tolist())
+    pushed = 120.0 * ramp + 20.0 * np.array([1.0, 0.0, 0.0])  # along the ramp's normal: flat reads more
+    assert _judged_normal(mid, (ramp, flat), pushed) == pytest.approx(flat.tolist())
+    # a foot not in doubt keeps its normal; a candidate the force does not press is not taken
+    assert _judged_normal(ramp, None, weight) == pytest.approx(ramp.tolist())
+    tilted = np.array([math.sin(math.radians(95.0)), 0.0, math.cos(math.radians(95.0))])
+    assert _judged_normal(mid, (tilted, flat), weight) == pytest.approx(flat.tolist())

@@ -103,7 +103,8 @@ class Grip:
         if lam.shape != (3 * len(names),):  # no solve yet with this contact set
             return
         normals = [
-            p.foot_normal[leg].tolist() for leg, down in zip(self.legs, self._applied, strict=True) if down
+            _judged_normal(p.foot_normal[leg], p.normal_pair[leg], lam[3 * i : 3 * i + 3])
+            for i, leg in enumerate(names)
         ]
         # the contact points' velocities, from the planner's kinematics at this (q, v) (its core's
         # ``begin`` runs first each tick)
@@ -253,3 +254,28 @@ class Grip:
         self.estimator.set_upper(mu)
         self._mu_sent = None
         self._key = None
+
+
+def _judged_normal(normal: np.ndarray, pair, force: np.ndarray) -> list[float]:
+    """The normal a foot's force ratio is judged about (for a foot in doubt, the larger reading).
+
+    A foot in doubt (at a bend) is judged about the one of its two candidate surfaces that makes
+    its ratio larger.
+
+    Judged about their bisector, the front feet stepping onto a 25° ramp (step 25°, plane 7°)
+    read slips low: the estimate fell to 0.12 on μ 0.8 ground, the grip stopped the robot on the
+    ramp and it fell (``slope --set slope.deg=25``, seed 0; 3 of seeds 0-4). Judged this way the
+    lowest estimate was 0.43 and seeds 0-4 climbed (measured). The larger reading is the one that
+    cannot make dry ground look slippery.
+    """
+    if pair is None:
+        return normal.tolist()
+    best, top = normal, -1.0
+    for n in pair:
+        fn = float(n @ force)
+        if fn <= 1e-6:
+            continue
+        ratio = float(np.linalg.norm(force - fn * n)) / fn
+        if ratio > top:
+            best, top = n, ratio
+    return best.tolist()

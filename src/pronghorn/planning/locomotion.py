@@ -146,6 +146,7 @@ class LocomotionPlanner:
         self._normal = np.array([0.0, 0.0, 1.0])
         self.foot_normal = {leg: self._normal.copy() for leg in self.legs}
         self.normal_doubt = dict.fromkeys(self.legs, 0.0)  # half the spread of a foot's normals [rad]
+        self.normal_pair = dict.fromkeys(self.legs)  # a doubtful foot's two candidate normals
         self.weight = float(np.asarray(kin.mass_matrix())[0, 0]) * 9.81
         self.tasks = {}
         kp, kd = np.full(6, 100.0), np.full(6, 20.0)
@@ -225,6 +226,7 @@ class LocomotionPlanner:
         self._normal = np.asarray(self.terrain.plane.normal, dtype=float)
         self.foot_normal = {leg: self._normal.copy() for leg in self.legs}
         self.normal_doubt = dict.fromkeys(self.legs, 0.0)
+        self.normal_pair = dict.fromkeys(self.legs)
         self._core.reanchor(np.array([feet[leg] for leg in self.legs]), yaw, q[0:2].copy())
         self.sched = GaitScheduler(self.legs, GAITS["stand"](), t0=self._core.clock)
         self.cmd = np.zeros(3)
@@ -454,6 +456,7 @@ class LocomotionPlanner:
         self.foot_normal[leg], self.normal_doubt[leg] = (
             (local, 0.0) if step is None else doubtful_normal(step, self._normal)
         )
+        self.normal_pair[leg] = (step, self._normal.copy()) if self.normal_doubt[leg] > 0.0 else None
         self._push_terrain()
         self.grip.touchdown(k, self._t, p_foot)
 
