@@ -75,6 +75,8 @@ def test_cli_bad_usage_exits_2_with_one_line():
     assert p.returncode == 2 and "valid:" in p.stderr and "stand.push_n" in p.stderr
     p = _cli("run", "stand", "--set", "stand.push_n=abc")
     assert p.returncode == 2 and "bad value" in p.stderr
+    p = _cli("run", "trot", "--set", "trot.speed=0")  # was a ZeroDivisionError's traceback
+    assert p.returncode == 2 and "trot.speed must be > 0" in p.stderr and "Traceback" not in p.stderr
 
 
 def test_cli_metrics_file_contract(tmp_path):

@@ -88,6 +88,9 @@ class Walk(EstimatedScenario):
     def _schedule(self, params):
         """(start, nominal walking time, turn time) [s]."""
         start = self._p(params, "start_s")
+        for key in ("speed", "turn_rate"):  # divisors below (a 0 here was a ZeroDivisionError)
+            if not self._p(params, key) > 0.0:
+                raise ValueError(f"{self.group}.{key} must be > 0, got {self._p(params, key)}")
         move = self.target_distance(params) / self._p(params, "speed") + self._p(params, "ramp_s")
         turn = np.deg2rad(abs(self._p(params, "turn_deg"))) / self._p(params, "turn_rate")
         return start, move, turn
