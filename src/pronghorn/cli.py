@@ -86,6 +86,16 @@ def _parser() -> argparse.ArgumentParser:
     )
     rb.add_argument("--free-running", action="store_true", help="with --io: the plant runs on wall time")
     rb.add_argument(
+        "--foxglove",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="serve the robot to Foxglove (WebSocket, ws://HOST:PORT; 0: a free port)",
+    )
+    rb.add_argument(
+        "--foxglove-host", default="127.0.0.1", metavar="HOST", help="the Foxglove server's address"
+    )
+    rb.add_argument(
         "--deadline-stop", action="store_true", help="stop on 8 missed deadlines on a lockstep plant too"
     )
     _add_plant(sub)

@@ -126,6 +126,11 @@ def _start_robot(args, overrides: list[tuple[str, str]], prefix: str) -> _RobotP
 
         os.makedirs(os.path.dirname(args.record) or ".", exist_ok=True)
         recorder = NodeRecorder(args.record, node)
+    foxglove = None
+    if args.foxglove is not None:
+        from pronghorn.robot.foxglove_bridge import FoxgloveBridge
+
+        foxglove = FoxgloveBridge(node.robot, args.foxglove_host, args.foxglove)
     server = RobotServer(
         node,
         prefix,
@@ -137,6 +142,7 @@ def _start_robot(args, overrides: list[tuple[str, str]], prefix: str) -> _RobotP
         cameras=cameras,
         scene=_scene(plant),
         truth=plant.io.truth if plant is not None else None,  # on truth/base, beside the estimate
+        foxglove=foxglove,
     )
     return _RobotProcess(node, plant, tracker, recorder, server)
 
@@ -182,7 +188,9 @@ def cmd_robot(args) -> int:
         print(f"pronghorn: error: {e.args[0] if e.args else e}", file=sys.stderr)
         return 2
     where = args.listen or args.connect or [args.zenoh_config or "tcp/127.0.0.1:7447"]
-    print(f"pronghorn robot: {prefix} on {', '.join(where)} (Ctrl-C stops)", flush=True)
+    fox = proc.server.foxglove
+    fox = f"; foxglove on ws://{args.foxglove_host}:{fox.port}" if fox is not None else ""
+    print(f"pronghorn robot: {prefix} on {', '.join(where)}{fox} (Ctrl-C stops)", flush=True)
     try:
         serve_forever(proc.server, args.duration)
     finally:

@@ -31,6 +31,7 @@ __all__ = ["RobotServer"]
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 COMPRESSED = "sensor_msgs/msg/CompressedImage"
+FOXGLOVE_RATE_HZ = 50.0  # the state's rate to Foxglove clients
 
 
 class RobotServer:
@@ -48,12 +49,14 @@ class RobotServer:
         cameras=None,
         scene: list[dict] | None = None,
         truth=None,
+        foxglove=None,
     ) -> None:
         if not (realtime >= 0.0 and np.isfinite(realtime)):
             raise ValueError("realtime must be >= 0 (0: as fast as possible)")
         if listen is None and connect is None and config is None:
             listen = [DEFAULT_ROBOT_ENDPOINT]
         self.node, self.realtime, self.recorder = node, realtime, recorder
+        self.foxglove = foxglove  # a FoxgloveBridge (``--foxglove PORT``) or None
         self.k = keys(prefix)
         self._session = open_session(listen, connect, config)
         self._subs = [
@@ -109,9 +112,13 @@ class RobotServer:
         t0 = time.perf_counter()
         self.wall_start = time.time()
         n = 0
+        fox_every = max(1, int(rate / FOXGLOVE_RATE_HZ))
         while not self._stop.is_set():
+            wall_ns = time.time_ns()
             node.tick()
             n += 1
+            if self.foxglove is not None and n % fox_every == 0:
+                self.foxglove.offer(node, wall_ns, self.truth() if self.truth is not None else None)
             if n % int(rate / 100) == 0:
                 self._publish_state()
                 if self.node.teleop.mode.state == "manipulate":
@@ -163,11 +170,15 @@ class RobotServer:
             self._cam_pub[name].put(bytes(ts.serialize_cdr(msg, COMPRESSED)))
             if self.recorder is not None:  # buffered; written by the control loop's write_node
                 self.recorder.offer_frame(name, data, stamp)
+            if self.foxglove is not None:
+                self.foxglove.offer_frame(name, data, stamp)
 
     def close(self) -> None:
         """Stop the cameras and leave the network."""
         if self.cameras is not None:
             self.cameras.stop()
+        if self.foxglove is not None:
+            self.foxglove.close()
         self._session.close()
 
 

@@ -1,0 +1,165 @@
+"""A Foxglove WebSocket server in the robot program (``pronghorn robot --foxglove PORT``).
+
+Built on ``foxglove-sdk`` (its Rust server; the Foxglove WebSocket protocol): open Foxglove on
+``ws://HOST:PORT`` and the robot is drawn in 3D from ``/robot_description`` and the tf tree,
+with its joints, odometry, status, diagnostics and cameras. The topics and their ROS 2 types
+are ``pronghorn.comm.topics.TOPICS`` (CDR, ``ros2msg`` schemas), the same as in a recording.
+
+The control thread only hands a snapshot of the state to the bridge (``offer``: a few copies,
+no encoding); a thread of the bridge encodes and sends it, so publishing costs the tick no
+encoding time. ``/tf_static`` and ``/robot_description`` are sent again whenever a client
+subscribes to them (the WebSocket protocol has no latched topics).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from pronghorn.comm.messages import _header, encode_status, typestore
+from pronghorn.comm.topics import (
+    TOPICS,
+    encode_diagnostics,
+    encode_joint_state,
+    encode_odom,
+    encode_string,
+    encode_tf,
+    msgdef,
+)
+from pronghorn.model.link_tree import LinkTree
+
+__all__ = ["FoxgloveBridge"]
+
+_ON_SUBSCRIBE = ("/tf_static", "/robot_description")
+
+
+class FoxgloveBridge:
+    """Serve the robot's state to Foxglove clients on ``host:port`` (0: any free port).
+
+    Args:
+        robot: The ``RobotDescription`` (its URDF and joint names).
+        host, port: Where to listen.
+        world: The world frame's name.
+    """
+
+    def __init__(self, robot, host: str = "127.0.0.1", port: int = 8765, world: str = "world") -> None:
+        import foxglove
+
+        if not (isinstance(port, int) and 0 <= port <= 65535):
+            raise ValueError(f"--foxglove port must be in [0, 65535], got {port!r}")
+        self.robot, self.world = robot, world
+        self.tree = LinkTree(robot, world)
+        self._static = self.tree.static_transforms()
+        with open(robot.urdf_path) as f:
+            self._urdf = f.read()
+        self._names = list(robot.joint_names)
+        self._ctx = foxglove.Context()
+        self._channels = {
+            name: foxglove.Channel(
+                name,
+                schema=foxglove.Schema(name=t.type, encoding="ros2msg", data=msgdef(t.type)),
+                message_encoding="cdr",
+                context=self._ctx,
+            )
+            for name, t in TOPICS.items()
+        }
+        self._resend = threading.Event()
+        self._resend.set()
+        bridge = self
+
+        class Listener(foxglove.ServerListener):
+            def on_subscribe(self, client, channel) -> None:  # a server thread: flag it only
+                if channel.topic in _ON_SUBSCRIBE:
+                    bridge._resend.set()
+
+        self._server = foxglove.start_server(
+            name=f"pronghorn {robot.name}",
+            host=host,
+            port=port,
+            context=self._ctx,
+            server_listener=Listener(),
+            supported_encodings=["cdr"],
+        )
+        self.port = self._server.port
+        self.sent = 0  # state snapshots sent
+        self._slot = None  # the latest snapshot not yet sent (older ones are dropped)
+        self._cv = threading.Condition()
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="foxglove-bridge", daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------------------ the control thread
+    def offer(self, node, wall_ns: int, truth=None) -> None:
+        """Hand this tick's state to the sender (the control thread; copies only).
+
+        Args:
+            node: The ``RobotNode`` (its estimate, joints, torques, status).
+            wall_ns: The tick's wall-clock time [ns] (the messages' log time).
+            truth: A simulated robot's true ``(q, v)``, or None.
+        """
+        q, v = node.estimated_state()
+        snap = (
+            node.clock(),
+            wall_ns,
+            np.array(q, dtype=float),
+            np.array(v, dtype=float),
+            np.array(node.tau, dtype=float),
+            node.status(),
+            int(node.qp_failures),
+            int(node.safety.stale_frames),
+            None if truth is None else tuple(np.array(x, dtype=float) for x in truth),
+        )
+        with self._cv:
+            self._slot = snap
+            self._cv.notify()
+
+    # ------------------------------------------------------------------ the bridge's thread
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while self._slot is None and not self._closed:
+                    self._cv.wait()
+                if self._closed:
+                    return
+                snap, self._slot = self._slot, None
+            try:
+                self._send(*snap)
+            except Exception as exc:  # a bad snapshot must not end the bridge
+                print(f"pronghorn robot: foxglove bridge: {type(exc).__name__}: {exc}", flush=True)
+
+    def _log(self, topic: str, data: bytes, wall_ns: int) -> None:
+        self._channels[topic].log(data, log_time=wall_ns)
+
+    def _send(self, stamp, wall_ns, q, v, tau, status, qp_failures, stale, truth) -> None:
+        if self._resend.is_set():
+            self._resend.clear()
+            self._log("/robot_description", encode_string(self._urdf), wall_ns)
+            self._log("/tf_static", encode_tf(stamp, self._static), wall_ns)
+        root = self.tree.root
+        self._log("/tf", encode_tf(stamp, self.tree.transforms(q[0:7], q[7:])), wall_ns)
+        self._log("/joint_states", encode_joint_state(stamp, self._names, q[7:], v[6:], tau), wall_ns)
+        self._log("/odom", encode_odom(stamp, q, v, self.world, root), wall_ns)
+        if truth is not None:
+            self._log("/truth/odom", encode_odom(stamp, truth[0], truth[1], self.world, root), wall_ns)
+        self._log("/status", encode_status(stamp, **status), wall_ns)
+        self._log("/diagnostics", encode_diagnostics(stamp, status, qp_failures, stale), wall_ns)
+        self.sent += 1
+
+    def offer_frame(self, name: str, png: bytes, stamp: float) -> None:
+        """A camera frame (``rgb`` or ``thermal``, PNG) from the camera thread."""
+        ts = typestore()
+        msg = ts.types["sensor_msgs/msg/CompressedImage"](
+            header=_header(ts, stamp, f"camera_{name}"), format="png", data=np.frombuffer(png, dtype=np.uint8)
+        )
+        data = bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/CompressedImage"))
+        self._log(f"/camera/{name}", data, time.time_ns())
+
+    def close(self) -> None:
+        """Stop the sender and the server."""
+        with self._cv:
+            self._closed = True
+            self._cv.notify()
+        self._thread.join(timeout=2.0)
+        self._server.stop()
