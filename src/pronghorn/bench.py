@@ -455,3 +455,44 @@ def bench_sweep(json_path: str | None = None, runs: int = 20, scenario: str = "s
         with open(json_path, "w") as f:
             json.dump(out, f, indent=2)
     return 0
+
+
+def bench_record(json_path: str | None = None, ticks: int = 12000) -> int:
+    """``NodeRecorder.write_node``'s cost a tick (state ticks apart) standing, and the file's size."""
+    import os
+    import tempfile
+
+    from pronghorn.robot.recording import NodeRecorder
+    from pronghorn.scenarios.worlds import simulated_node
+
+    node = simulated_node()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "bench.mcap")
+        rec = NodeRecorder(path, node, rate_hz=100.0)
+        spent, states = [], []
+        for _ in range(ticks):
+            node.tick()
+            before = rec._next_state
+            t0 = time.perf_counter()
+            rec.write_node(node)
+            spent.append(time.perf_counter() - t0)
+            states.append(rec._next_state != before)
+        rec.close()
+        size = os.path.getsize(path)
+    us, states = np.array(spent) * 1e6, np.array(states)
+    minutes = ticks / node.cfg.control_rate / 60.0
+    out = {
+        "machine": platform.processor() or platform.machine(),
+        "ticks": ticks,
+        "mean_us": float(us.mean()),
+        "state_tick_median_us": float(np.median(us[states])),
+        "state_tick_p99_us": float(np.percentile(us[states], 99)),
+        "other_tick_median_us": float(np.median(us[~states])),
+        "max_us": float(us.max()),
+        "mb_per_minute": size / 1e6 / minutes,
+    }
+    print(", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}" for k, v in out.items()))
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump(out, f, indent=2)
+    return 0

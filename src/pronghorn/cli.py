@@ -85,16 +85,9 @@ def _parser() -> argparse.ArgumentParser:
         help="run against a `pronghorn plant` listening here (no simulator in this process)",
     )
     rb.add_argument("--free-running", action="store_true", help="with --io: the plant runs on wall time")
-    rb.add_argument(
-        "--foxglove",
-        type=int,
-        default=None,
-        metavar="PORT",
-        help="serve the robot to Foxglove (WebSocket, ws://HOST:PORT; 0: a free port)",
-    )
-    rb.add_argument(
-        "--foxglove-host", default="127.0.0.1", metavar="HOST", help="the Foxglove server's address"
-    )
+    fox_help = "serve the robot to Foxglove (WebSocket, ws://HOST:PORT; 0: a free port)"
+    rb.add_argument("--foxglove", type=int, default=None, metavar="PORT", help=fox_help)
+    rb.add_argument("--foxglove-host", default="127.0.0.1", metavar="HOST", help="its address")
     rb.add_argument(
         "--deadline-stop", action="store_true", help="stop on 8 missed deadlines on a lockstep plant too"
     )
@@ -136,7 +129,7 @@ def _add_tools(sub) -> None:
     pl.add_argument("--out", required=True)
     sub.add_parser("robots", help="the shipped robot descriptions (--robot NAME, or a .yaml path)")
     b = sub.add_parser("bench", help="benchmarks")
-    b.add_argument("what", choices=["controller", "ekf", "loop", "sweep"])
+    b.add_argument("what", choices=["controller", "ekf", "loop", "sweep", "record"])
     b.add_argument("--json", metavar="FILE")
     b.add_argument("--ticks", type=int, default=3000)
     b.add_argument("--robot", default=DEFAULT_ROBOT, help=_ROBOT_HELP + " (controller and ekf)")
@@ -346,8 +339,10 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from pronghorn.bench import bench_controller, bench_ekf, bench_loop, bench_sweep
+    from pronghorn.bench import bench_controller, bench_ekf, bench_loop, bench_record, bench_sweep
 
+    if args.what == "record":
+        return bench_record(args.json)
     if args.what == "sweep":
         return bench_sweep(args.json)
     if args.what == "loop":

@@ -125,7 +125,7 @@ def _start_robot(args, overrides: list[tuple[str, str]], prefix: str) -> _RobotP
         from pronghorn.robot.recording import NodeRecorder
 
         os.makedirs(os.path.dirname(args.record) or ".", exist_ok=True)
-        recorder = NodeRecorder(args.record, node)
+        recorder = NodeRecorder(args.record, node, truth=plant.io.truth if plant is not None else None)
     foxglove = None
     if args.foxglove is not None:
         from pronghorn.robot.foxglove_bridge import FoxgloveBridge

@@ -266,12 +266,13 @@ class FakeNode:
         return q, v
 
     def status(self):
-        return dict(mode="semi", base_position=np.array([self.t, 0.0, 0.5]), n=np.int64(3), bad=float("nan"))
+        return dict(mode="semi", base_position=np.array([self.t, 0.0, 0.5]), accepted=np.int64(3), mu=0.6)
 
 
 # the channels a NodeRecorder file has from the start (camera channels come with the first frame)
 RECEIVED_TOPICS = ["/cmd/velocity", "/cmd/mode", "/cmd/action", "/cmd/estop", "/lease", "/cmd/haptic_pose"]
-EMPTY = {t: [] for t in ["/joint_states", "/base/odometry", "/status", *RECEIVED_TOPICS, "/cmd/undecoded"]}
+STATE_TOPICS = ["/joint_states", "/odom", "/status", "/diagnostics"]
+EMPTY = {t: [] for t in [*STATE_TOPICS, *RECEIVED_TOPICS, "/cmd/undecoded"]}
 
 
 def test_node_recorder(tmp_path):
@@ -291,7 +292,7 @@ def test_node_recorder(tmp_path):
     assert rec.error is None
 
     got = read_mcap(path)
-    js, odom, status = got["/joint_states"], got["/base/odometry"], got["/status"]
+    js, odom, status = got["/joint_states"], got["/odom"], got["/status"]
     # sampled on the grid of the first tick (2.5 ms), every 10 ms / 100 ms
     want_ns = [2_500_000 + 10_000_000 * i for i in range(300)]
     assert [t for t, _ in js] == want_ns == [t for t, _ in odom]
@@ -309,12 +310,13 @@ def test_node_recorder(tmp_path):
     np.testing.assert_allclose([p.x, p.y, p.z, q.x, q.y, q.z, q.w], want_pose)
     lin, ang = o.twist.twist.linear, o.twist.twist.angular
     assert [lin.x, lin.y, lin.z, ang.x, ang.y, ang.z] == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
-    doc = json.loads(status[1][1].data)
-    assert doc == {"mode": "semi", "base_position": [0.1025, 0.0, 0.5], "n": 3, "bad": None}
+    s = status[1][1]  # a typed pronghorn_msgs/Status (its definition is in the file's schema)
+    assert (s.mode, list(s.base_position), s.accepted, s.mu) == ("semi", [0.1025, 0.0, 0.5], 3, 0.6)
+    assert [t for t, _ in got["/diagnostics"]] == want_ns[::10]
 
     bag = read_rosbags(path)
-    assert bag["/base/odometry"][0] == "nav_msgs/msg/Odometry" and bag["/status"][0] == "std_msgs/msg/String"
-    assert [bag[k][1] for k in ("/joint_states", "/base/odometry", "/status")] == [300, 300, 30]
+    assert bag["/odom"][0] == "nav_msgs/msg/Odometry" and bag["/status"][0] == "pronghorn_msgs/msg/Status"
+    assert [bag[k][1] for k in ("/joint_states", "/odom", "/status")] == [300, 300, 30]
     positions = [m.position for _, m in js]
     np.testing.assert_array_equal([m.position for _, m in bag["/joint_states"][2]], positions)
 
@@ -581,6 +583,7 @@ def test_node_recorder_camera_frames(tmp_path):
     server = types.SimpleNamespace(
         node=types.SimpleNamespace(clock=lambda: 0.25, thermal_max_c=float("nan")),
         recorder=rec,
+        foxglove=None,
         _cam_pub={n: types.SimpleNamespace(put=sent.append) for n in ("rgb", "thermal")},
     )
     node.t = 0.1
@@ -671,12 +674,26 @@ def test_kill9_robot_node(tmp_path):
     for _, m in js:
         assert len(m.name) == 12 and len(m.position) == len(m.velocity) == len(m.effort) == 12
         assert np.all(np.isfinite(m.position))
-    odom = got["/base/odometry"]
+    odom = got["/odom"]
     assert len(odom) == len(js)
+    # the tf tree: every URDF link reaches the world at every recorded tick (/tf_static once)
+    import xml.etree.ElementTree as ET
+
+    [(_, urdf)], [(_, static)] = got["/robot_description"], got["/tf_static"]
+    links = {e.get("name") for e in ET.fromstring(urdf.data).iter("link")}
+    tf = got["/tf"]
+    assert [t for t, _ in tf] == [t for t, _ in js]
+    for _, m in tf:
+        parent = {t.child_frame_id: t.header.frame_id for t in [*static.transforms, *m.transforms]}
+        for link in links:
+            hops = 0
+            while link != "world" and hops <= len(parent):
+                link, hops = parent[link], hops + 1
+            assert link == "world"
     z = np.array([m.pose.pose.position.z for _, m in odom])
     assert np.all((z > 0.3) & (z < 0.7))  # standing
-    status = [json.loads(m.data) for _, m in got["/status"]]
-    assert abs(len(status) - len(js) / 10) <= 1 and status[-1]["safety"] == "ok"
+    status = [m for _, m in got["/status"]]
+    assert abs(len(status) - len(js) / 10) <= 1 and status[-1].safety == "ok"
 
     cmds = got["/cmd/velocity"]  # every command that arrived before the last flush
     assert len(cmds) >= 4 and [m.seq for _, m in cmds] == list(range(1, len(cmds) + 1))
@@ -689,5 +706,5 @@ def test_kill9_robot_node(tmp_path):
     assert bag["/cmd/velocity"][0] == "pronghorn_msgs/msg/VelocityCommand" and bag["/cmd/velocity"][1] == len(
         cmds
     )
-    assert bag["/base/odometry"][1] == len(odom) and bag["/status"][1] == len(status)
+    assert bag["/odom"][1] == len(odom) and bag["/status"][1] == len(status)
     print(f"kill -9 at sim {last:.2f} s after {elapsed:.1f} s: {times[-1]:.2f} s of joint states kept")

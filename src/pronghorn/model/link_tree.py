@@ -33,10 +33,8 @@ class Transform:
 def _transform(parent: str, child: str, placement) -> Transform:
     import pinocchio as pin
 
-    quat = pin.Quaternion(placement.rotation)  # Pinocchio's (x, y, z, w) order in .coeffs()
-    return Transform(
-        parent, child, tuple(float(c) for c in placement.translation), tuple(float(c) for c in quat.coeffs())
-    )
+    x, y, z, qx, qy, qz, qw = pin.SE3ToXYZQUAT(placement).tolist()  # quaternion (x, y, z, w)
+    return Transform(parent, child, (x, y, z), (qx, qy, qz, qw))
 
 
 class LinkTree:
@@ -70,6 +68,19 @@ class LinkTree:
         joint_of = {i: model.frames[i].parentJoint for i in bodies}
         self._static = [i for i in bodies if i != self._root and joint_of[i] == joint_of[self._parent[i]]]
         self._moving = [i for i in bodies if i != self._root and i not in self._static]
+        # a moving link i in its parent p: (P_M_p)⁻¹ · liMi[J](q) · J_M_i, J its joint, P J's parent
+        # joint (p is fixed to P): two constants about the joint's own motion, so a tick costs
+        # one forward kinematics pass, not the placements of every frame
+        frames = model.frames
+        self._moving_terms = [
+            (frames[self._parent[i]].placement.inverse(), frames[i].parentJoint, frames[i].placement)
+            for i in self._moving
+        ]
+        for i in self._moving:
+            if model.parents[frames[i].parentJoint] != frames[self._parent[i]].parentJoint:
+                raise ValueError(f"link {frames[i].name} is not one joint from its parent link")
+        self._moving_names = [(frames[self._parent[i]].name, frames[i].name) for i in self._moving]
+        self._root_in_joint = frames[self._root].placement
         # the node's joint order (RobotDescription.joint_names) to Pinocchio's q indices
         names = list(robot.joint_names)
         missing = [n for n in names if not model.existJointName(n)]
@@ -85,9 +96,7 @@ class LinkTree:
         p = self._parent[i]
         return self.world if p is None else self.model.frames[p].name
 
-    def _placements(self, base_q: np.ndarray, q_joints: np.ndarray):
-        import pinocchio as pin
-
+    def _configuration(self, base_q: np.ndarray, q_joints: np.ndarray) -> np.ndarray:
         base_q = np.asarray(base_q, dtype=float)
         q_joints = np.asarray(q_joints, dtype=float)
         if base_q.shape != (7,) or q_joints.shape != (self._n_joints,):
@@ -100,7 +109,12 @@ class LinkTree:
         q = self._q
         q[0:7] = base_q
         q[self._q_index] = q_joints
-        pin.framesForwardKinematics(self.model, self.data, q)
+        return q
+
+    def _placements(self, base_q: np.ndarray, q_joints: np.ndarray):
+        import pinocchio as pin
+
+        pin.framesForwardKinematics(self.model, self.data, self._configuration(base_q, q_joints))
         return self.data.oMf
 
     def static_transforms(self) -> list[Transform]:
@@ -115,9 +129,14 @@ class LinkTree:
             base_q: The root link's pose in the world: position and quaternion (x, y, z, w).
             q_joints: Joint positions in ``robot.joint_names`` order [rad].
         """
-        omf = self._placements(base_q, q_joints)
-        out = [_transform(self.world, self.root, omf[self._root])]
-        out += [self._relative(omf, i) for i in self._moving]
+        import pinocchio as pin
+
+        q = self._configuration(base_q, q_joints)
+        pin.forwardKinematics(self.model, self.data, q)
+        out = [_transform(self.world, self.root, self.data.oMi[1] * self._root_in_joint)]
+        limi = self.data.liMi
+        for (parent, child), (left, joint, right) in zip(self._moving_names, self._moving_terms, strict=True):
+            out.append(_transform(parent, child, left * limi[joint] * right))
         return out
 
     def world_poses(self, base_q: np.ndarray, q_joints: np.ndarray) -> dict[str, np.ndarray]:

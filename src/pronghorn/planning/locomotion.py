@@ -145,8 +145,7 @@ class LocomotionPlanner:
         ContactDetector(list(self.legs), self.detector_params)  # validates the thresholds
         self._normal = np.array([0.0, 0.0, 1.0])
         self.foot_normal = {leg: self._normal.copy() for leg in self.legs}
-        self.normal_doubt = dict.fromkeys(self.legs, 0.0)  # half the spread of a foot's normals [rad]
-        self.normal_pair = dict.fromkeys(self.legs)  # a doubtful foot's two candidate normals
+        self.normal_doubt, self.normal_pair = dict.fromkeys(self.legs, 0.0), dict.fromkeys(self.legs)
         self.weight = float(np.asarray(kin.mass_matrix())[0, 0]) * 9.81
         self.tasks = {}
         kp, kd = np.full(6, 100.0), np.full(6, 20.0)
@@ -225,8 +224,7 @@ class LocomotionPlanner:
         self.terrain = self._terrain_under(feet)
         self._normal = np.asarray(self.terrain.plane.normal, dtype=float)
         self.foot_normal = {leg: self._normal.copy() for leg in self.legs}
-        self.normal_doubt = dict.fromkeys(self.legs, 0.0)
-        self.normal_pair = dict.fromkeys(self.legs)
+        self.normal_doubt, self.normal_pair = dict.fromkeys(self.legs, 0.0), dict.fromkeys(self.legs)
         self._core.reanchor(np.array([feet[leg] for leg in self.legs]), yaw, q[0:2].copy())
         self.sched = GaitScheduler(self.legs, GAITS["stand"](), t0=self._core.clock)
         self.cmd = np.zeros(3)
@@ -443,20 +441,18 @@ class LocomotionPlanner:
 
     def _touchdown(self, k: int, leg: str) -> None:
         """A confirmed touchdown (early, on time or late): terrain and the foot's normal."""
-        p_foot = self._core.anchor(k)
-        previous = self.anchor[leg]
+        p_foot, previous, radius = self._core.anchor(k), self.anchor[leg], self._radius[leg]
         self.anchor[leg] = p_foot
-        radius = self._radius[leg]
-        # the terrain learns from footholds the detector confirmed (force, or arrival
-        # at the expected ground); the plane through the latest foothold of each foot
+        # the terrain learns from footholds the detector confirmed (force, or arrival at the
+        # expected ground); the plane through the latest foothold of each foot
         self.terrain.add_foothold(leg, p_foot - self._normal * radius)
         self._normal = np.asarray(self.terrain.plane.normal, dtype=float)
         local = self.terrain.local_normal(p_foot - self._normal * radius)
         step = None if local is not None else self._step_normal(previous, p_foot)
-        self.foot_normal[leg], self.normal_doubt[leg] = (
-            (local, 0.0) if step is None else doubtful_normal(step, self._normal)
-        )
-        self.normal_pair[leg] = (step, self._normal.copy()) if self.normal_doubt[leg] > 0.0 else None
+        # a foot at a bend: its normal in doubt by half the angle between its two candidates [rad]
+        n, doubt = (local, 0.0) if step is None else doubtful_normal(step, self._normal)
+        self.foot_normal[leg], self.normal_doubt[leg] = n, doubt
+        self.normal_pair[leg] = (step, self._normal.copy()) if doubt > 0.0 else None
         self._push_terrain()
         self.grip.touchdown(k, self._t, p_foot)
 

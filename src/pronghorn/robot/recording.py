@@ -7,14 +7,21 @@ process, the file opens with ``mcap.reader.make_reader`` + ``mcap_ros2`` and wit
 ``rosbags.highlevel.AnyReader([Path(file)])`` and holds everything up to the last flush
 (see that class for the exact guarantees).
 
-Topics (log time, publish time and header stamps: ``node.clock()``):
+Topics (log time, publish time and header stamps: ``node.clock()``), the names and types of
+the live Foxglove server (``pronghorn.comm.topics.TOPICS``), so a recording opens in Foxglove
+with the robot drawn:
 
+* ``/robot_description`` ``std_msgs/msg/String`` (the URDF) and ``/tf_static``
+  ``tf2_msgs/msg/TFMessage`` (the links fixed to their parent), once, at the first tick.
 * ``/joint_states`` ``sensor_msgs/msg/JointState`` at ``rate_hz``: joint names, positions,
   velocities and efforts (the torques applied at the last tick, ``node.tau``).
-* ``/base/odometry`` ``nav_msgs/msg/Odometry`` at ``rate_hz``: the simulator's true base
-  pose in frame ``world`` and its twist in frame ``base`` (child frame), covariances zero.
-* ``/status`` ``std_msgs/msg/String`` at ``status_rate_hz``: ``node.status()`` as JSON
-  (arrays as lists, non-finite numbers as ``null``).
+* ``/odom`` ``nav_msgs/msg/Odometry`` at ``rate_hz``: the estimated base pose in frame ``world``
+  and its twist in the root link's frame (child frame).
+* ``/tf`` ``tf2_msgs/msg/TFMessage`` at ``rate_hz``: world → root link (the estimate) and every
+  moving link from its parent, so with ``/tf_static`` every link is in the tree at every sample.
+* ``/truth/odom`` (``truth`` given: a simulated robot): the simulator's base state.
+* ``/status`` ``pronghorn_msgs/msg/Status`` and ``/diagnostics``
+  ``diagnostic_msgs/msg/DiagnosticArray`` at ``status_rate_hz``.
 
 What the robot receives, every message as it arrived (through ``node.on_received``, before the
 node checks it; log and publish time: ``node.clock()`` on arrival), the bytes unchanged:
@@ -46,25 +53,42 @@ import json
 import math
 import os
 import re
-import threading
 import warnings
 from typing import Any
 
 import numpy as np
 
+from pronghorn.comm.messages import encode_status
+from pronghorn.comm.topics import (
+    encode_diagnostics,
+    encode_joint_state,
+    encode_odom,
+    encode_string,
+    encode_tf,
+)
+from pronghorn.model.link_tree import LinkTree
 from pronghorn.record.always_valid import AlwaysValidMcapWriter
 from pronghorn.record.mcap_format import OFFERED_QOS
+from pronghorn.robot.recording_inbox import Inbox
 from pronghorn.robot.recording_schema import (
     COMPRESSED,
+    DIAGNOSTICS,
     FORMAT_VERSION,
     JOINT_STATE,
     METADATA_NAME,
     ODOMETRY,
     RECEIVED,
+    STATUS,
     STRING,
+    TF,
+    TOPIC_DIAGNOSTICS,
     TOPIC_JOINT_STATES,
     TOPIC_ODOMETRY,
+    TOPIC_ROBOT_DESCRIPTION,
     TOPIC_STATUS,
+    TOPIC_TF,
+    TOPIC_TF_STATIC,
+    TOPIC_TRUTH_ODOMETRY,
     TOPIC_UNDECODED,
     UNDECODED,
     received_topic,
@@ -84,47 +108,6 @@ def _ns(t: Any) -> int | None:
     except (TypeError, ValueError):
         return None
     return round(t * 1e9) if math.isfinite(t) and t >= 0.0 else None
-
-
-class _Inbox:
-    """A thread-safe queue of (topic, type, log time ns or None, CDR bytes), bounded in bytes."""
-
-    def __init__(self, max_bytes: int) -> None:
-        self._lock = threading.Lock()
-        self._items: list[tuple[str, str, int | None, bytes]] = []
-        self._bytes = 0
-        self.max_bytes = max_bytes
-        self.dropped = 0
-
-    def put(self, topic: str, typ: str, ns: int | None, data: bytes) -> None:
-        with self._lock:
-            if self._bytes + len(data) > self.max_bytes:
-                self.dropped += 1
-                return
-            self._items.append((topic, typ, ns, data))
-            self._bytes += len(data)
-
-    def take(self) -> list[tuple[str, str, int | None, bytes]]:
-        with self._lock:
-            items, self._items, self._bytes = self._items, [], 0
-        return items
-
-
-def _jsonable(x: Any) -> Any:
-    """``x`` with NumPy arrays/scalars as lists/numbers and non-finite floats as None."""
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, np.generic):
-        return _jsonable(x.item())
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if x is None or isinstance(x, (str, int, float, bool)):
-        return x
-    return str(x)
 
 
 def _period_ns(what: str, rate_hz: float) -> int:
@@ -154,7 +137,7 @@ class NodeRecorder:
     Args:
         path: Output ``.mcap`` file (overwritten).
         node: The node to record (its joint names and configuration go into the file).
-        rate_hz: Rate of ``/joint_states`` and ``/base/odometry``.
+        rate_hz: Rate of ``/joint_states``, ``/odom`` and ``/tf``.
         status_rate_hz: Rate of ``/status``.
         flush_every_s: Robot time between flushes: a killed process loses at most about
             this much (plus the ticks since the last flush).
@@ -167,6 +150,7 @@ class NodeRecorder:
         max_queued_bytes: Bound of the queue between the receiving threads and
             :meth:`write_node`; a message or frame that does not fit is dropped and counted in
             :attr:`dropped` (a control loop that stopped calling :meth:`write_node`).
+        truth: A simulated robot's true ``() -> (q, v)``, recorded on ``/truth/odom``.
 
     Raises:
         ValueError: A non-positive rate, ``flush_every_s`` or bound.
@@ -183,6 +167,7 @@ class NodeRecorder:
         fsync: bool = False,
         max_payload_bytes: int = 65536,
         max_queued_bytes: int = 32 << 20,
+        truth=None,
     ) -> None:
         self._period = _period_ns("rate_hz", rate_hz)
         self._status_period = _period_ns("status_rate_hz", status_rate_hz)
@@ -193,19 +178,14 @@ class NodeRecorder:
             raise ValueError("max_payload_bytes and max_queued_bytes must be positive")
         self._flush_every = max(1, round(flush_every_s * 1e9))
         self._max_payload = int(max_payload_bytes)
-        self._inbox = _Inbox(int(max_queued_bytes))
+        self._inbox = Inbox(int(max_queued_bytes))
         self._joint_names = [str(n) for n in node.robot.joint_names]
         ts = self._ts = typestore()
         T = ts.types
         self._Header, self._Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
-        self._JointState, self._Odometry, self._String = T[JOINT_STATE], T[ODOMETRY], T[STRING]
-        self._Pose, self._Point = T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/Point"]
-        self._Quaternion = T["geometry_msgs/msg/Quaternion"]
-        self._PoseCov = T["geometry_msgs/msg/PoseWithCovariance"]
-        self._Twist, self._Vector3 = T["geometry_msgs/msg/Twist"], T["geometry_msgs/msg/Vector3"]
-        self._TwistCov = T["geometry_msgs/msg/TwistWithCovariance"]
         self._Compressed, self._Undecoded = T[COMPRESSED], T[UNDECODED]
-        self._zero_cov = np.zeros(36)
+        self._tree_of(node.robot)
+        self._truth = truth  # a simulated robot's () -> (q, v), on /truth/odom; None on a robot
 
         self.error: OSError | None = None
         self._schemas: dict[str, int] = {}
@@ -230,11 +210,19 @@ class NodeRecorder:
             )
             self._ch_joints = self._channel(w, TOPIC_JOINT_STATES, JOINT_STATE)
             self._ch_odom = self._channel(w, TOPIC_ODOMETRY, ODOMETRY)
-            self._ch_status = self._channel(w, TOPIC_STATUS, STRING)
+            self._ch_status = self._channel(w, TOPIC_STATUS, STATUS)
+            self._ch_diag = self._channel(w, TOPIC_DIAGNOSTICS, DIAGNOSTICS)
+            if self._tree is not None:
+                self._ch_tf = self._channel(w, TOPIC_TF, TF)
+                self._ch_tf_static = self._channel(w, TOPIC_TF_STATIC, TF)
+                self._ch_urdf = self._channel(w, TOPIC_ROBOT_DESCRIPTION, STRING)
+            if truth is not None:
+                self._ch_truth = self._channel(w, TOPIC_TRUTH_ODOMETRY, ODOMETRY)
             for kind, typ in RECEIVED.items():
                 self._channel(w, received_topic(kind), typ)
             self._channel(w, TOPIC_UNDECODED, UNDECODED)
             w.flush()
+            self._warm_up(node)
         except BaseException:
             self._writer.finish()
             self._writer = None
@@ -247,6 +235,32 @@ class NodeRecorder:
         self._prev_hook = getattr(node, "on_received", None)
         self._hook_fn = self._hook  # one bound method, to recognise it in node.on_received
         node.on_received = self._hook_fn
+
+    def _tree_of(self, robot: Any) -> None:
+        """The tf tree from the robot's URDF (a robot description without one: no tf topics)."""
+        urdf = getattr(robot, "urdf_path", None)
+        self._tree = LinkTree(robot) if urdf is not None else None
+        if urdf is not None:
+            with open(urdf) as f:
+                self._urdf = f.read()
+        self._root = self._tree.root if self._tree is not None else "base"
+        self._static_written = False
+
+    def _warm_up(self, node: Any) -> None:
+        """Encode each type once, before the first tick.
+
+        rosbags builds a type's serializer on its first use: without this the first recorded tick
+        took 70 ms (measured by ``pronghorn bench record``; 3 ms at most with it).
+        """
+        n = len(self._joint_names)
+        zeros = np.zeros(n)
+        encode_joint_state(0.0, self._joint_names, zeros, zeros, zeros)
+        encode_odom(0.0, np.array([0, 0, 0, 0, 0, 0, 1.0]), np.zeros(6), "world", self._root)
+        encode_status(0.0)
+        encode_diagnostics(0.0, {}, 0, 0)
+        if self._tree is not None:
+            encode_tf(0.0, self._tree.transforms(np.array([0, 0, 0, 0, 0, 0, 1.0]), zeros))
+            encode_string("")
 
     @property
     def closed(self) -> bool:
@@ -370,6 +384,10 @@ class NodeRecorder:
             self._last_flush = ns
         try:
             self._write_queued(self._writer, ns)
+            if not self._static_written and self._tree is not None:  # once, at the first tick
+                self._static_written = True
+                self._raw(self._ch_urdf, ns, encode_string(self._urdf))
+                self._raw(self._ch_tf_static, ns, encode_tf(ns * 1e-9, self._tree.static_transforms()))
             if self._next_state is None or ns >= self._next_state:
                 self._next_state = self._advance(self._next_state, ns, self._period)
                 self._write_state(node, ns)
@@ -398,9 +416,8 @@ class NodeRecorder:
     def _stamp(self, ns: int) -> Any:
         return self._Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
-    def _add(self, ch: int, ns: int, msg: Any, typ: str) -> None:
+    def _raw(self, ch: int, ns: int, data: bytes) -> None:
         assert self._writer is not None
-        data = bytes(self._ts.serialize_cdr(msg, typ))
         self._writer.add_message(ch, log_time=ns, data=data, publish_time=ns, sequence=self._seq[ch])
         self._seq[ch] += 1
 
@@ -408,36 +425,23 @@ class NodeRecorder:
         q, v = node.estimated_state()  # the estimate: the robot has no ground truth
         q = np.asarray(q, dtype=np.float64)
         v = np.asarray(v, dtype=np.float64)
-        stamp = self._stamp(ns)
-        js = self._JointState(
-            header=self._Header(stamp=stamp, frame_id=""),
-            name=self._joint_names,
-            position=q[7:].copy(),
-            velocity=v[6:].copy(),
-            effort=np.asarray(node.tau, dtype=np.float64).copy(),
-        )
-        self._add(self._ch_joints, ns, js, JOINT_STATE)
-        V3 = self._Vector3
-        pose = self._Pose(
-            position=self._Point(x=float(q[0]), y=float(q[1]), z=float(q[2])),
-            orientation=self._Quaternion(x=float(q[3]), y=float(q[4]), z=float(q[5]), w=float(q[6])),
-        )
+        t = ns * 1e-9
+        tau = np.asarray(node.tau, dtype=np.float64)
+        self._raw(self._ch_joints, ns, encode_joint_state(t, self._joint_names, q[7:], v[6:], tau))
         # Pinocchio's v[0:6]: base linear and angular velocity in the base frame = child_frame_id
-        twist = self._Twist(
-            linear=V3(x=float(v[0]), y=float(v[1]), z=float(v[2])),
-            angular=V3(x=float(v[3]), y=float(v[4]), z=float(v[5])),
-        )
-        odom = self._Odometry(
-            header=self._Header(stamp=stamp, frame_id="world"),
-            child_frame_id="base",
-            pose=self._PoseCov(pose=pose, covariance=self._zero_cov),
-            twist=self._TwistCov(twist=twist, covariance=self._zero_cov),
-        )
-        self._add(self._ch_odom, ns, odom, ODOMETRY)
+        self._raw(self._ch_odom, ns, encode_odom(t, q, v, "world", self._root))
+        if self._tree is not None:
+            self._raw(self._ch_tf, ns, encode_tf(t, self._tree.transforms(q[0:7], q[7:])))
+        if self._truth is not None:
+            q_true, v_true = self._truth()
+            self._raw(self._ch_truth, ns, encode_odom(t, q_true, v_true, "world", self._root))
 
     def _write_status(self, node: Any, ns: int) -> None:
-        text = json.dumps(_jsonable(node.status()), allow_nan=False, separators=(",", ":"))
-        self._add(self._ch_status, ns, self._String(data=text), STRING)
+        status = node.status()
+        self._raw(self._ch_status, ns, encode_status(ns * 1e-9, **status))
+        qp = int(getattr(node, "qp_failures", 0))
+        stale = int(getattr(getattr(node, "safety", None), "stale_frames", 0))
+        self._raw(self._ch_diag, ns, encode_diagnostics(ns * 1e-9, status, qp, stale))
 
     def _detach(self) -> None:
         """Give ``node.on_received`` back (if it is still this recorder's) and empty the queue."""

@@ -11,34 +11,51 @@ from typing import Any
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from pronghorn.comm.messages import COMMANDS, DEFINITIONS, HAPTIC_COMMAND
+from pronghorn.comm.messages import COMMANDS, DEFINITIONS, HAPTIC_COMMAND, STATUS
+from pronghorn.comm.topics import TOPICS
 
 __all__ = [
     "COMPRESSED",
+    "DIAGNOSTICS",
     "FORMAT_VERSION",
     "JOINT_STATE",
     "METADATA_NAME",
     "ODOMETRY",
     "RECEIVED",
+    "STATUS",
     "STRING",
+    "TF",
+    "TOPIC_DIAGNOSTICS",
     "TOPIC_JOINT_STATES",
     "TOPIC_ODOMETRY",
+    "TOPIC_ROBOT_DESCRIPTION",
     "TOPIC_STATUS",
+    "TOPIC_TF",
+    "TOPIC_TF_STATIC",
+    "TOPIC_TRUTH_ODOMETRY",
     "TOPIC_UNDECODED",
     "UNDECODED",
     "received_topic",
     "typestore",
 ]
 
+# the live topics' names and types (``pronghorn.comm.topics.TOPICS``: the Foxglove server's)
 TOPIC_JOINT_STATES = "/joint_states"
-TOPIC_ODOMETRY = "/base/odometry"
+TOPIC_ODOMETRY = "/odom"
+TOPIC_TRUTH_ODOMETRY = "/truth/odom"
 TOPIC_STATUS = "/status"
+TOPIC_TF = "/tf"
+TOPIC_TF_STATIC = "/tf_static"
+TOPIC_ROBOT_DESCRIPTION = "/robot_description"
+TOPIC_DIAGNOSTICS = "/diagnostics"
 TOPIC_UNDECODED = "/cmd/undecoded"
 
-JOINT_STATE = "sensor_msgs/msg/JointState"
-ODOMETRY = "nav_msgs/msg/Odometry"
-STRING = "std_msgs/msg/String"
-COMPRESSED = "sensor_msgs/msg/CompressedImage"
+JOINT_STATE = TOPICS[TOPIC_JOINT_STATES].type
+ODOMETRY = TOPICS[TOPIC_ODOMETRY].type
+TF = TOPICS[TOPIC_TF].type
+DIAGNOSTICS = TOPICS[TOPIC_DIAGNOSTICS].type
+STRING = TOPICS[TOPIC_ROBOT_DESCRIPTION].type
+COMPRESSED = TOPICS["/camera/rgb"].type
 UNDECODED = "pronghorn_msgs/msg/UndecodedMessage"
 _UNDECODED_DEFINITION = """\
 # a payload the robot received that does not decode as its kind's type, as it arrived
@@ -57,7 +74,9 @@ uint8[] data
 # the kinds ``RobotNode.on_received`` reports, with their types
 RECEIVED = {**COMMANDS, "haptic": HAPTIC_COMMAND}
 METADATA_NAME = "pronghorn_robot"
-FORMAT_VERSION = "2"  # 2: received commands, undecoded payloads and camera frames
+# 2: received commands, undecoded payloads and camera frames; 3: the live topic table (/odom,
+# /tf, /tf_static, /robot_description, /diagnostics, /truth/odom; /status typed)
+FORMAT_VERSION = "3"
 
 
 def received_topic(kind: str) -> str:
