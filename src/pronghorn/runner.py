@@ -168,6 +168,7 @@ def run(cfg: RunConfig) -> RunResult:
 
 
 def _open_recorder(cfg: RunConfig, robot, ctx: Context):
+    from pronghorn.model.link_tree import LinkTree
     from pronghorn.record.mcap_log import McapRecorder
 
     return McapRecorder(
@@ -175,6 +176,7 @@ def _open_recorder(cfg: RunConfig, robot, ctx: Context):
         joint_names=list(robot.joint_names),
         contact_names=[c.name for c in robot.contact_points],
         task_names=list(ctx.tasks),
+        link_tree=LinkTree(robot),  # the tf tree and the URDF: Foxglove draws the robot
     )
 
 

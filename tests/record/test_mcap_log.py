@@ -106,10 +106,11 @@ def test_decode_with_mcap_ros2(recording, ticks):
 
         f.seek(0)
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        (*_, pose), *_ = reader.iter_decoded_messages(topics=["/base/pose"])
-        assert pose.header.frame_id == "world"
-        o = pose.pose.orientation
+        (*_, odom), *_ = reader.iter_decoded_messages(topics=["/odom"])
+        assert odom.header.frame_id == "world" and odom.child_frame_id == "base"
+        o, lin = odom.pose.pose.orientation, odom.twist.twist.linear
         np.testing.assert_array_equal([o.x, o.y, o.z, o.w], ticks[0]["q"][3:7])
+        np.testing.assert_array_equal([lin.x, lin.y, lin.z], ticks[0]["v"][0:3])
 
 
 def test_decode_with_rosbags(recording, ticks):
@@ -221,3 +222,80 @@ def test_cut_anywhere(tmp_path, ticks):
         if n:
             check_equal(log, ticks[:n])
     assert len(seen) > 5 and max(seen) == len(ticks)  # the summary is after the last chunk
+
+
+def test_a_run_recording_holds_the_tf_tree_of_every_link_at_every_tick(tmp_path, robot):
+    import xml.etree.ElementTree as ET
+
+    from pronghorn.model.link_tree import LinkTree
+
+    path = tmp_path / "tf.mcap"
+    joints = list(robot.joint_names)
+    with McapRecorder(path, joints, [], [], link_tree=LinkTree(robot)) as rec:
+        for k in range(20):
+            q = np.concatenate(
+                [[0.01 * k, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0], np.asarray(robot.q_stand) + 0.01 * k]
+            )
+            rec.write(k * DT, q, np.zeros(6 + len(joints)), np.zeros(len(joints)), {}, {}, {})
+    with open(path, "rb") as f:
+        got = {}
+        for _, channel, _, msg in make_reader(
+            f, decoder_factories=[DecoderFactory()]
+        ).iter_decoded_messages():
+            got.setdefault(channel.topic, []).append(msg)
+    (urdf,), (static,) = got["/robot_description"], got["/tf_static"]
+    links = {e.get("name") for e in ET.fromstring(urdf.data).iter("link")}
+    assert len(got["/tf"]) == len(got["/joint_states"]) == 20
+    for tf in got["/tf"]:
+        parent = {t.child_frame_id: t.header.frame_id for t in [*static.transforms, *tf.transforms]}
+        for link in links:
+            hops = 0
+            while link != "world" and hops <= len(parent):
+                link, hops = parent[link], hops + 1
+            assert link == "world"
+    np.testing.assert_allclose(read_log(path)["q"][:, 0], 0.01 * np.arange(20))
+
+
+def test_a_format_1_recording_is_still_read(tmp_path, ticks):
+    """Format 1 had the base on /base/pose (PoseStamped) and /base/twist (TwistStamped)."""
+    from mcap_ros2.writer import Writer as Ros2Writer
+
+    from pronghorn.topics import typestore
+
+    path = tmp_path / "v1.mcap"
+    ts = typestore()
+    with open(path, "wb") as f:
+        w = Ros2Writer(f)
+        schemas = {
+            t: w.register_msgdef(t, ts.generate_msgdef(t, ros_version=2)[0])
+            for t in (
+                "sensor_msgs/msg/JointState",
+                "geometry_msgs/msg/PoseStamped",
+                "geometry_msgs/msg/TwistStamped",
+            )
+        }
+        for tk in ticks[:5]:
+            ns = round(tk["t"] * 1e9)
+            sec, nsec = divmod(ns, 10**9)
+            header = {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": "world"}
+            q, v = tk["q"], tk["v"]
+            js = {"header": header, "name": JOINTS, "position": list(q[7:]), "velocity": list(v[6:])}
+            js["effort"] = list(tk["tau"])
+            pose = {
+                "position": dict(zip("xyz", q[0:3], strict=True)),
+                "orientation": dict(zip("xyzw", q[3:7], strict=True)),
+            }
+            twist = {
+                "linear": dict(zip("xyz", v[0:3], strict=True)),
+                "angular": dict(zip("xyz", v[3:6], strict=True)),
+            }
+            for topic, t, msg in (
+                ("/joint_states", "sensor_msgs/msg/JointState", js),
+                ("/base/pose", "geometry_msgs/msg/PoseStamped", {"header": header, "pose": pose}),
+                ("/base/twist", "geometry_msgs/msg/TwistStamped", {"header": header, "twist": twist}),
+            ):
+                w.write_message(topic, schemas[t], msg, log_time=ns, publish_time=ns)
+        w.finish()
+    log = read_log(path)
+    np.testing.assert_array_equal(log["q"], [tk["q"] for tk in ticks[:5]])
+    np.testing.assert_array_equal(log["v"], [tk["v"] for tk in ticks[:5]])

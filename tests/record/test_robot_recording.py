@@ -209,10 +209,10 @@ def test_mcap_recorder_always_valid(tmp_path):
     np.testing.assert_array_equal(log["q"], [tk["q"] for tk in ticks[:n]])
     assert len(read_mcap(copy)["/joint_states"]) == n
     bag = read_rosbags(copy)
-    assert bag["/joint_states"][1] == bag["/base/pose"][1] == bag["/contacts/LF_FOOT/commanded"][1] == n
+    assert bag["/joint_states"][1] == bag["/odom"][1] == bag["/contacts/LF_FOOT/commanded"][1] == n
     rec.close()
     assert len(read_log(path)["t"]) == len(ticks)
-    assert len(read_rosbags(path)["/base/twist"][2]) == len(ticks)
+    assert len(read_rosbags(path)["/odom"][2]) == len(ticks)
 
 
 def test_kill_during_flush_write_keeps_previous_flush(tmp_path):

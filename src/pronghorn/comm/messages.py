@@ -16,6 +16,8 @@ from functools import cache
 import numpy as np
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from pronghorn.topics import ros_header as _header
+
 __all__ = [
     "SCHEMA_VERSION",
     "encode_odometry",
@@ -160,16 +162,6 @@ def typestore():
     for name, text in DEFINITIONS.items():
         ts.register(get_types_from_msg(text, name))
     return ts
-
-
-def _header(ts, stamp: float, frame: str):
-    # rounded to whole nanoseconds first: a stamp a hair below a second (1.9999999999999998)
-    # must carry into the seconds, not wrap its nanoseconds to 0 (it read 1 s old)
-    sec, nanosec = divmod(int(round(stamp * 1e9)), 1_000_000_000)
-    return ts.types["std_msgs/msg/Header"](
-        stamp=ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
-        frame_id=frame,
-    )
 
 
 def _stamp(header) -> float:

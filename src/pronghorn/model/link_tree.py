@@ -49,7 +49,9 @@ class LinkTree:
         import pinocchio as pin
 
         self.world = world
-        self.model = model = pin.buildModelFromUrdf(str(robot.urdf_path), pin.JointModelFreeFlyer())
+        with open(robot.urdf_path) as f:
+            self.urdf = f.read()  # the text (``/robot_description``)
+        self.model = model = pin.buildModelFromXML(self.urdf, pin.JointModelFreeFlyer())
         self.data = model.createData()
         bodies = [i for i, f in enumerate(model.frames) if f.type == pin.FrameType.BODY]
         self._parent: dict[int, int | None] = {}

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import re
 from collections.abc import Sequence
-from functools import cache
 from typing import Any
 
 import numpy as np
-from rosbags.typesys import Stores, get_typestore
+
+from pronghorn.topics import TOPICS, typestore
 
 __all__ = [
     "CONTACT_TOPIC_RE",
@@ -21,12 +21,19 @@ __all__ = [
     "JOINT_STATE",
     "LIBRARY",
     "METADATA_NAME",
+    "ODOMETRY",
     "OFFERED_QOS",
     "POSE_STAMPED",
+    "STRING",
+    "TF",
     "TASK_TOPIC_RE",
     "TOPIC_BASE_POSE",
     "TOPIC_BASE_TWIST",
     "TOPIC_JOINT_STATES",
+    "TOPIC_ODOM",
+    "TOPIC_ROBOT_DESCRIPTION",
+    "TOPIC_TF",
+    "TOPIC_TF_STATIC",
     "TWIST_STAMPED",
     "WRENCH_STAMPED",
     "check_names",
@@ -34,17 +41,26 @@ __all__ = [
     "typestore",
 ]
 
+# the live topics' names and types (``pronghorn.topics.TOPICS``), then this format's own
 TOPIC_JOINT_STATES = "/joint_states"
+TOPIC_ODOM = "/odom"
+TOPIC_TF = "/tf"
+TOPIC_TF_STATIC = "/tf_static"
+TOPIC_ROBOT_DESCRIPTION = "/robot_description"
+JOINT_STATE = TOPICS[TOPIC_JOINT_STATES].type
+ODOMETRY = TOPICS[TOPIC_ODOM].type
+TF = TOPICS[TOPIC_TF].type
+STRING = TOPICS[TOPIC_ROBOT_DESCRIPTION].type
+# format 1's base topics (read, no longer written: ``/odom`` holds both since format 2)
 TOPIC_BASE_POSE = "/base/pose"
 TOPIC_BASE_TWIST = "/base/twist"
 
-JOINT_STATE = "sensor_msgs/msg/JointState"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 TWIST_STAMPED = "geometry_msgs/msg/TwistStamped"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 
 METADATA_NAME = "pronghorn"
-FORMAT_VERSION = "1"
+FORMAT_VERSION = "2"  # 2: /odom for /base/pose and /base/twist; the tf tree and the URDF
 # The writer name in the MCAP header; kept as the original module's so files stay byte-identical.
 LIBRARY = "pronghorn.record.mcap_log"
 
@@ -61,12 +77,6 @@ OFFERED_QOS = (
     "  liveliness: 1\n  liveliness_lease_duration:\n    sec: 0\n    nsec: 0\n"
     "  avoid_ros_namespace_conventions: false"
 )
-
-
-@cache
-def typestore() -> Any:
-    """ROS 2 Humble's message types (built once: it is slow to build)."""
-    return get_typestore(Stores.ROS2_HUMBLE)
 
 
 def check_names(kind: str, names: Sequence[str], topic_safe: bool) -> list[str]:

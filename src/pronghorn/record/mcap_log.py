@@ -8,10 +8,14 @@ Topics, one message of each per :meth:`McapRecorder.write` call (tick):
 
 * ``/joint_states`` ``sensor_msgs/msg/JointState``: joint ``name``, ``position``,
   ``velocity`` and ``effort`` (the joint torques ``tau``).
-* ``/base/pose`` ``geometry_msgs/msg/PoseStamped``, frame ``world``: ``p_WB`` and the
-  base orientation quaternion.
-* ``/base/twist`` ``geometry_msgs/msg/TwistStamped``, frame ``base``: the base linear
-  and angular velocity in the base frame (``v[0:6]`` in Pinocchio's convention).
+* ``/odom`` ``nav_msgs/msg/Odometry``, frame ``world``: ``p_WB`` and the base orientation
+  quaternion, and the base linear and angular velocity in the base frame (the child frame;
+  ``v[0:6]`` in Pinocchio's convention). Format 1 had them on ``/base/pose``
+  (PoseStamped) and ``/base/twist`` (TwistStamped); :func:`read_log` reads both.
+* With a ``link_tree``: ``/tf`` ``tf2_msgs/msg/TFMessage`` (world → root link, every moving
+  link from its parent) every tick, ``/tf_static`` and ``/robot_description`` (the URDF)
+  at the first, so Foxglove draws the robot. The names and types are the live server's
+  (``pronghorn.topics.TOPICS``).
 * ``/contacts/<name>/commanded`` and ``/contacts/<name>/actual``
   ``geometry_msgs/msg/WrenchStamped``, frame ``world``: contact force in world axes
   (N), torque zero. Written only on ticks where the contact is in the mapping.
@@ -43,7 +47,7 @@ This module is the package's entry point for the format; the code lives in
 """
 
 from pronghorn.record.always_valid import AlwaysValidMcapWriter
-from pronghorn.record.mcap_format import TOPIC_BASE_POSE, TOPIC_BASE_TWIST, TOPIC_JOINT_STATES
+from pronghorn.record.mcap_format import TOPIC_BASE_POSE, TOPIC_BASE_TWIST, TOPIC_JOINT_STATES, TOPIC_ODOM
 from pronghorn.record.mcap_reader import read_log
 from pronghorn.record.mcap_recorder import McapRecorder
 
@@ -53,5 +57,6 @@ __all__ = [
     "TOPIC_BASE_POSE",
     "TOPIC_BASE_TWIST",
     "TOPIC_JOINT_STATES",
+    "TOPIC_ODOM",
     "read_log",
 ]

@@ -26,11 +26,13 @@ from pronghorn.record.mcap_format import (
     CONTACT_TOPIC_RE,
     JOINT_STATE,
     METADATA_NAME,
+    ODOMETRY,
     POSE_STAMPED,
     TASK_TOPIC_RE,
     TOPIC_BASE_POSE,
     TOPIC_BASE_TWIST,
     TOPIC_JOINT_STATES,
+    TOPIC_ODOM,
     TWIST_STAMPED,
     WRENCH_STAMPED,
     typestore,
@@ -121,6 +123,7 @@ def _check_types(path: str | os.PathLike, recs: _Records) -> None:
     """ValueError when a topic of this format has another message type (not a recording of it)."""
     expected = {
         TOPIC_JOINT_STATES: JOINT_STATE,
+        TOPIC_ODOM: ODOMETRY,
         TOPIC_BASE_POSE: POSE_STAMPED,
         TOPIC_BASE_TWIST: TWIST_STAMPED,
     }
@@ -233,8 +236,12 @@ def read_log(path: str | os.PathLike) -> dict:
                 out[i] = extract(ts.deserialize_cdr(data, typ))
         return out
 
-    q[:, :7] = aligned(TOPIC_BASE_POSE, POSE_STAMPED, 7, _pose)
-    v[:, :6] = aligned(TOPIC_BASE_TWIST, TWIST_STAMPED, 6, _twist)
+    if TOPIC_ODOM in by_topic:
+        q[:, :7] = aligned(TOPIC_ODOM, ODOMETRY, 7, lambda m: _pose(m.pose))
+        v[:, :6] = aligned(TOPIC_ODOM, ODOMETRY, 6, lambda m: _twist(m.twist))
+    else:  # format 1
+        q[:, :7] = aligned(TOPIC_BASE_POSE, POSE_STAMPED, 7, _pose)
+        v[:, :6] = aligned(TOPIC_BASE_TWIST, TWIST_STAMPED, 6, _twist)
     contact_names, task_names = _topic_names(recs)
     return {
         "t": t_ns.astype(np.float64) * 1e-9,

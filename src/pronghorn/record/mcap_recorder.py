@@ -22,17 +22,22 @@ from pronghorn.record.mcap_format import (
     JOINT_STATE,
     LIBRARY,
     METADATA_NAME,
+    ODOMETRY,
     OFFERED_QOS,
-    POSE_STAMPED,
-    TOPIC_BASE_POSE,
-    TOPIC_BASE_TWIST,
+    STRING,
+    TF,
     TOPIC_JOINT_STATES,
+    TOPIC_ODOM,
+    TOPIC_ROBOT_DESCRIPTION,
+    TOPIC_TF,
+    TOPIC_TF_STATIC,
     TWIST_STAMPED,
     WRENCH_STAMPED,
     check_names,
     checked_vector,
     typestore,
 )
+from pronghorn.topics import encode_odom, encode_string, encode_tf
 
 __all__ = ["McapRecorder"]
 
@@ -58,6 +63,8 @@ class McapRecorder:
             a summary and footer, so a killed process leaves a complete, indexed file
             that ``make_reader`` and ``rosbags`` open (see the module docstring).
         fsync: With ``always_valid``, ``fdatasync`` the file after each flush.
+        link_tree: The robot's ``pronghorn.model.link_tree.LinkTree``: ``/tf`` every tick,
+            ``/tf_static`` and ``/robot_description`` at the first (None: no tf topics).
 
     Raises:
         ValueError: Duplicate, empty or non-topic-safe names, or a non-positive
@@ -73,6 +80,7 @@ class McapRecorder:
         flush_every_s: float = 1.0,
         always_valid: bool = False,
         fsync: bool = True,
+        link_tree=None,
     ) -> None:
         self._joint_names = check_names("joint_names", joint_names, topic_safe=False)
         self._contact_names = check_names("contact_names", contact_names, topic_safe=True)
@@ -85,6 +93,8 @@ class McapRecorder:
         self._nq, self._nv, self._nj = 7 + nj, 6 + nj, nj
         self._ts = typestore()
         self._bind_types(self._ts.types)
+        self._tree = link_tree
+        self._root = link_tree.root if link_tree is not None else "base"
 
         self._writer: Writer | AlwaysValidMcapWriter | None
         self._file: BinaryIO | None = None
@@ -118,10 +128,6 @@ class McapRecorder:
         self._Header = t["std_msgs/msg/Header"]
         self._Time = t["builtin_interfaces/msg/Time"]
         self._JointState = t[JOINT_STATE]
-        self._PoseStamped = t[POSE_STAMPED]
-        self._Pose = t["geometry_msgs/msg/Pose"]
-        self._Point = t["geometry_msgs/msg/Point"]
-        self._Quaternion = t["geometry_msgs/msg/Quaternion"]
         self._TwistStamped = t[TWIST_STAMPED]
         self._Twist = t["geometry_msgs/msg/Twist"]
         self._Vector3 = t["geometry_msgs/msg/Vector3"]
@@ -143,7 +149,7 @@ class McapRecorder:
         )
         schema_ids = {
             name: writer.register_schema(name, "ros2msg", ts.generate_msgdef(name, ros_version=2)[0].encode())
-            for name in (JOINT_STATE, POSE_STAMPED, TWIST_STAMPED, WRENCH_STAMPED)
+            for name in (JOINT_STATE, ODOMETRY, TWIST_STAMPED, WRENCH_STAMPED, TF, STRING)
         }
 
         def channel(topic: str, msgtype: str) -> int:
@@ -152,8 +158,11 @@ class McapRecorder:
             )
 
         self._ch_joints = channel(TOPIC_JOINT_STATES, JOINT_STATE)
-        self._ch_pose = channel(TOPIC_BASE_POSE, POSE_STAMPED)
-        self._ch_twist = channel(TOPIC_BASE_TWIST, TWIST_STAMPED)
+        self._ch_odom = channel(TOPIC_ODOM, ODOMETRY)
+        if self._tree is not None:
+            self._ch_urdf = channel(TOPIC_ROBOT_DESCRIPTION, STRING)
+            self._ch_tf_static = channel(TOPIC_TF_STATIC, TF)
+            self._ch_tf = channel(TOPIC_TF, TF)
         self._ch_cmd = {n: channel(f"/contacts/{n}/commanded", WRENCH_STAMPED) for n in self._contact_names}
         self._ch_sim = {n: channel(f"/contacts/{n}/actual", WRENCH_STAMPED) for n in self._contact_names}
         self._ch_task = {n: channel(f"/tasks/{n}/error", TWIST_STAMPED) for n in self._task_names}
@@ -221,6 +230,12 @@ class McapRecorder:
         msgs = self._tick_messages(ns, q, v, tau, cmd + sim, err)
         ts = self._ts
         datas = [(ch, bytes(ts.serialize_cdr(msg, typ))) for ch, msg, typ in msgs]
+        datas.insert(1, (self._ch_odom, encode_odom(t, q, v, "world", self._root)))
+        if self._tree is not None:
+            datas.insert(2, (self._ch_tf, encode_tf(t, self._tree.transforms(q[0:7], q[7:]))))
+            if self._last_ns is None:  # the first tick: the robot and its fixed links
+                static = encode_tf(t, self._tree.static_transforms())
+                datas[:0] = [(self._ch_urdf, encode_string(self._tree.urdf)), (self._ch_tf_static, static)]
         for ch, data in datas:
             self._writer.add_message(ch, log_time=ns, data=data, publish_time=ns, sequence=self._seq)
             self._chunk_bytes += len(data) + _MESSAGE_OVERHEAD
@@ -259,25 +274,6 @@ class McapRecorder:
                     effort=tau.copy(),
                 ),
                 JOINT_STATE,
-            ),
-            (
-                self._ch_pose,
-                self._PoseStamped(
-                    header=world,
-                    pose=self._Pose(
-                        position=self._Point(x=q[0], y=q[1], z=q[2]),
-                        orientation=self._Quaternion(x=q[3], y=q[4], z=q[5], w=q[6]),
-                    ),
-                ),
-                POSE_STAMPED,
-            ),
-            (
-                self._ch_twist,
-                self._TwistStamped(
-                    header=self._Header(stamp=stamp, frame_id="base"),
-                    twist=self._Twist(linear=V3(x=v[0], y=v[1], z=v[2]), angular=V3(x=v[3], y=v[4], z=v[5])),
-                ),
-                TWIST_STAMPED,
             ),
         ]
         zero = V3(x=0.0, y=0.0, z=0.0)

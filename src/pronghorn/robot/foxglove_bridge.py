@@ -52,8 +52,7 @@ class FoxgloveBridge:
         self.robot, self.world = robot, world
         self.tree = LinkTree(robot, world)
         self._static = self.tree.static_transforms()
-        with open(robot.urdf_path) as f:
-            self._urdf = f.read()
+        self._urdf = self.tree.urdf
         self._names = list(robot.joint_names)
         self._ctx = foxglove.Context()
         self._channels = {

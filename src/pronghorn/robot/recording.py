@@ -240,9 +240,7 @@ class NodeRecorder:
         """The tf tree from the robot's URDF (a robot description without one: no tf topics)."""
         urdf = getattr(robot, "urdf_path", None)
         self._tree = LinkTree(robot) if urdf is not None else None
-        if urdf is not None:
-            with open(urdf) as f:
-                self._urdf = f.read()
+        self._urdf = self._tree.urdf if self._tree is not None else None
         self._root = self._tree.root if self._tree is not None else "base"
         self._static_written = False
 
