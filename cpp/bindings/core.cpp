@@ -502,6 +502,14 @@ NB_MODULE(_core, m) {
       .def_prop_ro("qdd", [](const WholeBodyController& c) { return Eigen::VectorXd(c.qdd()); })
       .def_prop_ro("contact_rank", &WholeBodyController::contact_rank)
       .def_prop_ro("num_contacts", &WholeBodyController::num_contacts)
+      .def_prop_ro(
+          "contact_names",
+          [](const WholeBodyController& c) {
+            std::vector<std::string> names;
+            for (int i : c.contacts()) names.push_back(c.model().point_name(i));
+            return names;
+          },
+          "The active contact points' names, in the order of ``contact_forces``.")
       .def_prop_ro("status", &WholeBodyController::last_status)
       .def_prop_ro("saturated", &WholeBodyController::saturated)
       .def_prop_ro("qp_iterations", &WholeBodyController::qp_iterations)

@@ -47,6 +47,23 @@ def _parser() -> argparse.ArgumentParser:
     from pronghorn.sweep.command import add_arguments as sweep_arguments
 
     sweep_arguments(sub.add_parser("sweep", help="a scenario over seeds and parameters, as Ray tasks"))
+    _add_robot(sub)
+    _add_plant(sub)
+    co = sub.add_parser("console", help="the operator console (--headless: commands from stdin)")
+    co.add_argument("--headless", action="store_true")
+    co.add_argument("--name", default="console")
+    co.add_argument("--prefix", default=f"pronghorn/{DEFAULT_ROBOT}")
+    co.add_argument("--connect", action="append", default=None, metavar="ENDPOINT")
+    co.add_argument("--zenoh-config", default=None, metavar="FILE")
+    co.add_argument("--token", default="", help="robot lease token; and the web page's (default: random)")
+    co.add_argument("--host", default="127.0.0.1", help="web console address")
+    co.add_argument("--port", type=int, default=8080, help="web console port")
+    _add_tools(sub)
+    return p
+
+
+def _add_robot(sub) -> None:
+    """``pronghorn robot``'s arguments."""
     rb = sub.add_parser("robot", help="the robot program on Zenoh (on a simulated robot, or --io a plant)")
     rb.add_argument(
         "--robot", default=DEFAULT_ROBOT, help="a shipped robot (pronghorn robots) or a PATH.yaml"
@@ -88,21 +105,11 @@ def _parser() -> argparse.ArgumentParser:
     fox_help = "serve the robot to Foxglove (WebSocket, ws://HOST:PORT; 0: a free port)"
     rb.add_argument("--foxglove", type=int, default=None, metavar="PORT", help=fox_help)
     rb.add_argument("--foxglove-host", default="127.0.0.1", metavar="HOST", help="its address")
+    cmd_vel_help = "accept geometry_msgs/Twist on <prefix>/cmd_vel (and Foxglove's /cmd_vel), under the lease"
+    rb.add_argument("--cmd-vel", action="store_true", help=cmd_vel_help)
     rb.add_argument(
         "--deadline-stop", action="store_true", help="stop on 8 missed deadlines on a lockstep plant too"
     )
-    _add_plant(sub)
-    co = sub.add_parser("console", help="the operator console (--headless: commands from stdin)")
-    co.add_argument("--headless", action="store_true")
-    co.add_argument("--name", default="console")
-    co.add_argument("--prefix", default=f"pronghorn/{DEFAULT_ROBOT}")
-    co.add_argument("--connect", action="append", default=None, metavar="ENDPOINT")
-    co.add_argument("--zenoh-config", default=None, metavar="FILE")
-    co.add_argument("--token", default="", help="robot lease token; and the web page's (default: random)")
-    co.add_argument("--host", default="127.0.0.1", help="web console address")
-    co.add_argument("--port", type=int, default=8080, help="web console port")
-    _add_tools(sub)
-    return p
 
 
 def _add_plant(sub) -> None:

@@ -103,6 +103,7 @@ def _start_robot(args, overrides: list[tuple[str, str]], prefix: str) -> _RobotP
         overrides=overrides,
         gate=GateParams(tokens=tuple(args.token)),
         mode=args.mode,
+        cmd_vel=args.cmd_vel,
         deadline_stop=True if args.deadline_stop else None,
     )
     node, plant, cameras = _robot_node(args, cfg)
@@ -130,7 +131,8 @@ def _start_robot(args, overrides: list[tuple[str, str]], prefix: str) -> _RobotP
     if args.foxglove is not None:
         from pronghorn.robot.foxglove_bridge import FoxgloveBridge
 
-        foxglove = FoxgloveBridge(node.robot, args.foxglove_host, args.foxglove)
+        on_cmd_vel = node.submit_cmd_vel if args.cmd_vel else None
+        foxglove = FoxgloveBridge(node.robot, args.foxglove_host, args.foxglove, on_cmd_vel=on_cmd_vel)
     server = RobotServer(
         node,
         prefix,
@@ -141,7 +143,7 @@ def _start_robot(args, overrides: list[tuple[str, str]], prefix: str) -> _RobotP
         recorder=recorder,
         cameras=cameras,
         scene=_scene(plant),
-        truth=plant.io.truth if plant is not None else None,  # on truth/base, beside the estimate
+        truth=plant.io.truth if plant is not None else None,  # on truth/odom, beside the estimate
         foxglove=foxglove,
     )
     return _RobotProcess(node, plant, tracker, recorder, server)

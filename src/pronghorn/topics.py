@@ -18,6 +18,7 @@ __all__ = [
     "TOPICS",
     "Topic",
     "encode_joint_state",
+    "encode_markers",
     "encode_odom",
     "encode_string",
     "encode_tf",
@@ -28,11 +29,12 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Topic:
-    """A topic's name, ROS 2 type and what it carries."""
+    """A topic's name, ROS 2 type and what it carries; ``input``: the robot subscribes to it."""
 
     name: str
     type: str
     what: str
+    input: bool = False
 
 
 TOPICS = {
@@ -48,8 +50,19 @@ TOPICS = {
             "/status", "pronghorn_msgs/msg/Status", "mode, gait, μ and its estimate, lease, safety, mission"
         ),
         Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "safety, deadline misses, QP status"),
+        Topic(
+            "/markers",
+            "visualization_msgs/msg/MarkerArray",
+            "contact forces (arrows, 1 mm per N: the QP's λ*) and the swinging feet's planned footholds",
+        ),
         Topic("/camera/rgb", "sensor_msgs/msg/CompressedImage", "head camera (PNG)"),
         Topic("/camera/thermal", "sensor_msgs/msg/CompressedImage", "thermal camera (PNG, false colour)"),
+        Topic(
+            "/cmd_vel",
+            "geometry_msgs/msg/Twist",
+            "velocity in the base (x, y, yaw rate), under the lease (pronghorn robot --cmd-vel)",
+            input=True,
+        ),
     )
 }
 
@@ -138,3 +151,75 @@ def encode_odom(stamp: float, q: np.ndarray, v: np.ndarray, world: str, child: s
 def encode_string(text: str) -> bytes:
     """``std_msgs/String``."""
     return _cdr(typestore().types["std_msgs/msg/String"](data=text), "std_msgs/msg/String")
+
+
+FORCE_SCALE_M_PER_N = 1e-3  # a contact force's arrow: 1 mm per newton (100 N: 10 cm)
+
+
+def encode_markers(stamp: float, world: str, contacts, footholds, radius: float = 0.03) -> bytes:
+    """``visualization_msgs/MarkerArray``: contact forces as arrows, planned footholds as spheres.
+
+    A DELETEALL first, so that markers of contacts or swings that ended go away.
+
+    Args:
+        stamp: The robot's clock [s].
+        world: The frame of every point.
+        contacts: ``(name, point, force)`` per active contact (world; force in N).
+        footholds: ``(name, point)`` per swinging foot: where its sphere's centre is planned to land.
+        radius: The foothold spheres' radius [m].
+    """
+    ts = typestore()
+    T = ts.types
+    M = T["visualization_msgs/msg/Marker"]
+    header = ros_header(ts, stamp, world)
+    P = T["geometry_msgs/msg/Point"]
+    pose = T["geometry_msgs/msg/Pose"](
+        position=P(x=0.0, y=0.0, z=0.0),
+        orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+    )
+    V3, RGBA = T["geometry_msgs/msg/Vector3"], T["std_msgs/msg/ColorRGBA"]
+    zero = T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0)
+
+    empty = np.zeros(0, dtype=np.uint8)
+    no_texture = T["sensor_msgs/msg/CompressedImage"](header=ros_header(ts, 0.0, ""), format="", data=empty)
+    no_mesh = T["visualization_msgs/msg/MeshFile"](filename="", data=empty)
+
+    def marker(ns, i, kind, action, at, scale, color, points=()):
+        return M(
+            header=header,
+            ns=ns,
+            id=i,
+            type=kind,
+            action=action,
+            pose=at,
+            scale=V3(x=scale[0], y=scale[1], z=scale[2]),
+            color=RGBA(r=color[0], g=color[1], b=color[2], a=color[3]),
+            lifetime=zero,
+            frame_locked=False,
+            points=list(points),
+            colors=[],
+            texture_resource="",
+            texture=no_texture,
+            uv_coordinates=[],
+            text="",
+            mesh_resource="",
+            mesh_file=no_mesh,
+            mesh_use_embedded_materials=False,
+        )
+
+    out = [marker("", 0, M.ARROW, M.DELETEALL, pose, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))]
+    for i, (_, p, f) in enumerate(contacts):
+        tip = np.asarray(p, dtype=float) + FORCE_SCALE_M_PER_N * np.asarray(f, dtype=float)
+        ends = [P(x=float(a[0]), y=float(a[1]), z=float(a[2])) for a in (p, tip)]
+        out.append(
+            marker(
+                "contact_forces", i, M.ARROW, M.ADD, pose, (0.012, 0.025, 0.03), (0.2, 0.8, 0.3, 1.0), ends
+            )
+        )
+    for i, (_, p) in enumerate(footholds):
+        at = T["geometry_msgs/msg/Pose"](
+            position=P(x=float(p[0]), y=float(p[1]), z=float(p[2])), orientation=pose.orientation
+        )
+        d = 2.0 * radius
+        out.append(marker("footholds", i, M.SPHERE, M.ADD, at, (d, d, d), (1.0, 0.6, 0.1, 0.8)))
+    return _cdr(T["visualization_msgs/msg/MarkerArray"](markers=out), "visualization_msgs/msg/MarkerArray")

@@ -1,7 +1,7 @@
 """The ORCA course driven by a scripted operator over the real console link (the paper's way).
 
 ``pronghorn robot --world orca`` runs in its own process, paced to twice wall time; the operator is a
-``ConsoleClient`` on Zenoh loopback that steers by the simulated robot's true pose (``truth/base``)
+``ConsoleClient`` on Zenoh loopback that steers by the simulated robot's true pose (``truth/odom``)
 and the course map, as the paper's operator steered by the camera: velocity commands, gait and μ changes,
 the prone push (actions ``push`` and ``stand_up``), and the E-stop press by haptic teleoperation
 of the LF foot with the force fed back. The stages are the robot's, from its simulation
@@ -68,8 +68,8 @@ def course_robot(request, tmp_path):
 class Operator:
     """Steers by what it sees: velocity commands at 20 Hz until a condition holds.
 
-    Its eyes are the simulated robot's true pose (``truth/base``), as a person's are the cameras
-    and the site; the robot program publishes its estimate on ``state/base`` and never sees the truth
+    Its eyes are the simulated robot's true pose (``truth/odom``), as a person's are the cameras
+    and the site; the robot program publishes its estimate on ``odom`` and never sees the truth
     (the estimate drifts by centimetres over the course, enough to miss a 4 cm button).
     """
 

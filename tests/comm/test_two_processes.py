@@ -1,7 +1,7 @@
 """``pronghorn robot`` and a console in two processes over Zenoh loopback (no router).
 
 Measured from the console's side: the lease, a second console refused, a trot commanded over the
-network, an E-stop's latency to zero torque on ``state/joints``, and the lost-link stop when the
+network, an E-stop's latency to zero torque on ``joint_states``, and the lost-link stop when the
 console goes silent.
 """
 
@@ -43,7 +43,7 @@ def test_a_console_drives_the_robot_and_stops_it(robot):
         assert s["base_position"][0] - x0 > 0.4, s["base_position"]
         assert s["lease_holder"] == "op1" and s["rejected"] >= 50
 
-        # E-stop category 0: the time until the torques on state/joints are zero
+        # E-stop category 0: the time until the torques on joint_states are zero
         efforts = []
         ts = typestore()
 
@@ -61,7 +61,7 @@ def test_a_console_drives_the_robot_and_stops_it(robot):
         zero = [t for t, e in efforts if t > t_stop and e == 0.0]
         assert zero, "no zero-torque joint state after the E-stop"
         latency = zero[0] - t_stop
-        print(f"E-stop category 0 to zero torque on state/joints: {latency * 1e3:.1f} ms")
+        print(f"E-stop category 0 to zero torque on joint_states: {latency * 1e3:.1f} ms")
         assert latency < 0.1
         s, _ = op.wait_for(lambda s: s["estop"] == "cat0", 2.0)
         assert s["safety"] == "torque_off"

@@ -1,5 +1,5 @@
-// Run the console page's script (static/index.html) under Node with a minimal DOM, serve it one
-// /api/status JSON, let it poll once, and print what it shows: the link pill and which elements
+// Run the console page's script (static/index.html) under Node with a minimal DOM, push it one
+// status (a "status" Server-Sent Event, as /api/events sends), and print what it shows: the link pill and which elements
 // are marked stale. Used by test_link_state.py (no browser needed).
 //   node render_page.js INDEX_HTML STATUS_JSON
 "use strict";
@@ -42,7 +42,13 @@ const document = {
   getElementById: id => byId[id] || (byId[id] = element(id)),
   querySelectorAll: sel => classed.filter(el => sel.startsWith(".") && el.classList.contains(sel.slice(1).split("[")[0])),
 };
+class EventSource {  // the page's push channel: records its listeners, to be fed below
+  constructor(url) { this.url = url; this.listeners = {}; this.readyState = 1; EventSource.last = this; }
+  addEventListener(kind, fn) { this.listeners[kind] = fn; }
+}
+EventSource.CLOSED = 2;
 const context = vm.createContext({
+  EventSource,
   document,
   location: {search: "?token=t"},
   navigator: {},
@@ -56,7 +62,9 @@ const context = vm.createContext({
     : {ok: false, json: async () => ({error: "not here"})}),
 });
 vm.runInContext(script, context);
-vm.runInContext("poll()", context).then(() => {
+if (!EventSource.last.url.startsWith("/api/events?token=")) throw new Error("no event stream: " + EventSource.last.url);
+EventSource.last.listeners.status({data: JSON.stringify(status)});
+Promise.resolve().then(() => {
   const live = classed.filter(el => el.classList.contains("live"));
   console.log(JSON.stringify({
     conn: byId.conn.textContent,

@@ -8,10 +8,12 @@ import os
 import shutil
 import time
 
+import numpy as np
 import pytest
 
 from pronghorn.console import ConsoleClient
 from pronghorn.console.web import WebConsole
+from robot_process import free_port, start_robot
 
 CHROMIUM, DRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 
@@ -134,3 +136,66 @@ def test_the_console_page_drives_the_robot(robot_process, browser, tmp_path):
     finally:
         web.stop()
         client.close()
+
+
+FAKE_PAD = """
+window.pad = {id: "test pad (standard)", connected: true, mapping: "standard", axes: [0, 0, 0, 0],
+              buttons: Array.from({length: 17}, () => ({pressed: false, touched: false, value: 0}))};
+Object.defineProperty(navigator, "getGamepads", {value: () => [window.pad], configurable: true});
+"""
+
+
+def test_the_gamepad_drives_only_with_its_deadman_and_the_page_shows_stale_within_1_s_of_a_kill(browser):
+    from selenium.webdriver.common.by import By
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = start_robot("--listen", endpoint, "--duration", "60", "--no-cameras")
+    client = ConsoleClient("pad-op", connect=[endpoint])
+    web = WebConsole(client, token="s3cret-token", port=0)
+    web.start()
+    try:
+        browser.get(web.url)
+        _wait_text(browser, "conn", lambda t: t == "connected")
+        assert web.streams == 1  # the page is on the pushed events, not polling
+        browser.execute_script(FAKE_PAD)
+        browser.find_element(By.ID, "acquire").click()
+        _wait_text(browser, "holder", lambda t: t == "pad-op")
+        browser.find_element(By.CSS_SELECTOR, '.gait[data-gait="trot"]').click()
+        speed = browser.find_element(By.ID, "speed")
+        browser.execute_script("arguments[0].value = 0.3; arguments[0].oninput()", speed)
+        pos = lambda: np.array([float(x) for x in _wait_text(browser, "pos", lambda t: "," in t).split(",")])  # noqa: E731
+        # the stick pushed fully forward, the deadman (LB) not held: nothing is sent, nothing moves
+        browser.execute_script("window.pad.axes[1] = -1")
+        accepted0 = client.status()["accepted"]
+        p0 = pos()
+        time.sleep(2.0)
+        assert "hold LB" in browser.find_element(By.ID, "gamepad").text
+        assert np.linalg.norm(pos()[:2] - p0[:2]) < 0.02
+        assert client.status()["accepted"] - accepted0 < 25  # keepalives only (5 Hz), no velocity (10 Hz)
+        # held: it trots forward; released: it stops
+        browser.execute_script("window.pad.buttons[4].pressed = true")
+        _wait_text(browser, "gait-now", lambda t: t == "trot", timeout=10.0)
+        p1 = pos()
+        time.sleep(2.0)
+        browser.execute_script("window.pad.buttons[4].pressed = false")
+        p2 = pos()
+        assert p2[0] - p1[0] > 0.2, (p1, p2)
+        # the red button: a category-1 E-stop, without the deadman
+        browser.execute_script("window.pad.buttons[1].pressed = true")
+        _wait_text(browser, "estop-state", lambda t: t == "cat1")
+        # the robot process is killed: the page shows "stale" within 1 s, on every live panel
+        proc.kill()
+        t_kill = time.time()
+        _wait_text(browser, "conn", lambda t: t.startswith("stale"), timeout=3.0)
+        elapsed = time.time() - t_kill
+        stale = (
+            "return [...document.querySelectorAll('section.live')].every(e => e.classList.contains('stale'))"
+        )
+        assert browser.execute_script(stale)
+        print(f"stale shown {elapsed * 1e3:.0f} ms after the robot process was killed")
+        assert elapsed <= 1.0, elapsed
+    finally:
+        web.stop()
+        client.close()
+        proc.kill()
+        proc.wait(timeout=10)

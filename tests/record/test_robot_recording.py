@@ -270,7 +270,15 @@ class FakeNode:
 
 
 # the channels a NodeRecorder file has from the start (camera channels come with the first frame)
-RECEIVED_TOPICS = ["/cmd/velocity", "/cmd/mode", "/cmd/action", "/cmd/estop", "/lease", "/cmd/haptic_pose"]
+RECEIVED_TOPICS = [
+    "/cmd/velocity",
+    "/cmd/mode",
+    "/cmd/action",
+    "/cmd/estop",
+    "/lease",
+    "/cmd/haptic_pose",
+    "/cmd_vel",
+]
 STATE_TOPICS = ["/joint_states", "/odom", "/status", "/diagnostics"]
 EMPTY = {t: [] for t in [*STATE_TOPICS, *RECEIVED_TOPICS, "/cmd/undecoded"]}
 
@@ -402,6 +410,39 @@ def check_decoded(msgs):
     assert mode.mode == "teleop" and (action.name, action.value) == ("mu", 0.7)
     assert (estop.category, estop.reset) == (0, False) and lease.op == "acquire"
     assert haptic.seq == 1 and list(haptic.buttons) == [True, False] and haptic.pose.orientation.w == 1.0
+
+
+def test_cmd_vel_twists_are_recorded_as_they_arrived(tmp_path):
+    """A CDR Twist on ``/cmd_vel`` (typed ``geometry_msgs/msg/Twist``); a JSON one from Foxglove
+    (kind ``cmd_vel_json``) and a truncated one on ``/cmd/undecoded`` with their bytes."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    V3 = ts.types["geometry_msgs/msg/Vector3"]
+    twist = ts.types["geometry_msgs/msg/Twist"](
+        linear=V3(x=0.3, y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=0.2)
+    )
+    cdr = bytes(ts.serialize_cdr(twist, "geometry_msgs/msg/Twist"))
+    path = tmp_path / "robot.mcap"
+    node = FakeNode()
+    rec = NodeRecorder(path, node)
+    arrivals = [
+        ("cmd_vel", cdr),
+        ("cmd_vel_json", b'{"linear": {"x": 0.3}, "angular": {}}'),
+        ("cmd_vel", cdr[:9]),
+    ]
+    for k, (kind, data) in enumerate(arrivals, start=1):
+        node.t = k / 400
+        node.on_received(kind, data)
+        rec.write_node(node)
+    rec.close()
+    assert topic_types(path)["/cmd_vel"] == "geometry_msgs/msg/Twist"
+    got = read_mcap(path)
+    ((_, m),) = got["/cmd_vel"]
+    assert (m.linear.x, m.angular.z) == (0.3, 0.2)
+    und = [u for _, u in got["/cmd/undecoded"]]
+    assert [(u.kind, bytes(u.data)) for u in und] == arrivals[1:]
+    assert "unknown kind" in und[0].error and und[1].expected_type == "geometry_msgs/msg/Twist"
 
 
 def test_node_recorder_received_messages(tmp_path):

@@ -20,7 +20,7 @@ from tests.robot_process import free_port, start_robot
 from websockets.sync.client import connect
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
-WANTED = ("/tf", "/tf_static", "/robot_description", "/joint_states", "/odom", "/diagnostics")
+WANTED = ("/tf", "/tf_static", "/robot_description", "/joint_states", "/odom", "/diagnostics", "/markers")
 
 
 def _collect(url: str, seconds: float):
@@ -65,15 +65,22 @@ def _matrix(tr):
 
 
 @pytest.fixture(scope="module")
-def live():
+def served():
+    """A robot with ``--foxglove`` and ``--cmd-vel``: (its Foxglove port, its Zenoh endpoint)."""
     port = free_port()
     listen = f"tcp/127.0.0.1:{free_port()}"
-    proc = start_robot("--no-cameras", "--foxglove", str(port), "--duration", "60", "--listen", listen)
+    args = ("--no-cameras", "--foxglove", str(port), "--cmd-vel", "--duration", "90", "--listen", listen)
+    proc = start_robot(*args)
     try:
-        yield _collect(f"ws://127.0.0.1:{port}", 3.0)
+        yield port, listen
     finally:
         proc.terminate()
         proc.wait(timeout=30)
+
+
+@pytest.fixture(scope="module")
+def live(served):
+    return _collect(f"ws://127.0.0.1:{served[0]}", 3.0)
 
 
 def test_every_urdf_link_is_in_the_tf_tree_and_matches_forward_kinematics(live):
@@ -127,3 +134,107 @@ def test_the_state_reaches_the_client_within_20_ms_median(live):
     assert np.median(latency_ms) <= 20.0, np.percentile(latency_ms, [50, 90, 99])
     diag = live["/diagnostics"][-1][2]
     assert {s.name for s in diag.status} == {"pronghorn/safety", "pronghorn/controller"}
+
+
+def _twist_cdr(vx: float, wz: float = 0.0) -> bytes:
+    V3 = TS.types["geometry_msgs/msg/Vector3"]
+    msg = TS.types["geometry_msgs/msg/Twist"](linear=V3(x=vx, y=0.0, z=0.0), angular=V3(x=0.0, y=0.0, z=wz))
+    return bytes(TS.serialize_cdr(msg, "geometry_msgs/msg/Twist"))
+
+
+def test_twists_on_zenoh_and_from_a_foxglove_client_drive_the_robot_under_the_lease(served, live):
+    """A CDR Twist on ``<prefix>/cmd_vel`` (what zenoh-bridge-ros2dds forwards from ROS 2's
+    ``/pronghorn/anymal_c/cmd_vel``), then a Foxglove client's JSON Twists on ``/cmd_vel`` (the
+    Teleop panel's): the robot walks, ``cmd_vel`` holds the lease, a NaN one is rejected."""
+    from pronghorn.comm.messages import decode_status
+    from pronghorn.comm.session import keys, open_session
+
+    port, listen = served
+    k = keys("pronghorn/anymal_c")
+    session = open_session(connect=[listen])
+    statuses = []
+    sub = session.declare_subscriber(
+        k["state/status"], lambda s: statuses.append(decode_status(s.payload.to_bytes()))
+    )
+    pub = session.declare_publisher(k["cmd_vel"])
+    try:
+        while not statuses:
+            time.sleep(0.05)
+        x0 = statuses[-1]["base_position"][0]
+        for _ in range(50):  # 2.5 s at 20 Hz
+            pub.put(_twist_cdr(0.25))
+            time.sleep(0.05)
+        s = statuses[-1]
+        assert s["lease_holder"] == "cmd_vel", s["warnings"]
+        x_zenoh = s["base_position"][0]
+        assert x_zenoh - x0 > 0.03, (x0, x_zenoh)  # the static walk's first steps
+        with connect(
+            f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]
+        ) as ws:
+            info = json.loads(ws.recv(timeout=10))
+            assert info["op"] == "serverInfo" and "clientPublish" in info["capabilities"], info
+            assert "json" in info["supportedEncodings"], info
+            channel = {
+                "id": 7,
+                "topic": "/cmd_vel",
+                "encoding": "json",
+                "schemaName": "geometry_msgs/msg/Twist",
+            }
+            ws.send(json.dumps({"op": "advertise", "channels": [channel]}))
+            frame = lambda d: bytes([1]) + struct.pack("<I", 7) + json.dumps(d).encode()  # noqa: E731
+            rejected0 = statuses[-1]["rejected"]
+            ws.send(frame({"linear": {"x": float("nan")}, "angular": {}}))
+            for _ in range(50):
+                ws.send(
+                    frame({"linear": {"x": 0.25, "y": 0.0, "z": 0.0}, "angular": {"x": 0, "y": 0, "z": 0}})
+                )
+                time.sleep(0.05)
+            s = statuses[-1]
+        assert s["lease_holder"] == "cmd_vel" and s["rejected"] - rejected0 == 1, s["warnings"]
+        assert s["base_position"][0] - x_zenoh > 0.1, (x_zenoh, s["base_position"])
+    finally:
+        sub.undeclare()
+        session.close()
+
+
+def test_the_contact_force_markers_carry_the_robots_weight(live):
+    _, _, markers = live["/markers"][-1]
+    first, *rest = markers.markers
+    assert first.action == first.DELETEALL  # markers of ended contacts and swings go away
+    arrows = [m for m in rest if m.ns == "contact_forces"]
+    assert len(arrows) == 4 and all(m.type == m.ARROW and m.header.frame_id == "world" for m in arrows)
+    z = sum((m.points[1].z - m.points[0].z) / 1e-3 for m in arrows)  # 1 mm per N
+    assert 400.0 < z < 700.0, z  # ANYmal C standing: about m g
+
+
+def test_the_foothold_markers_are_where_the_swinging_feet_land():
+    """In process: the planner's footholds, as the markers show them, against where each foot
+    then touched down (the simulated robot's leg kinematics at the estimate)."""
+    from pronghorn.robot.foxglove_bridge import _markers
+    from pronghorn.robot.node import NodeConfig
+    from pronghorn.scenarios.worlds import simulated_node
+
+    node = simulated_node(NodeConfig(seed=3, cmd_vel=True))
+    for _ in range(200):  # 0.5 s: settled on its feet
+        node.tick()
+    contacts, footholds = _markers(node)
+    assert [c[0] for c in contacts] == list(node.planner.legs) and footholds == []
+    weight = sum(c[2][2] for c in contacts)
+    assert abs(weight - node.planner.weight) < 0.05 * node.planner.weight, (weight, node.planner.weight)
+    planned, errors = {}, []
+    for i in range(6 * 400):  # 6 s of static walk: a step every 0.8 s or so
+        if i % 20 == 0:
+            node.submit_cmd_vel(_twist_cdr(0.3))
+        node.tick()
+        contacts, footholds = _markers(node)
+        swinging = {leg for leg, _ in footholds}
+        assert not swinging & {c[0] for c in contacts}  # a swinging foot bears no force
+        for leg, p in footholds:
+            planned[leg] = p
+        for leg in list(planned):
+            if leg not in swinging and node.planner.stance[leg]:  # it landed
+                foot = np.array(node.body.kin.frame_pose(leg)[0])
+                errors.append(np.linalg.norm(foot - planned.pop(leg)))
+    print(f"planned foothold to touchdown: {len(errors)} steps, max {max(errors) * 1e3:.1f} mm")
+    assert len(errors) >= 6, errors
+    assert max(errors) < 0.05, np.round(errors, 3)

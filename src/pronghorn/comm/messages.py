@@ -10,6 +10,7 @@ quaternion raises ``MessageError`` with a one-line reason (the receiver drops it
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from functools import cache
 
@@ -25,6 +26,7 @@ __all__ = [
     "Command",
     "encode_command",
     "decode_command",
+    "decode_twist",
     "encode_status",
     "decode_status",
     "MessageError",
@@ -348,10 +350,9 @@ def decode_command(kind: str, data: bytes) -> Command:
     if kind == "velocity":
         t = msg.twist
         vel = (float(t.linear.x), float(t.linear.y), float(t.angular.z))
-        if not (np.all(np.isfinite(vel)) and np.isfinite(msg.expiry_s)):
+        if not np.isfinite(msg.expiry_s):
             raise MessageError("velocity command contains NaN or Inf")
-        if max(abs(vel[0]), abs(vel[1])) > 2.0 or abs(vel[2]) > 2.0:
-            raise MessageError(f"velocity command {vel} out of range (|v| ≤ 2 m/s, |ω| ≤ 2 rad/s)")
+        _check_velocity("velocity command", vel)
         if not (0.0 < msg.expiry_s <= 2.0):
             raise MessageError(f"velocity command expiry {msg.expiry_s} s not in (0, 2]")
         return Command(**base, expiry_s=float(msg.expiry_s), velocity=vel)
@@ -372,6 +373,50 @@ def decode_command(kind: str, data: bytes) -> Command:
     if msg.op not in LEASE_OPS:
         raise MessageError(f"unknown lease operation '{msg.op}' (valid: {', '.join(LEASE_OPS)})")
     return Command(**base, op=str(msg.op))
+
+
+def _check_velocity(what: str, vel: tuple[float, float, float]) -> None:
+    if not np.all(np.isfinite(vel)):
+        raise MessageError(f"{what} contains NaN or Inf")
+    if max(abs(vel[0]), abs(vel[1])) > 2.0 or abs(vel[2]) > 2.0:
+        raise MessageError(f"{what} {vel} out of range (|v| ≤ 2 m/s, |ω| ≤ 2 rad/s)")
+
+
+TWIST = "geometry_msgs/msg/Twist"
+
+
+def decode_twist(data: bytes, encoding: str = "cdr") -> tuple[float, float, float]:
+    """(vx, vy, ωz) of a ``geometry_msgs/Twist`` (``/cmd_vel``): CDR, or JSON as Foxglove sends it.
+
+    The same checks as a velocity command's. The other three components (a legged base in the
+    plane cannot follow them) must be finite and are ignored.
+
+    Raises:
+        MessageError: Oversized, undecodable, an unknown encoding, NaN/Inf or out of range.
+    """
+    data = bytes(data)
+    if len(data) > MAX_MESSAGE_BYTES:
+        raise MessageError(f"cmd_vel of {len(data)} bytes (limit {MAX_MESSAGE_BYTES})")
+    try:
+        if encoding == "cdr":
+            t = typestore().deserialize_cdr(data, TWIST)
+            lin = (t.linear.x, t.linear.y, t.linear.z)
+            ang = (t.angular.x, t.angular.y, t.angular.z)
+        elif encoding == "json":
+            d = json.loads(data)
+            lin = tuple(float(d["linear"].get(k, 0.0)) for k in "xyz")
+            ang = tuple(float(d["angular"].get(k, 0.0)) for k in "xyz")
+        else:
+            raise MessageError(f"cmd_vel in encoding '{encoding}' (valid: cdr, json)")
+    except MessageError:
+        raise
+    except Exception as exc:  # truncated CDR, bad JSON, missing fields, non-numbers
+        raise MessageError(f"malformed cmd_vel Twist ({type(exc).__name__})") from None
+    if not np.all(np.isfinite([*lin, *ang])):
+        raise MessageError("cmd_vel contains NaN or Inf")
+    vel = (float(lin[0]), float(lin[1]), float(ang[2]))
+    _check_velocity("cmd_vel", vel)
+    return vel
 
 
 # ---------------------------------------------------------------- robot status

@@ -67,12 +67,17 @@ def keys(prefix: str) -> dict[str, str]:
         {
             "lease": f"{prefix}/lease",  # queryable: LeaseRequest in, the lease id (or why not) back
             "scene": f"{prefix}/scene",  # queryable: the world's static geometry (JSON) for the 3D view
-            "state/status": f"{prefix}/state/status",
-            "state/joints": f"{prefix}/state/joints",
-            "state/base": f"{prefix}/state/base",
+            # the state topics: ``<prefix>`` + their name in ``pronghorn.topics.TOPICS`` (the
+            # Foxglove server's and the recordings'), as zenoh-bridge-ros2dds maps a ROS 2 topic
+            # ``/<prefix>/odom`` to the key ``<prefix>/odom``
+            "state/status": f"{prefix}/status",
+            "state/joints": f"{prefix}/joint_states",
+            "state/base": f"{prefix}/odom",
             # the simulator's true base pose, published only by a simulated robot, never by the
             # robot program (a viewer's or a scripted operator's eyes on the scene)
-            "truth/base": f"{prefix}/truth/base",
+            "truth/base": f"{prefix}/truth/odom",
+            # geometry_msgs/Twist in, from standard tools (teleop_twist_joy, Nav2), under the lease
+            "cmd_vel": f"{prefix}/cmd_vel",
             # the hardware seam on the wire (``pronghorn plant`` <-> ``pronghorn robot --io``)
             "plant/frame": f"{prefix}/plant/frame",
             "plant/command": f"{prefix}/plant/command",

@@ -13,13 +13,22 @@ The tf tree: ``world`` → the URDF's root link (the estimate) and every link fr
 from __future__ import annotations
 
 from pronghorn.comm.messages import _header, typestore
-from pronghorn.topics import TOPICS, Topic, encode_joint_state, encode_odom, encode_string, encode_tf
+from pronghorn.topics import (
+    TOPICS,
+    Topic,
+    encode_joint_state,
+    encode_markers,
+    encode_odom,
+    encode_string,
+    encode_tf,
+)
 
 __all__ = [
     "TOPICS",
     "Topic",
     "encode_diagnostics",
     "encode_joint_state",
+    "encode_markers",
     "encode_odom",
     "encode_string",
     "encode_tf",

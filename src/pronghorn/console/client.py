@@ -67,9 +67,9 @@ class ConsoleClient:
         self.force = np.zeros(3)
         self._force_sub = self._session.declare_subscriber(self.k["haptic/force"], self._on_force)
         self.frames: dict[str, bytes] = {}
-        self.joints: tuple[list[str], np.ndarray] | None = None  # state/joints: names, positions
-        self.base_pose: np.ndarray | None = None  # state/base (the estimate): x y z qx qy qz qw
-        self.true_pose: np.ndarray | None = None  # truth/base (a simulated robot's truth), same layout
+        self.joints: tuple[list[str], np.ndarray] | None = None  # joint_states: names, positions
+        self.base_pose: np.ndarray | None = None  # odom (the estimate): x y z qx qy qz qw
+        self.true_pose: np.ndarray | None = None  # truth/odom (a simulated robot's truth), same layout
         self._state_subs = [
             self._session.declare_subscriber(self.k["state/joints"], self._on_joints),
             self._session.declare_subscriber(self.k["state/base"], self._on_pose("base_pose")),
@@ -87,6 +87,7 @@ class ConsoleClient:
         self._status_t = 0.0  # when the last status arrived (self.clock); 0: none yet
         self.clock = time.monotonic  # the arrival clock (a test may replace it)
         self._lock = threading.Lock()
+        self._arrived = threading.Condition(self._lock)  # notified at each status
         self._seq = int(time.time() * 1000)  # increasing across restarts of this console
         self._sub = self._session.declare_subscriber(self.k["state/status"], self._on_status)
         self._quit = threading.Event()
@@ -223,6 +224,12 @@ class ConsoleClient:
             return
         with self._lock:
             self._status, self._status_t = status, self.clock()
+            self._arrived.notify_all()
+
+    def wait_status(self, timeout_s: float) -> bool:
+        """Block until the next status arrives (True) or ``timeout_s`` passes (False)."""
+        with self._arrived:
+            return self._arrived.wait(timeout_s)
 
     def link(self) -> tuple[str, float | None]:
         """The link as the last status's arrival shows it, and that status's age [s] (None before one).

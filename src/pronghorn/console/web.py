@@ -5,14 +5,19 @@ the browser talks only to this process, over HTTP on ``host:port``: ``GET /`` (t
 ``GET /api/status`` (the robot's latest status, the base's recent path for the map, and the link:
 ``link`` is ``connected``, ``stale`` once the last status is older than ``STALE_AFTER_S``, or
 ``no robot yet``; ``age_s`` is that status's age and ``connected`` is true only while it is fresh),
-``POST /api/cmd`` (``{"cmd": "acquire" | "takeover" | "release" | "mode" | "gait" | "mu" |
-"base_height" | "velocity" | "estop" | "reset" | "haptic", ...}``). Every request needs the console's
+``GET /api/events`` (the same status, and the cameras' frames, pushed as Server-Sent Events:
+``event: status`` at each status from the robot and at least every ``PUSH_IDLE_S`` while it is
+silent, so a page sees ``stale`` as soon as the link does; ``event: camera`` with
+``{"name", "png"}`` (base64) at each new frame), ``POST /api/cmd`` (``{"cmd": "acquire" |
+"takeover" | "release" | "mode" | "gait" | "mu" | "base_height" | "velocity" | "estop" | "reset" |
+"haptic", ...}``). Every request needs the console's
 token (``?token=`` on the page, the ``X-Token`` header on the API); a wrong or missing token gets
 401 and nothing is sent to the robot. Bad requests get 400 with a one-line reason.
 """
 
 from __future__ import annotations
 
+import base64
 import collections
 import hmac
 import json
@@ -25,7 +30,9 @@ import numpy as np
 from pronghorn.console.client import STALE_AFTER_S, ConsoleClient, LeaseRefused
 from pronghorn.console.page import PAGE
 
-__all__ = ["WebConsole"]
+__all__ = ["PUSH_IDLE_S", "WebConsole"]
+
+PUSH_IDLE_S = 0.1  # the longest gap between two pushed statuses (while the robot is silent)
 
 
 class WebConsole:
@@ -39,72 +46,10 @@ class WebConsole:
         self._kin = None
         self.path: collections.deque[tuple[float, float]] = collections.deque(maxlen=600)
         self.rejected = 0  # requests refused for a bad token
-        console = self
-
-        class Handler(BaseHTTPRequestHandler):
-            def log_message(self, *args) -> None:  # quiet
-                pass
-
-            def _authorized(self, query: dict) -> bool:
-                given = self.headers.get("X-Token") or (query.get("token") or [""])[0]
-                ok = hmac.compare_digest(given.encode(), console.token.encode())
-                if not ok:
-                    console.rejected += 1
-                    self._send(401, {"error": "bad or missing token"})
-                return ok
-
-            def _send(self, code: int, body, kind: str = "application/json") -> None:
-                if isinstance(body, bytes):
-                    data = body
-                else:
-                    data = body.encode() if isinstance(body, str) else json.dumps(body).encode()
-                self.send_response(code)
-                self.send_header("Content-Type", kind)
-                self.send_header("Content-Length", str(len(data)))
-                self.send_header("Cache-Control", "no-store")
-                self.end_headers()
-                self.wfile.write(data)
-
-            def do_GET(self) -> None:
-                url = urlparse(self.path)
-                query = parse_qs(url.query)
-                if not self._authorized(query):
-                    return
-                if url.path == "/":
-                    self._send(200, PAGE, "text/html; charset=utf-8")
-                elif url.path == "/api/status":
-                    self._send(200, console.status())
-                elif url.path == "/api/scene":
-                    try:
-                        self._send(200, console.client.scene(timeout_s=1.0))
-                    except TimeoutError as err:
-                        self._send(503, {"error": str(err)})
-                elif url.path in ("/api/camera/rgb", "/api/camera/thermal"):
-                    frame = console.client.frames.get(url.path.rsplit("/", 1)[1])
-                    if frame is None:
-                        self._send(404, {"error": "no frame yet"})
-                    else:
-                        self._send(200, frame, "image/png")
-                else:
-                    self._send(404, {"error": f"no such page '{url.path}'"})
-
-            def do_POST(self) -> None:
-                url = urlparse(self.path)
-                if not self._authorized(parse_qs(url.query)):
-                    return
-                if url.path != "/api/cmd":
-                    self._send(404, {"error": f"no such endpoint '{url.path}'"})
-                    return
-                try:
-                    size = int(self.headers.get("Content-Length", "0"))
-                    if not 0 < size <= 4096:
-                        raise ValueError("request body must be 1 to 4096 bytes")
-                    body = json.loads(self.rfile.read(size))
-                    self._send(200, console.command(body))
-                except (ValueError, KeyError, TypeError, LeaseRefused, TimeoutError) as err:
-                    self._send(400, {"error": str(err)})
-
-        self.httpd = ThreadingHTTPServer((host, port), Handler)
+        self.streams = 0  # pages connected to /api/events now
+        self._closing = threading.Event()
+        handler = type("Handler", (_Handler,), {"console": self})
+        self.httpd = ThreadingHTTPServer((host, port), handler)
         self.port = self.httpd.server_address[1]
         self.url = f"http://{host}:{self.port}/?token={token}"
         self._thread: threading.Thread | None = None
@@ -129,6 +74,21 @@ class WebConsole:
         out["skeleton"] = self.skeleton()
         out["thermal_max_c"] = None if not np.isfinite(out["thermal_max_c"]) else out["thermal_max_c"]
         return out
+
+    def push(self, out) -> None:
+        """Write Server-Sent Events to ``out`` until the console stops (or the write fails)."""
+        sent: dict[str, bytes] = {}
+        while not self._closing.is_set():
+            event = json.dumps(_json_safe(self.status()), allow_nan=False)
+            chunks = [f"event: status\ndata: {event}\n\n"]
+            for name, frame in list(self.client.frames.items()):
+                if sent.get(name) is not frame:
+                    sent[name] = frame
+                    data = json.dumps({"name": name, "png": base64.b64encode(frame).decode()})
+                    chunks.append(f"event: camera\ndata: {data}\n\n")
+            out.write("".join(chunks).encode())
+            out.flush()
+            self.client.wait_status(PUSH_IDLE_S)
 
     def skeleton(self) -> dict | None:
         """The robot in 3D for the page (world): torso corners, each leg's chain, the left feet.
@@ -229,9 +189,105 @@ class WebConsole:
         self._thread.start()
 
     def stop(self) -> None:
-        """Stop serving."""
+        """Stop serving (the event streams end)."""
+        self._closing.set()
         self.httpd.shutdown()
         self.httpd.server_close()
+
+
+class _Handler(BaseHTTPRequestHandler):
+    """The console's HTTP requests (``console``: the ``WebConsole``, set per server)."""
+
+    console: WebConsole
+
+    def log_message(self, *args) -> None:  # quiet
+        pass
+
+    def _authorized(self, query: dict) -> bool:
+        given = self.headers.get("X-Token") or (query.get("token") or [""])[0]
+        ok = hmac.compare_digest(given.encode(), self.console.token.encode())
+        if not ok:
+            self.console.rejected += 1
+            self._send(401, {"error": "bad or missing token"})
+        return ok
+
+    def _send(self, code: int, body, kind: str = "application/json") -> None:
+        if isinstance(body, bytes):
+            data = body
+        else:
+            data = body.encode() if isinstance(body, str) else json.dumps(body).encode()
+        self.send_response(code)
+        self.send_header("Content-Type", kind)
+        self.send_header("Content-Length", str(len(data)))
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        self.wfile.write(data)
+
+    def do_GET(self) -> None:
+        url = urlparse(self.path)
+        query = parse_qs(url.query)
+        if not self._authorized(query):
+            return
+        if url.path == "/":
+            self._send(200, PAGE, "text/html; charset=utf-8")
+        elif url.path == "/api/status":
+            self._send(200, self.console.status())
+        elif url.path == "/api/events":
+            self._stream()
+        elif url.path == "/api/scene":
+            try:
+                self._send(200, self.console.client.scene(timeout_s=1.0))
+            except TimeoutError as err:
+                self._send(503, {"error": str(err)})
+        elif url.path in ("/api/camera/rgb", "/api/camera/thermal"):
+            frame = self.console.client.frames.get(url.path.rsplit("/", 1)[1])
+            if frame is None:
+                self._send(404, {"error": "no frame yet"})
+            else:
+                self._send(200, frame, "image/png")
+        else:
+            self._send(404, {"error": f"no such page '{url.path}'"})
+
+    def _stream(self) -> None:
+        self.send_response(200)
+        self.send_header("Content-Type", "text/event-stream")
+        self.send_header("Cache-Control", "no-store")
+        self.end_headers()
+        self.console.streams += 1
+        try:
+            self.console.push(self.wfile)
+        except (BrokenPipeError, ConnectionResetError):
+            pass  # the page went away
+        finally:
+            self.console.streams -= 1
+            self.close_connection = True
+
+    def do_POST(self) -> None:
+        url = urlparse(self.path)
+        if not self._authorized(parse_qs(url.query)):
+            return
+        if url.path != "/api/cmd":
+            self._send(404, {"error": f"no such endpoint '{url.path}'"})
+            return
+        try:
+            size = int(self.headers.get("Content-Length", "0"))
+            if not 0 < size <= 4096:
+                raise ValueError("request body must be 1 to 4096 bytes")
+            body = json.loads(self.rfile.read(size))
+            self._send(200, self.console.command(body))
+        except (ValueError, KeyError, TypeError, LeaseRefused, TimeoutError) as err:
+            self._send(400, {"error": str(err)})
+
+
+def _json_safe(x):
+    """``x`` with NaN and infinities as None (JSON has no NaN: the page's parser refuses it)."""
+    if isinstance(x, float):
+        return x if np.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    return x
 
 
 def _finite(x) -> float:

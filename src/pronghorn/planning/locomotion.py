@@ -147,8 +147,7 @@ class LocomotionPlanner:
         self.foot_normal = {leg: self._normal.copy() for leg in self.legs}
         self.normal_doubt, self.normal_pair = dict.fromkeys(self.legs, 0.0), dict.fromkeys(self.legs)
         self.weight = float(np.asarray(kin.mass_matrix())[0, 0]) * 9.81
-        self.tasks = {}
-        kp, kd = np.full(6, 100.0), np.full(6, 20.0)
+        self.tasks, kp, kd = {}, np.full(6, 100.0), np.full(6, 20.0)
         # The base's orientation above its position: on a trot's two feet the constrained space
         # has one direction no joint drives (a rigid rotation about the line through the feet),
         # and the lower level takes it. With the position below, the base sways sideways like an
@@ -164,7 +163,7 @@ class LocomotionPlanner:
             ctrl.set_task_active(i, False)
             self.tasks[leg] = i
         ctrl.set_contacts(list(self.legs))
-        self._t = 0.0  # the last tick's time [s]
+        self._t, self.footholds = 0.0, {}  # the last tick's time [s]; each swing's target (centre)
         self.grip = Grip(self)  # friction found online: slip detection, probes, per-foot μ
         dp = _core.ContactDetectorParams()
         for name in ("force_on", "force_off", "speed_max", "early_phase", "clearance_tol", "arrive_force"):
@@ -185,8 +184,8 @@ class LocomotionPlanner:
             yaw,
             self.base_p[:2].copy(),
         )
-        self._params_pushed, self._params_version = None, -1
-        self._gait_pushed = self._pending_pushed = None
+        self._params_pushed = self._gait_pushed = self._pending_pushed = None
+        self._params_version = -1
         self._push_params()
         self._push_gait()
         self._push_terrain()
@@ -437,12 +436,14 @@ class LocomotionPlanner:
         # on time presses with a few newtons and the detector sees the contact at once
         p1 = p1 + self._normal * (self._radius[leg] - self.params.touchdown_depth)
         core.start_swing(k, p1)
+        self.footholds[leg] = p1
         self.grip.liftoff(k)
 
     def _touchdown(self, k: int, leg: str) -> None:
         """A confirmed touchdown (early, on time or late): terrain and the foot's normal."""
         p_foot, previous, radius = self._core.anchor(k), self.anchor[leg], self._radius[leg]
         self.anchor[leg] = p_foot
+        self.footholds.pop(leg, None)
         # the terrain learns from footholds the detector confirmed (force, or arrival at the
         # expected ground); the plane through the latest foothold of each foot
         self.terrain.add_foothold(leg, p_foot - self._normal * radius)

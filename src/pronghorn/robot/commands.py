@@ -7,9 +7,12 @@ import threading
 
 import numpy as np
 
-from pronghorn.comm.messages import MessageError, decode_command
+from pronghorn.comm.messages import Command, MessageError, decode_command, decode_twist
 
-__all__ = ["CommandHandler"]
+__all__ = ["CMD_VEL_CLIENT", "CMD_VEL_EXPIRY_S", "CommandHandler"]
+
+CMD_VEL_CLIENT = "cmd_vel"  # the lease client that ``/cmd_vel`` drives as
+CMD_VEL_EXPIRY_S = 0.5  # a Twist holds this long (as a console's velocity command)
 
 
 class CommandHandler:
@@ -34,6 +37,8 @@ class CommandHandler:
         # the receiving thread; an exception it raises is counted in hook_errors, never propagated
         self.on_received = None
         self.hook_errors = 0
+        self.cmd_vel_enabled = False  # ``pronghorn robot --cmd-vel``: accept Twists on /cmd_vel
+        self._cmd_vel_seq = 0
 
     # ---------------------------------------------------------------- input (any thread)
     def _received(self, kind: str, payload: bytes) -> None:
@@ -54,6 +59,10 @@ class CommandHandler:
     def submit_haptic(self, payload: bytes) -> None:
         """Queue a haptic device sample (``pronghorn_msgs/HapticCommand``) for the next tick."""
         self.submit("haptic", payload)
+
+    def submit_cmd_vel(self, payload: bytes, encoding: str = "cdr") -> None:
+        """Queue a ``geometry_msgs/Twist`` from ``/cmd_vel`` (``cdr``, or ``json`` from Foxglove)."""
+        self.submit("cmd_vel" if encoding == "cdr" else f"cmd_vel_{encoding}", payload)
 
     def lease(self, payload: bytes) -> tuple[bool, str]:
         """Handle a lease request now (the network's query callback): (granted, lease or reason)."""
@@ -82,6 +91,9 @@ class CommandHandler:
                     elif why := self.teleop.device.offer(payload):
                         self.gate.rejected += 1
                         self.warnings.append(why)
+                    continue
+                if kind.startswith("cmd_vel"):
+                    self._cmd_vel(payload, kind[8:] or "cdr", now)
                     continue
                 try:
                     cmd = decode_command(kind, payload)
@@ -121,6 +133,51 @@ class CommandHandler:
             self._vel_until = cmd.stamp + cmd.expiry_s
             return True, ""
         return self._action(cmd)
+
+    def _cmd_vel(self, payload: bytes, encoding: str, now: float) -> tuple[bool, str]:
+        """A Twist from ``/cmd_vel``: a velocity command of the lease client ``cmd_vel``.
+
+        A Twist carries no lease, sequence number or stamp, so this input is a lease client of
+        its own: with ``cmd_vel_enabled``, in semi-autonomous mode and not stopped, it takes the
+        lease when nobody holds it, each Twist is its keepalive (silent for ``lease_timeout_s``:
+        the lease lapses), and while a console holds the lease its Twists are rejected (the
+        console can take the lease over, explicitly, as from another console). Then the
+        velocity command's checks: range, NaN, the gate, the mode and the safety state.
+        Rejections are counted in the gate, Twists in another mode in ``ignored``.
+        """
+        gate = self.gate
+        try:
+            if not self.cmd_vel_enabled:
+                raise MessageError("cmd_vel is off (pronghorn robot --cmd-vel)")
+            vel = decode_twist(payload, encoding)
+        except MessageError as err:
+            gate.rejected += 1
+            gate.last_reason = str(err)
+            self.warnings.append(str(err))
+            return False, str(err)
+        if self.mode != "semi":
+            self.ignored += 1
+            return False, f"cmd_vel ignored in mode '{self.mode}'"
+        lease = ""  # none: the gate refuses it, with the reason
+        if gate.holder == CMD_VEL_CLIENT and gate.heartbeat_fresh(now):
+            gate.last_heartbeat = now  # each Twist is its keepalive
+            lease = gate.lease
+        elif not self.safety.stopped:
+            try:
+                lease = gate.grant_internal(CMD_VEL_CLIENT, now)
+            except PermissionError:  # a console holds it
+                pass
+        self._cmd_vel_seq += 1
+        cmd = Command(
+            kind="velocity",
+            client=CMD_VEL_CLIENT,
+            lease=lease,
+            seq=self._cmd_vel_seq,
+            stamp=now,
+            expiry_s=CMD_VEL_EXPIRY_S,
+            velocity=vel,
+        )
+        return self.handle(cmd, now)
 
     def _lease(self, cmd, now: float) -> tuple[bool, str]:
         ok, why = self.gate.lease_request(cmd, now)

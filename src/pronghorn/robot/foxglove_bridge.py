@@ -9,6 +9,11 @@ The control thread only hands a snapshot of the state to the bridge (``offer``: 
 no encoding); a thread of the bridge encodes and sends it, so publishing costs the tick no
 encoding time. ``/tf_static`` and ``/robot_description`` are sent again whenever a client
 subscribes to them (the WebSocket protocol has no latched topics).
+
+With ``on_cmd_vel`` the server lets clients publish (``clientPublish``): what a client sends on
+``/cmd_vel`` (``geometry_msgs/Twist``, CDR or JSON: Foxglove's Teleop panel) goes to it, bytes
+and encoding unchanged, to be checked by the robot like any command; messages on other
+topics are counted in ``ignored`` and dropped.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from pronghorn.comm.topics import (
     TOPICS,
     encode_diagnostics,
     encode_joint_state,
+    encode_markers,
     encode_odom,
     encode_string,
     encode_tf,
@@ -42,10 +48,15 @@ class FoxgloveBridge:
         robot: The ``RobotDescription`` (its URDF and joint names).
         host, port: Where to listen.
         world: The world frame's name.
+        on_cmd_vel: ``(payload, encoding)`` for each message a client publishes on ``/cmd_vel``
+            (from a server thread), e.g. ``RobotNode.submit_cmd_vel``; None: clients cannot publish.
     """
 
-    def __init__(self, robot, host: str = "127.0.0.1", port: int = 8765, world: str = "world") -> None:
+    def __init__(
+        self, robot, host: str = "127.0.0.1", port: int = 8765, world: str = "world", on_cmd_vel=None
+    ) -> None:
         import foxglove
+        from foxglove.websocket import Capability
 
         if not (isinstance(port, int) and 0 <= port <= 65535):
             raise ValueError(f"--foxglove port must be in [0, 65535], got {port!r}")
@@ -63,9 +74,14 @@ class FoxgloveBridge:
                 context=self._ctx,
             )
             for name, t in TOPICS.items()
+            if not t.input
         }
         self._resend = threading.Event()
         self._resend.set()
+        self._cmd_vel = on_cmd_vel
+        self._advertised: dict[tuple[int, int], str] = {}  # (client, its channel) -> encoding
+        self.received = 0  # /cmd_vel messages handed on
+        self.ignored = 0  # client messages on other topics
         bridge = self
 
         class Listener(foxglove.ServerListener):
@@ -73,13 +89,29 @@ class FoxgloveBridge:
                 if channel.topic in _ON_SUBSCRIBE:
                     bridge._resend.set()
 
+            def on_client_advertise(self, client, channel) -> None:
+                if channel.topic == "/cmd_vel":
+                    bridge._advertised[(client.id, channel.id)] = channel.encoding
+
+            def on_client_unadvertise(self, client, client_channel_id) -> None:
+                bridge._advertised.pop((client.id, client_channel_id), None)
+
+            def on_message_data(self, client, client_channel_id, data) -> None:
+                encoding = bridge._advertised.get((client.id, client_channel_id))
+                if encoding is None or bridge._cmd_vel is None:
+                    bridge.ignored += 1
+                    return
+                bridge.received += 1
+                bridge._cmd_vel(bytes(data), encoding)
+
         self._server = foxglove.start_server(
             name=f"pronghorn {robot.name}",
             host=host,
             port=port,
             context=self._ctx,
             server_listener=Listener(),
-            supported_encodings=["cdr"],
+            capabilities=[Capability.ClientPublish] if on_cmd_vel is not None else [],
+            supported_encodings=["cdr", "json"] if on_cmd_vel is not None else ["cdr"],
         )
         self.port = self._server.port
         self.sent = 0  # state snapshots sent
@@ -109,6 +141,7 @@ class FoxgloveBridge:
             int(node.qp_failures),
             int(node.safety.stale_frames),
             None if truth is None else tuple(np.array(x, dtype=float) for x in truth),
+            *_markers(node),
         )
         with self._cv:
             self._slot = snap
@@ -131,7 +164,9 @@ class FoxgloveBridge:
     def _log(self, topic: str, data: bytes, wall_ns: int) -> None:
         self._channels[topic].log(data, log_time=wall_ns)
 
-    def _send(self, stamp, wall_ns, q, v, tau, status, qp_failures, stale, truth) -> None:
+    def _send(
+        self, stamp, wall_ns, q, v, tau, status, qp_failures, stale, truth, contacts, footholds
+    ) -> None:
         if self._resend.is_set():
             self._resend.clear()
             self._log("/robot_description", encode_string(self._urdf), wall_ns)
@@ -144,6 +179,7 @@ class FoxgloveBridge:
             self._log("/truth/odom", encode_odom(stamp, truth[0], truth[1], self.world, root), wall_ns)
         self._log("/status", encode_status(stamp, **status), wall_ns)
         self._log("/diagnostics", encode_diagnostics(stamp, status, qp_failures, stale), wall_ns)
+        self._log("/markers", encode_markers(stamp, self.world, contacts, footholds), wall_ns)
         self.sent += 1
 
     def offer_frame(self, name: str, png: bytes, stamp: float) -> None:
@@ -162,3 +198,28 @@ class FoxgloveBridge:
             self._cv.notify()
         self._thread.join(timeout=2.0)
         self._server.stop()
+
+
+def _markers(node) -> tuple[list, list]:
+    """(contacts, footholds) for ``encode_markers``, from the control thread.
+
+    Each active contact's point and the QP's force on it (λ*, world); each swinging foot's
+    planned foothold (the planner's, while it walks).
+    """
+    ctrl, kin = node.body.ctrl, node.body.kin
+    names = list(ctrl.contact_names)
+    lam = np.asarray(ctrl.contact_forces, dtype=float)
+    contacts = []
+    if lam.shape == (3 * len(names),):
+        for i, name in enumerate(names):
+            contacts.append(
+                (name, np.array(kin.frame_pose(name)[0], dtype=float), lam[3 * i : 3 * i + 3].copy())
+            )
+    planner = node.planner
+    walking = not (node.prone.active or node.teleop.active)
+    footholds = [
+        (leg, np.array(p, dtype=float))
+        for leg, p in planner.footholds.items()
+        if walking and not planner.stance[leg]
+    ]
+    return contacts, footholds

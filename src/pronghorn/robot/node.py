@@ -63,6 +63,8 @@ class NodeConfig:
     gate: GateParams = field(default_factory=GateParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
     mode: str = "semi"
+    # accept geometry_msgs/Twist on /cmd_vel (``CommandHandler._cmd_vel``: a lease client of its own)
+    cmd_vel: bool = False
     # whether repeated deadline misses stop the robot; None: only when the robot runs on without
     # the program, i.e. the node is on wall time (a clock is given) and its io is not lockstep (a
     # real robot, a free-running plant). A plant the program steps (the simulation in process, a
@@ -144,6 +146,7 @@ class RobotNode(CommandHandler):
         self.mission: MissionExecutor | None = None
         self.gate = CommandGate(cfg.gate)
         self._init_commands()
+        self.cmd_vel_enabled = bool(cfg.cmd_vel)
         self._base_height0 = float(planner.params.base_height)
         self._height_now = self._base_height0
         self._sit_joints = q0[7:].copy()  # the posture of the last sit (stand: the start's)
@@ -416,7 +419,7 @@ class RobotNode(CommandHandler):
 
     # ---------------------------------------------------------------- outputs
     def status(self) -> dict:
-        """What ``state/status`` publishes: the estimate, never the simulator's truth."""
+        """What ``status`` publishes: the estimate, never the simulator's truth."""
         q, v = self.loop.q, self.loop.v
         return dict(
             mode=self.mode,

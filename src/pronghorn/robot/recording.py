@@ -28,7 +28,9 @@ node checks it; log and publish time: ``node.clock()`` on arrival), the bytes un
 
 * ``/cmd/velocity``, ``/cmd/mode``, ``/cmd/action``, ``/cmd/estop``: the operator commands,
   ``pronghorn_msgs/msg/{VelocityCommand,ModeCommand,ActionCommand,EStop}``; ``/lease``
-  ``pronghorn_msgs/msg/LeaseRequest``; ``/cmd/haptic_pose`` ``pronghorn_msgs/msg/HapticCommand``.
+  ``pronghorn_msgs/msg/LeaseRequest``; ``/cmd/haptic_pose`` ``pronghorn_msgs/msg/HapticCommand``;
+  ``/cmd_vel`` ``geometry_msgs/msg/Twist`` (CDR; a JSON Twist from Foxglove, kind ``cmd_vel_json``,
+  goes to ``/cmd/undecoded`` with its bytes).
   Their schemas carry the full definitions (``pronghorn.comm.messages.DEFINITIONS`` and the
   standard types they use), so readers need no pronghorn code. A command the node then
   refuses (stale, replayed, out of range, no lease) is recorded all the same.

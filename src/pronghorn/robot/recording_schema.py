@@ -11,7 +11,7 @@ from typing import Any
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from pronghorn.comm.messages import COMMANDS, DEFINITIONS, HAPTIC_COMMAND, STATUS
+from pronghorn.comm.messages import COMMANDS, DEFINITIONS, HAPTIC_COMMAND, STATUS, TWIST
 from pronghorn.comm.topics import TOPICS
 
 __all__ = [
@@ -61,7 +61,7 @@ _UNDECODED_DEFINITION = """\
 # a payload the robot received that does not decode as its kind's type, as it arrived
 # header.stamp: the robot's clock on arrival
 std_msgs/Header header
-# velocity | mode | action | estop | lease | haptic (or the unknown kind it came as)
+# velocity | mode | action | estop | lease | haptic | cmd_vel (or the unknown kind it came as)
 string kind
 # the type it should have had (empty: unknown kind)
 string expected_type
@@ -72,7 +72,7 @@ uint32 size
 uint8[] data
 """
 # the kinds ``RobotNode.on_received`` reports, with their types
-RECEIVED = {**COMMANDS, "haptic": HAPTIC_COMMAND}
+RECEIVED = {**COMMANDS, "haptic": HAPTIC_COMMAND, "cmd_vel": TWIST}
 METADATA_NAME = "pronghorn_robot"
 # 2: received commands, undecoded payloads and camera frames; 3: the live topic table (/odom,
 # /tf, /tf_static, /robot_description, /diagnostics, /truth/odom; /status typed)
@@ -81,8 +81,8 @@ FORMAT_VERSION = "3"
 
 def received_topic(kind: str) -> str:
     """The topic a received message of ``kind`` is recorded on when it decodes."""
-    if kind == "lease":
-        return "/lease"
+    if kind in ("lease", "cmd_vel"):
+        return f"/{kind}"
     return "/cmd/haptic_pose" if kind == "haptic" else f"/cmd/{kind}"  # the Zenoh key's name
 
 

@@ -1,11 +1,13 @@
 """``pronghorn robot``: a ``RobotNode`` on Zenoh, paced to wall-clock time.
 
 Subscribes to ``<prefix>/cmd/{velocity,mode,action,estop}`` (``pronghorn_msgs``, CDR) and
-``cmd/haptic_pose`` (``pronghorn_msgs/HapticCommand``, used in teleop mode only), answers
+``cmd/haptic_pose`` (``pronghorn_msgs/HapticCommand``, used in teleop mode only), with
+``NodeConfig.cmd_vel`` ``cmd_vel`` (``geometry_msgs/Twist``, a lease client of its own), answers
 lease requests on the queryable ``<prefix>/lease`` (the reply, to the requester only, carries
-the lease id), and publishes ``state/status`` (``pronghorn_msgs/Status``, 10 Hz),
-``state/joints`` (``sensor_msgs/JointState``, 100 Hz) and ``state/base``
-(``nav_msgs/Odometry``, 100 Hz) and, while a foot is teleoperated, ``haptic/force``
+the lease id), and publishes ``status`` (``pronghorn_msgs/Status``, 10 Hz),
+``joint_states`` (``sensor_msgs/JointState``, 100 Hz) and ``odom`` (``nav_msgs/Odometry``,
+100 Hz; a simulated robot's truth on ``truth/odom``) — the names of ``pronghorn.topics.TOPICS``
+under the prefix — and, while a foot is teleoperated, ``haptic/force``
 (``geometry_msgs/WrenchStamped``: the eq. 12 estimate, filtered, scaled and saturated for the
 device, 100 Hz); with ``cameras``, ``camera/rgb`` and ``camera/thermal``
 (``sensor_msgs/CompressedImage``, PNG, 3 Hz, rendered in their own thread) and the thermal
@@ -66,8 +68,13 @@ class RobotServer:
         self._haptic_sub = self._session.declare_subscriber(
             self.k["cmd/haptic_pose"], lambda sample: self.node.submit_haptic(sample.payload.to_bytes())
         )
+        self._cmd_vel_sub = None
+        if node.cmd_vel_enabled:
+            self._cmd_vel_sub = self._session.declare_subscriber(
+                self.k["cmd_vel"], lambda sample: self.node.submit_cmd_vel(sample.payload.to_bytes())
+            )
         self._lease_q = self._session.declare_queryable(self.k["lease"], self._on_lease)
-        # a simulated robot's truth () -> (q, v), published on truth/base beside the estimate
+        # a simulated robot's truth () -> (q, v), published on truth/odom beside the estimate
         self.truth = truth
         self._scene_q = None  # the world's geometry, where this process has one (else the plant's)
         if scene is not None:

@@ -17,7 +17,7 @@ frames, rendered in the loop and published on ``plant/image`` just before the se
 belong to. The plant's side of perception answers queries: ``plant/markers`` (the site's registry:
 each target's tag id, size and place on the tag),
 ``plant/detect`` (a marker's sighting from the base: 6 float64, or empty when out of view) and
-``plant/thermal`` (the thermal image's maximum, float64). Its truth goes on ``truth/base``
+``plant/thermal`` (the thermal image's maximum, float64). Its truth goes on ``truth/odom``
 (``nav_msgs/Odometry``, 100 Hz of simulated time) and the world's geometry on ``scene``, for
 viewers and scripted operators; the robot program never subscribes to either.
 """
