@@ -74,10 +74,12 @@ class _ScenarioProgram:
 
     def __init__(self, scenario, ctx: Context) -> None:
         self.scenario, self.ctx = scenario, ctx
+        self.loop = None  # the ControlLoop (its frame: what the robot measured this tick)
         contacts = getattr(scenario, "estimator_contacts", None)
         self.estimator_contacts = contacts if contacts is not None else (lambda: [True] * 4)
 
     def plan(self, now, t, q, v):
+        self.ctx.frame = self.loop.frame if self.loop is not None else None
         self.scenario.update(self.ctx, t, q, v)
         return None
 
@@ -113,6 +115,7 @@ def run(cfg: RunConfig) -> RunResult:
     safety = make_safety(robot)
     program = _ScenarioProgram(scenario, ctx)
     loop = ControlLoop(ctx.io, ctx.estimator, ctrl, safety, program, cfg.control_rate, keep_times=n_ticks)
+    program.loop = loop
     recorder = _open_recorder(cfg, robot, ctx) if cfg.record else None
     statuses = {"OK": 0, "QP_RELAXED": 0, "QP_FAILED": 0}
     fell = False

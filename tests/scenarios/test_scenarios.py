@@ -132,7 +132,10 @@ def test_haptic_shortened_meets_the_issue_targets():
     ).document
     m = doc["metrics"]
     assert doc["success"] and not doc["fell"], m
-    assert m["force_est_err_rel"] <= 0.15 and m["steady_contact_s"] >= 1.0
+    # the force the operator feels (the momentum observer's since issue 20), per sample over the
+    # steady contact; eq. 12's own figure is reported beside it (force_est_err_rel)
+    assert m["force_fed_err_rel"] <= 0.15 and m["steady_contact_s"] >= 1.0
+    assert m["device_saturated_below_limit_ticks"] == 0
     assert m["max_device_force_n"] <= m["device_limit_n"]
     assert m["back_to_stand"] and m["qp_failures"] == 0 and m["body_contacts"] == 0
 
@@ -147,6 +150,12 @@ def test_estop_crosses_the_stretched_knee_and_presses_the_button():
     assert m["crossing_torque_step_nm"] <= m["torque_step_limit_nm"] == 20.0
     assert m["qp_failures"] == 0 and m["back_to_stand"]
     assert m["max_device_force_n"] <= m["device_limit_n"]
+    # issue 20: the force fed back is the momentum observer's, against the simulated contact force
+    # over every sample above 5 N, after the feedback's filter; eq. 12 beside it
+    assert m["force_samples"] >= 800
+    assert m["feedback_err_rel"] <= 0.15 and m["feedback_err_mean_rel"] <= 0.05, m
+    assert m["feedback_err_rel"] < m["eq12_err_rel"]
+    assert m["device_saturated_below_limit_ticks"] == 0
 
 
 def test_push_box_lies_down_pushes_the_box_away_and_stands_up():

@@ -53,6 +53,17 @@ class MappingParams:
     force_scale: float = 0.2  # device force per estimated foot force
     force_filter_hz: float = 15.0
     force_limit_n: float | None = None  # default: the device's max_force_n
+    # the force-limited press (``TeleopLink``): in contact (the estimate over contact_on_n), the
+    # target's depth into the surface (along the estimated force) follows an admittance on the
+    # force error, d(depth)/dt = admittance · (contact_force_max_n − |F̂|), never deeper than the
+    # operator's: the push settles at contact_force_max_n (a button needs 16 N)
+    contact_force_max_n: float = 30.0
+    contact_on_n: float = 5.0
+    admittance_mps_per_n: float = 0.01
+    # the press's fastest motion into the surface in contact [m/s]: measured on estop at 0.40 m (seed
+    # 1), the peak force 104 N unlimited, 42.8 N at 0.01, 38.8 N at 0.005 (the leg locks straight
+    # at the end of the push; the slower it gets there, the smaller the impact)
+    contact_speed_mps: float = 0.005
 
     def validate(self) -> None:
         """Raise ValueError with the first bad value."""
@@ -80,6 +91,12 @@ class MappingParams:
             raise ValueError("force_filter_hz must be > 0")
         if self.force_limit_n is not None and not (self.force_limit_n > 0.0):
             raise ValueError("force_limit_n must be > 0")
+        for name in ("contact_force_max_n", "contact_on_n", "admittance_mps_per_n", "contact_speed_mps"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        if not self.contact_on_n < self.contact_force_max_n:
+            raise ValueError("contact_on_n must be below contact_force_max_n")
 
 
 @dataclass(frozen=True)
@@ -122,6 +139,8 @@ class HapticMapping:
         self._anchor_R = self.target_R.copy()
         self._force = np.zeros(3)
         self._t = None
+        self.saturated = False  # the last force sent was cut to the device's limit
+        self.saturated_ticks = 0
 
     def update(
         self,
@@ -237,12 +256,15 @@ class HapticMapping:
         f = np.asarray(force_W, dtype=float)
         if f.shape != (3,) or not np.all(np.isfinite(f)):
             self._force = np.zeros(3)
+            self.saturated = False
             return np.zeros(3)
         alpha = 1.0 - math.exp(-2.0 * math.pi * self.params.force_filter_hz * max(dt, 0.0))
         self._force = self._force + alpha * (R_WB.T @ f - self._force)
         out = self.params.force_scale * self._force
         n = float(np.linalg.norm(out))
-        if n > self.force_limit:  # (1 − 1e-12): the rounding of the scaling may not cross the limit
+        self.saturated = n > self.force_limit
+        if self.saturated:  # (1 − 1e-12): the rounding of the scaling may not cross the limit
+            self.saturated_ticks += 1
             out = out * (self.force_limit / n * (1.0 - 1e-12))
         return out
 

@@ -231,7 +231,7 @@ class RobotNode(CommandHandler):
             return tau
         if self.prone.update(t, q, v) or self._press_tick(t, q, v):
             return None
-        if not self.teleop.update(t, q, v, wanted=self.mode == "teleop"):
+        if not self.teleop.update(t, q, v, wanted=self.mode == "teleop", frame=self.loop.frame):
             self.walking.update(now, t, q, v, self._velocity_target(now), self.safety.stopped)
         return None
 
@@ -441,6 +441,6 @@ class RobotNode(CommandHandler):
             max_torque=float(np.abs(self.tau).max()),
             deadline_misses=self.safety.deadline_misses,
             teleop=self.teleop.mode.state,
-            foot_force=self.teleop.mode.force_estimate(),
+            foot_force=self.teleop.link.force,  # fed back: the observer's (zero while unavailable)
             thermal_max_c=self.thermal_max_c,
         )

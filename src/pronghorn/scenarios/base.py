@@ -41,6 +41,7 @@ class Context:
     tasks: dict[str, int] = field(default_factory=dict)
     contacts: list[str] = field(default_factory=list)
     log: dict[str, list] = field(default_factory=dict)
+    frame: Any = None  # this tick's ``SensorFrame`` (its measured torques), set by the loop
 
     @property
     def sim(self) -> Simulator:

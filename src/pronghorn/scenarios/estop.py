@@ -29,9 +29,12 @@ failure; device force within its limit; back to a stand.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pronghorn import _core
+from pronghorn.estimation.contact_observer import MomentumObserver
 from pronghorn.haptics import MappingParams, ScriptedDevice
 from pronghorn.modes.teleop import TeleopLink
 from pronghorn.planning.manipulation import (
@@ -42,8 +45,9 @@ from pronghorn.planning.manipulation import (
 )
 from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
 from pronghorn.scenarios.common import torque_steps
+from pronghorn.scenarios.leg_ik import LegFK, full_stretch, leg_ik, other_knee_ik
 from pronghorn.scenarios.tags import TAG_SIZE_M, Tag, facing, tag_plate
-from pronghorn.scenarios.teleop import axes_mask, force_errors, force_plots
+from pronghorn.scenarios.teleop import axes_mask, feedback_metrics, force_errors
 from pronghorn.scenarios.terrain import _box, estop_button
 from pronghorn.scenarios.walk import Walk
 from pronghorn.sim.world import flat_ground
@@ -67,12 +71,16 @@ class EStop(Walk):
                 # panel face ahead of the stopped base origin [m]: the button is 0.60 m from the
                 # shifted hip, so pressing it in stretches the leg fully (the singularity)
                 "standoff": 0.90,
+                "fixed_standoff": False,  # the standoff at every height (else it follows the height)
                 "latch": 0.010,  # the button latches pushed in this far [m]
                 "travel": 0.030,  # ... and stops here (beyond the stretched leg's reach)
                 "stiffness": 1600.0,  # [N/m]: 16 N at the latch
                 "press_depth": 0.04,  # the operator aims this far beyond the button face [m]
                 "device_limit_n": 12.0,
                 "force_scale": 0.2,
+                # the force fed back: "observer" (the momentum observer's) or "eq12" (the paper's)
+                "feedback": "observer",
+                "contact_force_max_n": 30.0,  # the force-limited press's push [N]
                 "axes": "xyz",
                 "settle_s": 0.8,
                 # the mapping's reach bound, this far inside the stretched leg [m] (the crossing
@@ -81,13 +89,35 @@ class EStop(Walk):
                 "reach_margin": 0.0,
                 "reach_band": 0.003,
                 "cross_s": 3.0,  # each crossing path [s]
+                # the operator holds the press this long [s] (the force-limited press moves in at
+                # 5 mm/s at most: at 1.5 s the button at 0.35 m stopped 0.1-1.6 mm short of the latch)
+                "hold_s": 3.0,
             }
         )
         return d
 
     # ---------------------------------------------------------------- scene
     def _panel_x(self, params) -> float:
-        return float(self._p(params, "distance") + self._p(params, "standoff"))
+        return float(self._p(params, "distance") + self._standoff(params))
+
+    def _standoff(self, params) -> float:
+        """The panel face ahead of the stopped base [m].
+
+        ``estop.standoff`` at 0.40 m; at another height the face moves so that the button stays
+        as far from the stand's hip (the pressing leg just stretches at the latch, as at 0.40 m);
+        ``estop.fixed_standoff`` keeps it.
+        """
+        standoff = float(self._p(params, "standoff"))
+        if self._p(params, "fixed_standoff"):
+            return standoff
+        hip = _standing_hip()
+        dy = BUTTON_Y - hip[1]
+
+        def dx(h):
+            return math.sqrt(max(reach2 - dy**2 - (hip[2] - h) ** 2, 0.0))
+
+        reach2 = (standoff - hip[0]) ** 2 + dy**2 + (hip[2] - 0.40) ** 2
+        return standoff + dx(float(self._p(params, "height"))) - dx(0.40)
 
     def scene(self, params):
         friction = params["sim.friction"]
@@ -116,7 +146,10 @@ class EStop(Walk):
     def duration(self, params):
         walk = super().duration(params)
         p = ManipulationParams()
-        return walk + p.shift_s * 2 + 2 * p.settle_s + 2 * p.unload_s + p.lift_s + p.place_s + 2.5 + 16.0
+        hold = float(self._p(params, "hold_s"))
+        return (
+            walk + p.shift_s * 2 + 2 * p.settle_s + 2 * p.unload_s + p.lift_s + p.place_s + 2.5 + 14.5 + hold
+        )
 
     # ---------------------------------------------------------------- setup
     def setup(self, ctx: Context) -> None:
@@ -138,8 +171,8 @@ class EStop(Walk):
         ctx.tasks[f"{foot}_shank"] = self.mode.task
         self._sim_t = 0.0
         self.device = ScriptedDevice(self._script, lambda: self._sim_t, float(self._p(p, "device_limit_n")))
-        self._fk = _LegFK(robot, foot)
-        self._kfe_straight, reach = _full_stretch(self._fk, robot.q_stand[robot.leg_joints(foot)])
+        self._fk = LegFK(robot, foot)
+        self._kfe_straight, reach = full_stretch(self._fk, robot.q_stand[robot.leg_joints(foot)])
         self.link = TeleopLink(
             self.device,
             MappingParams(
@@ -151,15 +184,24 @@ class EStop(Walk):
                 reach_band_m=float(self._p(p, "reach_band")),
                 box_lo_m=(-0.30, -0.30, -0.60),
                 box_hi_m=(0.70, 0.50, 0.50),
+                contact_force_max_n=float(self._p(p, "contact_force_max_n")),
             ),
             foot=foot,
             hip=robot.hip_frame(foot),
+            observer=MomentumObserver(robot) if self._feedback(p) == "observer" else None,
+            legs=robot.foot_names,
         )
         self._manipulating = False
         self._t_ready = None
         self._stopped = False
         self.refusal = ""
         self._waypoints = None
+
+    def _feedback(self, params) -> str:
+        source = str(self._p(params, "feedback"))
+        if source not in ("observer", "eq12"):
+            raise ValueError(f"estop.feedback must be 'observer' or 'eq12', got '{source}'")
+        return source
 
     # ---------------------------------------------------------------- operator
     def _plan_operator(self, ctx: Context, t: float, q: np.ndarray) -> None:
@@ -183,15 +225,15 @@ class EStop(Walk):
         press = touch + R_est @ np.array([float(self._p(p, "press_depth")), 0.0, 0.0])
         foot = self.mode.foot
         hip = np.asarray(ctx.kin.frame_pose(ctx.robot.hip_frame(foot))[0])
-        j_lift = _leg_ik(self._fk, R_est.T @ (start - hip), q[7 + np.array(ctx.robot.leg_joints(foot))])
-        j_front = _other_knee_ik(self._fk, R_est.T @ (front - hip), j_lift, self._kfe_straight)
+        j_lift = leg_ik(self._fk, R_est.T @ (start - hip), q[7 + np.array(ctx.robot.leg_joints(foot))])
+        j_front = other_knee_ik(self._fk, R_est.T @ (front - hip), j_lift, self._kfe_straight)
         cross = float(self._p(p, "cross_s"))
         self._segments = [
             (0.3, ("hold", start)),
             (cross, ("joint", j_lift, j_front)),
             (0.3, ("hold", front)),
             (1.5, ("line", front, press)),
-            (1.5, ("hold", press)),
+            (float(self._p(p, "hold_s")), ("hold", press)),
             (1.2, ("line", press, front)),
             (0.3, ("hold", front)),
             (cross, ("joint", j_front, j_lift)),
@@ -261,7 +303,7 @@ class EStop(Walk):
             if self._waypoints is None:
                 self._plan_operator(ctx, t, q)
             self._sim_t = t
-            self.link.step(ctx.kin, mode, t, q, self._dt)
+            self.link.step(ctx.kin, mode, t, q, self._dt, v=v, frame=ctx.frame)
             knee = self._knee_reference(t)
             if knee is not None:  # the operator's path crosses the stretched leg: the knee's branch
                 mode.set_knee(*knee)
@@ -284,6 +326,8 @@ class EStop(Walk):
                 mode.state if self._manipulating else "walk",
                 ctx.sim.data.qpos[self._button_leg_qpos],  # the button, the leg's joints (base first)
                 mode.force_estimate(),
+                link.force.copy(),  # fed back (the observer's, or eq. 12)
+                link.saturated,
                 self.device.forces[-1][1] if self.device.forces else _ZERO3,
                 ctx.ctrl.task_error(mode.task) if mode.lifted else None,
                 link.t_engaged if link.t_engaged is not None else np.nan,
@@ -296,10 +340,11 @@ class EStop(Walk):
         raw = log.get("estop_raw", [])
         if not raw:
             return
-        state, q, f_est, f_dev, errs, engaged = zip(*raw, strict=True)
+        state, q, f_est, f_fed, saturated, f_dev, errs, engaged = zip(*raw, strict=True)
         q = np.array(q)
         log["state"], log["button"], log["leg_joints"] = np.array(state), q[:, 0], q[:, 1:4]
         log["f_est"], log["f_dev"], log["engaged_t"] = np.array(f_est), np.array(f_dev), np.array(engaged)
+        log["f_fed"], log["saturated"] = np.array(f_fed), np.array(saturated)
         log["f_sim"] = ctx.sim.decode_truth_forces(log["truth_rows"], [self.mode.foot])[:, 0]
         log["tau_step"] = torque_steps(ctx.series("tau"))  # the controller's torques (the runner's series)
         foot_err = np.zeros(len(errs))
@@ -327,6 +372,7 @@ class EStop(Walk):
         side = np.sign(dev)
         cross = np.flatnonzero(side[1:] != side[:-1]) if manip.any() else np.array([], dtype=int)
         t_cross = t[manip][cross] if manip.any() else np.array([])
+        self._crossings, self._height = [float(x) for x in t_cross], float(self._p(p, "height"))
         near = np.zeros(len(t), dtype=bool)
         for tc in t_cross:
             near |= np.abs(t - tc) <= 0.25
@@ -358,6 +404,7 @@ class EStop(Walk):
             "back_to_stand": bool(state[-1] == "stand" and self._stopped),
             "approach_m": float(ctx.series("base_pos")[-1, 0] - ctx.series("base_pos")[0, 0]),
             "refusal": self.refusal,
+            **feedback_metrics(ctx, f_sim, state == "manipulate", self.link.params, self.device.max_force_n),
         }
         ok = (
             metrics["button_pressed"]
@@ -371,34 +418,27 @@ class EStop(Walk):
         return metrics, bool(ok)
 
     def plots(self, ctx: Context, out_dir: str):
-        import os
+        from pronghorn.scenarios.estop_plots import estop_plots
 
-        from pronghorn.scenarios.plotting import plt, save_figure
+        return estop_plots(self, ctx, out_dir)
 
-        paths = force_plots(ctx, out_dir, self.name, self.device.max_force_n)
-        t = ctx.series("time")
-        manip = np.isin(ctx.series("state"), ["lift", "manipulate", "place"])
-        if not manip.any():
-            return paths
-        fig, axes = plt.subplots(2, 1, figsize=(7, 4.6), sharex=True)
-        dev = ctx.series("leg_joints")[:, 2] - self._kfe_straight
-        axes[0].plot(t[manip], dev[manip], lw=1.2)
-        axes[0].axhline(0.0, color="k", lw=0.8, ls=":")
-        axes[0].set_ylabel("knee − stretched [rad]")
-        axes[0].set_title(
-            f"estop: the {self.mode.foot} knee through its fully stretched (singular) configuration"
-        )
-        axes[0].grid(alpha=0.3)
-        axes[1].plot(t[manip], ctx.series("tau_step")[manip], lw=0.8, label="largest torque change in a tick")
-        axes[1].axhline(0.25 * np.min(ctx.robot.effort_limit), color="r", ls=":", label="limit")
-        axes[1].set_ylabel("[N m]")
-        axes[1].set_xlabel("time [s]")
-        axes[1].legend(fontsize=7)
-        axes[1].grid(alpha=0.3)
-        fig.tight_layout()
-        path = os.path.join(out_dir, "estop_knee.png")
-        save_figure(fig, path)
-        return paths + [path]
+
+def _standing_hip() -> np.ndarray:
+    """The default robot's manipulator's hip in the nominal stand, base over the origin.
+
+    Lowered by the manipulation's ``lower_m``, as on three legs; the default robot's (the scene
+    is built before the simulator).
+    """
+    from pronghorn.control import core_model
+    from pronghorn.model import load_robot
+
+    robot = load_robot()
+    kin = _core.Kinematics(core_model(robot))
+    q = np.zeros(robot.nq)
+    q[6], q[7:] = 1.0, robot.q_stand
+    q[2] = robot.standing_height - ManipulationParams().lower_m
+    kin.compute(q, np.zeros(robot.nq - 1))
+    return np.asarray(kin.frame_pose(robot.hip_frame(robot.manipulator))[0])
 
 
 def _qp_failures(ctx: Context, window: np.ndarray) -> int:
@@ -423,78 +463,6 @@ def _leg_sigma_ratio(ctx: Context, foot: str, joints: np.ndarray) -> np.ndarray:
 
     stand = sigma(robot.q_stand[k])
     return np.array([sigma(j) for j in joints]) / stand
-
-
-def _full_stretch(fk: _LegFK, j_stand: np.ndarray) -> tuple[float, float]:
-    """(knee angle, hip-to-foot distance) of the fully stretched leg, from the model."""
-    best = (0.0, 0.0)
-    j = np.array(j_stand, dtype=float)
-    for kfe in np.linspace(-0.5, 0.7, 1201):
-        j[2] = kfe
-        d = float(np.linalg.norm(fk(j)))
-        if d > best[1]:
-            best = (float(kfe), d)
-    return best
-
-
-class _LegFK:
-    """Foot-sphere centre from the hip (``hip_frame``), base frame, as a function of a leg's joints."""
-
-    def __init__(self, robot, leg: str) -> None:
-        from pronghorn import _core
-        from pronghorn.control import core_model
-
-        self._kin = _core.Kinematics(core_model(robot))
-        self._q = np.zeros(robot.nq)
-        self._q[6], self._q[7:] = 1.0, robot.q_stand
-        self._k = 7 + np.array(robot.leg_joints(leg))
-        self._leg, self._hip, self._v = leg, robot.hip_frame(leg), np.zeros(robot.nq - 1)
-
-    def __call__(self, j: np.ndarray) -> np.ndarray:
-        self._q[self._k] = j
-        self._kin.compute_motion(self._q, self._v)  # placements only
-        foot = np.asarray(self._kin.frame_pose(self._leg)[0])
-        return foot - np.asarray(self._kin.frame_pose(self._hip)[0])
-
-
-def _other_knee_ik(fk, target: np.ndarray, j_from: np.ndarray, straight: float) -> np.ndarray:
-    """Joints that put the foot at ``target`` with the knee on the other side of ``straight``.
-
-    The knee is bent to the other side than in ``j_from`` (within π of straight); of the
-    solutions found from a grid of starts, the one nearest ``j_from``.
-    """
-    side = -np.sign(j_from[2] - straight)
-    best = None
-    for hfe in np.linspace(-np.pi, np.pi, 13):
-        for bend in (0.3, 0.8, 1.5):
-            try:
-                j = _leg_ik(fk, target, np.array([j_from[0], j_from[1] + hfe, straight + side * bend]))
-            except RuntimeError:
-                continue
-            if not (0.0 < side * (j[2] - straight) < np.pi):
-                continue
-            if best is None or np.linalg.norm(j - j_from) < np.linalg.norm(best - j_from):
-                best = j
-    if best is None:
-        raise RuntimeError("no leg configuration reaches the target with the knee on its other side")
-    return best
-
-
-def _leg_ik(fk, target: np.ndarray, j0: np.ndarray, iters: int = 50) -> np.ndarray:
-    """Joints of one leg that put its foot at ``target`` (from ``fk``'s frame), from ``j0``.
-
-    Damped Gauss-Newton on a finite-difference Jacobian; raises if it does not converge to 1 mm.
-    """
-    j = np.asarray(j0, dtype=float).copy()
-    for _ in range(iters):
-        e = target - fk(j)
-        if np.linalg.norm(e) < 1e-6:
-            break
-        J = np.column_stack([(fk(j + 1e-6 * np.eye(3)[i]) - fk(j)) / 1e-6 for i in range(3)])
-        j += np.linalg.solve(J.T @ J + 1e-4 * np.eye(3), J.T @ e)
-    if np.linalg.norm(target - fk(j)) > 1e-3:
-        raise RuntimeError(f"leg IK did not converge ({np.linalg.norm(target - fk(j)):.4f} m off)")
-    return j
 
 
 _ZERO3 = np.zeros(3)  # the device force before its first sample (never written to)

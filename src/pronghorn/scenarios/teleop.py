@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pronghorn.estimation.contact_observer import MomentumObserver
 from pronghorn.haptics import MappingParams, ScriptedDevice
 from pronghorn.modes.teleop import TeleopLink
 from pronghorn.planning.manipulation import ManipulationMode, ManipulationParams, ManipulationRefused
@@ -98,6 +99,8 @@ class Haptic(EstimatedScenario):
             ),
             foot=foot,
             hip=ctx.robot.hip_frame(foot),
+            observer=MomentumObserver(ctx.robot),
+            legs=ctx.robot.foot_names,
         )
         self._stopped = False
         # what observe appends to, and a view of MuJoCo's evaluation sensors (it stays where it is)
@@ -139,7 +142,7 @@ class Haptic(EstimatedScenario):
         mode.update(t, self._dt, q, v)
         if mode.state == "manipulate":
             self._sim_t = t
-            self.link.step(ctx.kin, mode, t, q, self._dt)
+            self.link.step(ctx.kin, mode, t, q, self._dt, v=v, frame=ctx.frame)
             done = t - self.link.t_engaged >= 0.2 + 2 * p["haptic.approach_s"] + p["haptic.hold_s"] + 0.3
             if done:
                 mode.stop()
@@ -154,7 +157,19 @@ class Haptic(EstimatedScenario):
         mode, forces = self.mode, self.device.forces
         rows.append(truth.copy())
         f_dev = forces[-1][1] if forces else _ZERO3
-        ticks.append((t, mode.state, mode.force_estimate(), f_dev, self.link.t_engaged, contacts()))
+        fed = self.link.force.copy()  # the force fed back (the observer's)
+        ticks.append(
+            (
+                t,
+                mode.state,
+                mode.force_estimate(),
+                fed,
+                self.link.saturated,
+                f_dev,
+                self.link.t_engaged,
+                contacts(),
+            )
+        )
 
     def finish(self, ctx: Context) -> None:
         """The series the metrics and plots read, from the raw snapshots (vectorized, once)."""
@@ -163,9 +178,10 @@ class Haptic(EstimatedScenario):
         if not rows:
             return
         truth = stack_rows(rows, -1)
-        t, state, f_est, f_dev, engaged, contacts = zip(*log["haptic_ticks"], strict=True)
+        t, state, f_est, f_fed, saturated, f_dev, engaged, contacts = zip(*log["haptic_ticks"], strict=True)
         log["time"], log["state"] = np.array(t), np.array(state)
         log["f_est"], log["f_dev"] = stack_rows(f_est, 3), stack_rows(f_dev, 3)
+        log["f_fed"], log["saturated"] = stack_rows(f_fed, 3), np.array(saturated)
         foot = self.mode.foot
         log["f_sim"] = sim.decode_truth_forces(truth, [foot])[:, 0]
         log["foot"] = sim.decode_truth_centres(truth, [foot])[:, 0]
@@ -182,11 +198,16 @@ class Haptic(EstimatedScenario):
         state = ctx.series("state")
         manip = np.isin(state, ["lift", "manipulate", "place"])
         contact = hold & (np.linalg.norm(f_sim, axis=1) > 5.0)
-        rel, rel_mean = force_errors(f_sim[contact], f_est[contact])
+        # the force the operator feels (the observer's since issue 20) and eq. 12 (the paper's), per
+        # sample as they are (unfiltered) over the steady contact
+        rel, rel_mean = force_errors(f_sim[contact], ctx.series("f_fed")[contact])
+        rel_eq12, rel_mean_eq12 = force_errors(f_sim[contact], f_est[contact])
         f_dev = np.linalg.norm(ctx.series("f_dev"), axis=1)
         metrics = {
-            "force_est_err_rel": rel,
-            "force_est_mean_err_rel": rel_mean,
+            "force_fed_err_rel": rel,
+            "force_fed_mean_err_rel": rel_mean,
+            "force_est_err_rel": rel_eq12,
+            "force_est_mean_err_rel": rel_mean_eq12,
             "steady_contact_s": float(contact.sum() / ctx.control_rate),
             "mean_contact_force_n": float(np.linalg.norm(f_sim[contact], axis=1).mean())
             if contact.any()
@@ -198,6 +219,7 @@ class Haptic(EstimatedScenario):
             "back_to_stand": bool(state[-1] == "stand" and self._stopped),
             "body_contacts": int(ctx.series("other_contacts").max()),
             "refusal": self.refusal,
+            **feedback_metrics(ctx, f_sim, state == "manipulate", self.link.params, self.device.max_force_n),
         }
         ok = (
             rel <= 0.15
@@ -243,6 +265,51 @@ def _standing_manipulator() -> np.ndarray:
     q[6], q[7:] = 1.0, robot.q_stand
     kin.compute(q, np.zeros(robot.nq - 1))
     return np.asarray(kin.frame_pose(robot.manipulator)[0])
+
+
+def lowpass(f: np.ndarray, hz: float, dt: float) -> np.ndarray:
+    """The feedback's first-order filter (``HapticMapping.feedback``) over a series of forces."""
+    alpha = 1.0 - np.exp(-2.0 * np.pi * hz * dt)
+    out, y = np.zeros_like(f, dtype=float), np.zeros(3)
+    for i, x in enumerate(f):
+        y = y + alpha * (x - y)
+        out[i] = y
+    return out
+
+
+def feedback_metrics(
+    ctx: Context, f_sim: np.ndarray, window: np.ndarray, params, device_limit_n: float
+) -> dict:
+    """The force fed back (``f_fed``) and eq. 12 (``f_est``) against the simulated force.
+
+    Both after the feedback's filter (``params.force_filter_hz``), over the samples of
+    ``window`` where the simulated force is above 5 N: the mean of the per-sample relative
+    errors (``*_err_rel``), their 95th percentile and the relative error of the mean force
+    (``*_err_mean_rel``). The device's saturated ticks, in all and while the simulated force
+    was below what the device can render (its limit over the force scale).
+    """
+    dt = 1.0 / ctx.control_rate
+    norm = np.linalg.norm(f_sim, axis=1)
+    on = window & (norm > 5.0)
+    out: dict = {"force_samples": int(on.sum())}
+    for name, key in (("feedback", "f_fed"), ("eq12", "f_est")):
+        f = lowpass(ctx.series(key), params.force_filter_hz, dt)
+        if on.sum() < 10:
+            out.update({f"{name}_err_rel": float("inf"), f"{name}_err_p95_rel": float("inf")})
+            out[f"{name}_err_mean_rel"] = float("inf")
+            continue
+        e = np.linalg.norm(f[on] - f_sim[on], axis=1) / norm[on]
+        mean_sim = f_sim[on].mean(axis=0)
+        out[f"{name}_err_rel"] = float(e.mean())
+        out[f"{name}_err_p95_rel"] = float(np.percentile(e, 95))
+        out[f"{name}_err_mean_rel"] = float(
+            np.linalg.norm(f[on].mean(axis=0) - mean_sim) / np.linalg.norm(mean_sim)
+        )
+    saturated = ctx.series("saturated").astype(bool)
+    renderable = device_limit_n / params.force_scale if params.force_scale > 0.0 else np.inf
+    out["device_saturated_ticks"] = int(saturated.sum())
+    out["device_saturated_below_limit_ticks"] = int((saturated & (norm < renderable)).sum())
+    return out
 
 
 def force_errors(f_sim: np.ndarray, f_est: np.ndarray) -> tuple[float, float]:

@@ -1,0 +1,84 @@
+"""A leg's kinematics for a scripted operator: the foot from the hip, the stretched leg, and IK.
+
+Used by ``estop`` to plan a foot path whose knee crosses the fully stretched (singular)
+configuration: the leg's forward kinematics from the hip (``LegFK``), the knee angle and reach
+of the stretched leg (``full_stretch``), and joint solutions with the knee on either side.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["LegFK", "full_stretch", "leg_ik", "other_knee_ik"]
+
+
+def full_stretch(fk: LegFK, j_stand: np.ndarray) -> tuple[float, float]:
+    """(knee angle, hip-to-foot distance) of the fully stretched leg, from the model."""
+    best = (0.0, 0.0)
+    j = np.array(j_stand, dtype=float)
+    for kfe in np.linspace(-0.5, 0.7, 1201):
+        j[2] = kfe
+        d = float(np.linalg.norm(fk(j)))
+        if d > best[1]:
+            best = (float(kfe), d)
+    return best
+
+
+class LegFK:
+    """Foot-sphere centre from the hip (``hip_frame``), base frame, as a function of a leg's joints."""
+
+    def __init__(self, robot, leg: str) -> None:
+        from pronghorn import _core
+        from pronghorn.control import core_model
+
+        self._kin = _core.Kinematics(core_model(robot))
+        self._q = np.zeros(robot.nq)
+        self._q[6], self._q[7:] = 1.0, robot.q_stand
+        self._k = 7 + np.array(robot.leg_joints(leg))
+        self._leg, self._hip, self._v = leg, robot.hip_frame(leg), np.zeros(robot.nq - 1)
+
+    def __call__(self, j: np.ndarray) -> np.ndarray:
+        self._q[self._k] = j
+        self._kin.compute_motion(self._q, self._v)  # placements only
+        foot = np.asarray(self._kin.frame_pose(self._leg)[0])
+        return foot - np.asarray(self._kin.frame_pose(self._hip)[0])
+
+
+def other_knee_ik(fk, target: np.ndarray, j_from: np.ndarray, straight: float) -> np.ndarray:
+    """Joints that put the foot at ``target`` with the knee on the other side of ``straight``.
+
+    The knee is bent to the other side than in ``j_from`` (within π of straight); of the
+    solutions found from a grid of starts, the one nearest ``j_from``.
+    """
+    side = -np.sign(j_from[2] - straight)
+    best = None
+    for hfe in np.linspace(-np.pi, np.pi, 13):
+        for bend in (0.3, 0.8, 1.5):
+            try:
+                j = leg_ik(fk, target, np.array([j_from[0], j_from[1] + hfe, straight + side * bend]))
+            except RuntimeError:
+                continue
+            if not (0.0 < side * (j[2] - straight) < np.pi):
+                continue
+            if best is None or np.linalg.norm(j - j_from) < np.linalg.norm(best - j_from):
+                best = j
+    if best is None:
+        raise RuntimeError("no leg configuration reaches the target with the knee on its other side")
+    return best
+
+
+def leg_ik(fk, target: np.ndarray, j0: np.ndarray, iters: int = 50) -> np.ndarray:
+    """Joints of one leg that put its foot at ``target`` (from ``fk``'s frame), from ``j0``.
+
+    Damped Gauss-Newton on a finite-difference Jacobian; raises if it does not converge to 1 mm.
+    """
+    j = np.asarray(j0, dtype=float).copy()
+    for _ in range(iters):
+        e = target - fk(j)
+        if np.linalg.norm(e) < 1e-6:
+            break
+        J = np.column_stack([(fk(j + 1e-6 * np.eye(3)[i]) - fk(j)) / 1e-6 for i in range(3)])
+        j += np.linalg.solve(J.T @ J + 1e-4 * np.eye(3), J.T @ e)
+    if np.linalg.norm(target - fk(j)) > 1e-3:
+        raise RuntimeError(f"leg IK did not converge ({np.linalg.norm(target - fk(j)):.4f} m off)")
+    return j
