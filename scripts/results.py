@@ -48,6 +48,23 @@ LOCOMOTION = [
 ]
 # the friction estimate on the ice (issue 17)
 FRICTION = ["mu_est_at_1s", "mu_est_err_at_1s", "mu_est_min_before_ice", "mu_est_min", "slip_detections"]
+# the E-stop press and its force feedback (issue 20): the force fed back (the momentum
+# observer's) and eq. 12's, against the simulated contact force after the feedback's filter
+ESTOP = [
+    "button_pressed",
+    "press_time_s",
+    "max_button_travel_m",
+    "max_foot_force_n",
+    "knee_crossings",
+    "crossing_torque_step_nm",
+    "feedback_err_rel",
+    "feedback_err_mean_rel",
+    "eq12_err_rel",
+    "eq12_err_mean_rel",
+    "max_device_force_n",
+    "device_saturated_below_limit_ticks",
+    "qp_failures",
+]
 SCENARIOS: dict[str, dict] = {
     "stand": {
         "args": ["--set", "stand.push_n=100", "--set", "stand.push_s=0.2"],
@@ -122,6 +139,8 @@ SCENARIOS: dict[str, dict] = {
     "haptic": {
         "args": [],
         "metrics": [
+            "force_fed_err_rel",
+            "force_fed_mean_err_rel",
             "force_est_err_rel",
             "force_est_mean_err_rel",
             "max_foot_force_n",
@@ -130,18 +149,15 @@ SCENARIOS: dict[str, dict] = {
             "qp_failures",
         ],
     },
-    "estop": {
-        "args": [],
-        "metrics": [
-            "button_pressed",
-            "press_time_s",
-            "max_button_travel_m",
-            "max_foot_force_n",
-            "knee_crossings",
-            "crossing_torque_step_nm",
-            "force_est_err_rel",
-            "qp_failures",
-        ],
+    "estop": {"args": [], "metrics": ESTOP},
+    # issue 20's grid of button heights (the default, 0.40 m, is `estop`)
+    **{
+        f"estop_h{h.replace('.', '')}": {
+            "scenario": "estop",
+            "args": ["--set", f"estop.height={h}"],
+            "metrics": ESTOP,
+        }
+        for h in ("0.30", "0.35", "0.45", "0.50")
     },
     "push_box": {
         "args": [],

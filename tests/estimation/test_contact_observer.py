@@ -200,3 +200,57 @@ def test_the_feedback_goes_to_zero_on_bad_torques_and_comes_back_without_a_spike
     after = np.array([f for _, _, f in forces[300:]])
     assert after[0] < 0.05 * settled and after.max() <= settled * 1.01
     assert abs(after[-1] - settled) < 0.01 * settled
+
+
+def test_stance_friction_acts_at_the_spheres_surface_points():
+    """Feet that squeeze the ground (friction inward, as a stance does when the base leans) apply
+    it a radius below their centres: with the ground's normal given the observer recovers the
+    forces; at the centres their moment is misread as a force (on the E-stop press: +5 %)."""
+    from pronghorn.model import load_robot
+
+    robot = load_robot("anymal_c")
+    obs = MomentumObserver(robot)
+    q = np.zeros(19)
+    q[2], q[6], q[7:] = 0.5, 1.0, robot.q_stand
+    model, data = obs.model, obs.data
+    qp, _ = obs._pinocchio_state(q, np.zeros(18))
+    feet = list(robot.foot_names)
+    # each foot's contact point as a frame of its own, placed by Pinocchio a radius below the centre
+    surface = {}
+    pin.framesForwardKinematics(model, data, qp)
+    for c in feet:
+        centre = data.oMf[obs._frames[c]]
+        offset = centre.rotation.T @ np.array([0.0, 0.0, -robot.contact(c).radius])
+        placement = model.frames[obs._frames[c]].placement * pin.SE3(np.eye(3), offset)
+        parent = model.frames[obs._frames[c]].parentJoint
+        surface[c] = model.addFrame(pin.Frame(f"surface_{c}", parent, placement, pin.FrameType.OP_FRAME))
+    data = obs.data = model.createData()
+    pin.computeJointJacobians(model, data, qp)
+    pin.updateFramePlacements(model, data)
+    J = {c: pin.getFrameJacobian(model, data, surface[c], pin.LOCAL_WORLD_ALIGNED)[0:3] for c in feet}
+    centres = {c: data.oMf[obs._frames[c]].translation for c in feet}
+    mid = np.mean(list(centres.values()), axis=0)
+    # 15 N of inward friction at every foot (they cancel), the rest balances gravity
+    squeeze = {
+        c: -15.0 * np.r_[(centres[c] - mid)[0:2] / np.linalg.norm((centres[c] - mid)[0:2]), 0.0] for c in feet
+    }
+    g = pin.computeGeneralizedGravity(model, data, qp)
+    A_base = np.hstack([J[c][:, 0:6].T for c in feet])
+    rest = g[0:6] - sum(J[c][:, 0:6].T @ squeeze[c] for c in feet)
+    F = np.linalg.lstsq(A_base, rest, rcond=None)[0]
+    forces = {c: squeeze[c] + F[3 * i : 3 * i + 3] for i, c in enumerate(feet)}
+    tau_ext = sum(J[c].T @ f for c, f in forces.items())
+    assert np.linalg.norm((g - tau_ext)[0:6]) < 1e-6
+    tau_pin = (g - tau_ext)[6:]
+    tau_j = np.array([tau_pin[model.joints[model.getJointId(j)].idx_v - 6] for j in robot.joint_names])
+    for i in range(400):
+        obs.update(i / 400, q, np.zeros(18), tau_j, i / 400)
+    up = {c: np.array([0.0, 0.0, 1.0]) for c in feet}
+    at_surface, at_centre = obs.estimate(feet, normals=up), obs.estimate(feet)
+    err_surface = max(np.linalg.norm(at_surface.forces[c] - forces[c]) for c in feet)
+    err_centre = max(np.linalg.norm(at_centre.forces[c] - forces[c]) for c in feet)
+    print(
+        f"squeezing stance: error {err_surface:.3f} N at the surface points, {err_centre:.2f} N at the centres"
+    )
+    assert err_surface < 0.05
+    assert err_centre > 10 * err_surface

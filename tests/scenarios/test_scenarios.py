@@ -140,8 +140,10 @@ def test_haptic_shortened_meets_the_issue_targets():
     assert m["back_to_stand"] and m["qp_failures"] == 0 and m["body_contacts"] == 0
 
 
-def test_estop_crosses_the_stretched_knee_and_presses_the_button():
-    doc = run(RunConfig("estop")).document
+# issue 20's button heights where its targets are met (0.50 m is not: docs/results_estop.md)
+@pytest.mark.parametrize("height", ["0.30", "0.40", "0.45"])
+def test_estop_crosses_the_stretched_knee_and_presses_the_button(height):
+    doc = run(RunConfig("estop", overrides=[("estop.height", height)])).document
     m = doc["metrics"]
     assert doc["success"] and not doc["fell"], m
     assert m["button_pressed"] and m["max_button_travel_m"] >= 0.010
@@ -156,6 +158,8 @@ def test_estop_crosses_the_stretched_knee_and_presses_the_button():
     assert m["feedback_err_rel"] <= 0.15 and m["feedback_err_mean_rel"] <= 0.05, m
     assert m["feedback_err_rel"] < m["eq12_err_rel"]
     assert m["device_saturated_below_limit_ticks"] == 0
+    # the force-limited press: at most 40 N on the panel for a button that latches at 16 N
+    assert m["max_foot_force_n"] <= 40.0
 
 
 def test_push_box_lies_down_pushes_the_box_away_and_stands_up():

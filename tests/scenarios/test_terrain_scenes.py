@@ -64,3 +64,38 @@ def test_bad_geometry_is_rejected(robot):
     with pytest.raises(ValueError, match="bridge.friction"):
         scenario = get_scenario("bridge")
         scenario.scene(build_params(scenario, [("bridge.friction", "0")]))
+
+
+def test_estop_button_cap_is_rigid_and_its_spring_takes_the_push():
+    """A sphere pushed into the cap with 25 N moves the button, not into the cap.
+
+    With MuJoCo's default contact softness the 50 g cap took 2 kN/m (a foot sank 8.7 mm into it
+    at 18 N); the cap's own solref/solimp make the travel the spring's alone.
+    """
+    from pronghorn.model.mjcf import ROBOT_CONAFFINITY, ROBOT_CONTYPE
+    from pronghorn.scenarios.terrain import estop_button
+
+    spec = mujoco.MjSpec()
+    spec.option.gravity = [0.0, 0.0, 0.0]
+    spec.option.timestep = 0.0005
+    estop_button(spec, (0.0, 0.0, 0.5), 0.8, stiffness=1600.0, travel=0.03)
+    probe = spec.worldbody.add_body(name="probe", pos=[-0.02 - 0.03, 0.0, 0.5])
+    probe.add_freejoint()
+    probe.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.03, 0, 0],
+        mass=1.0,
+        contype=ROBOT_CONTYPE,
+        conaffinity=ROBOT_CONAFFINITY,
+    )
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    body = model.body("probe").id
+    data.xfrc_applied[body, 0] = 25.0
+    for _ in range(4000):  # 2 s: settled (the button's damping and the probe's mass)
+        mujoco.mj_step(model, data)
+    travel = data.qpos[model.jnt_qposadr[model.joint("estop_button").id]]
+    tip = data.xpos[body][0] + 0.03  # the probe's front
+    face = -0.02 + travel  # the cap's face, pushed in
+    assert travel == pytest.approx(25.0 / 1600.0, abs=0.001)
+    assert tip - face < 0.001  # into the cap by less than 1 mm

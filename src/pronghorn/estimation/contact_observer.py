@@ -88,8 +88,9 @@ class MomentumObserver:
         # the description's joint order in Pinocchio's q and v
         self._iq = np.array([model.joints[model.getJointId(j)].idx_q for j in robot.joint_names])
         self._iv = np.array([model.joints[model.getJointId(j)].idx_v for j in robot.joint_names])
-        self._frames = {}
+        self._frames, self._radius = {}, {}
         for c in (*robot.feet, *robot.prongs):  # the contact points as frames of their own
+            self._radius[c.name] = float(c.radius)
             parent = model.frames[model.getFrameId(c.parent_frame)]
             placement = parent.placement * pin.SE3(np.eye(3), np.asarray(c.offset, dtype=float))
             frame = pin.Frame(f"contact_{c.name}", parent.parentJoint, placement, pin.FrameType.OP_FRAME)
@@ -150,8 +151,16 @@ class MomentumObserver:
         self.available, self.reason = True, ""
         return True
 
-    def estimate(self, contacts: list[str]) -> ContactEstimate:
-        """The forces on ``contacts`` (the robot's contact point names) that explain the residual."""
+    def estimate(self, contacts: list[str], normals: dict | None = None) -> ContactEstimate:
+        """The forces on ``contacts`` (the robot's contact point names) that explain the residual.
+
+        ``normals``: for a contact named in it, the unit normal (world axes) of the surface it
+        touches, pointing to the robot; its force then acts on the sphere's surface point
+        (centre − radius · normal), else at the sphere's centre. This matters for friction: the
+        stance feet's tangential forces act a radius (3 cm) below the centres, and summed over
+        the feet their moment is what the base feels (measured on the E-stop press, with the
+        centres: 0.8 N m of pitch read as 1.4 N, +5 %, on the pressing foot).
+        """
         k = len(contacts)
         zero = {c: np.zeros(3) for c in contacts}
         if not self.available or k == 0:
@@ -162,7 +171,12 @@ class MomentumObserver:
         A = np.zeros((self.nv, 3 * k))
         for i, c in enumerate(contacts):
             J = pin.getFrameJacobian(self.model, self.data, self._frames[c], pin.LOCAL_WORLD_ALIGNED)
-            A[:, 3 * i : 3 * i + 3] = J[0:3].T
+            n = None if normals is None else normals.get(c)
+            if n is None:
+                A[:, 3 * i : 3 * i + 3] = J[0:3].T
+            else:  # the surface point d = −radius·n from the centre: v = v_c + ω × d
+                d = -self._radius.get(c, 0.0) * np.asarray(n, dtype=float)
+                A[:, 3 * i : 3 * i + 3] = (J[0:3] - _skew(d) @ J[3:6]).T
         # the residual in the description's order is Pinocchio's (A and r share its v layout)
         # Cov(F) = σ² (AᵀA)⁻¹ over the directions AᵀA sees; the ones it does not are unobservable
         lam, V = np.linalg.eigh(A.T @ A)
@@ -185,6 +199,11 @@ class MomentumObserver:
             forces[c] = U[:, ok] @ (U[:, ok].T @ f)
             std[c], axes[c], observable[c] = s, U, ok
         return ContactEstimate(True, "", forces, std, axes, observable)
+
+
+def _skew(d: np.ndarray) -> np.ndarray:
+    """The matrix of d × ·."""
+    return np.array([[0.0, -d[2], d[1]], [d[2], 0.0, -d[0]], [-d[1], d[0], 0.0]])
 
 
 def _principal(block: np.ndarray, unseen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

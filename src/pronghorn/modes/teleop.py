@@ -14,6 +14,8 @@ from pronghorn.planning.manipulation import ManipulationMode, ManipulationParams
 
 __all__ = ["HapticInput", "Teleop", "TeleopLink"]
 
+_UP = np.array([0.0, 0.0, 1.0])  # the state estimate's up, world axes
+
 
 def scaled_mapping(robot) -> MappingParams:
     """The mapping's defaults (the reference robot's) scaled to ``robot``'s size.
@@ -105,7 +107,10 @@ class TeleopLink:
         else:
             ok = self.observer.update(t, q, v, frame.tau_j, frame.stamp)
             self.reason = self.observer.reason
-        est = self.observer.estimate(self.legs) if ok else None
+        # the stance feet stand on ground whose normal is the estimate's up (the manipulation
+        # stands on level ground); the teleoperated foot's force acts at its sphere's centre
+        up = {leg: _UP for leg in self.legs if leg != self.foot}
+        est = self.observer.estimate(self.legs, normals=up) if ok else None
         if est is None or not est.available:
             self.force, self.source, self.unobservable = np.zeros(3), "unavailable", 3
             return

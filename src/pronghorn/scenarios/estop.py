@@ -88,7 +88,9 @@ class EStop(Walk):
                 # motion slows down (narrow: the path's own radial speed is 0 there)
                 "reach_margin": 0.0,
                 "reach_band": 0.003,
-                "cross_s": 3.0,  # each crossing path [s]
+                # each crossing path [s] (at 3.0 the knee bounced back off the stretched leg at
+                # 0.45 and 0.50 m on seeds 0-4; at 4.5 it crossed out and back at every height)
+                "cross_s": 4.5,
                 # the operator holds the press this long [s] (the force-limited press moves in at
                 # 5 mm/s at most: at 1.5 s the button at 0.35 m stopped 0.1-1.6 mm short of the latch)
                 "hold_s": 3.0,
@@ -146,9 +148,18 @@ class EStop(Walk):
     def duration(self, params):
         walk = super().duration(params)
         p = ManipulationParams()
-        hold = float(self._p(params, "hold_s"))
+        hold, cross = float(self._p(params, "hold_s")), float(self._p(params, "cross_s"))
         return (
-            walk + p.shift_s * 2 + 2 * p.settle_s + 2 * p.unload_s + p.lift_s + p.place_s + 2.5 + 14.5 + hold
+            walk
+            + p.shift_s * 2
+            + 2 * p.settle_s
+            + 2 * p.unload_s
+            + p.lift_s
+            + p.place_s
+            + 2.5
+            + 8.5
+            + 2 * cross
+            + hold
         )
 
     # ---------------------------------------------------------------- setup

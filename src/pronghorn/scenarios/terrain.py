@@ -84,6 +84,9 @@ def pushable_box(spec, centre_xy, size, mass: float, friction: float, name: str 
             )
 
 
+BUTTON_SOLREF_S = 0.004  # the cap's contact time constant [s] (at least 2 physics steps)
+
+
 def estop_button(
     spec, pos, friction: float, stiffness: float = 1600.0, travel: float = 0.03, quat=(1, 0, 0, 0)
 ):
@@ -116,6 +119,12 @@ def estop_button(
         conaffinity=WORLD_CONAFFINITY,
         friction=[friction, 0.005, 0.0001],
         rgba=[0.85, 0.1, 0.1, 1],
+        # a rigid cap: MuJoCo's soft contact is stiff in proportion to the bodies' effective mass,
+        # so with the defaults this 50 g cap took 2 kN/m (the foot sank 8.7 mm into it at 18 N
+        # and reached the panel through it); these give ~60 kN/m (0.4 mm at 25 N)
+        priority=1,
+        solref=[BUTTON_SOLREF_S, 1.0],
+        solimp=[0.95, 0.99, 0.001, 0.5, 2.0],
     )
 
 
