@@ -129,7 +129,8 @@ def test_a_force_along_a_stretched_leg_is_observed_through_the_base():
     est = obs.estimate(list(robot.foot_names))
     assert est.observable["LF"].all(), est.std["LF"]
     print(
-        f"stretched LF leg: std of its force {np.round(est.std['LF'], 2)} N; estimate {np.round(est.forces['LF'], 2)}"
+        f"stretched LF leg: std of its force {np.round(est.std['LF'], 2)} N; "
+        f"estimate {np.round(est.forces['LF'], 2)}"
     )
     np.testing.assert_allclose(est.forces["LF"], F_lf, atol=0.05 * 40.0)
 
@@ -250,7 +251,8 @@ def test_stance_friction_acts_at_the_spheres_surface_points():
     err_surface = max(np.linalg.norm(at_surface.forces[c] - forces[c]) for c in feet)
     err_centre = max(np.linalg.norm(at_centre.forces[c] - forces[c]) for c in feet)
     print(
-        f"squeezing stance: error {err_surface:.3f} N at the surface points, {err_centre:.2f} N at the centres"
+        f"squeezing stance: error {err_surface:.3f} N at the surface points, "
+        f"{err_centre:.2f} N at the centres"
     )
     assert err_surface < 0.05
     assert err_centre > 10 * err_surface
