@@ -327,21 +327,24 @@ def force_errors(f_sim: np.ndarray, f_est: np.ndarray) -> tuple[float, float]:
 
 
 def force_plots(ctx: Context, out_dir: str, name: str, limit: float) -> list[str]:
-    """Estimated (eq. 12) vs simulated foot force, and the force sent to the device."""
+    """The simulated foot force, the force fed back (the observer's) and eq. 12's; the device's."""
     import os
 
     from pronghorn.scenarios.plotting import plt, save_figure
 
     t = ctx.series("time")
     f_sim, f_est, f_dev = ctx.series("f_sim"), ctx.series("f_est"), ctx.series("f_dev")
+    f_fed = ctx.series("f_fed")
     fig, axes = plt.subplots(2, 1, figsize=(7, 5.2), sharex=True)
     for k, axis in enumerate("xyz"):
-        (line,) = axes[0].plot(t, f_sim[:, k], lw=1.4, label=f"simulated {axis}")
+        (line,) = axes[0].plot(t, f_sim[:, k], lw=1.6, label=f"simulated {axis}")
+        c = line.get_color()
+        axes[0].plot(t, f_est[:, k], lw=0.6, alpha=0.5, color=c, ls="--", label=f"eq. 12 {axis}")
         axes[0].plot(
-            t, f_est[:, k], lw=0.8, alpha=0.8, color=line.get_color(), ls="--", label=f"eq. 12 {axis}"
+            t, f_fed[:, k], lw=0.8, color="k", alpha=0.7, label="fed back (observer)" if k == 0 else None
         )
     axes[0].set_ylabel("foot force [N]")
-    axes[0].set_title(f"{name}: estimated (eq. 12, no force sensor) vs simulated contact force")
+    axes[0].set_title(f"{name}: simulated contact force, the observer's (fed back) and eq. 12's", fontsize=10)
     axes[0].legend(fontsize=7, ncol=3)
     axes[0].grid(alpha=0.3)
     axes[1].plot(t, np.linalg.norm(f_dev, axis=1), lw=1.2, label="|force sent to the device|")
