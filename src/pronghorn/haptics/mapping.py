@@ -60,10 +60,11 @@ class MappingParams:
     contact_force_max_n: float = 30.0
     contact_on_n: float = 5.0
     admittance_mps_per_n: float = 0.01
-    # the press's fastest motion into the surface in contact [m/s]: measured on estop at 0.40 m (seed
-    # 1), the peak force 104 N unlimited, 42.8 N at 0.01, 38.8 N at 0.005 (the leg locks straight
-    # at the end of the push; the slower it gets there, the smaller the impact)
-    contact_speed_mps: float = 0.005
+    # the press's fastest motion into the surface in contact [m/s]: measured on estop (seeds 0-1,
+    # 0.30/0.40/0.50 m, the button's cap rigid) peak foot force 31.6-34.2 N at 0.01 and 30.8-34.2 N
+    # at 0.02; the operator-driven course's operator pushes on at 2 cm/s (with the cap soft: 104 N
+    # unlimited, 42.8 N at 0.01, 38.8 N at 0.005)
+    contact_speed_mps: float = 0.02
 
     def validate(self) -> None:
         """Raise ValueError with the first bad value."""

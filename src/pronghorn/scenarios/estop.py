@@ -91,8 +91,8 @@ class EStop(Walk):
                 # each crossing path [s] (at 3.0 the knee bounced back off the stretched leg at
                 # 0.45 and 0.50 m on seeds 0-4; at 4.5 it crossed out and back at every height)
                 "cross_s": 4.5,
-                # the operator holds the press this long [s] (the force-limited press moves in at
-                # 5 mm/s at most: at 1.5 s the button at 0.35 m stopped 0.1-1.6 mm short of the latch)
+                # the operator holds the press this long [s] (the force-limited press settles
+                # the push at contact_force_max_n meanwhile)
                 "hold_s": 3.0,
             }
         )
