@@ -10,6 +10,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
 from pronghorn.record import McapRecorder, read_log
+from tf_tree import assert_links_reach_world
 
 JOINTS = [f"{leg}_{j}" for leg in ("LF", "RF", "LH", "RH") for j in ("HAA", "HFE", "KFE")]
 CONTACTS = ["LF_FOOT", "RF_FOOT", "LH_FOOT", "RH_FOOT"]
@@ -247,12 +248,7 @@ def test_a_run_recording_holds_the_tf_tree_of_every_link_at_every_tick(tmp_path,
     links = {e.get("name") for e in ET.fromstring(urdf.data).iter("link")}
     assert len(got["/tf"]) == len(got["/joint_states"]) == 20
     for tf in got["/tf"]:
-        parent = {t.child_frame_id: t.header.frame_id for t in [*static.transforms, *tf.transforms]}
-        for link in links:
-            hops = 0
-            while link != "world" and hops <= len(parent):
-                link, hops = parent[link], hops + 1
-            assert link == "world"
+        assert_links_reach_world(links, static, tf.transforms)
     np.testing.assert_allclose(read_log(path)["q"][:, 0], 0.01 * np.arange(20))
 
 

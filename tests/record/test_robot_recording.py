@@ -28,6 +28,7 @@ from pronghorn.comm.messages import encode_command, encode_haptic_command
 from pronghorn.record import McapRecorder, read_log
 from pronghorn.record.mcap_log import AlwaysValidMcapWriter
 from pronghorn.robot.recording import NodeRecorder
+from tf_tree import assert_links_reach_world
 
 JOINTS = [f"{leg}_{j}" for leg in ("LF", "LH", "RF", "RH") for j in ("HAA", "HFE", "KFE")]
 TS = get_typestore(Stores.ROS2_HUMBLE)
@@ -725,12 +726,7 @@ def test_kill9_robot_node(tmp_path):
     tf = got["/tf"]
     assert [t for t, _ in tf] == [t for t, _ in js]
     for _, m in tf:
-        parent = {t.child_frame_id: t.header.frame_id for t in [*static.transforms, *m.transforms]}
-        for link in links:
-            hops = 0
-            while link != "world" and hops <= len(parent):
-                link, hops = parent[link], hops + 1
-            assert link == "world"
+        assert_links_reach_world(links, static, m.transforms)
     z = np.array([m.pose.pose.position.z for _, m in odom])
     assert np.all((z > 0.3) & (z < 0.7))  # standing
     status = [m for _, m in got["/status"]]
