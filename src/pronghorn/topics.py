@@ -15,7 +15,16 @@ from functools import cache
 import numpy as np
 
 __all__ = [
+    "JOINT_STATE",
+    "ODOMETRY",
+    "STRING",
+    "TF",
     "TOPICS",
+    "TOPIC_JOINT_STATES",
+    "TOPIC_ODOM",
+    "TOPIC_ROBOT_DESCRIPTION",
+    "TOPIC_TF",
+    "TOPIC_TF_STATIC",
     "Topic",
     "encode_joint_state",
     "encode_markers",
@@ -65,6 +74,15 @@ TOPICS = {
         ),
     )
 }
+
+
+# the standard topics both recorders write (``record.mcap_format``, ``robot.recording_schema``)
+TOPIC_TF, TOPIC_TF_STATIC, TOPIC_ROBOT_DESCRIPTION = "/tf", "/tf_static", "/robot_description"
+TOPIC_JOINT_STATES, TOPIC_ODOM = "/joint_states", "/odom"
+JOINT_STATE = TOPICS[TOPIC_JOINT_STATES].type
+ODOMETRY = TOPICS[TOPIC_ODOM].type
+TF = TOPICS[TOPIC_TF].type
+STRING = TOPICS[TOPIC_ROBOT_DESCRIPTION].type
 
 
 @cache

@@ -17,7 +17,7 @@ def test_every_topic_type_is_known_and_has_a_schema():
 
 def test_both_recorders_use_the_tables_names_and_types():
     for module in (mcap_format, recording_schema):
-        for name in ("TOPIC_JOINT_STATES", "TOPIC_ODOM", "TOPIC_ODOMETRY", "TOPIC_TF", "TOPIC_TF_STATIC"):
+        for name in ("TOPIC_JOINT_STATES", "TOPIC_ODOM", "TOPIC_ODOM", "TOPIC_TF", "TOPIC_TF_STATIC"):
             topic = getattr(module, name, None)
             if topic is not None:
                 assert topic in TOPICS, (module.__name__, name, topic)

@@ -13,7 +13,18 @@ from typing import Any
 
 import numpy as np
 
-from pronghorn.topics import TOPICS, typestore
+from pronghorn.topics import (
+    JOINT_STATE,
+    ODOMETRY,
+    STRING,
+    TF,
+    TOPIC_JOINT_STATES,
+    TOPIC_ODOM,
+    TOPIC_ROBOT_DESCRIPTION,
+    TOPIC_TF,
+    TOPIC_TF_STATIC,
+    typestore,
+)
 
 __all__ = [
     "CONTACT_TOPIC_RE",
@@ -41,17 +52,8 @@ __all__ = [
     "typestore",
 ]
 
-# the live topics' names and types (``pronghorn.topics.TOPICS``), then this format's own
-TOPIC_JOINT_STATES = "/joint_states"
-TOPIC_ODOM = "/odom"
-TOPIC_TF = "/tf"
-TOPIC_TF_STATIC = "/tf_static"
-TOPIC_ROBOT_DESCRIPTION = "/robot_description"
-JOINT_STATE = TOPICS[TOPIC_JOINT_STATES].type
-ODOMETRY = TOPICS[TOPIC_ODOM].type
-TF = TOPICS[TOPIC_TF].type
-STRING = TOPICS[TOPIC_ROBOT_DESCRIPTION].type
-# format 1's base topics (read, no longer written: ``/odom`` holds both since format 2)
+# the live topics' names and types come from ``pronghorn.topics``; format 1's base topics
+# (read, no longer written: ``/odom`` holds both since format 2)
 TOPIC_BASE_POSE = "/base/pose"
 TOPIC_BASE_TWIST = "/base/twist"
 

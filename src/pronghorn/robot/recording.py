@@ -85,7 +85,7 @@ from pronghorn.robot.recording_schema import (
     TF,
     TOPIC_DIAGNOSTICS,
     TOPIC_JOINT_STATES,
-    TOPIC_ODOMETRY,
+    TOPIC_ODOM,
     TOPIC_ROBOT_DESCRIPTION,
     TOPIC_STATUS,
     TOPIC_TF,
@@ -211,7 +211,7 @@ class NodeRecorder:
                 },
             )
             self._ch_joints = self._channel(w, TOPIC_JOINT_STATES, JOINT_STATE)
-            self._ch_odom = self._channel(w, TOPIC_ODOMETRY, ODOMETRY)
+            self._ch_odom = self._channel(w, TOPIC_ODOM, ODOMETRY)
             self._ch_status = self._channel(w, TOPIC_STATUS, STATUS)
             self._ch_diag = self._channel(w, TOPIC_DIAGNOSTICS, DIAGNOSTICS)
             if self._tree is not None:

@@ -13,6 +13,17 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from pronghorn.comm.messages import COMMANDS, DEFINITIONS, HAPTIC_COMMAND, STATUS, TWIST
 from pronghorn.comm.topics import TOPICS
+from pronghorn.topics import (
+    JOINT_STATE,
+    ODOMETRY,
+    STRING,
+    TF,
+    TOPIC_JOINT_STATES,
+    TOPIC_ODOM,
+    TOPIC_ROBOT_DESCRIPTION,
+    TOPIC_TF,
+    TOPIC_TF_STATIC,
+)
 
 __all__ = [
     "COMPRESSED",
@@ -27,7 +38,7 @@ __all__ = [
     "TF",
     "TOPIC_DIAGNOSTICS",
     "TOPIC_JOINT_STATES",
-    "TOPIC_ODOMETRY",
+    "TOPIC_ODOM",
     "TOPIC_ROBOT_DESCRIPTION",
     "TOPIC_STATUS",
     "TOPIC_TF",
@@ -39,22 +50,14 @@ __all__ = [
     "typestore",
 ]
 
-# the live topics' names and types (``pronghorn.comm.topics.TOPICS``: the Foxglove server's)
-TOPIC_JOINT_STATES = "/joint_states"
-TOPIC_ODOMETRY = "/odom"
+# the live topics' names and types (``pronghorn.comm.topics.TOPICS``: the Foxglove server's;
+# those the run recorder writes too from ``pronghorn.topics``)
 TOPIC_TRUTH_ODOMETRY = "/truth/odom"
 TOPIC_STATUS = "/status"
-TOPIC_TF = "/tf"
-TOPIC_TF_STATIC = "/tf_static"
-TOPIC_ROBOT_DESCRIPTION = "/robot_description"
 TOPIC_DIAGNOSTICS = "/diagnostics"
 TOPIC_UNDECODED = "/cmd/undecoded"
 
-JOINT_STATE = TOPICS[TOPIC_JOINT_STATES].type
-ODOMETRY = TOPICS[TOPIC_ODOMETRY].type
-TF = TOPICS[TOPIC_TF].type
 DIAGNOSTICS = TOPICS[TOPIC_DIAGNOSTICS].type
-STRING = TOPICS[TOPIC_ROBOT_DESCRIPTION].type
 COMPRESSED = TOPICS["/camera/rgb"].type
 UNDECODED = "pronghorn_msgs/msg/UndecodedMessage"
 _UNDECODED_DEFINITION = """\
