@@ -34,8 +34,9 @@ class ObserverParams:
     """Gain, freshness and confidence of a ``MomentumObserver``."""
 
     # K [1/s]: the residual's bandwidth. Measured on the E-stop press with the EKF's state and
-    # noisy torques (0.5 N m), after the 15 Hz feedback filter: 15.6 % per-sample error at 40,
-    # 14.4 % at 60, 27.6 % unfiltered at 100 (the velocity noise grows with K, the lag shrinks)
+    # noisy torques (0.5 N m), after the 15 Hz feedback filter, while the button's cap was still
+    # soft: 15.6 % per-sample error at 40, 14.4 % at 60, 27.6 % unfiltered at 100 (the velocity
+    # noise grows with K, the lag shrinks)
     gain: float = 60.0
     torque_timeout_s: float = 0.02  # measured torques older than this: unavailable [s]
     residual_std: float = 2.0  # the residual's noise per coordinate, for the confidence [N, N m]

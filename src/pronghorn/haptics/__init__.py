@@ -5,7 +5,7 @@
 """
 
 from pronghorn.haptics.device import DeviceState, HapticDevice, KeyboardDevice, ScriptedDevice
-from pronghorn.haptics.mapping import HapticMapping, MappingParams, MappingResult
+from pronghorn.haptics.mapping import HapticMapping, MappingParams, MappingResult, filter_gain
 
 __all__ = [
     "DeviceState",
@@ -15,4 +15,5 @@ __all__ = [
     "HapticMapping",
     "MappingParams",
     "MappingResult",
+    "filter_gain",
 ]

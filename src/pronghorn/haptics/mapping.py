@@ -31,7 +31,12 @@ import numpy as np
 from pronghorn.geometry import quat_matrix, rot_exp, rot_log
 from pronghorn.haptics.device import DeviceState
 
-__all__ = ["MappingParams", "MappingResult", "HapticMapping"]
+__all__ = ["MappingParams", "MappingResult", "HapticMapping", "filter_gain"]
+
+
+def filter_gain(hz: float, dt: float) -> float:
+    """The gain of the feedback's first-order low-pass at ``hz`` for one step of ``dt`` [s]."""
+    return 1.0 - math.exp(-2.0 * math.pi * hz * max(dt, 0.0))
 
 
 @dataclass
@@ -259,7 +264,7 @@ class HapticMapping:
             self._force = np.zeros(3)
             self.saturated = False
             return np.zeros(3)
-        alpha = 1.0 - math.exp(-2.0 * math.pi * self.params.force_filter_hz * max(dt, 0.0))
+        alpha = filter_gain(self.params.force_filter_hz, dt)
         self._force = self._force + alpha * (R_WB.T @ f - self._force)
         out = self.params.force_scale * self._force
         n = float(np.linalg.norm(out))

@@ -7,7 +7,7 @@ import numpy as np
 from pronghorn.comm.messages import MessageError
 from pronghorn.estimation.contact_observer import MomentumObserver
 from pronghorn.geometry import quat_matrix
-from pronghorn.haptics.mapping import HapticMapping, MappingParams
+from pronghorn.haptics.mapping import HapticMapping, MappingParams, filter_gain
 from pronghorn.haptics.network import accept_sample
 from pronghorn.model.scaling import Similarity
 from pronghorn.planning.manipulation import ManipulationMode, ManipulationParams, ManipulationRefused
@@ -46,12 +46,13 @@ class TeleopLink:
     The force fed back: with an ``observer`` (``estimation.contact_observer.MomentumObserver``,
     decomposing over ``legs``) the observer's estimate of the foot's force, its unobservable
     directions left out (``unobservable`` counts them; ``reason`` says so); no observer, eq. 12
-    (the paper's, ``ManipulationMode.force_estimate``). Measured on the E-stop press (0.40 m,
-    the EKF's state, 0.5 N m torque noise, after the feedback's 15 Hz filter): the observer's
-    per-sample error 14 %, eq. 12's 20 %; at 0.30 m 24 % against 185 % (eq. 12 loses the force
-    along the stretched leg). Measured torques that are NaN, mis-sized or stale make the observer
-    *unavailable*: nothing is fed back (``source`` ``unavailable``), and it restarts from zero,
-    never with a spike. eq. 12 is kept beside it (``force_eq12``) for the reports.
+    (the paper's, ``ManipulationMode.force_estimate``). Measured on the E-stop press (seeds 0-4,
+    the EKF's state, 0.5 N m torque noise, after the feedback's 15 Hz filter;
+    ``docs/results_estop.md``): the observer's per-sample error 5.7-6.4 % at 0.40 m, eq. 12's
+    13.2-14.3 % (eq. 12 loses the force along the stretched leg). Measured torques that are
+    NaN, mis-sized or stale make the observer *unavailable*: nothing is fed back (``source``
+    ``unavailable``), and it restarts from zero, never with a spike. eq. 12 is kept beside it
+    (``force_eq12``) for the reports.
     """
 
     def __init__(self, device, params: MappingParams, foot: str, hip: str, observer=None, legs=None) -> None:
@@ -132,7 +133,7 @@ class TeleopLink:
         p = self.params
         # the press acts on the force low-passed as the feedback is: single-tick noise (the
         # observer's reaches 11 N in free air) neither starts a contact nor moves the wall
-        alpha = 1.0 - np.exp(-2.0 * np.pi * p.force_filter_hz * dt)
+        alpha = filter_gain(p.force_filter_hz, dt)
         self._f_press = self._f_press + alpha * (self.force - self._f_press)
         force = self._f_press
         f = float(np.linalg.norm(force))

@@ -47,7 +47,7 @@ from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
 from pronghorn.scenarios.common import torque_steps
 from pronghorn.scenarios.leg_ik import LegFK, full_stretch, leg_ik, other_knee_ik
 from pronghorn.scenarios.tags import TAG_SIZE_M, Tag, facing, tag_plate
-from pronghorn.scenarios.teleop import axes_mask, feedback_metrics, force_errors
+from pronghorn.scenarios.teleop import axes_mask, default_stand, feedback_metrics, force_errors
 from pronghorn.scenarios.terrain import _box, estop_button
 from pronghorn.scenarios.walk import Walk
 from pronghorn.sim.world import flat_ground
@@ -112,7 +112,7 @@ class EStop(Walk):
         standoff = float(self._p(params, "standoff"))
         if self._p(params, "fixed_standoff"):
             return standoff
-        hip = _standing_hip()
+        hip = default_stand(ManipulationParams().lower_m)[1]  # the hip on three legs
         dy = BUTTON_Y - hip[1]
 
         def dx(h):
@@ -383,7 +383,7 @@ class EStop(Walk):
         side = np.sign(dev)
         cross = np.flatnonzero(side[1:] != side[:-1]) if manip.any() else np.array([], dtype=int)
         t_cross = t[manip][cross] if manip.any() else np.array([])
-        self._crossings, self._height = [float(x) for x in t_cross], float(self._p(p, "height"))
+        self._crossings = [float(x) for x in t_cross]  # for the plots
         near = np.zeros(len(t), dtype=bool)
         for tc in t_cross:
             near |= np.abs(t - tc) <= 0.25
@@ -432,24 +432,6 @@ class EStop(Walk):
         from pronghorn.scenarios.estop_plots import estop_plots
 
         return estop_plots(self, ctx, out_dir)
-
-
-def _standing_hip() -> np.ndarray:
-    """The default robot's manipulator's hip in the nominal stand, base over the origin.
-
-    Lowered by the manipulation's ``lower_m``, as on three legs; the default robot's (the scene
-    is built before the simulator).
-    """
-    from pronghorn.control import core_model
-    from pronghorn.model import load_robot
-
-    robot = load_robot()
-    kin = _core.Kinematics(core_model(robot))
-    q = np.zeros(robot.nq)
-    q[6], q[7:] = 1.0, robot.q_stand
-    q[2] = robot.standing_height - ManipulationParams().lower_m
-    kin.compute(q, np.zeros(robot.nq - 1))
-    return np.asarray(kin.frame_pose(robot.hip_frame(robot.manipulator))[0])
 
 
 def _qp_failures(ctx: Context, window: np.ndarray) -> int:

@@ -68,7 +68,9 @@ def _feedback_plot(self, ctx: Context, out_dir: str, window: np.ndarray) -> str:
             ax.axvline(tc, color="tab:gray", ls=":", lw=1.0)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0].set_title(f"estop at {self._height:.2f} m: the pressing foot's force; dotted: knee crossings")
+    axes[0].set_title(
+        f"estop at {ctx.params['estop.height']:.2f} m: the pressing foot's force; dotted: knee crossings"
+    )
     axes[0].legend(fontsize=7)
     axes[1].set_xlabel("time [s]")
     fig.tight_layout()

@@ -15,10 +15,12 @@ Success: force error ≤ 15 %, device force never above its limit, the mode back
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
 from pronghorn.estimation.contact_observer import MomentumObserver
-from pronghorn.haptics import MappingParams, ScriptedDevice
+from pronghorn.haptics import MappingParams, ScriptedDevice, filter_gain
 from pronghorn.modes.teleop import TeleopLink
 from pronghorn.planning.manipulation import ManipulationMode, ManipulationParams, ManipulationRefused
 from pronghorn.scenarios.base import Context
@@ -74,7 +76,7 @@ class Haptic(EstimatedScenario):
             flat_ground(spec, params["sim.friction"])
             # a plate in front of the manipulator foot only (beside the body), its face wall_gap
             # ahead of the sphere of the lifted foot
-            x_face = _standing_manipulator()[0] + 0.03 + params["haptic.wall_gap"]
+            x_face = default_stand()[0][0] + 0.03 + params["haptic.wall_gap"]
             _box(spec, "plate", (x_face + 0.05, 0.30, 0.20), (0.05, 0.13, 0.18), params["sim.friction"])
 
         return [build]
@@ -250,10 +252,14 @@ def axes_mask(spec: str) -> tuple[bool, ...]:
     return tuple(a in names for a in AXES)
 
 
-def _standing_manipulator() -> np.ndarray:
-    """The default robot's manipulator foot's sphere centre in the nominal stand, base at the origin.
+@cache
+def default_stand(lower_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The default robot's manipulator foot's sphere centre and its hip in the nominal stand.
 
-    The scene is built before the simulator (and its robot) exists: it is laid out for the default robot.
+    The base over the origin at its standing height less ``lower_m`` (the three-legged stance
+    lowers it by ``ManipulationParams.lower_m``); read-only, computed once per ``lower_m``. The
+    scenes are built before the simulator (and its robot) exists: they are laid out for the
+    default robot.
     """
     from pronghorn import _core
     from pronghorn.control import core_model
@@ -263,13 +269,17 @@ def _standing_manipulator() -> np.ndarray:
     kin = _core.Kinematics(core_model(robot))
     q = np.zeros(robot.nq)
     q[6], q[7:] = 1.0, robot.q_stand
+    q[2] = robot.standing_height - lower_m
     kin.compute(q, np.zeros(robot.nq - 1))
-    return np.asarray(kin.frame_pose(robot.manipulator)[0])
+    foot = np.array(kin.frame_pose(robot.manipulator)[0])
+    hip = np.array(kin.frame_pose(robot.hip_frame(robot.manipulator))[0])
+    foot.flags.writeable = hip.flags.writeable = False
+    return foot, hip
 
 
 def lowpass(f: np.ndarray, hz: float, dt: float) -> np.ndarray:
     """The feedback's first-order filter (``HapticMapping.feedback``) over a series of forces."""
-    alpha = 1.0 - np.exp(-2.0 * np.pi * hz * dt)
+    alpha = filter_gain(hz, dt)
     out, y = np.zeros_like(f, dtype=float), np.zeros(3)
     for i, x in enumerate(f):
         y = y + alpha * (x - y)
