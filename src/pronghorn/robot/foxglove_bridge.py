@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from pronghorn.comm.messages import _header, encode_status, typestore
+from pronghorn.comm.messages import encode_status
 from pronghorn.comm.topics import (
     TOPICS,
     encode_diagnostics,
@@ -182,14 +182,12 @@ class FoxgloveBridge:
         self._log("/markers", encode_markers(stamp, self.world, contacts, footholds), wall_ns)
         self.sent += 1
 
-    def offer_frame(self, name: str, png: bytes, stamp: float) -> None:
-        """A camera frame (``rgb`` or ``thermal``, PNG) from the camera thread."""
-        ts = typestore()
-        msg = ts.types["sensor_msgs/msg/CompressedImage"](
-            header=_header(ts, stamp, f"camera_{name}"), format="png", data=np.frombuffer(png, dtype=np.uint8)
-        )
-        data = bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/CompressedImage"))
-        self._log(f"/camera/{name}", data, time.time_ns())
+    def offer_frame(self, name: str, cdr: bytes) -> None:
+        """A camera frame (``rgb`` or ``thermal``) from the camera thread.
+
+        ``cdr``: the ``sensor_msgs/CompressedImage`` the robot publishes on its link, as it is.
+        """
+        self._log(f"/camera/{name}", cdr, time.time_ns())
 
     def close(self) -> None:
         """Stop the sender and the server."""

@@ -174,11 +174,12 @@ class RobotServer:
                 format="png",
                 data=np.frombuffer(data, dtype=np.uint8),
             )
-            self._cam_pub[name].put(bytes(ts.serialize_cdr(msg, COMPRESSED)))
+            cdr = bytes(ts.serialize_cdr(msg, COMPRESSED))
+            self._cam_pub[name].put(cdr)
             if self.recorder is not None:  # buffered; written by the control loop's write_node
                 self.recorder.offer_frame(name, data, stamp)
-            if self.foxglove is not None:
-                self.foxglove.offer_frame(name, data, stamp)
+            if self.foxglove is not None:  # the same message, not encoded again
+                self.foxglove.offer_frame(name, cdr)
 
     def close(self) -> None:
         """Stop the cameras and leave the network."""
