@@ -140,8 +140,8 @@ def test_haptic_shortened_meets_the_issue_targets():
     assert m["back_to_stand"] and m["qp_failures"] == 0 and m["body_contacts"] == 0
 
 
-# issue 20's button heights where its targets are met (0.50 m is not: docs/results_estop.md)
-@pytest.mark.parametrize("height", ["0.30", "0.40", "0.45"])
+# issue 20's button heights (0.35 m in make results' grid: docs/results_estop.md)
+@pytest.mark.parametrize("height", ["0.30", "0.40", "0.45", "0.50"])
 def test_estop_crosses_the_stretched_knee_and_presses_the_button(height):
     doc = run(RunConfig("estop", overrides=[("estop.height", height)])).document
     m = doc["metrics"]
@@ -160,6 +160,9 @@ def test_estop_crosses_the_stretched_knee_and_presses_the_button(height):
     assert m["device_saturated_below_limit_ticks"] == 0
     # the force-limited press: at most 40 N on the panel for a button that latches at 16 N
     assert m["max_foot_force_n"] <= 40.0
+    # the stance chosen for the press (a move only where the default leaves the leg's range)
+    assert m["press_stance_note"] == ""
+    assert (m["press_stance_m"] == [0.0, 0.0, 0.0]) == (height in ("0.30", "0.40")), m["press_stance_m"]
 
 
 def test_push_box_lies_down_pushes_the_box_away_and_stands_up():

@@ -115,6 +115,10 @@ def test_wilson_interval_matches_its_closed_form():
     assert lo == pytest.approx(0.8882, abs=1e-4) and hi == pytest.approx(0.9785, abs=1e-4)
     assert wilson(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
     assert wilson(10, 10) == pytest.approx((0.7225, 1.0), abs=1e-4)
+    # the bounds hold p itself exactly at the extremes (error bars from p must not be negative)
+    for n in (1, 3, 7, 10, 49, 100):
+        assert wilson(n, n)[1] == 1.0 and wilson(0, n)[0] == 0.0
+        assert all(wilson(k, n)[0] <= k / n <= wilson(k, n)[1] for k in range(n + 1))
 
 
 def test_the_summary_lists_rates_with_intervals_and_every_failed_run(tmp_path):

@@ -155,8 +155,7 @@ class ManipulationMode:
             raise ManipulationRefused(f"not standing on all four feet (in the air: {', '.join(missing)})")
         if np.linalg.norm(v[0:3]) > 0.05 or np.linalg.norm(v[3:6]) > 0.1:
             raise ManipulationRefused("the base is moving: stand still first")
-        self._kinematics(q, v, full=True)
-        tri = np.array([self._foot_pos(leg)[:2] for leg in self.stance])
+        tri, target = self._support(q, v)
         r_in = _in_radius(tri)
         if r_in < self.params.margin_m + 0.01:
             raise ManipulationRefused(
@@ -167,15 +166,24 @@ class ManipulationMode:
         self._stand_R = quat_matrix(q[3:7])
         self._foothold = self._foot_pos(self.foot)
         self._foot_R0 = self._foot_rot(self.foot)
-        centroid = tri.mean(axis=0)
-        target = centroid - self._com_offset_xy  # the CoM over the centroid
-        self._shift_p = np.array([target[0], target[1], self._stand_p[2] - self.params.lower_m])
+        self._shift_p = target
         self._tri = tri
         self._enter("shift", t)
         self._from_p = self._stand_p.copy()
         self._base_ref, self._base_vel, self._base_acc = self._stand_p.copy(), np.zeros(3), np.zeros(3)
         self._stop_requested = False
         self.reason = ""
+
+    def support_base(self, q: np.ndarray) -> np.ndarray:
+        """Where ``start`` would shift the base from the stand ``q``: over the support triangle [m]."""
+        return self._support(q, np.zeros(len(q) - 1))[1]
+
+    def _support(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The stance feet's support triangle (xy) and the base position that puts the CoM over its centroid."""
+        self._kinematics(q, v, full=True)
+        tri = np.array([self._foot_pos(leg)[:2] for leg in self.stance])
+        target = tri.mean(axis=0) - self._com_offset_xy
+        return tri, np.array([target[0], target[1], q[2] - self.params.lower_m])
 
     def stop(self) -> None:
         """Put the foot back and return to a stand, from any phase (a no-op when standing)."""

@@ -45,7 +45,7 @@ from pronghorn.planning.manipulation import (
 )
 from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
 from pronghorn.scenarios.common import torque_steps
-from pronghorn.scenarios.leg_ik import LegFK, full_stretch, leg_ik, other_knee_ik
+from pronghorn.scenarios.leg_ik import LegFK, full_stretch, leg_ik, other_knee_ik, press_stance
 from pronghorn.scenarios.tags import TAG_SIZE_M, Tag, facing, tag_plate
 from pronghorn.scenarios.teleop import axes_mask, default_stand, feedback_metrics, force_errors
 from pronghorn.scenarios.terrain import _box, estop_button
@@ -184,6 +184,12 @@ class EStop(Walk):
         self.device = ScriptedDevice(self._script, lambda: self._sim_t, float(self._p(p, "device_limit_n")))
         self._fk = LegFK(robot, foot)
         self._kfe_straight, reach = full_stretch(self._fk, robot.q_stand[robot.leg_joints(foot)])
+        self._stance_offset, self._stance_note = self._press_stance(ctx)
+        dx, dy, dz = self._stance_offset
+        ahead = float(self._p(p, "distance")) + dx
+        self._target = float(math.hypot(ahead, dy))  # the walk (Walk.command) goes there
+        self._heading = (ahead / self._target, dy / self._target)
+        self.mode.params.lower_m -= dz
         self.link = TeleopLink(
             self.device,
             MappingParams(
@@ -207,6 +213,36 @@ class EStop(Walk):
         self._stopped = False
         self.refusal = ""
         self._waypoints = None
+
+    def _press_stance(self, ctx: Context) -> tuple[np.ndarray, str]:
+        """How the stance moves for this button: the stop ``(dx, dy)`` off ``distance`` ahead, the base ``dz`` up.
+
+        From the leg's IK and joint limits (``leg_ik.press_stance``) at the three-legged stance the
+        mode will take there (``ManipulationMode.support_base``), so that the press is inside the
+        leg's joint range: at 0.50 m the default stance left the button's centre 0.3 rad of
+        abduction beyond the limit, and the foot pressed the cap's rim. The operator's path is
+        planned from where the robot then sees the button. If no candidate does, the default
+        stance and the reason.
+        """
+        p, robot, kin, foot = ctx.params, ctx.robot, ctx.kin, self.mode.foot
+        q = self.q0.copy()
+        q[0] += float(self._p(p, "distance"))
+        q[2] = self.planner.params.base_height  # where the walk stands
+        base = self.mode.support_base(q)  # leaves the kinematics at q
+        hip = np.asarray(kin.frame_pose(robot.hip_frame(foot))[0]) + base - q[0:3]
+        lifted = np.asarray(kin.frame_pose(foot)[0]) + np.array([0.0, 0.0, self.mode.params.lift_m])
+        k = robot.leg_joints(foot)
+        # the operator's front point (``_plan_operator``), 5 cm before the sphere touches the face
+        front = np.array([self._panel_x(p) - 0.02 - RADIUS - 0.05, BUTTON_Y, float(self._p(p, "height"))])
+        lo, hi = robot.position_limit
+        try:
+            j_lift = leg_ik(self._fk, lifted - hip, robot.q_stand[k])
+            offset, _ = press_stance(self._fk, hip, front, j_lift, self._kfe_straight, (lo[k], hi[k]))
+            note = ""
+        except RuntimeError as none:
+            offset, note = np.zeros(3), str(none)
+        kin.compute(self.q0, np.zeros(robot.nq - 1))
+        return offset, note
 
     def _feedback(self, params) -> str:
         source = str(self._p(params, "feedback"))
@@ -415,6 +451,9 @@ class EStop(Walk):
             "back_to_stand": bool(state[-1] == "stand" and self._stopped),
             "approach_m": float(ctx.series("base_pos")[-1, 0] - ctx.series("base_pos")[0, 0]),
             "refusal": self.refusal,
+            # the stance moved for the press (dx, dy, dz) [m] (``_press_stance``), and why not if not
+            "press_stance_m": [float(x) for x in self._stance_offset],
+            "press_stance_note": self._stance_note,
             **feedback_metrics(ctx, f_sim, state == "manipulate", self.link.params, self.device.max_force_n),
         }
         ok = (

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["LegFK", "full_stretch", "leg_ik", "other_knee_ik"]
+__all__ = ["LegFK", "full_stretch", "leg_ik", "other_knee_ik", "press_stance"]
 
 
 def full_stretch(fk: LegFK, j_stand: np.ndarray) -> tuple[float, float]:
@@ -82,3 +82,51 @@ def leg_ik(fk, target: np.ndarray, j0: np.ndarray, iters: int = 50) -> np.ndarra
     if np.linalg.norm(target - fk(j)) > 1e-3:
         raise RuntimeError(f"leg IK did not converge ({np.linalg.norm(target - fk(j)):.4f} m off)")
     return j
+
+
+def press_stance(
+    fk,
+    hip: np.ndarray,
+    target: np.ndarray,
+    j_from: np.ndarray,
+    straight: float,
+    limits: tuple[np.ndarray, np.ndarray],
+    margin: float = 0.1,
+    lateral: float = 0.05,
+    rises: tuple[float, ...] = (0.0, 0.03, 0.06),
+    step: float = 0.01,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The smallest move of the hip (base frame, level base) that brings a press inside the leg's joint range.
+
+    A leg without a hip-yaw joint reaches sideways only by abduction, and near its full stretch
+    forward the abduction a lateral offset needs grows steeply (the E-stop at 0.50 m needed
+    LF_HAA at 0.77-0.79 rad from the default stance, beyond its 0.49 rad limit). Candidates
+    ``(dx, dy, dz)``: ``dy`` in steps of ``step`` up to ``lateral`` either way, ``dz`` one of
+    ``rises`` up; ``dx`` keeps the hip's distance to ``target`` (the leg as stretched at the press
+    as planned). Tried smallest first (``|dy| + |dz|``); the first whose joints at ``target``
+    (a point just short of the press, as the leg reaches it: the knee on the other side of ``straight`` from ``j_from``) are ``margin`` inside
+    ``limits`` and that still reaches within the limits a ``step`` to either side is returned
+    with those joints. Raises RuntimeError if none does.
+    """
+    lo, hi = (np.asarray(x, dtype=float) for x in limits)
+    d0 = np.asarray(target, dtype=float) - np.asarray(hip, dtype=float)
+    dist = float(np.linalg.norm(d0))
+
+    def joints(dy: float, dz: float, m: float):
+        rest = dist**2 - (d0[1] - dy) ** 2 - (d0[2] - dz) ** 2
+        if rest <= 0.0:
+            return None
+        try:
+            j = other_knee_ik(fk, np.array([np.sqrt(rest), d0[1] - dy, d0[2] - dz]), j_from, straight)
+        except RuntimeError:
+            return None
+        return j if np.all(j >= lo + m) and np.all(j <= hi - m) else None
+
+    n = int(round(lateral / step))
+    candidates = [(i * step, dz) for i in range(-n, n + 1) for dz in rises]
+    for dy, dz in sorted(candidates, key=lambda c: (abs(c[0]) + abs(c[1]), c[1], abs(c[0]))):
+        j = joints(dy, dz, margin)
+        if j is not None and all(joints(dy + s, dz, 0.0) is not None for s in (-step, step)):
+            dx = d0[0] - np.sqrt(dist**2 - (d0[1] - dy) ** 2 - (d0[2] - dz) ** 2)
+            return np.array([dx, dy, dz]), j
+    raise RuntimeError(f"no stance within {lateral:.2f} m sideways and {max(rises):.2f} m up puts the press in the leg's joint range")

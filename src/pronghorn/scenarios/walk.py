@@ -140,6 +140,7 @@ class Walk(EstimatedScenario):
         # the command's schedule, read once (the tick runs at the control rate)
         self._times = self._schedule(p)
         self._target = self.target_distance(p)
+        self._heading = (1.0, 0.0)  # the walk's direction in the base frame (a unit vector)
         self._phase, self._x0, self._t_stop, self._t_turn = "wait", np.zeros(2), np.inf, np.inf
         self._est_xy = self.q0[0:2].copy()
         self._speed, self._ramp = self._p(p, "speed"), self._p(p, "ramp_s")
@@ -167,7 +168,7 @@ class Walk(EstimatedScenario):
                     scale = min(
                         1.0, max((t - start) / ramp, 0.05), max(remaining / (0.5 * speed * ramp), 0.2)
                     )
-                return speed * scale, 0.0, 0.0
+                return speed * scale * self._heading[0], speed * scale * self._heading[1], 0.0
         if self._phase == "settle" and t >= self._t_stop + 1.0:
             self._phase, self._t_turn = ("turn", t) if self._turning else ("done", t)
         if self._phase == "turn":

@@ -26,7 +26,11 @@ def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # at 0 or n successes the bound is 0 or 1 exactly (rounding left 1 - 1e-16 at n: below p itself,
+    # which matplotlib's error bars refused, and the sweep's plots were lost)
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return lo, hi
 
 
 def main_metrics(rows: list[dict], wanted: list[str] | None = None, n: int = 6) -> list[str]:
