@@ -162,7 +162,8 @@ def test_estop_crosses_the_stretched_knee_and_presses_the_button(height):
     assert m["max_foot_force_n"] <= 40.0
     # the stance chosen for the press (a move only where the default leaves the leg's range)
     assert m["press_stance_note"] == ""
-    assert (m["press_stance_m"] == [0.0, 0.0, 0.0]) == (height in ("0.30", "0.40")), m["press_stance_m"]
+    moved = [m[f"press_stance_{k}_m"] for k in "xyz"]
+    assert (moved == [0.0, 0.0, 0.0]) == (height in ("0.30", "0.40")), moved
 
 
 def test_push_box_lies_down_pushes_the_box_away_and_stands_up():

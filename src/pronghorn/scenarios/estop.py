@@ -451,8 +451,9 @@ class EStop(Walk):
             "back_to_stand": bool(state[-1] == "stand" and self._stopped),
             "approach_m": float(ctx.series("base_pos")[-1, 0] - ctx.series("base_pos")[0, 0]),
             "refusal": self.refusal,
-            # the stance moved for the press (dx, dy, dz) [m] (``_press_stance``), and why not if not
-            "press_stance_m": [float(x) for x in self._stance_offset],
+            # the stance moved for the press [m] (``_press_stance``): the stop ahead and sideways,
+            # the base up on three legs; and why not, if no stance did
+            **{f"press_stance_{k}_m": float(x) for k, x in zip("xyz", self._stance_offset, strict=True)},
             "press_stance_note": self._stance_note,
             **feedback_metrics(ctx, f_sim, state == "manipulate", self.link.params, self.device.max_force_n),
         }
