@@ -63,9 +63,11 @@ ros-msgs: build
 
 # The README's scenario table rerun: every scenario, seeds 0-9, 2 runs at a time; metrics in
 # out/results/, the table in docs/results.md (scripts/results.py --help for a subset). Then the
-# robots x scenarios table, seeds 0-4: docs/robots.md (scripts/robots.py).
+# robots x scenarios table, seeds 0-4: docs/robots.md (scripts/robots.py); the README's E-stop table
+# (scripts/estop_table.py) from the first's runs.
 results: build
 	$(PY) scripts/results.py
+	$(PY) scripts/estop_table.py out/results --readme README.md
 	$(PY) scripts/robots.py
 	$(PY) scripts/friction_plot.py
 

@@ -179,7 +179,7 @@ class ManipulationMode:
         return self._support(q, np.zeros(len(q) - 1))[1]
 
     def _support(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The stance feet's support triangle (xy) and the base position that puts the CoM over its centroid."""
+        """The stance feet's support triangle (xy) and the base position with the CoM over its centroid."""
         self._kinematics(q, v, full=True)
         tri = np.array([self._foot_pos(leg)[:2] for leg in self.stance])
         target = tri.mean(axis=0) - self._com_offset_xy

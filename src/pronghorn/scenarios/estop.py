@@ -45,7 +45,14 @@ from pronghorn.planning.manipulation import (
 )
 from pronghorn.scenarios.base import Context, min_jerk, quat_matrix
 from pronghorn.scenarios.common import torque_steps
-from pronghorn.scenarios.leg_ik import LegFK, full_stretch, leg_ik, other_knee_ik, press_stance
+from pronghorn.scenarios.leg_ik import (
+    LegFK,
+    full_stretch,
+    leg_ik,
+    leg_sigma_ratio,
+    other_knee_ik,
+    press_stance,
+)
 from pronghorn.scenarios.tags import TAG_SIZE_M, Tag, facing, tag_plate
 from pronghorn.scenarios.teleop import axes_mask, default_stand, feedback_metrics, force_errors
 from pronghorn.scenarios.terrain import _box, estop_button
@@ -215,7 +222,7 @@ class EStop(Walk):
         self._waypoints = None
 
     def _press_stance(self, ctx: Context) -> tuple[np.ndarray, str]:
-        """How the stance moves for this button: the stop ``(dx, dy)`` off ``distance`` ahead, the base ``dz`` up.
+        """How the stance moves for this button: the stop ``(dx, dy)`` off ``distance``, the base ``dz`` up.
 
         From the leg's IK and joint limits (``leg_ik.press_stance``) at the three-legged stance the
         mode will take there (``ManipulationMode.support_base``), so that the press is inside the
@@ -425,7 +432,7 @@ class EStop(Walk):
             near |= np.abs(t - tc) <= 0.25
         foot_err = ctx.series("foot_err")
         joints = ctx.series("leg_joints")[manip][::4]
-        sigma = _leg_sigma_ratio(ctx, self.mode.foot, joints) if manip.any() else np.array([1.0])
+        sigma = leg_sigma_ratio(ctx.robot, ctx.kin, self.mode.foot, joints) if manip.any() else np.ones(1)
         steps = ctx.series("tau_step")
         f_dev = np.linalg.norm(ctx.series("f_dev"), axis=1)
         metrics = {
@@ -479,23 +486,6 @@ def _qp_failures(ctx: Context, window: np.ndarray) -> int:
     t, status = ctx.series("t"), ctx.series("status")
     inside = (t >= window[0]) & (t <= window[-1])
     return int(np.sum(status[inside] == int(_core.Status.QP_FAILED.value)))
-
-
-def _leg_sigma_ratio(ctx: Context, foot: str, joints: np.ndarray) -> np.ndarray:
-    """σ_min of the foot's leg Jacobian at each joint triple, over its value in the stand."""
-    robot = ctx.robot
-    k = np.array(robot.leg_joints(foot))
-    q = np.zeros(robot.nq)
-    q[6], q[7:] = 1.0, robot.q_stand
-
-    def sigma(j):
-        q[7 + k] = j
-        ctx.kin.compute(q, np.zeros(robot.nq - 1))
-        J = np.asarray(ctx.kin.frame_jacobian(foot))[:3, 6 + k]
-        return float(np.linalg.svd(J, compute_uv=False)[-1])
-
-    stand = sigma(robot.q_stand[k])
-    return np.array([sigma(j) for j in joints]) / stand
 
 
 _ZERO3 = np.zeros(3)  # the device force before its first sample (never written to)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["LegFK", "full_stretch", "leg_ik", "other_knee_ik", "press_stance"]
+__all__ = ["LegFK", "full_stretch", "leg_ik", "leg_sigma_ratio", "other_knee_ik", "press_stance"]
 
 
 def full_stretch(fk: LegFK, j_stand: np.ndarray) -> tuple[float, float]:
@@ -104,9 +104,9 @@ def press_stance(
     ``(dx, dy, dz)``: ``dy`` in steps of ``step`` up to ``lateral`` either way, ``dz`` one of
     ``rises`` up; ``dx`` keeps the hip's distance to ``target`` (the leg as stretched at the press
     as planned). Tried smallest first (``|dy| + |dz|``); the first whose joints at ``target``
-    (a point just short of the press, as the leg reaches it: the knee on the other side of ``straight`` from ``j_from``) are ``margin`` inside
-    ``limits`` and that still reaches within the limits a ``step`` to either side is returned
-    with those joints. Raises RuntimeError if none does.
+    (a point just short of the press, reached with the knee on the other side of ``straight``
+    from ``j_from``) are ``margin`` inside ``limits``, and that still reaches within the limits
+    a ``step`` to either side, is returned with those joints. Raises RuntimeError if none does.
     """
     lo, hi = (np.asarray(x, dtype=float) for x in limits)
     d0 = np.asarray(target, dtype=float) - np.asarray(hip, dtype=float)
@@ -127,6 +127,26 @@ def press_stance(
     for dy, dz in sorted(candidates, key=lambda c: (abs(c[0]) + abs(c[1]), c[1], abs(c[0]))):
         j = joints(dy, dz, margin)
         if j is not None and all(joints(dy + s, dz, 0.0) is not None for s in (-step, step)):
-            dx = d0[0] - np.sqrt(dist**2 - (d0[1] - dy) ** 2 - (d0[2] - dz) ** 2)
+            moved = dy != 0.0 or dz != 0.0  # (unmoved: exactly 0, not a rounding of it)
+            dx = d0[0] - np.sqrt(dist**2 - (d0[1] - dy) ** 2 - (d0[2] - dz) ** 2) if moved else 0.0
             return np.array([dx, dy, dz]), j
-    raise RuntimeError(f"no stance within {lateral:.2f} m sideways and {max(rises):.2f} m up puts the press in the leg's joint range")
+    raise RuntimeError(
+        f"no stance within {lateral:.2f} m sideways and {max(rises):.2f} m up "
+        "puts the press in the leg's joint range"
+    )
+
+
+def leg_sigma_ratio(robot, kin, foot: str, joints: np.ndarray) -> np.ndarray:
+    """σ_min of the foot's leg Jacobian at each joint triple, over its value in the stand (0: stretched)."""
+    k = np.array(robot.leg_joints(foot))
+    q = np.zeros(robot.nq)
+    q[6], q[7:] = 1.0, robot.q_stand
+
+    def sigma(j):
+        q[7 + k] = j
+        kin.compute(q, np.zeros(robot.nq - 1))
+        J = np.asarray(kin.frame_jacobian(foot))[:3, 6 + k]
+        return float(np.linalg.svd(J, compute_uv=False)[-1])
+
+    stand = sigma(robot.q_stand[k])
+    return np.array([sigma(j) for j in joints]) / stand
