@@ -430,6 +430,8 @@ def bench_sweep(json_path: str | None = None, runs: int = 20, scenario: str = "s
         out[f"{workers}_workers"] = {
             "wall_s": o.wall_s,
             "span_s": o.span_s,
+            "ray_start_s": o.ray_start_s,
+            "ray_stop_s": o.ray_stop_s,
             "succeeded": sum(1 for r in o.rows if r.get("success")),
             "overhead_mean_s": float(over.mean()),
             "overhead_max_s": float(over.max()),
@@ -443,7 +445,8 @@ def bench_sweep(json_path: str | None = None, runs: int = 20, scenario: str = "s
     for w in ("1", "2"):
         r = out[f"{w}_workers"]
         print(
-            f"{w} worker(s): {r['wall_s']:.1f} s in all, runs' span {r['span_s']:.1f} s, "
+            f"{w} worker(s): {r['wall_s']:.1f} s in all (Ray's start {r['ray_start_s']:.1f} s, "
+            f"stop {r['ray_stop_s']:.1f} s), runs' span {r['span_s']:.1f} s, "
             f"{r['succeeded']}/{runs} succeeded; Ray's overhead per run mean {r['overhead_mean_s']:.3f} s "
             f"(max {r['overhead_max_s']:.3f} s), after each worker's first run "
             f"{r['overhead_after_first_mean_s']:.3f} s"

@@ -142,3 +142,25 @@ def test_the_engine_resumes_from_its_journal(tmp_path):
     assert len(pq.read_table(tmp_path / "runs.parquet")) == 4
     again = execute(wider.runs(), tmp_path, workers=2, task=_slow)
     assert (again.ran, again.skipped) == (0, 4)  # nothing to run: Ray is not even started
+
+
+def _environment(run: Run) -> dict:
+    """A row whose metrics say what the worker's environment holds."""
+    from pronghorn.sweep.task import row_of
+
+    env = {
+        "omp_threads": float(os.environ.get("OMP_NUM_THREADS", "nan")),
+        "mujoco_gl_set": "MUJOCO_GL" in os.environ,
+    }
+    return row_of(run, {"success": True, "metrics": env, "sim_time_s": 0.0}, 0.0, time.time())
+
+
+def test_a_local_instances_workers_run_single_threaded_and_the_callers_environment_is_left_as_it_was(
+    tmp_path,
+):
+    before = os.environ.get("OMP_NUM_THREADS")
+    runs = SweepPlan("stand", "anymal_c", [0, 1], duration=0.5).runs()
+    execute(runs, tmp_path, workers=2, task=_environment)
+    rows = pq.read_table(tmp_path / "runs.parquet").to_pylist()
+    assert [r["m.omp_threads"] for r in rows] == [1.0, 1.0] and all(r["m.mujoco_gl_set"] for r in rows)
+    assert os.environ.get("OMP_NUM_THREADS") == before

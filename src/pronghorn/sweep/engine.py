@@ -13,6 +13,7 @@ many runs in flight as the cluster has CPUs, or ``workers``.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
@@ -41,6 +42,8 @@ class SweepOutcome:
     overhead_s: list[float] = field(default_factory=list)  # per run: Ray's time around the run
     wall_s: float = 0.0  # the whole call: Ray's start and stop included
     span_s: float = 0.0  # the first run's submission to the last run's row
+    ray_start_s: float = 0.0  # ray.init
+    ray_stop_s: float = 0.0  # ray.shutdown
 
 
 def execute(
@@ -72,16 +75,21 @@ def execute(
     t0 = time.time()
     if todo:
         started_here = address is None
-        ray.init(
-            address=address,
-            num_cpus=workers if started_here else None,
-            include_dashboard=False,
-            log_to_driver=False,
-            object_store_memory=200 * 1024**2 if started_here else None,
-            runtime_env={
-                "env_vars": {"OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-            },
-        )
+        env = {"OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+        # a local instance's workers inherit the environment its raylet starts with; a runtime_env
+        # there made Ray start new workers for it instead of its prestarted ones (measured: the
+        # first two tasks 1.19 s with it, 0.23 s without); a cluster's workers need one
+        t_init = time.time()
+        with _environment(env if started_here else {}):
+            ray.init(
+                address=address,
+                num_cpus=workers if started_here else None,
+                include_dashboard=False,
+                log_to_driver=False,
+                object_store_memory=200 * 1024**2 if started_here else None,
+                runtime_env=None if started_here else {"env_vars": env},
+            )
+        outcome.ray_start_s = time.time() - t_init
         previous = _interrupt_on_signals()  # after ray.init: its core worker installs a SIGTERM handler
         try:
             slots = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -92,16 +100,33 @@ def execute(
         except KeyboardInterrupt:
             outcome.interrupted = True
         finally:
+            t_stop = time.time()
             try:
                 ray.shutdown()
             except KeyboardInterrupt:  # a second signal while Ray goes down: the table still follows
                 outcome.interrupted = True
+            outcome.ray_stop_s = time.time() - t_stop
             _restore(previous)
     outcome.rows = [journal.rows[r.run_id] for r in runs if r.run_id in journal.rows]
     write_table(out_dir, outcome.rows)
     outcome.wall_s = time.time() - t0
     progress.done(outcome)
     return outcome
+
+
+@contextlib.contextmanager
+def _environment(env: dict[str, str]):
+    """``env`` set in this process's environment meanwhile (what processes started then inherit)."""
+    before = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in before.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _interrupt_on_signals() -> dict | None:
