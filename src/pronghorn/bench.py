@@ -428,10 +428,7 @@ def bench_sweep(json_path: str | None = None, runs: int = 20, scenario: str = "s
             o = execute(plan.runs(), tmp, workers=workers)
         over = np.array(o.overhead_s)
         out[f"{workers}_workers"] = {
-            "wall_s": o.wall_s,
-            "span_s": o.span_s,
-            "ray_start_s": o.ray_start_s,
-            "ray_stop_s": o.ray_stop_s,
+            **{k: getattr(o, k) for k in ("wall_s", "span_s", "ray_start_s", "ray_stop_s")},
             "succeeded": sum(1 for r in o.rows if r.get("success")),
             "overhead_mean_s": float(over.mean()),
             "overhead_max_s": float(over.max()),
