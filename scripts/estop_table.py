@@ -19,7 +19,12 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 MARKERS = ("<!-- estop-table: scripts/estop_table.py writes what follows -->", "<!-- /estop-table -->")
-DEFAULT_HEIGHT = 0.40
+
+
+def _default_height() -> float:
+    from pronghorn.scenarios.estop import EStop
+
+    return float(EStop().default_params()["estop"]["height"])
 
 
 def _span(values, scale: float = 1.0, fmt: str = ".1f") -> str:
@@ -36,16 +41,24 @@ def _seeds(seeds) -> str:
 
 def table(rows: list[dict], source: str) -> str:
     """The table (Markdown, with its source line) of ``rows``' estop runs, a row per button height."""
-    by_height: dict[float, list[dict]] = {}
-    for r in rows:
-        if r.get("scenario") != "estop":
-            continue
-        h = r.get("p.estop.height")
-        by_height.setdefault(float(DEFAULT_HEIGHT if h is None else h), []).append(r)
-    if not by_height:
+    runs = [r for r in rows if r.get("scenario") == "estop"]
+    if not runs:
         raise SystemExit("no estop runs in the table")
-    codes = sorted({str(r.get("code")) for g in by_height.values() for r in g})
-    seeds = _seeds(r["seed"] for g in by_height.values() for r in g)
+    # one row per height: anything else that varies (another robot, feedback source, ...) would
+    # be mixed into it
+    for key in sorted(
+        {k for r in runs for k in r if k == "robot" or k.startswith("p.")} - {"p.estop.height"}
+    ):
+        if len({str(r.get(key)) for r in runs}) > 1:
+            raise SystemExit(f"the estop runs differ in {key}: one table per setting")
+    default = _default_height()
+    by_height: dict[float, list[dict]] = {}
+    for r in runs:
+        h = r.get("p.estop.height")
+        by_height.setdefault(round(float(default if h is None else h), 3), []).append(r)
+    codes = sorted({str(r.get("code")) for r in runs})
+    per_height = {_seeds(r["seed"] for r in g) for g in by_height.values()}
+    seeds = per_height.pop() if len(per_height) == 1 else "; ".join(sorted(per_height))
     lines = [
         f"Seeds {seeds} at each height, commit {', '.join(codes)} (the runs in `{source}`); errors "
         "after the feedback's 15 Hz filter, over every sample of the manipulation "

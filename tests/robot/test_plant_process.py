@@ -29,13 +29,16 @@ CHILD = BLOCK_SIMULATOR + textwrap.dedent(
     lockstep = mode == "lockstep"
     io, perception = connect_plant(endpoint, "pronghorn/anymal_c", 12, 400.0, lockstep)
     node = RobotNode(NodeConfig(), io, perception, clock=time.monotonic)
-    stamps = []
+    stamps, ticks = [], []
     for _ in range(400):  # 1 s of simulated time, standing
         node.tick()
         stamps.append(node.loop.frame.stamp)
+        ticks.append(time.monotonic())
     gaps = [b - a for a, b in zip(stamps, stamps[1:]) if b > a]
     out = {"state": node.safety.state, "stale": node.safety.stale_frames,
            "plant_gap_max_s": max(gaps) if gaps else 0.0,
+           "robot_gap_max_s": float(np.max(np.diff(ticks))),
+           "robot_gap_median_s": float(np.median(np.diff(ticks))),
            "before": [e.what for e in node.safety.events],
            "max_tau": float(np.abs(node.tau).max()),
            "latency_us": float(np.median(io.latency_s) * 1e6) if io.latency_s else None,
@@ -99,14 +102,21 @@ def test_a_paused_or_killed_plant_stops_the_robot(plant_factory, mode, fault):
     # the wall clock, a scheduler stall of this loaded 2-core machine can make one frame older
     # than two periods, and it is counted (measured once in CI: 1 of 400): the promise is the
     # stop after 3 in a row, checked below on the fault itself
-    late = r["plant_gap_max_s"] > 2 * 0.0025  # the plant's own frames, stamped at its clock
+    # the plant's own frames, stamped at its clock, and the robot program's own ticks (its wall
+    # clock): either further apart than the robot's 2-period tolerance is the host's doing
+    late = max(r["plant_gap_max_s"], r["robot_gap_max_s"]) > 2 * 0.0025
+    # (a stall, not a slow robot program: free-running, its ticks keep the plant's pace)
+    assert mode == "lockstep" or r["robot_gap_median_s"] <= 1.2 * 0.0025, r["robot_gap_median_s"]
     if mode == "free" and late and (r["before"] or r["stale"] >= 3):
         # the free-running plant paces itself with time.sleep: on this shared VM a sleep wakes
         # 2.5-5 ms late 1 % of the time (measured, 2026-12-21), so its own frames came further
         # apart than the robot's 2-period tolerance before any fault, and the robot's stale-frame
-        # stop rightly fired first. Not the robot program's doing: skipped, with the figure.
-        gap_ms = r["plant_gap_max_s"] * 1e3
-        pytest.skip(f"host wake-up latency: the plant's own frames came {gap_ms:.1f} ms apart")
+        # stop rightly fired first; the robot process descheduled as long does the same (a CI
+        # run counted 3 stale frames with the plant's gap under the tolerance). Not the robot
+        # program's doing: skipped, with the figures.
+        plant_ms, robot_ms = r["plant_gap_max_s"] * 1e3, r["robot_gap_max_s"] * 1e3
+        why = f"the plant's frames {plant_ms:.1f} ms, the robot's ticks {robot_ms:.1f} ms apart"
+        pytest.skip(f"host scheduling: {why}")
     assert r["state"] == "ok" and not r["before"], r["before"]
     assert r["stale"] == 0 if mode == "lockstep" else r["stale"] < 3, r["stale"]
     events = r["events"]

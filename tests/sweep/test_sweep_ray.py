@@ -150,17 +150,33 @@ def _environment(run: Run) -> dict:
 
     env = {
         "omp_threads": float(os.environ.get("OMP_NUM_THREADS", "nan")),
-        "mujoco_gl_set": "MUJOCO_GL" in os.environ,
+        "mujoco_gl_egl": os.environ.get("MUJOCO_GL") == "egl",
     }
     return row_of(run, {"success": True, "metrics": env, "sim_time_s": 0.0}, 0.0, time.time())
 
 
-def test_a_local_instances_workers_run_single_threaded_and_the_callers_environment_is_left_as_it_was(
-    tmp_path,
+def test_a_local_instances_workers_get_their_environment_and_the_callers_is_left_as_it_was(
+    tmp_path, monkeypatch
 ):
-    before = os.environ.get("OMP_NUM_THREADS")
+    # the caller's: OMP_NUM_THREADS 4, MUJOCO_GL unset (the workers render offscreen: egl)
+    monkeypatch.setenv("OMP_NUM_THREADS", "4")
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
     runs = SweepPlan("stand", "anymal_c", [0, 1], duration=0.5).runs()
     execute(runs, tmp_path, workers=2, task=_environment)
     rows = pq.read_table(tmp_path / "runs.parquet").to_pylist()
-    assert [r["m.omp_threads"] for r in rows] == [1.0, 1.0] and all(r["m.mujoco_gl_set"] for r in rows)
-    assert os.environ.get("OMP_NUM_THREADS") == before
+    assert [r["m.omp_threads"] for r in rows] == [1.0, 1.0] and all(r["m.mujoco_gl_egl"] for r in rows)
+    assert os.environ.get("OMP_NUM_THREADS") == "4" and "MUJOCO_GL" not in os.environ
+
+
+def test_the_environment_is_restored_when_ray_init_raises(monkeypatch):
+    from pronghorn.sweep.engine import _environment as environment
+
+    monkeypatch.setenv("OMP_NUM_THREADS", "4")
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    try:
+        with environment({"OMP_NUM_THREADS": "1", "MUJOCO_GL": "egl"}):
+            assert os.environ["OMP_NUM_THREADS"] == "1" and os.environ["MUJOCO_GL"] == "egl"
+            raise RuntimeError("ray.init failed")
+    except RuntimeError:
+        pass
+    assert os.environ.get("OMP_NUM_THREADS") == "4" and "MUJOCO_GL" not in os.environ

@@ -175,8 +175,15 @@ class ManipulationMode:
         self.reason = ""
 
     def support_base(self, q: np.ndarray) -> np.ndarray:
-        """Where ``start`` would shift the base from the stand ``q``: over the support triangle [m]."""
-        return self._support(q, np.zeros(len(q) - 1))[1]
+        """Where ``start`` would shift the base from the stand ``q``: over the support triangle [m].
+
+        The mode's schedule is left as it was (its mass-matrix refresh counts ticks).
+        """
+        ticks = self._kin_ticks
+        try:
+            return self._support(q, np.zeros(len(q) - 1))[1]
+        finally:
+            self._kin_ticks = ticks
 
     def _support(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The stance feet's support triangle (xy) and the base position with the CoM over its centroid."""

@@ -61,6 +61,7 @@ from pronghorn.sim.world import flat_ground
 
 RADIUS = 0.03  # foot sphere [m]
 BUTTON_Y = 0.25  # the manipulator foot's lateral position in the default robot's stand [m]
+FRONT_M = 0.05  # the operator's path stops this far in front of the button before the press [m]
 
 
 class EStop(Walk):
@@ -109,6 +110,10 @@ class EStop(Walk):
     def _panel_x(self, params) -> float:
         return float(self._p(params, "distance") + self._standoff(params))
 
+    def _button_face(self, params) -> np.ndarray:
+        """The centre of the button's face (world) [m]."""
+        return np.array([self._panel_x(params) - 0.02, BUTTON_Y, float(self._p(params, "height"))])
+
     def _standoff(self, params) -> float:
         """The panel face ahead of the stopped base [m].
 
@@ -144,7 +149,7 @@ class EStop(Walk):
             )
             estop_button(spec, (x_face, BUTTON_Y, h), friction, stiffness=k, travel=travel)
             # the panel's tag (as the course's), in front of the robot's line; visual only
-            face = np.array([x_face - 0.02, BUTTON_Y, h])
+            face = self._button_face(params)
             centre = np.array([x_face - 0.0005, BUTTON_Y - 0.25, 0.555])
             tag_plate(
                 spec, Tag("estop_button", 0, TAG_SIZE_M, centre, facing(np.array([-1.0, 0.0, 0.0])), face)
@@ -195,7 +200,8 @@ class EStop(Walk):
         dx, dy, dz = self._stance_offset
         ahead = float(self._p(p, "distance")) + dx
         self._target = float(math.hypot(ahead, dy))  # the walk (Walk.command) goes there
-        self._heading = (ahead / self._target, dy / self._target)
+        if self._target > 1e-9:  # (no walk: no heading)
+            self._heading = (ahead / self._target, dy / self._target)
         self.mode.params.lower_m -= dz
         self.link = TeleopLink(
             self.device,
@@ -233,18 +239,22 @@ class EStop(Walk):
         """
         p, robot, kin, foot = ctx.params, ctx.robot, ctx.kin, self.mode.foot
         q = self.q0.copy()
-        q[0] += float(self._p(p, "distance"))
+        R = quat_matrix(q[3:7])  # the start's heading (the leg's kinematics are in the base frame)
+        q[0:2] += float(self._p(p, "distance")) * R[0:2, 0]
         q[2] = self.planner.params.base_height  # where the walk stands
         base = self.mode.support_base(q)  # leaves the kinematics at q
         hip = np.asarray(kin.frame_pose(robot.hip_frame(foot))[0]) + base - q[0:3]
         lifted = np.asarray(kin.frame_pose(foot)[0]) + np.array([0.0, 0.0, self.mode.params.lift_m])
         k = robot.leg_joints(foot)
         # the operator's front point (``_plan_operator``), 5 cm before the sphere touches the face
-        front = np.array([self._panel_x(p) - 0.02 - RADIUS - 0.05, BUTTON_Y, float(self._p(p, "height"))])
+        front = self._button_face(p) - np.array([RADIUS + FRONT_M, 0.0, 0.0])
         lo, hi = robot.position_limit
         try:
-            j_lift = leg_ik(self._fk, lifted - hip, robot.q_stand[k])
-            offset, _ = press_stance(self._fk, hip, front, j_lift, self._kfe_straight, (lo[k], hi[k]))
+            j_lift = leg_ik(self._fk, R.T @ (lifted - hip), robot.q_stand[k])
+            limits = (lo[k], hi[k])
+            offset, _ = press_stance(
+                self._fk, np.zeros(3), R.T @ (front - hip), j_lift, self._kfe_straight, limits
+            )
             note = ""
         except RuntimeError as none:
             offset, note = np.zeros(3), str(none)
@@ -271,11 +281,11 @@ class EStop(Walk):
         R_est = quat_matrix(q[3:7])
         q_true, _ = ctx.sim.state()
         R_true = quat_matrix(q_true[3:7])
-        button_W = np.array([self._panel_x(p) - 0.02, BUTTON_Y, self._p(p, "height")])  # its face
+        button_W = self._button_face(p)
         button = q[0:3] + R_est @ (R_true.T @ (button_W - q_true[0:3]))  # seen from the robot
         touch = button - R_est @ np.array([RADIUS, 0.0, 0.0])  # sphere centre touching it
         start = self.mode.target_p.copy()
-        front = touch - R_est @ np.array([0.05, 0.0, 0.0])
+        front = touch - R_est @ np.array([FRONT_M, 0.0, 0.0])
         press = touch + R_est @ np.array([float(self._p(p, "press_depth")), 0.0, 0.0])
         foot = self.mode.foot
         hip = np.asarray(ctx.kin.frame_pose(ctx.robot.hip_frame(foot))[0])

@@ -124,7 +124,8 @@ def press_stance(
 
     n = int(round(lateral / step))
     candidates = [(i * step, dz) for i in range(-n, n + 1) for dz in rises]
-    for dy, dz in sorted(candidates, key=lambda c: (abs(c[0]) + abs(c[1]), c[1], abs(c[0]))):
+    # (rounded: 0.01 + 0.06 must tie with 0.04 + 0.03, and the tie go to the smaller rise)
+    for dy, dz in sorted(candidates, key=lambda c: (round(abs(c[0]) + abs(c[1]), 9), c[1], abs(c[0]))):
         j = joints(dy, dz, margin)
         if j is not None and all(joints(dy + s, dz, 0.0) is not None for s in (-step, step)):
             moved = dy != 0.0 or dz != 0.0  # (unmoved: exactly 0, not a rounding of it)

@@ -195,7 +195,9 @@ class Walk(EstimatedScenario):
         if stance != self._stance_was:  # the contact set changes at lift-offs and touchdowns only
             self._stance_was = stance
             ctx.contacts = [leg for leg, down in zip(self.planner.legs, stance, strict=True) if down]
-        cruising = self.planner.cmd[0] >= self._speed
+        # the command's speed along the walk's heading (straight ahead: exactly its v_x)
+        cmd, (hx, hy) = self.planner.cmd, self._heading
+        cruising = cmd[0] * hx + cmd[1] * hy >= self._speed
         self._moving = self._phase == "move" and self._t_update >= self._times[0] + self._ramp and cruising
         plane = self.planner.terrain.plane
         if plane is not self._slope_of[0]:  # the terrain estimate changes at touchdowns only
