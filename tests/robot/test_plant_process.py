@@ -34,22 +34,26 @@ CHILD = BLOCK_SIMULATOR + textwrap.dedent(
         node.tick()
         stamps.append(node.loop.frame.stamp)
         ticks.append(time.monotonic())
-    gaps = [b - a for a, b in zip(stamps, stamps[1:]) if b > a]
+    # what the robot knows before the fault, read without delay: the fault comes at once, while
+    # the robot ticks at its pace (the statistics below took long enough under load once, before
+    # the kill, that the last fresh frame was 25 ms old at the first tick after it: category 0 at
+    # once, and no count of 3 stale frames)
     out = {"state": node.safety.state, "stale": node.safety.stale_frames,
-           "plant_gap_max_s": max(gaps) if gaps else 0.0,
-           "robot_gap_max_s": float(np.max(np.diff(ticks))),
-           "robot_gap_median_s": float(np.median(np.diff(ticks))),
-           "before": [e.what for e in node.safety.events],
-           "max_tau": float(np.abs(node.tau).max()),
-           "latency_us": float(np.median(io.latency_s) * 1e6) if io.latency_s else None,
-           "mujoco": "mujoco" in sys.modules}
+           "before": [e.what for e in node.safety.events], "max_tau": float(np.abs(node.tau).max())}
     if fault != "none":
         os.kill(plant_pid, signal.SIGSTOP if fault == "pause" else signal.SIGKILL)
         t_fault = time.monotonic()
         while node.safety.state != "torque_off" and time.monotonic() - t_fault < 5.0:
             node.tick()
         events = {e.what: e.time - t_fault for e in node.safety.events}
-        out.update(events=events, after=node.safety.state, tau_after=float(np.abs(node.tau).max()))
+        out.update(events=events, after=node.safety.state, tau_after=float(np.abs(node.tau).max()),
+                   fault_after_last_tick_s=t_fault - ticks[-1])
+    gaps = [b - a for a, b in zip(stamps, stamps[1:]) if b > a]
+    out.update(plant_gap_max_s=max(gaps) if gaps else 0.0,
+               robot_gap_max_s=float(np.max(np.diff(ticks))),
+               robot_gap_median_s=float(np.median(np.diff(ticks))),
+               latency_us=float(np.median(io.latency_s) * 1e6) if io.latency_s else None,
+               mujoco="mujoco" in sys.modules)
     print("RESULT " + json.dumps(out), flush=True)
     io.close()
     """
@@ -120,8 +124,9 @@ def test_a_paused_or_killed_plant_stops_the_robot(plant_factory, mode, fault):
     assert r["state"] == "ok" and not r["before"], r["before"]
     assert r["stale"] == 0 if mode == "lockstep" else r["stale"] < 3, r["stale"]
     events = r["events"]
-    cat1 = next(t for what, t in events.items() if "3 stale sensor frames in a row" in what)
     cat0 = next(t for what, t in events.items() if "no fresh sensor frame" in what)
+    cat1 = next((t for what, t in events.items() if "3 stale sensor frames in a row" in what), None)
+    assert cat1 is not None, (events, r["fault_after_last_tick_s"])
     allowance = 0.5 if mode == "lockstep" else 0.0  # RemoteIO.stall_tolerance_s, lockstep only
     assert r["after"] == "torque_off" and r["tau_after"] == 0.0
     assert allowance <= cat1 <= allowance + 0.1, events

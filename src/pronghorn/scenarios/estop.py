@@ -251,10 +251,8 @@ class EStop(Walk):
         lo, hi = robot.position_limit
         try:
             j_lift = leg_ik(self._fk, R.T @ (lifted - hip), robot.q_stand[k])
-            limits = (lo[k], hi[k])
-            offset, _ = press_stance(
-                self._fk, np.zeros(3), R.T @ (front - hip), j_lift, self._kfe_straight, limits
-            )
+            to_front, limits = R.T @ (front - hip), (lo[k], hi[k])
+            offset, _ = press_stance(self._fk, np.zeros(3), to_front, j_lift, self._kfe_straight, limits)
             note = ""
         except RuntimeError as none:
             offset, note = np.zeros(3), str(none)
