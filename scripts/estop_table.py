@@ -18,6 +18,9 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from readme_blocks import between_markers, span  # noqa: E402
+
 MARKERS = ("<!-- estop-table: scripts/estop_table.py writes what follows -->", "<!-- /estop-table -->")
 
 
@@ -28,10 +31,8 @@ def _default_height() -> float:
 
 
 def _span(values, scale: float = 1.0, fmt: str = ".1f") -> str:
-    if not values:
-        return "—"
-    lo, hi = min(values) * scale, max(values) * scale
-    return f"{lo:{fmt}}" if f"{lo:{fmt}}" == f"{hi:{fmt}}" else f"{lo:{fmt}}–{hi:{fmt}}"
+    """``readme_blocks.span`` at the table's precision (a tenth by default)."""
+    return span(values, scale, fmt)
 
 
 def _seeds(seeds) -> str:
@@ -96,13 +97,10 @@ def table(rows: list[dict], source: str) -> str:
 
 def into_readme(readme: Path, text: str) -> None:
     """``text`` between the README's estop-table markers (none: an error)."""
-    start, end = MARKERS
-    body = readme.read_text()
-    if start not in body or end not in body:
+    body = between_markers(readme.read_text(), MARKERS, text)
+    if body is None:
         raise SystemExit(f"{readme}: no estop-table markers")
-    head, rest = body.split(start, 1)
-    _, tail = rest.split(end, 1)
-    readme.write_text(f"{head}{start}\n{text}\n{end}{tail}")
+    readme.write_text(body)
     print(f"wrote the estop table into {readme}")
 
 

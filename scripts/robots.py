@@ -38,6 +38,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from readme_blocks import between_markers, span  # noqa: E402
 from results import ROOT, commit, fmt, last_line, machine, pronghorn_command  # noqa: E402
 
 SCENARIOS = ("stand", "circle", "walk", "trot", "slope")
@@ -94,14 +95,6 @@ def _m(doc: dict, key: str):
     return doc.get("metrics", {}).get(key)
 
 
-def _span(values: list[float], scale: float = 1.0, digits: str = ".3g") -> str:
-    v = [x * scale for x in values if x is not None]
-    if not v:
-        return "—"
-    lo, hi = min(v), max(v)
-    return f"{lo:{digits}}" if f"{lo:{digits}}" == f"{hi:{digits}}" else f"{lo:{digits}}–{hi:{digits}}"
-
-
 def cell(scenario: str, docs: list[dict], facts: dict) -> tuple[str, bool]:
     """The figures of one robot on one scenario over its seeds, and whether the target was met."""
     errors = [d["error"] for d in docs if "error" in d]
@@ -112,22 +105,22 @@ def cell(scenario: str, docs: list[dict], facts: dict) -> tuple[str, bool]:
     qp = [_m(d, "qp_failures") for d in docs]
     head = f"{ok_runs}/{n} ok, {fell} fell"
     if scenario == "stand":
-        text = f"{head}; max err {_span([_m(d, 'base_pos_err_max_m') for d in docs], 1e3)} mm"
+        text = f"{head}; max err {span([_m(d, 'base_pos_err_max_m') for d in docs], 1e3)} mm"
         met = ok_runs == n and not any(qp)
     elif scenario == "circle":
         foot = [max(_m(d, "foot_pos_err_max_m").values()) for d in docs]
         base = [_m(d, "base_pos_err_rms_m") for d in docs]
-        text = f"{head}; foot ≤ {_span(foot, 1e3)} mm/axis, base RMS {_span(base, 1e3)} mm"
+        text = f"{head}; foot ≤ {span(foot, 1e3)} mm/axis, base RMS {span(base, 1e3)} mm"
         met = ok_runs == n and max(foot, default=1) <= 0.005 and max(base, default=1) <= 0.010
     elif scenario == "walk":
         slip = [_m(d, "max_stance_slip_m") for d in docs]
         drift = [_m(d, "est_pos_drift_m") / max(_m(d, "distance_m"), 1e-9) for d in docs]
         limit = 0.01 if facts["mass"] < LIGHT_KG else 0.02
-        text = f"{head}; slip {_span(slip, 1e3)} mm, EKF drift {_span(drift, 100, '.2g')} %"
+        text = f"{head}; slip {span(slip, 1e3)} mm, EKF drift {span(drift, 100, '.2g')} %"
         met = ok_runs == n and max(slip, default=1) <= limit and max(drift, default=1) <= 0.03 and not any(qp)
     elif scenario == "trot":
         yaw = [abs(_m(d, "yaw_err_rad")) for d in docs if _m(d, "yaw_err_rad") is not None]
-        text = f"{head}; yaw err {_span(yaw, 180 / math.pi, '.2g')}°"
+        text = f"{head}; yaw err {span(yaw, 180 / math.pi, '.2g')}°"
         met = fell == 0 and len(yaw) == n and max(yaw, default=1) <= math.radians(5.0)
     else:
         climbed = sum(bool(_m(d, "climbed")) for d in docs)
@@ -243,15 +236,12 @@ README_MARKERS = ("<!-- robots-table: scripts/robots.py writes what follows -->"
 
 def _into_readme(readme: Path, text: str) -> None:
     """The generated table (the document less its title) between the README's markers."""
-    start, end = README_MARKERS
-    body = readme.read_text()
-    if start not in body or end not in body:
+    table = text.split("\n", 2)[2].strip()  # without the "# ..." title
+    body = between_markers(readme.read_text(), README_MARKERS, table)
+    if body is None:
         print(f"{readme}: no robots-table markers, left as it is")
         return
-    head, rest = body.split(start, 1)
-    _, tail = rest.split(end, 1)
-    table = text.split("\n", 2)[2].strip()  # without the "# ..." title
-    readme.write_text(f"{head}{start}\n{table}\n{end}{tail}")
+    readme.write_text(body)
     print(f"wrote the table into {readme}")
 
 

@@ -112,12 +112,16 @@ def press_stance(
     d0 = np.asarray(target, dtype=float) - np.asarray(hip, dtype=float)
     dist = float(np.linalg.norm(d0))
 
-    def joints(dy: float, dz: float, m: float):
+    def ahead(dy: float, dz: float) -> float | None:  # the target's x from the moved hip, as far away
         rest = dist**2 - (d0[1] - dy) ** 2 - (d0[2] - dz) ** 2
-        if rest <= 0.0:
+        return float(np.sqrt(rest)) if rest > 0.0 else None
+
+    def joints(dy: float, dz: float, m: float):
+        x = ahead(dy, dz)
+        if x is None:
             return None
         try:
-            j = other_knee_ik(fk, np.array([np.sqrt(rest), d0[1] - dy, d0[2] - dz]), j_from, straight)
+            j = other_knee_ik(fk, np.array([x, d0[1] - dy, d0[2] - dz]), j_from, straight)
         except RuntimeError:
             return None
         return j if np.all(j >= lo + m) and np.all(j <= hi - m) else None
@@ -129,7 +133,7 @@ def press_stance(
         j = joints(dy, dz, margin)
         if j is not None and all(joints(dy + s, dz, 0.0) is not None for s in (-step, step)):
             moved = dy != 0.0 or dz != 0.0  # (unmoved: exactly 0, not a rounding of it)
-            dx = d0[0] - np.sqrt(dist**2 - (d0[1] - dy) ** 2 - (d0[2] - dz) ** 2) if moved else 0.0
+            dx = d0[0] - ahead(dy, dz) if moved else 0.0
             return np.array([dx, dy, dz]), j
     raise RuntimeError(
         f"no stance within {lateral:.2f} m sideways and {max(rises):.2f} m up "
