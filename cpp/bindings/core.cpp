@@ -601,6 +601,7 @@ NB_MODULE(_core, m) {
       .def_rw("off_ticks", &DetectorParams::off_ticks)
       .def_rw("clearance_tol", &DetectorParams::clearance_tol)
       .def_rw("confirm_ticks", &DetectorParams::confirm_ticks)
+      .def_rw("confirm_window", &DetectorParams::confirm_window)
       .def_rw("arrive_force", &DetectorParams::arrive_force)
       .def_rw("max_late_ticks", &DetectorParams::max_late_ticks);
 

@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <bitset>
 #include <cmath>
 #include <limits>
 
@@ -129,11 +130,14 @@ ContactState ContactDetector::update(int foot, bool scheduled_stance, double swi
   const bool arrived = has_clearance && std::abs(clearance) <= p_.clearance_tol && slow && force_n >= p_.arrive_force;
   ContactState s = state_[i];
   const bool evidence = touching || (arrived && scheduled_stance);
-  evidence_[i] = evidence ? evidence_[i] + 1 : 0;
-  const bool confirmed = evidence_[i] >= p_.confirm_ticks;
+  const int window = std::min(std::max(p_.confirm_window, p_.confirm_ticks), 32);
+  const std::uint32_t mask = window >= 32 ? ~std::uint32_t{0} : ((std::uint32_t{1} << window) - 1U);
+  evidence_[i] = ((evidence_[i] << 1U) | (evidence ? 1U : 0U)) & mask;
+  const bool confirmed = static_cast<int>(std::bitset<32>(evidence_[i]).count()) >= p_.confirm_ticks;
   if (s == ContactState::kStance || s == ContactState::kLost) {
     if (!scheduled_stance) {
       s = ContactState::kSwing;
+      evidence_[i] = 0;  // a swing's evidence is its own
     } else if (force_n < p_.force_off) {
       if (++low_[i] >= p_.off_ticks) s = ContactState::kLost;
     } else {

@@ -170,3 +170,36 @@ def test_probe_ramp_force_and_hold_ends_it():
     assert t - t0 < params.probe_s  # ended by the hold, not the 1.5·probe_s timeout
     assert est.foot_mu(0) == params.prior
     assert est.slip_events == []
+
+
+@pytest.mark.parametrize("slowing", [True, False])
+def test_a_slide_that_slows_down_does_not_lower_the_estimate(slowing):
+    """After a slip read at ≈ 0.2, λ*'s ratio drops to 0.02 while the foot still slides.
+
+    Slowing down (friction stops it: μ is above the ratio, Coulomb), the estimate stays at the
+    slip's reading; sliding on as fast or faster, μ is below the ratio, and the estimate goes down.
+    """
+    mu_true, gain = 0.2, 20.0
+    params = FrictionParams()
+    est = FrictionEstimator(LEGS, params)
+    _stand(est)
+    v0, t = 0.0, 0.0
+    for i in range(int(round(0.4 * RATE)) + 1):  # the slip of test_estimator_detects_one_slip_and_reads_mu
+        t = i * DT
+        r0 = float(np.clip((t - 0.1) / 0.3, 0.0, 1.0) * 0.4)
+        v0 += gain * max(r0 - mu_true, 0.0) * DT
+        vel = np.zeros((4, 3))
+        vel[0, 0] = v0
+        _tick(est, t, [r0, 0.05, 0.05, 0.05], vel)
+    assert len(est.slip_events) == 1
+    read = est.foot_mu(0)
+    assert abs(read - mu_true) < 0.05
+    for i in range(1, int(round(0.3 * RATE))):  # λ* ratio 0.02, the foot still sliding
+        v = v0 * (np.exp(-i * DT / 0.1) if slowing else 1.0 + i * DT)  # slowing: a stop in ~0.2 s
+        vel = np.zeros((4, 3))
+        vel[0, 0] = v
+        _tick(est, t + i * DT, [0.02, 0.05, 0.05, 0.05], vel)
+    if slowing:
+        assert est.foot_mu(0) == pytest.approx(read)
+    else:
+        assert est.foot_mu(0) <= params.ratchet * 0.02 + params.floor

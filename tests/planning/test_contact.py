@@ -98,6 +98,32 @@ def test_late_foot_starts_its_next_swing_when_the_schedule_says_so():
     assert d.update("LF", False, 0.0, 0.0, 0.0, clearance=0.1) == ContactState.SWING
 
 
+def test_touchdown_evidence_may_come_within_confirm_window():
+    """3 ticks of evidence within 5 confirm (a foot sliding on ice shows it on one tick in two)."""
+    for window, down_at in ((3, None), (5, 4)):
+        d = ContactDetector(["LF"], DetectorParams(confirm_ticks=3, confirm_window=window))
+        d.update("LF", False, 0.5, 0.0, 0.5)
+        states = [d.update("LF", True, 0.0, f, 0.05) for f in (80.0, 0.0, 80.0, 0.0, 80.0, 0.0)]
+        got = states.index(ContactState.STANCE) if ContactState.STANCE in states else None
+        assert got == down_at, (window, states)
+
+
+def test_a_swing_starts_with_no_evidence():
+    """The evidence a foot gathered before its last touchdown does not count for its next swing."""
+    d = ContactDetector(["LF"], DetectorParams(confirm_ticks=3, confirm_window=5))
+    d.update("LF", False, 0.5, 0.0, 0.5)
+    for _ in range(3):
+        d.update("LF", True, 0.0, 80.0, 0.05)
+    assert d.state["LF"] == ContactState.STANCE
+    assert d.update("LF", False, 0.5, 0.0, 0.5) == ContactState.SWING  # lift-off
+    assert d.update("LF", True, 0.0, 80.0, 0.05) == ContactState.LATE  # one tick of its own: not yet
+
+
+def test_confirm_window_is_bounded():
+    with pytest.raises(ValueError, match="confirm_window"):
+        ContactDetector(["LF"], DetectorParams(confirm_ticks=3, confirm_window=33))
+
+
 def test_touchdown_needs_the_evidence_for_confirm_ticks():
     d = ContactDetector(["LF"], DetectorParams(confirm_ticks=3))
     d.update("LF", False, 0.5, 0.0, 0.5)

@@ -59,12 +59,17 @@ def test_swing_profile_rejects_bad_timing():
 def test_contact_detector_matches_the_reference(seed):
     """Random streams that visit every state: scheduled swings, early, late and lost contacts."""
     rng = np.random.default_rng(seed)
-    params = DetectorParams(confirm_ticks=int(rng.integers(1, 4)), arrive_force=25.0, max_late_ticks=7)
+    params = DetectorParams(
+        confirm_ticks=int(rng.integers(1, 4)),
+        confirm_window=int(rng.integers(1, 7)),
+        arrive_force=25.0,
+        max_late_ticks=7,
+    )
     ref = ContactDetector(["LF", "LH", "RF", "RH"], params)
     cp = _core.ContactDetectorParams()
     for name in ("force_on", "force_off", "speed_max", "early_phase", "clearance_tol", "arrive_force"):
         setattr(cp, name, getattr(params, name))
-    for name in ("off_ticks", "confirm_ticks", "max_late_ticks"):
+    for name in ("off_ticks", "confirm_ticks", "confirm_window", "max_late_ticks"):
         setattr(cp, name, getattr(params, name))
     got = _core.ContactDetector(cp)
     visited = set()

@@ -34,14 +34,16 @@ def test_bridge_shortened_finds_the_ice_and_crosses():
 
 
 def test_bridge_at_mu_0_1_crosses():
-    """Ice at μ 0.1, the whole bridge: crossed, no fall, stance slip ≤ 2 cm, the ice found.
+    """Ice at μ 0.1, the whole bridge: crossed, no fall, stance slip ≤ 2 cm, the ice found, the
+    estimate within ±0.05 of 0.1 1 s after the first foot stands on it.
 
-    The ±0.05 at 1 s target is not met on every seed at μ 0.1 (seed 0 reads 0.16-0.18: the
-    first probe's fit; docs/results_friction.md), so it is reported, not asserted here. (The
-    shortened 0.8 m bridge at μ 0.1 stops on its slips: ``grip_stop``.)
+    Seed 0 read 0.1775 there until its sliding first foot on the ice was confirmed down on 3 ticks
+    of evidence within 5 (``DetectorParams.confirm_window``), not only 3 in a row. (The shortened
+    0.8 m bridge at μ 0.1 stops on its slips: ``grip_stop``.)
     """
     doc = run(RunConfig("bridge", overrides=[("bridge.friction", "0.1")])).document
-    _crossed_finding_the_ice(doc, 0.1)
+    m = _crossed_finding_the_ice(doc, 0.1)
+    assert m["mu_est_err_at_1s"] <= 0.05, m["mu_est_at_1s"]
 
 
 def test_trot_on_ice_stops_upright():

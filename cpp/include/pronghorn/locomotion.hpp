@@ -65,6 +65,9 @@ struct DetectorParams {
   int off_ticks = 5;
   double clearance_tol = 0.015;
   int confirm_ticks = 1;
+  /// Ticks over which confirm_ticks of evidence confirm a touchdown (at most 32; below
+  /// confirm_ticks it is confirm_ticks: consecutive ticks).
+  int confirm_window = 1;
   double arrive_force = 10.0;
   int max_late_ticks = 200;
 };
@@ -83,7 +86,8 @@ class ContactDetector {
  private:
   DetectorParams p_;
   std::array<ContactState, kLegs> state_;
-  std::array<int, kLegs> low_{}, late_{}, evidence_{};
+  std::array<int, kLegs> low_{}, late_{};
+  std::array<std::uint32_t, kLegs> evidence_{};  ///< the last ticks' evidence, newest in bit 0
 };
 
 /// The tunable parameters the per-tick path reads (see the Python LocomotionParams).

@@ -175,6 +175,7 @@ class _Foot:
         "reprobe",
         "slipping",
         "t_slip",
+        "v_slip",
         "xy",
         "slips",
     )
@@ -197,7 +198,8 @@ class _Foot:
         self.probe_t0 = None  # the probe's start [s], None: not probing
         self.probe_top = 0.0  # the ratio it rises to
         self.reprobe = False  # probe again once it holds: the first probe's reading is checked
-        self.t_slip = -np.inf  # the last time its estimate was lowered for a slip [s]
+        self.t_slip = -np.inf  # the last time its estimate was lowered for a slip [s] ...
+        self.v_slip = 0.0  # ... and its speed then [m/s]
         self.probe_dir = np.zeros(3)
         self.slipping = False
         self.xy = np.zeros(2)
@@ -394,9 +396,17 @@ class FrictionEstimator:
                 if not foot.slipping and speed > p.slip_speed and moved > p.slip_distance:
                     self._slipped(t, k, foot)
                 elif foot.slipping and speed > p.slip_speed and t - foot.t_slip >= p.ratchet_s:
-                    # still sliding at the lowered μ: it is lower still (the foot slides at its ratio)
-                    foot.mu = max(min(foot.mu, p.ratchet * ratio), p.floor)
-                    foot.t_slip = t
+                    # still sliding at the lowered μ, as fast as then: it is lower still, below
+                    # the ratio it slid at since (Coulomb: m Δv = ∫ (f_t − μ f_n) dt ≥ 0). One that
+                    # slows down is being stopped by friction above that ratio: after a slip at 0.13
+                    # on ice at μ 0.1 the controller's λ* fell to 0.03 of the load while the foot
+                    # slowed from 0.20 to 0.05 m/s, which read as μ stopped the robot (measured,
+                    # bridge seed 3, when the ratchet took the ratio of the tick it looked)
+                    if speed >= foot.v_slip:
+                        n = max(1, min(len(foot.ratios), int(round((t - foot.t_slip) * p.rate_hz))))
+                        since = list(foot.ratios)[-n:]
+                        foot.mu = max(min(foot.mu, p.ratchet * sum(since) / n), p.floor)
+                    foot.t_slip, foot.v_slip = t, speed
             else:  # holding (a single tick under is often the filtered noise: the distance halves)
                 mv = foot.moved
                 mv[0], mv[1], mv[2] = 0.5 * mv[0], 0.5 * mv[1], 0.5 * mv[2]
@@ -432,7 +442,7 @@ class FrictionEstimator:
         mu = float(np.clip(onset, p.floor, self._upper))
         probing = foot.probe_t0 is not None
         foot.mu = mu if probing else min(foot.mu, mu)
-        foot.slipping, foot.probe_t0, foot.t_slip = True, None, t
+        foot.slipping, foot.probe_t0, foot.t_slip, foot.v_slip = True, None, t, speeds[-1]
         foot.slips += 1
         self.t_last_slip = t
         self.slip_events.append((t, self.legs[k], onset, probing))

@@ -41,7 +41,8 @@ class DetectorParams:
     early_phase: float = 0.5  # earliest swing phase for an early touchdown
     off_ticks: int = 5
     clearance_tol: float = 0.015  # m, at the scheduled touchdown
-    confirm_ticks: int = 1  # consecutive ticks of contact evidence before a touchdown
+    confirm_ticks: int = 1  # ticks of contact evidence before a touchdown ...
+    confirm_window: int = 1  # ... within this many ticks (below confirm_ticks: consecutive ticks)
     arrive_force: float = 10.0  # N, the force an on-time arrival needs (at least force_off)
     max_late_ticks: int = 200
 
@@ -55,6 +56,8 @@ class ContactDetector:
             raise ValueError("contact thresholds need force_on > force_off >= 0")
         if self.params.confirm_ticks < 1:
             raise ValueError("confirm_ticks must be >= 1")
+        if not 1 <= max(self.params.confirm_window, self.params.confirm_ticks) <= 32:
+            raise ValueError("confirm_window must be at most 32 ticks")
         self.state = dict.fromkeys(feet, ContactState.STANCE)
         self._low = dict.fromkeys(feet, 0)
         self._late = dict.fromkeys(feet, 0)
@@ -104,11 +107,13 @@ class ContactDetector:
         # touchdown evidence must last confirm_ticks: a single noisy force sample of a foot
         # above a mis-estimated crest declared it down 6 cm in the air (measured)
         evidence = touching or (arrived and scheduled_stance)
-        self._evidence[foot] = self._evidence[foot] + 1 if evidence else 0
-        confirmed = self._evidence[foot] >= p.confirm_ticks
+        window = max(p.confirm_window, p.confirm_ticks)
+        self._evidence[foot] = ((self._evidence[foot] << 1) | int(evidence)) & ((1 << window) - 1)
+        confirmed = self._evidence[foot].bit_count() >= p.confirm_ticks
         if s in (ContactState.STANCE, ContactState.LOST):
             if not scheduled_stance:
                 s = ContactState.SWING  # lift-off follows the schedule
+                self._evidence[foot] = 0  # a swing's evidence is its own
             elif force_n < p.force_off:
                 self._low[foot] += 1
                 if self._low[foot] >= p.off_ticks:

@@ -86,8 +86,11 @@ _BASE_HEIGHT_RANGE = (0.25, 0.65)  # what ``set`` accepts, the reference robot's
 _FOOTHOLD_REACH = 0.2  # the farthest a foothold moves from its nominal point [m]
 _VELOCITY_GAIN_S = 0.03  # the footholds' velocity feedback (Raibert's k_v) [s]
 # an on-time arrival needs 25 N: the eq. 12 estimate of a foot decelerating in the air reached
-# 18 N over 3 ticks above a mis-estimated platform, 4 cm up (measured)
-_DETECTOR = DetectorParams(confirm_ticks=3, arrive_force=25.0)
+# 18 N over 3 ticks above a mis-estimated platform, 4 cm up (measured). The 3 ticks of evidence
+# may come within 5: a late foot sliding on ice (μ 0.1) at the expected ground, held up 1.5 cm
+# above its reaching reference, showed its 10 N on one tick in two or three, never on three in a
+# row, and was put down only by the late timeout, 0.5 s on (measured, bridge seed 0)
+_DETECTOR = DetectorParams(confirm_ticks=3, confirm_window=5, arrive_force=25.0)
 
 
 def scaled_params(robot) -> tuple[LocomotionParams, DetectorParams]:
@@ -168,7 +171,7 @@ class LocomotionPlanner:
         dp = _core.ContactDetectorParams()
         for name in ("force_on", "force_off", "speed_max", "early_phase", "clearance_tol", "arrive_force"):
             setattr(dp, name, float(getattr(self.detector_params, name)))
-        for name in ("off_ticks", "confirm_ticks", "max_late_ticks"):
+        for name in ("off_ticks", "confirm_ticks", "confirm_window", "max_late_ticks"):
             setattr(dp, name, int(getattr(self.detector_params, name)))
         self._core = _core.LocomotionCore(
             kin.model,
