@@ -132,12 +132,18 @@ ContactState ContactDetector::update(int foot, bool scheduled_stance, double swi
   const bool evidence = touching || (arrived && scheduled_stance);
   const int window = std::min(std::max(p_.confirm_window, p_.confirm_ticks), 32);
   const std::uint32_t mask = window >= 32 ? ~std::uint32_t{0} : ((std::uint32_t{1} << window) - 1U);
-  evidence_[i] = ((evidence_[i] << 1U) | (evidence ? 1U : 0U)) & mask;
-  const bool confirmed = static_cast<int>(std::bitset<32>(evidence_[i]).count()) >= p_.confirm_ticks;
+  // consecutive ticks of any evidence, or ticks within the window of a foot held up at the
+  // expected ground's height (blocked there: kinematic evidence, whose force flickers as it slides)
+  const bool held_at_ground = blocked && slow && has_clearance && std::abs(clearance) <= p_.clearance_tol;
+  evidence_[i] = ((evidence_[i] << 1U) | (held_at_ground ? 1U : 0U)) & mask;
+  run_[i] = evidence ? run_[i] + 1 : 0;
+  const bool confirmed =
+      run_[i] >= p_.confirm_ticks || static_cast<int>(std::bitset<32>(evidence_[i]).count()) >= p_.confirm_ticks;
   if (s == ContactState::kStance || s == ContactState::kLost) {
     if (!scheduled_stance) {
       s = ContactState::kSwing;
       evidence_[i] = 0;  // a swing's evidence is its own
+      run_[i] = 0;
     } else if (force_n < p_.force_off) {
       if (++low_[i] >= p_.off_ticks) s = ContactState::kLost;
     } else {

@@ -172,12 +172,13 @@ def test_probe_ramp_force_and_hold_ends_it():
     assert est.slip_events == []
 
 
-@pytest.mark.parametrize("slowing", [True, False])
-def test_a_slide_that_slows_down_does_not_lower_the_estimate(slowing):
+@pytest.mark.parametrize("slide", ["slowing", "steady", "speeding"])
+def test_only_a_slide_that_speeds_up_lowers_the_estimate_again(slide):
     """After a slip read at ≈ 0.2, λ*'s ratio drops to 0.02 while the foot still slides.
 
-    Slowing down (friction stops it: μ is above the ratio, Coulomb), the estimate stays at the
-    slip's reading; sliding on as fast or faster, μ is below the ratio, and the estimate goes down.
+    Slowing down or going on at its speed (friction may be stopping it: μ above the ratio), the
+    estimate stays at the slip's reading; speeding up (2 m/s², Coulomb: μ below the ratio), it goes
+    down to the ratchet's fraction of the ratio.
     """
     mu_true, gain = 0.2, 20.0
     params = FrictionParams()
@@ -195,11 +196,12 @@ def test_a_slide_that_slows_down_does_not_lower_the_estimate(slowing):
     read = est.foot_mu(0)
     assert abs(read - mu_true) < 0.05
     for i in range(1, int(round(0.3 * RATE))):  # λ* ratio 0.02, the foot still sliding
-        v = v0 * (np.exp(-i * DT / 0.1) if slowing else 1.0 + i * DT)  # slowing: a stop in ~0.2 s
+        s = i * DT
+        v = {"slowing": v0 * np.exp(-s / 0.1), "steady": v0, "speeding": v0 + 2.0 * s}[slide]
         vel = np.zeros((4, 3))
         vel[0, 0] = v
-        _tick(est, t + i * DT, [0.02, 0.05, 0.05, 0.05], vel)
-    if slowing:
-        assert est.foot_mu(0) == pytest.approx(read)
-    else:
+        _tick(est, t + s, [0.02, 0.05, 0.05, 0.05], vel)
+    if slide == "speeding":
         assert est.foot_mu(0) <= params.ratchet * 0.02 + params.floor
+    else:
+        assert est.foot_mu(0) == pytest.approx(read)

@@ -98,14 +98,26 @@ def test_late_foot_starts_its_next_swing_when_the_schedule_says_so():
     assert d.update("LF", False, 0.0, 0.0, 0.0, clearance=0.1) == ContactState.SWING
 
 
-def test_touchdown_evidence_may_come_within_confirm_window():
-    """3 ticks of evidence within 5 confirm (a foot sliding on ice shows it on one tick in two)."""
-    for window, down_at in ((3, None), (5, 4)):
+def test_a_foot_held_up_at_the_expected_ground_is_confirmed_within_confirm_window():
+    """3 ticks of a late foot held up (``blocked``) at the expected ground's height within 5
+    confirm its touchdown (one sliding on ice is held up on one tick in two or three, measured);
+    above that height, with no clearance known, or on force evidence alone, they must be in a row."""
+    cases = (  # (window, clearance, blocked, force: every other tick) -> the tick it is put down
+        (3, 0.0, True, 0.0, None),
+        (5, 0.0, True, 0.0, 4),
+        (5, 0.05, True, 0.0, None),
+        (5, None, True, 0.0, None),
+        (5, 0.0, False, 80.0, None),
+    )
+    for window, clearance, blocked, force, down_at in cases:
         d = ContactDetector(["LF"], DetectorParams(confirm_ticks=3, confirm_window=window))
         d.update("LF", False, 0.5, 0.0, 0.5)
-        states = [d.update("LF", True, 0.0, f, 0.05) for f in (80.0, 0.0, 80.0, 0.0, 80.0, 0.0)]
+        states = [
+            d.update("LF", True, 0.0, force if on else 0.0, 0.05, clearance, blocked and on)
+            for on in (True, False, True, False, True, False)
+        ]
         got = states.index(ContactState.STANCE) if ContactState.STANCE in states else None
-        assert got == down_at, (window, states)
+        assert got == down_at, (window, clearance, blocked, states)
 
 
 def test_a_swing_starts_with_no_evidence():
@@ -113,10 +125,10 @@ def test_a_swing_starts_with_no_evidence():
     d = ContactDetector(["LF"], DetectorParams(confirm_ticks=3, confirm_window=5))
     d.update("LF", False, 0.5, 0.0, 0.5)
     for _ in range(3):
-        d.update("LF", True, 0.0, 80.0, 0.05)
+        d.update("LF", True, 0.0, 80.0, 0.05, 0.0)
     assert d.state["LF"] == ContactState.STANCE
     assert d.update("LF", False, 0.5, 0.0, 0.5) == ContactState.SWING  # lift-off
-    assert d.update("LF", True, 0.0, 80.0, 0.05) == ContactState.LATE  # one tick of its own: not yet
+    assert d.update("LF", True, 0.0, 80.0, 0.05, 0.0) == ContactState.LATE  # one tick of its own: not yet
 
 
 def test_confirm_window_is_bounded():

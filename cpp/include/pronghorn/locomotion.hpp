@@ -65,8 +65,8 @@ struct DetectorParams {
   int off_ticks = 5;
   double clearance_tol = 0.015;
   int confirm_ticks = 1;
-  /// Ticks over which confirm_ticks of evidence confirm a touchdown (at most 32; below
-  /// confirm_ticks it is confirm_ticks: consecutive ticks).
+  /// confirm_ticks of evidence in a row confirm a touchdown, or within this many ticks for a foot
+  /// held up (blocked) at the expected ground's height (at most 32; below confirm_ticks: in a row).
   int confirm_window = 1;
   double arrive_force = 10.0;
   int max_late_ticks = 200;
@@ -86,8 +86,8 @@ class ContactDetector {
  private:
   DetectorParams p_;
   std::array<ContactState, kLegs> state_;
-  std::array<int, kLegs> low_{}, late_{};
-  std::array<std::uint32_t, kLegs> evidence_{};  ///< the last ticks' evidence, newest in bit 0
+  std::array<int, kLegs> low_{}, late_{}, run_{};  ///< run_: consecutive ticks of evidence
+  std::array<std::uint32_t, kLegs> evidence_{};    ///< the last ticks held at the ground, newest in bit 0
 };
 
 /// The tunable parameters the per-tick path reads (see the Python LocomotionParams).

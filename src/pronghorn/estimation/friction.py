@@ -396,13 +396,14 @@ class FrictionEstimator:
                 if not foot.slipping and speed > p.slip_speed and moved > p.slip_distance:
                     self._slipped(t, k, foot)
                 elif foot.slipping and speed > p.slip_speed and t - foot.t_slip >= p.ratchet_s:
-                    # still sliding at the lowered μ, as fast as then: it is lower still, below
-                    # the ratio it slid at since (Coulomb: m Δv = ∫ (f_t − μ f_n) dt ≥ 0). One that
-                    # slows down is being stopped by friction above that ratio: after a slip at 0.13
-                    # on ice at μ 0.1 the controller's λ* fell to 0.03 of the load while the foot
-                    # slowed from 0.20 to 0.05 m/s, which read as μ stopped the robot (measured,
-                    # bridge seed 3, when the ratchet took the ratio of the tick it looked)
-                    if speed >= foot.v_slip:
+                    # still sliding at the lowered μ, and faster than then (by slip_speed): it is
+                    # lower still, below the ratio it slid at since (Coulomb: m Δv = ∫ (f_t − μ f_n)
+                    # dt > 0). One that does not speed up may be being stopped by friction above
+                    # that ratio: after slips at 0.13-0.15 on ice at μ 0.1 the controller's λ* fell
+                    # to 0.02-0.05 of the load while the foot slowed down (seed 3: 0.20 to 0.05 m/s)
+                    # or went on at about its speed (seed 8: 0.23 then, 0.30, 0.23 after 50 ms), and
+                    # read as μ that stopped the robot (measured, the bridge)
+                    if speed >= foot.v_slip + p.slip_speed:
                         n = max(1, min(len(foot.ratios), int(round((t - foot.t_slip) * p.rate_hz))))
                         since = list(foot.ratios)[-n:]
                         foot.mu = max(min(foot.mu, p.ratchet * sum(since) / n), p.floor)

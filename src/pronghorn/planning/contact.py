@@ -42,7 +42,9 @@ class DetectorParams:
     off_ticks: int = 5
     clearance_tol: float = 0.015  # m, at the scheduled touchdown
     confirm_ticks: int = 1  # ticks of contact evidence before a touchdown ...
-    confirm_window: int = 1  # ... within this many ticks (below confirm_ticks: consecutive ticks)
+    # ... in a row, or within this many ticks for a late foot held up (``blocked``) at the expected
+    # ground's height (below confirm_ticks: in a row)
+    confirm_window: int = 1
     arrive_force: float = 10.0  # N, the force an on-time arrival needs (at least force_off)
     max_late_ticks: int = 200
 
@@ -61,7 +63,8 @@ class ContactDetector:
         self.state = dict.fromkeys(feet, ContactState.STANCE)
         self._low = dict.fromkeys(feet, 0)
         self._late = dict.fromkeys(feet, 0)
-        self._evidence = dict.fromkeys(feet, 0)
+        self._evidence = dict.fromkeys(feet, 0)  # the last ticks held at the ground, newest in bit 0
+        self._run = dict.fromkeys(feet, 0)  # consecutive ticks of evidence
         self.max_late_ticks = self.params.max_late_ticks  # the planner sets it per gait
 
     def update(
@@ -107,13 +110,18 @@ class ContactDetector:
         # touchdown evidence must last confirm_ticks: a single noisy force sample of a foot
         # above a mis-estimated crest declared it down 6 cm in the air (measured)
         evidence = touching or (arrived and scheduled_stance)
+        # consecutive ticks of any evidence, or ticks within the window of a foot held up at the
+        # expected ground's height (blocked there: kinematic evidence, whose force flickers as it
+        # slides)
+        held = blocked and slow and clearance is not None and abs(clearance) <= p.clearance_tol
         window = max(p.confirm_window, p.confirm_ticks)
-        self._evidence[foot] = ((self._evidence[foot] << 1) | int(evidence)) & ((1 << window) - 1)
-        confirmed = self._evidence[foot].bit_count() >= p.confirm_ticks
+        self._evidence[foot] = ((self._evidence[foot] << 1) | int(held)) & ((1 << window) - 1)
+        self._run[foot] = self._run[foot] + 1 if evidence else 0
+        confirmed = self._run[foot] >= p.confirm_ticks or self._evidence[foot].bit_count() >= p.confirm_ticks
         if s in (ContactState.STANCE, ContactState.LOST):
             if not scheduled_stance:
                 s = ContactState.SWING  # lift-off follows the schedule
-                self._evidence[foot] = 0  # a swing's evidence is its own
+                self._evidence[foot] = self._run[foot] = 0  # a swing's evidence is its own
             elif force_n < p.force_off:
                 self._low[foot] += 1
                 if self._low[foot] >= p.off_ticks:
