@@ -396,18 +396,7 @@ class FrictionEstimator:
                 if not foot.slipping and speed > p.slip_speed and moved > p.slip_distance:
                     self._slipped(t, k, foot)
                 elif foot.slipping and speed > p.slip_speed and t - foot.t_slip >= p.ratchet_s:
-                    # still sliding at the lowered μ, and faster than then (by slip_speed): it is
-                    # lower still, below the ratio it slid at since (Coulomb: m Δv = ∫ (f_t − μ f_n)
-                    # dt > 0). One that does not speed up may be being stopped by friction above
-                    # that ratio: after slips at 0.13-0.15 on ice at μ 0.1 the controller's λ* fell
-                    # to 0.02-0.05 of the load while the foot slowed down (seed 3: 0.20 to 0.05 m/s)
-                    # or went on at about its speed (seed 8: 0.23 then, 0.30, 0.23 after 50 ms), and
-                    # read as μ that stopped the robot (measured, the bridge)
-                    if speed >= foot.v_slip + p.slip_speed:
-                        n = max(1, min(len(foot.ratios), int(round((t - foot.t_slip) * p.rate_hz))))
-                        since = list(foot.ratios)[-n:]
-                        foot.mu = max(min(foot.mu, p.ratchet * sum(since) / n), p.floor)
-                    foot.t_slip, foot.v_slip = t, speed
+                    self._ratchet(foot, t, speed)
             else:  # holding (a single tick under is often the filtered noise: the distance halves)
                 mv = foot.moved
                 mv[0], mv[1], mv[2] = 0.5 * mv[0], 0.5 * mv[1], 0.5 * mv[2]
@@ -421,6 +410,23 @@ class FrictionEstimator:
                     foot.probe_t0, foot.probe_top = t, min(p.probe_ratio, foot.mu)
 
     # ------------------------------------------------------------------ internals
+    def _ratchet(self, foot: _Foot, t: float, speed: float) -> None:
+        """A foot still sliding ``ratchet_s`` after its μ was lowered, now at ``speed``.
+
+        Faster than then (by ``slip_speed``), μ is lower still, below the ratio it slid at since
+        (Coulomb: m Δv = ∫ (f_t − μ f_n) dt > 0): ``ratchet`` times their mean. One that does not
+        speed up may be being stopped by friction above that ratio: after slips at 0.13-0.15 on ice
+        at μ 0.1 the controller's λ* fell to 0.02-0.05 of the load while the foot slowed down (seed
+        3: 0.20 to 0.05 m/s) or went on at about its speed (seed 8: 0.23 then, 0.30, 0.23 after
+        50 ms), and taking that ratio read a μ that stopped the robot (measured, the bridge).
+        """
+        p = self.params
+        if speed >= foot.v_slip + p.slip_speed:
+            n = max(1, min(len(foot.ratios), int(round((t - foot.t_slip) * p.rate_hz))))
+            since = list(foot.ratios)[-n:]
+            foot.mu = max(min(foot.mu, p.ratchet * sum(since) / n), p.floor)
+        foot.t_slip, foot.v_slip = t, speed
+
     def _slipped(self, t: float, k: int, foot: _Foot) -> None:
         """Foot k slips: μ from how its speed grew with the force ratio (``slip_onset``).
 

@@ -85,11 +85,8 @@ _PARAM_DIMENSIONS = {
 _BASE_HEIGHT_RANGE = (0.25, 0.65)  # what ``set`` accepts, the reference robot's [m]
 _FOOTHOLD_REACH = 0.2  # the farthest a foothold moves from its nominal point [m]
 _VELOCITY_GAIN_S = 0.03  # the footholds' velocity feedback (Raibert's k_v) [s]
-# an on-time arrival needs 25 N: the eq. 12 estimate of a foot decelerating in the air reached
-# 18 N over 3 ticks above a mis-estimated platform, 4 cm up (measured). The 3 ticks of evidence
-# may come within 5: a late foot sliding on ice (μ 0.1) at the expected ground, held up 1.5 cm
-# above its reaching reference, showed its 10 N on one tick in two or three, never on three in a
-# row, and was put down only by the late timeout, 0.5 s on (measured, bridge seed 0)
+# arrival needs 25 N: a foot decelerating in the air read 18 N over 3 ticks, 4 cm over a platform; a late
+# foot held up at the ground, sliding on ice, read 10 N on 1 tick in 2-3: 3 within 5 (measured)
 _DETECTOR = DetectorParams(confirm_ticks=3, confirm_window=5, arrive_force=25.0)
 
 
