@@ -205,3 +205,30 @@ def test_only_a_slide_that_speeds_up_lowers_the_estimate_again(slide):
         assert est.foot_mu(0) <= params.ratchet * 0.02 + params.floor
     else:
         assert est.foot_mu(0) == pytest.approx(read)
+
+
+@pytest.mark.parametrize("gap_s", [0.0025, 5.0])
+def test_no_slip_is_read_across_a_gap_in_the_updates(gap_s):
+    """Four feet hold, the updates stop for ``gap_s`` (the planner paused for teleoperation), then
+    a 10 ms jolt at 0.15 m/s: no slip, whatever the gap (integrated over 5 s it read as one at the
+    ratio held). A real slide afterwards is still found."""
+    est = FrictionEstimator(LEGS, FrictionParams())
+    _stand(est)
+    rng = np.random.default_rng(0)
+    t = 0.0
+    for i in range(int(RATE)):
+        t = i * DT
+        _tick(est, t, [0.1] * 4, rng.normal(0.0, 0.005, (4, 3)))
+    t += gap_s
+    for i in range(40):
+        vel = rng.normal(0.0, 0.005, (4, 3))
+        if i < 4:
+            vel[0] = [0.15, 0.0, 0.0]
+        _tick(est, t + i * DT, [0.1] * 4, vel)
+    assert est.slip_events == [] and est.estimate == FrictionParams().prior
+    t += 40 * DT
+    for i in range(40):  # then the foot slides on at 0.2 m/s
+        vel = rng.normal(0.0, 0.005, (4, 3))
+        vel[0] = [0.2, 0.0, 0.0]
+        _tick(est, t + i * DT, [0.1] * 4, vel)
+    assert [e[1] for e in est.slip_events] == ["LF"]

@@ -89,6 +89,7 @@ class FrictionParams:
 
 _HISTORY_S = 0.2  # force ratios and speeds kept per foot [s]
 _HOLD_CONFIRM_S = 0.03  # holding this long, a ratio counts as held [s]
+_GAP_S = 0.05  # updates further apart than this are a gap: nothing integrates across it [s]
 
 
 def holding_reference(vel: np.ndarray, tol: float) -> np.ndarray:
@@ -349,6 +350,8 @@ class FrictionEstimator:
         down = [k for k, s in enumerate(stance) if s]
         dt = t - self._t if self._t is not None else 0.0
         self._t = t
+        if dt > _GAP_S:  # no updates meanwhile (the planner paused: teleoperation, a prone push)
+            self._restart()
         if not down:
             return
         # on Python floats: this runs every tick, and NumPy's calls cost more than the arithmetic
@@ -410,6 +413,21 @@ class FrictionEstimator:
                     foot.probe_t0, foot.probe_top = t, min(p.probe_ratio, foot.mu)
 
     # ------------------------------------------------------------------ internals
+    def _restart(self) -> None:
+        """After a gap in the updates nothing integrates across it: what the feet did is unknown.
+
+        A foot's motion was integrated over the whole gap: after 5 s of teleoperation a 10 ms jolt
+        at 0.15 m/s read as a slip at the ratio the foot had held (synthetic). The console's test
+        twice saw the robot refuse a trot on an estimate of 0.05 on dry ground, after teleoperation.
+        """
+        for k, foot in enumerate(self._feet):
+            foot.moved = [0.0, 0.0, 0.0]
+            foot.t_down = np.inf  # it settles again once it carries min_load
+            foot.slipping = False
+            for window in (foot.pending, foot.ratios, foot.speeds):
+                window.clear()
+            self._vel[k] = [0.0, 0.0, 0.0]
+
     def _ratchet(self, foot: _Foot, t: float, speed: float) -> None:
         """A foot still sliding ``ratchet_s`` after its μ was lowered, now at ``speed``.
 
