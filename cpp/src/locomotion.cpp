@@ -118,6 +118,8 @@ Eigen::Vector2d closest_in_triangle(const Eigen::Vector2d& p, const std::array<E
 // ---------------------------------------------------------------- contact.ContactDetector
 ContactDetector::ContactDetector(const DetectorParams& p) : max_late_ticks(p.max_late_ticks), p_(p) {
   state_.fill(ContactState::kStance);
+  const int window = std::min(std::max(p_.confirm_window, p_.confirm_ticks), 32);
+  window_mask_ = window >= 32 ? ~std::uint32_t{0} : ((std::uint32_t{1} << window) - 1U);
 }
 
 ContactState ContactDetector::update(int foot, bool scheduled_stance, double swing_phase, double force_n, double speed,
@@ -130,12 +132,10 @@ ContactState ContactDetector::update(int foot, bool scheduled_stance, double swi
   const bool arrived = has_clearance && std::abs(clearance) <= p_.clearance_tol && slow && force_n >= p_.arrive_force;
   ContactState s = state_[i];
   const bool evidence = touching || (arrived && scheduled_stance);
-  const int window = std::min(std::max(p_.confirm_window, p_.confirm_ticks), 32);
-  const std::uint32_t mask = window >= 32 ? ~std::uint32_t{0} : ((std::uint32_t{1} << window) - 1U);
   // consecutive ticks of any evidence, or ticks within the window of a foot held up at the
   // expected ground's height (blocked there: kinematic evidence, whose force flickers as it slides)
   const bool held_at_ground = blocked && slow && has_clearance && std::abs(clearance) <= p_.clearance_tol;
-  evidence_[i] = ((evidence_[i] << 1U) | (held_at_ground ? 1U : 0U)) & mask;
+  evidence_[i] = ((evidence_[i] << 1U) | (held_at_ground ? 1U : 0U)) & window_mask_;
   run_[i] = evidence ? run_[i] + 1 : 0;
   const bool confirmed =
       run_[i] >= p_.confirm_ticks || static_cast<int>(std::bitset<32>(evidence_[i]).count()) >= p_.confirm_ticks;

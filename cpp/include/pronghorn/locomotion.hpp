@@ -88,6 +88,7 @@ class ContactDetector {
   std::array<ContactState, kLegs> state_;
   std::array<int, kLegs> low_{}, late_{}, run_{};  ///< run_: consecutive ticks of evidence
   std::array<std::uint32_t, kLegs> evidence_{};    ///< the last ticks held at the ground, newest in bit 0
+  std::uint32_t window_mask_;                      ///< the confirm window's bits
 };
 
 /// The tunable parameters the per-tick path reads (see the Python LocomotionParams).

@@ -89,7 +89,9 @@ class FrictionParams:
 
 _HISTORY_S = 0.2  # force ratios and speeds kept per foot [s]
 _HOLD_CONFIRM_S = 0.03  # holding this long, a ratio counts as held [s]
-_GAP_S = 0.05  # updates further apart than this are a gap: nothing integrates across it [s]
+# updates this many periods apart are a gap: nothing integrates across it (the robot's estimator,
+# at 200 Hz: 50 ms; a fixed time would be every period at a low control rate)
+_GAP_PERIODS = 10
 
 
 def holding_reference(vel: np.ndarray, tol: float) -> np.ndarray:
@@ -350,7 +352,7 @@ class FrictionEstimator:
         down = [k for k, s in enumerate(stance) if s]
         dt = t - self._t if self._t is not None else 0.0
         self._t = t
-        if dt > _GAP_S:  # no updates meanwhile (the planner paused: teleoperation, a prone push)
+        if dt > _GAP_PERIODS / p.rate_hz:  # no updates meanwhile (the planner paused: teleoperation)
             self._restart()
         if not down:
             return

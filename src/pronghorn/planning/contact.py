@@ -58,8 +58,8 @@ class ContactDetector:
             raise ValueError("contact thresholds need force_on > force_off >= 0")
         if self.params.confirm_ticks < 1:
             raise ValueError("confirm_ticks must be >= 1")
-        if not 1 <= max(self.params.confirm_window, self.params.confirm_ticks) <= 32:
-            raise ValueError("confirm_window must be at most 32 ticks")
+        if max(self.params.confirm_window, self.params.confirm_ticks) > 32:  # (the core's 32-bit window)
+            raise ValueError("confirm_window and confirm_ticks must be at most 32 ticks")
         self.state = dict.fromkeys(feet, ContactState.STANCE)
         self._low = dict.fromkeys(feet, 0)
         self._late = dict.fromkeys(feet, 0)
