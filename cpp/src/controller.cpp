@@ -17,6 +17,10 @@ WholeBodyController::WholeBodyController(std::shared_ptr<const RobotModel> model
       nj_(model_->nj()),
       qp_(model_->nj(), model_->num_points()) {
   tau_max_ = model_->effort_limit();
+  // The QPs plan within kPlanMargin of the limits: a solution on a torque bound is exact only to
+  // the solver's tolerance (eps_abs 1e-7, a capped relaxed solve 1e-5) and to round-off, and
+  // step 6 clamped one such tick in a course run, 7.4e-13 N m over 80 N m (seed 4, the turn)
+  tau_plan_max_ = (tau_max_.array() - kPlanMargin).cwiseMax(0.0).matrix();
   tasks_.reserve(kMaxTasks);
   J_task_.resize(kMaxTasks);
   drift_task_.resize(kMaxTasks);
@@ -600,7 +604,7 @@ void WholeBodyController::solve_contact_qp() {
   r0_ = h_;
   r0_.noalias() += M_ * qdd_;
   r0_.tail(nj_) -= tau_m_;
-  if (qp_.solve_hard(k_, Jc_, normals_, r0_, tau_m_, tau_max_, opt_.qp, lambda_, tau_c_, proj_.leg_columns()) !=
+  if (qp_.solve_hard(k_, Jc_, normals_, r0_, tau_m_, tau_plan_max_, opt_.qp, lambda_, tau_c_, proj_.leg_columns()) !=
       QpOutcome::kSolved)
     solve_relaxed_qp();
 }
@@ -622,7 +626,7 @@ void WholeBodyController::solve_relaxed_qp() {
   e_.noalias() = -(U.transpose() * r0_);
   std::array<bool, kMaxNv> free_joint{};  // joints no contact's Jacobian moves (a swing leg's)
   for (int j = 0; j < nj_; ++j) free_joint[static_cast<std::size_t>(j)] = Jc_.col(6 + j).head(3 * k_).isZero(0.0);
-  if (qp_.solve_relaxed(k_, r, E_tau_, E_lambda_, e_, G_, normals_, tau_m_, tau_max_, opt_.qp, lambda_, tau_c_,
+  if (qp_.solve_relaxed(k_, r, E_tau_, E_lambda_, e_, G_, normals_, tau_m_, tau_plan_max_, opt_.qp, lambda_, tau_c_,
                         opt_.relaxed_keeps_swing ? free_joint.data() : nullptr) == QpOutcome::kSolved) {
     status_ = Status::kQpRelaxed;
     qdd_.noalias() += A_.rightCols(nj_) * tau_c_;

@@ -184,7 +184,10 @@ class WholeBodyController {
   std::shared_ptr<KinematicsData> kin_;
   ControllerOptions opt_;
   int nv_, nj_;
+  /// How far inside the effort limits the contact QPs plan [N m] (see the constructor).
+  static constexpr double kPlanMargin = 1e-4;
   BVec<kMaxNv> tau_max_;
+  BVec<kMaxNv> tau_plan_max_;  // what the QPs plan within: tau_max_ − kPlanMargin
 
   std::vector<int> contacts_;  // point indices
   int k_ = 0;
