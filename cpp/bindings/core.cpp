@@ -616,6 +616,9 @@ NB_MODULE(_core, m) {
           },
           "foot"_a, "scheduled_stance"_a, "swing_phase"_a, "force_n"_a, "speed"_a, "clearance"_a = nb::none(),
           "blocked"_a = false, "New state: 0 swing, 1 stance, 2 late, 3 lost.")
+      .def(
+          "lose", [](ContactDetector& d, int foot) { d.lose(leg_or_raise(foot)); }, "foot"_a,
+          "The foot's foothold gave way: late again, its next touchdown on fresh evidence.")
       .def_rw("max_late_ticks", &ContactDetector::max_late_ticks);
 
   nb::class_<LocomotionCoreParams>(m, "LocomotionCoreParams", "The per-tick parameters (see LocomotionParams).")
@@ -631,10 +634,13 @@ NB_MODULE(_core, m) {
       .def_rw("late_wait_s", &LocomotionCoreParams::late_wait_s)
       .def_rw("late_wait_trot_s", &LocomotionCoreParams::late_wait_trot_s)
       .def_rw("horizontal_end", &LocomotionCoreParams::horizontal_end)
-      .def_rw("settle_s", &LocomotionCoreParams::settle_s);
+      .def_rw("settle_s", &LocomotionCoreParams::settle_s)
+      .def_rw("drop_depth", &LocomotionCoreParams::drop_depth);
 
   nb::class_<LocomotionCore>(m, "LocomotionCore",
                              "The planner's per-tick path: begin → start_swing per lift-off → track → finish.")
+      .def_ro_static("LOST_BIT", &LocomotionCore::kLostBit,
+                     "track(): LOST_BIT << leg, a stance foot that lost its foothold")
       .def(
           "__init__",
           [](LocomotionCore* self, std::shared_ptr<RobotModel> model, WholeBodyController& ctrl,
@@ -727,7 +733,8 @@ NB_MODULE(_core, m) {
             c.start_swing(leg_or_raise(leg), p1);
           },
           "leg"_a, "foothold"_a)
-      .def("track", &LocomotionCore::track, "dt"_a, "Bits 0–3: legs that touched down.")
+      .def("track", &LocomotionCore::track, "dt"_a,
+           "Bits 0–3: legs that touched down; bits 8–11: stance legs whose foothold gave way (late again).")
       .def("finish", &LocomotionCore::finish, "dt"_a)
       .def_prop_ro("clock", &LocomotionCore::clock)
       .def_prop_ro("yaw", &LocomotionCore::yaw)

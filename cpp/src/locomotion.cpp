@@ -169,6 +169,13 @@ ContactState ContactDetector::update(int foot, bool scheduled_stance, double swi
   return s;
 }
 
+void ContactDetector::lose(int foot) {
+  const auto i = static_cast<std::size_t>(foot);
+  state_[i] = ContactState::kLate;
+  late_[i] = low_[i] = run_[i] = 0;
+  evidence_[i] = 0;
+}
+
 // ---------------------------------------------------------------- locomotion.LocomotionPlanner
 LocomotionCore::LocomotionCore(std::shared_ptr<const RobotModel> model, WholeBodyController* ctrl,
                                const LocomotionSetup& setup, const DetectorParams& detector,
@@ -354,9 +361,25 @@ int LocomotionCore::track(double dt) {
     contact_vel_.row(leg) = (tw.head<3>() - setup_.radius[i] * tw.tail<3>().cross(n)).transpose();
   }
   std::string err;
+  int k = 0;  // the active contact index of the next stance leg
   for (int leg = 0; leg < kLegs; ++leg) {
     const auto i = static_cast<std::size_t>(leg);
-    if (stance_[i]) continue;
+    if (stance_[i]) {
+      // A foothold that gives way: a foot put down on a crest's edge slid off it (it had read
+      // 180-200 N on the impact and was confirmed), hovered unloaded, and dropped 5 cm at
+      // 1 m/s when its load ramp began; kept in the contact set, the relaxed QP gave it up to
+      // 18 kN in the air and the robot was thrown (25° descent, seed 0, measured). Into its
+      // ground along its own contact normal, so a foot sliding over the ground is not lost.
+      const Vec3 nk = k < ctrl_->num_contacts() ? ctrl_->contact_normal(k) : normal_;
+      ++k;
+      if (gait_.kind == GaitKind::kStaticWalk && params.drop_depth > 0.0 &&
+          nk.dot(anchor_[i] - foot_position(leg)) > params.drop_depth) {
+        lose_foothold(leg);
+        events |= kLostBit << leg;
+      } else {
+        continue;
+      }
+    }
     const FootPhase& ph = phases_[i];
     const int task = setup_.foot_tasks[i];
     if (!lifted_[i]) {
@@ -407,6 +430,18 @@ int LocomotionCore::track(double dt) {
     ctrl_->set_task_reference(task, pos, Mat3::Identity(), v6, a6, &err);
   }
   return events;
+}
+
+// The foot reaches down from where it is, as a late foot, and the schedule waits for it.
+void LocomotionCore::lose_foothold(int leg) {
+  const auto i = static_cast<std::size_t>(leg);
+  stance_[i] = false;
+  p0_[i] = p1_[i] = foot_position(leg);
+  late_time_[i] = 0.0;
+  has_reach_[i] = false;
+  detector_.lose(leg);
+  std::string err;
+  ctrl_->set_task_active(setup_.foot_tasks[i], true, &err);
 }
 
 void LocomotionCore::finish(double dt) {

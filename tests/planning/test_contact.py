@@ -46,6 +46,21 @@ def test_stance_foot_losing_force_is_reported_lost():
     assert d.update("LF", True, 0.0, 60.0, 0.0) == ContactState.STANCE
 
 
+def test_a_lost_foothold_is_late_until_fresh_evidence():
+    """A stance foot whose foothold gave way reaches again; the evidence before does not count."""
+    d = ContactDetector(["LF"], DetectorParams(force_on=40, force_off=10, confirm_ticks=3))
+    d.update("LF", False, 0.5, 0.0, 0.5)
+    for _ in range(2):  # two ticks of evidence in the swing ...
+        d.update("LF", False, 0.3, 80.0, 0.05)
+    d.lose("LF")  # ... then (in any state) the foothold is lost
+    assert d.state["LF"] is ContactState.LATE and not d.in_contact("LF")
+    assert d.update("LF", True, 0.0, 80.0, 0.05) is ContactState.LATE  # 1 of 3 fresh ticks
+    assert d.update("LF", True, 0.0, 80.0, 0.05) is ContactState.LATE
+    assert d.update("LF", True, 0.0, 80.0, 0.05) is ContactState.STANCE
+    with pytest.raises(KeyError, match="unknown foot"):
+        d.lose("XX")
+
+
 def test_bad_input():
     d = _detector()
     with pytest.raises(KeyError, match="unknown foot"):

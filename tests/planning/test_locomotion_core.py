@@ -57,7 +57,7 @@ def test_swing_profile_rejects_bad_timing():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_contact_detector_matches_the_reference(seed):
-    """Random streams that visit every state: scheduled swings, early, late and lost contacts."""
+    """Random streams that visit every state: swings, early, late and lost contacts, lost footholds."""
     rng = np.random.default_rng(seed)
     params = DetectorParams(
         confirm_ticks=int(rng.integers(1, 4)),
@@ -83,6 +83,9 @@ def test_contact_detector_matches_the_reference(seed):
             force = level + float(rng.normal(0, 1))
             clearance = None if rng.random() < 0.2 else float(rng.normal(0, 0.02))
             blocked = bool(rng.random() < 0.1)
+            if rng.random() < 0.03:  # a foothold that gives way (any state: both must agree)
+                ref.lose(FEET[foot])
+                got.lose(foot)
             a = ref.update(["LF", "LH", "RF", "RH"][foot], sched, phase, force, speed, clearance, blocked)
             b = STATES[got.update(foot, sched, phase, force, speed, clearance, blocked)]
             assert a is b

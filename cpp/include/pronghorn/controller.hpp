@@ -100,6 +100,8 @@ class WholeBodyController {
   bool set_contacts(const std::vector<std::string>& names, std::string* error);
   /// Contact normal (world, unit) of the i-th active contact.
   bool set_contact_normal(int i, const Vec3& n, std::string* error);
+  /// Contact normal (world, unit) of the i-th active contact (0 ≤ i < number of contacts).
+  Vec3 contact_normal(int i) const { return normals_.row(i).transpose(); }
   /// Upper bound of the normal force of the i-th active contact [N] (≥ 0; +inf lifts it).
   /// ``set_contacts`` resets every bound to +inf (and every normal to +z).
   bool set_max_normal_force(int i, double f_max, std::string* error);

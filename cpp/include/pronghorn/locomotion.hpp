@@ -80,6 +80,9 @@ class ContactDetector {
   ContactState update(int foot, bool scheduled_stance, double swing_phase, double force_n, double speed,
                       bool has_clearance, double clearance, bool blocked);
   ContactState state(int foot) const { return state_[static_cast<std::size_t>(foot)]; }
+  /// A stance foot's foothold gave way: it is late again (reaching for the ground), and its next
+  /// touchdown needs fresh evidence.
+  void lose(int foot);
   const DetectorParams& params() const { return p_; }
   int max_late_ticks = 200;
 
@@ -96,6 +99,7 @@ struct LocomotionCoreParams {
   double base_height = 0.50, shift_omega = 4.0, margin = 0.04, liftoff_margin = 0.03;
   double load_ramp_max = 0.15, reach_speed = 0.15, reach_depth = 0.08, block_depth = 0.015;
   double late_wait_s = 0.5, late_wait_trot_s = 0.01, horizontal_end = 0.85, settle_s = 0.08;
+  double drop_depth = 0.015;  ///< a static walk's stance foot this far into its ground lost it [m]
 };
 
 /// What the core drives: frames of the feet and their tasks in the controller.
@@ -135,8 +139,10 @@ class LocomotionCore {
   /// Returns the lift-off legs as bits 0–3, bit 4 when a requested gait took effect.
   int begin(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v, double dt);
   void start_swing(int leg, const Vec3& p1);
-  /// Returns the touchdown legs as bits 0–3.
+  /// Returns the touchdown legs as bits 0–3, and as bits 8–11 the stance legs of a static walk
+  /// whose foothold gave way (kLostBit << leg): late again, reaching for the ground.
   int track(double dt);
+  static constexpr int kLostBit = 1 << 8;
   void finish(double dt);
 
   // ---- state ----
@@ -179,6 +185,7 @@ class LocomotionCore {
   bool hold_for_balance(const Eigen::Ref<const Eigen::VectorXd>& q, double dt) const;
   Mat3 yaw_rotation(double yaw) const;
   void apply_force_limits(double tc);
+  void lose_foothold(int leg);
   void base_reference(double dt);
 
   std::shared_ptr<const RobotModel> model_;

@@ -13,6 +13,7 @@ from collections import deque
 
 import numpy as np
 
+from pronghorn.estimation.bends import Bend, find_bend
 from pronghorn.geometry import TerrainPlane
 
 __all__ = ["TerrainEstimator", "doubtful_normal", "gradient_normal", "line_fit", "NORMAL_DOUBT_MIN"]
@@ -146,6 +147,10 @@ class TerrainEstimator:
         if fit is None:
             return None
         return gradient_normal(fit[1])
+
+    def bend_near(self, p_W, direction) -> Bend | None:
+        """The bend in the ground nearest the foothold p_W along ``direction``, from the recent footholds."""
+        return find_bend(list(self._recent), p_W, direction)
 
     @property
     def slope_rad(self) -> float:

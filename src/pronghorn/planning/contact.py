@@ -146,6 +146,16 @@ class ContactDetector:
         self.state[foot] = s
         return s
 
+    def lose(self, foot: str) -> None:
+        """The foot's foothold gave way under it in stance: late again, reaching for the ground.
+
+        Its next touchdown needs fresh evidence (the core's ``ContactDetector.lose``).
+        """
+        if foot not in self.state:
+            raise KeyError(f"unknown foot '{foot}' (valid: {', '.join(self.state)})")
+        self.state[foot] = ContactState.LATE
+        self._late[foot] = self._low[foot] = self._run[foot] = self._evidence[foot] = 0
+
     def in_contact(self, foot: str) -> bool:
         """Whether the foot should be in the controller's contact set."""
         return self.state[foot] == ContactState.STANCE

@@ -20,7 +20,6 @@ terrain and contact normals at touchdown. ``GaitScheduler.phases``, ``swing_prof
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -31,85 +30,17 @@ from pronghorn.planning.contact import ContactDetector, DetectorParams
 from pronghorn.planning.footstep import VelocityLimits, clamp_command, raibert_foothold
 from pronghorn.planning.gait import GAITS, Gait, GaitScheduler
 from pronghorn.planning.grip import Grip
+from pronghorn.planning.locomotion_params import CORE_PARAMS, LocomotionParams, scaled_params
 
 __all__ = ["LocomotionPlanner", "LocomotionParams"]
 
-
-@dataclass
-class LocomotionParams:
-    """Tunable parameters (runtime-changeable through ``LocomotionPlanner.set``)."""
-
-    base_height: float = 0.50  # above the terrain [m]
-    # natural frequency of the base shift filter [rad/s]; at 8 the walk slipped up to 24 mm
-    # and had QP failures (10 seeds), at 4 it is slower (0.09 m/s average for 0.15 commanded)
-    shift_omega: float = 4.0
-    margin: float = 0.04  # the base shift aims the CoM this far inside the support triangle [m]
-    liftoff_margin: float = 0.03  # a foot unloads only with the CoM this far inside the others [m]
-    foot_kp: float = 400.0
-    foot_kd: float = 40.0
-    load_ramp_max: float = 0.15  # longest loading/unloading ramp of a foot [s]
-    reach_speed: float = 0.15  # a late foot keeps reaching down at this speed [m/s]
-    reach_depth: float = 0.08  # ... by at most this much below its planned foothold [m]
-    block_depth: float = 0.015  # a late foot this far above its reference is on the ground [m]
-    late_wait_s: float = 0.5  # longest wait for a late foot in a static walk [s]
-    late_wait_trot_s: float = 0.01  # ... in a trot [s]
-    horizontal_end: float = 0.85  # swing phase at which the foot is over its foothold
-    settle_s: float = 0.08  # the estimator trusts a stance foot this long after touchdown [s]
-    touchdown_depth: float = 0.005  # the swing aims this far below the expected ground [m]
-    step_normal_min: float = 0.05  # shortest step that measures the slope under a foot [m]
-
-    def __setattr__(self, name: str, value) -> None:
-        # every change bumps a version, so the planner hands the C++ core its copy only then
-        object.__setattr__(self, name, value)
-        object.__setattr__(self, "_version", self.__dict__.get("_version", 0) + 1)
-
-
-# the LocomotionParams' dimensions (``model.scaling``): the rest are ratios
-_PARAM_DIMENSIONS = {
-    "base_height": "length",
-    "shift_omega": "rate",
-    "margin": "length",
-    "liftoff_margin": "length",
-    "foot_kp": "stiffness",
-    "foot_kd": "damping",
-    "load_ramp_max": "time",
-    "reach_speed": "speed",
-    "reach_depth": "length",
-    "block_depth": "length",
-    "late_wait_s": "time",
-    "late_wait_trot_s": "time",
-    "settle_s": "time",
-    "touchdown_depth": "length",
-    "step_normal_min": "length",
-}
 _BASE_HEIGHT_RANGE = (0.25, 0.65)  # what ``set`` accepts, the reference robot's [m]
 _FOOTHOLD_REACH = 0.2  # the farthest a foothold moves from its nominal point [m]
 _VELOCITY_GAIN_S = 0.03  # the footholds' velocity feedback (Raibert's k_v) [s]
-# arrival needs 25 N: a foot decelerating in the air read 18 N over 3 ticks, 4 cm over a platform; a late
-# foot held up at the ground, sliding on ice, read 10 N on 1 tick in 2-3: 3 within 5 (measured)
-_DETECTOR = DetectorParams(confirm_ticks=3, confirm_window=5, arrive_force=25.0)
-
-
-def scaled_params(robot) -> tuple[LocomotionParams, DetectorParams]:
-    """The planner's and the contact detector's parameters for ``robot``.
-
-    The reference robot's, scaled by its size and mass (``model.scaling``): lengths, times,
-    speeds and gains by its legs, the detector's force thresholds by its weight.
-    """
-    s = Similarity.of(robot)
-    params = LocomotionParams()
-    for name, dimension in _PARAM_DIMENSIONS.items():
-        setattr(params, name, s.scale(dimension, getattr(params, name)))
-    d = _DETECTOR
-    detector = replace(
-        d,
-        force_on=s.scale("force", d.force_on),
-        force_off=s.scale("force", d.force_off),
-        arrive_force=s.scale("force", d.arrive_force),
-        speed_max=s.scale("speed", d.speed_max),
-        clearance_tol=s.scale("length", d.clearance_tol),
-    )
-    return params, detector
+# a static walk's foothold keeps this far from a bend in the ground along its step: the foot
+# sphere's radius (3 cm) and its landing error [m]
+_BEND_CLEARANCE = 0.06
+_BEND_REACH = 0.3  # a foot this close to a bend takes the normal of its side of it [m]
 
 
 class LocomotionPlanner:
@@ -164,6 +95,8 @@ class LocomotionPlanner:
             self.tasks[leg] = i
         ctrl.set_contacts(list(self.legs))
         self._t, self.footholds = 0.0, {}  # the last tick's time [s]; each swing's target (centre)
+        self.lost_footholds: list[tuple[float, str]] = []  # (time, leg): stance feet that lost the ground
+        self.bend_moves: list[tuple[float, str, float]] = []  # (time, leg, shift [m]) off a bend
         self.grip = Grip(self)  # friction found online: slip detection, probes, per-foot μ
         dp = _core.ContactDetectorParams()
         for name in ("force_on", "force_off", "speed_max", "early_phase", "clearance_tol", "arrive_force"):
@@ -330,6 +263,9 @@ class LocomotionPlanner:
             for k, leg in enumerate(self.legs):
                 if down & (1 << k):
                     self._touchdown(k, leg)
+                if down & (_LOST << k):  # its foothold gave way: it reaches for the ground again
+                    self.lost_footholds.append((t, leg))
+                    self.grip.liftoff(k)
             changed = True
         if changed:
             self._apply_contacts()
@@ -386,7 +322,7 @@ class LocomotionPlanner:
     # ---------------------------------------------------------------- events
     def _push_params(self) -> None:
         cp = _core.LocomotionCoreParams()
-        for name in _CORE_PARAMS:
+        for name in CORE_PARAMS:
             setattr(cp, name, float(getattr(self.params, name)))
         self._core.params = cp
         self._params_pushed, self._params_version = self.params, self.params._version
@@ -432,12 +368,35 @@ class LocomotionPlanner:
         local = self.terrain.local_height(p1[0], p1[1])
         if local is not None:  # where the ground bends the footholds know better than the plane
             p1[2] = local
+        p1 = self._off_bends(leg, p1)
         # sphere centre above the ground, aimed slightly into it so that a foot arriving
         # on time presses with a few newtons and the detector sees the contact at once
         p1 = p1 + self._normal * (self._radius[leg] - self.params.touchdown_depth)
         core.start_swing(k, p1)
         self.footholds[leg] = p1
         self.grip.liftoff(k)
+
+    def _off_bends(self, leg: str, p1: np.ndarray) -> np.ndarray:
+        """The foothold moved along its step off a bend in the ground (``estimation.bends``).
+
+        To the nearer side, ``_BEND_CLEARANCE`` from the bend, at that side's height.
+        """
+        if self.sched.gait.name != "static_walk":
+            return p1
+        p0 = self.anchor[leg] - np.array([0.0, 0.0, self._radius[leg]])
+        step = p1[:2] - p0[:2]
+        clear = self._size.scale("length", _BEND_CLEARANCE)
+        if float(np.hypot(*step)) < clear:
+            return p1
+        bend = self.terrain.bend_near(p1, step)
+        if bend is None or abs(bend.s) >= clear:
+            return p1
+        s = bend.s - clear if bend.s > 0.0 else bend.s + clear
+        out = p1.copy()
+        out[:2] += s * step / float(np.hypot(*step))
+        out[2] = bend.height(s)
+        self.bend_moves.append((self._t, leg, float(s)))
+        return out
 
     def _touchdown(self, k: int, leg: str) -> None:
         """A confirmed touchdown (early, on time or late): terrain and the foot's normal."""
@@ -448,7 +407,8 @@ class LocomotionPlanner:
         # expected ground); the plane through the latest foothold of each foot
         self.terrain.add_foothold(leg, p_foot - self._normal * radius)
         self._normal = np.asarray(self.terrain.plane.normal, dtype=float)
-        local = self.terrain.local_normal(p_foot - self._normal * radius)
+        side = self._bend_side_normal(previous, p_foot - self._normal * radius)
+        local = side if side is not None else self.terrain.local_normal(p_foot - self._normal * radius)
         step = None if local is not None else self._step_normal(previous, p_foot)
         # a foot at a bend: its normal in doubt by half the angle between its two candidates [rad]
         n, doubt = (local, 0.0) if step is None else doubtful_normal(step, self._normal)
@@ -456,6 +416,26 @@ class LocomotionPlanner:
         self.normal_pair[leg] = (step, self._normal.copy()) if doubt > 0.0 else None
         self._push_terrain()
         self.grip.touchdown(k, self._t, p_foot)
+
+    def _bend_side_normal(self, p_prev: np.ndarray, ground: np.ndarray) -> np.ndarray | None:
+        """The normal of the ground on the side of a bend a foot stands on, if it stands near one.
+
+        A fit through the footholds around a foot near a bend mixes both sides: a hind foot put
+        down 6 cm past a 25° crest got a cone about a normal between the deck's and the ramp's,
+        held 300 N there, and slid off (measured). Along the step, the side's own profile; across
+        it, the plane.
+        """
+        step = ground[:2] - p_prev[:2]
+        if float(np.hypot(*step)) < 1e-3:
+            return None
+        bend = self.terrain.bend_near(ground, step)
+        if bend is None or abs(bend.s) > self._size.scale("length", _BEND_REACH):
+            return None
+        d = step / float(np.hypot(*step))
+        slope = bend.before[1] if bend.s > 0.0 else bend.after[1]  # the foot is at s = 0
+        n = self._normal
+        g = np.array([-n[0] / n[2], -n[1] / n[2]])
+        return gradient_normal(g + (slope - float(g @ d)) * d)
 
     def _step_normal(self, p_prev: np.ndarray, p_new: np.ndarray) -> np.ndarray:
         """Surface normal under a foot that stepped from p_prev to p_new.
@@ -478,22 +458,8 @@ class LocomotionPlanner:
 
 
 _GAIT_SWITCHED = 1 << 4
+_LOST = _core.LocomotionCore.LOST_BIT  # track(): bits 8-11, stance feet whose foothold gave way
 _GAIT_KIND = {"stand": 0, "static_walk": 1, "trot": 2}
-# the LocomotionParams the per-tick path reads (the rest are read here, at events)
-_CORE_PARAMS = (
-    "base_height",
-    "shift_omega",
-    "margin",
-    "liftoff_margin",
-    "load_ramp_max",
-    "reach_speed",
-    "reach_depth",
-    "block_depth",
-    "late_wait_s",
-    "late_wait_trot_s",
-    "horizontal_end",
-    "settle_s",
-)
 
 
 def _gait_spec(g: Gait) -> tuple:
