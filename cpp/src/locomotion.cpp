@@ -194,6 +194,8 @@ void LocomotionCore::reanchor(const std::array<Vec3, kLegs>& anchors, double yaw
   has_reach_.fill(false);
   t_down_.fill(-kInf);  // loaded: no ramp, and the estimator may trust every foot
   late_time_.fill(0.0);
+  stance_time_.fill(0.0);  // they come to rest where they stand
+  rest_ = anchors;
   anchor_ = p0_ = p1_ = anchors;
   detector_ = ContactDetector(detector_.params());
   gait_ = GaitSpec{};  // stand
@@ -370,10 +372,17 @@ int LocomotionCore::track(double dt) {
       // 1 m/s when its load ramp began; kept in the contact set, the relaxed QP gave it up to
       // 18 kN in the air and the robot was thrown (25° descent, seed 0, measured). Into its
       // ground along its own contact normal, so a foot sliding over the ground is not lost.
+      // Measured from where the foot came to rest settle_s after its touchdown: a foot confirmed
+      // at the expected ground's height may still be up to clearance_tol above the ground, and
+      // settles onto it; and, in a stand, from where it stands now (the feet the robot started on
+      // sank 3-7 mm under it: solo12 measured 5 such "losses" in 2 s of walking on flat ground).
       const Vec3 nk = k < ctrl_->num_contacts() ? ctrl_->contact_normal(k) : normal_;
       ++k;
-      if (gait_.kind == GaitKind::kStaticWalk && params.drop_depth > 0.0 &&
-          nk.dot(anchor_[i] - foot_position(leg)) > params.drop_depth) {
+      const bool settling = stance_time_[i] < params.settle_s || gait_.kind != GaitKind::kStaticWalk;
+      stance_time_[i] += dt;
+      if (settling) rest_[i] = foot_position(leg);
+      if (!settling && gait_.kind == GaitKind::kStaticWalk && params.drop_depth > 0.0 &&
+          nk.dot(rest_[i] - foot_position(leg)) > params.drop_depth) {
         lose_foothold(leg);
         events |= kLostBit << leg;
       } else {
@@ -407,6 +416,7 @@ int LocomotionCore::track(double dt) {
         anchor_[i] = p_foot;
         has_reach_[i] = false;
         t_down_[i] = clock_;
+        stance_time_[i] = 0.0;
         events |= 1 << leg;
         continue;
       }

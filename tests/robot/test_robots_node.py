@@ -24,6 +24,7 @@ def test_the_robot_program_walks_a_robot_of_another_size_and_refuses_the_prone_m
     run(node, 3.0, op)  # the command stops: it stands again
     q = plant_of(node).sim.state()[0]
     assert q[0] - x0 > 0.3, q[0] - x0  # walked on its own legs, gaits scaled to its size
+    assert node.planner.lost_footholds == []  # flat ground: no foothold gave way (solo12 had 5)
     assert tilt(node) < 0.1 and node.safety.state == "ok" and node.qp_failures == 0
     assert abs(q[2] - node.body.robot.standing_height) < 0.1 * node.body.robot.standing_height
     op.send("action", name="push", value=1.0)

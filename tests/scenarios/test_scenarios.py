@@ -106,6 +106,7 @@ def test_walk_shortened_meets_the_locomotion_targets():
     doc = run(RunConfig("walk", overrides=[("walk.distance", "0.6")])).document
     m = _locomotion_targets(doc, 0.6)
     assert m["mu_est_min"] >= 0.5  # dry ground (μ 0.8): no false alarm of slippery ground
+    assert m["footholds_lost"] == 0 and m["footholds_off_bends"] == 0  # flat: no foothold gives way
 
 
 def test_trot_shortened_and_turn_in_place_with_the_estimator_in_the_loop():
@@ -124,6 +125,8 @@ def test_slope_shortened_climbs_onto_the_platform():
     doc = run(RunConfig("slope", overrides=overrides)).document
     m = _locomotion_targets(doc, 0.5 + 0.6 * np.cos(np.deg2rad(20)) + 0.6)
     assert m["climbed"]
+    # the hind feet had the fore feet's footholds beyond the ramp's foot and crest: they kept off them
+    assert m["footholds_off_bends"] >= 1 and m["footholds_lost"] == 0
 
 
 def test_haptic_shortened_meets_the_issue_targets():

@@ -208,6 +208,8 @@ class LocomotionCore {
   std::array<bool, kLegs> stance_{}, sched_stance_{}, lifted_{}, has_reach_{};
   std::array<double, kLegs> t_down_{}, late_time_{}, f_max_sent_{};
   std::array<Vec3, kLegs> anchor_{}, p0_{}, p1_{}, reach_ref_{};
+  std::array<Vec3, kLegs> rest_{};           ///< where each stance foot came to rest after settle_s
+  std::array<double, kLegs> stance_time_{};  ///< how long each foot has stood [s] (the clock may stop)
   std::array<Evidence, kLegs> evidence_{};
   std::array<double, kLegs> swing_T_{};
   Vec3 base_W_ = Vec3::Zero(), v_W_ = Vec3::Zero(), v_cmd_W_ = Vec3::Zero(), c_B_ = Vec3::Zero();

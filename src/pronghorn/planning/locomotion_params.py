@@ -25,8 +25,10 @@ class LocomotionParams:
     load_ramp_max: float = 0.15  # longest loading/unloading ramp of a foot [s]
     reach_speed: float = 0.15  # a late foot keeps reaching down at this speed [m/s]
     reach_depth: float = 0.08  # ... by at most this much below its planned foothold [m]
-    # a static walk's stance foot this far into its ground (along its contact normal) lost its
-    # foothold, and reaches for the ground again [m] (a sphere sinks a few mm into MuJoCo's ground)
+    # a static walk's stance foot this far into its ground (along its contact normal) since it came
+    # to rest lost its foothold, and reaches for the ground again [m]. Not scaled with the robot: a
+    # foot sinks and creeps a few mm into MuJoCo's soft ground whatever its size (solo12 at its
+    # scaled 6.75 mm: 5 false losses in 2 s on flat ground, measured)
     drop_depth: float = 0.015
     block_depth: float = 0.015  # a late foot this far above its reference is on the ground [m]
     late_wait_s: float = 0.5  # longest wait for a late foot in a static walk [s]
@@ -53,7 +55,6 @@ _PARAM_DIMENSIONS = {
     "load_ramp_max": "time",
     "reach_speed": "speed",
     "reach_depth": "length",
-    "drop_depth": "length",
     "block_depth": "length",
     "late_wait_s": "time",
     "late_wait_trot_s": "time",
