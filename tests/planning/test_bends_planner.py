@@ -53,3 +53,18 @@ def test_a_foot_just_past_the_crest_takes_the_ramps_normal(planner):
     np.testing.assert_allclose(n, [math.sin(a), 0.0, math.cos(a)], atol=1e-9)
     before = planner._bend_side_normal(_ground(0.5, y), _ground(0.74, y))  # just before it: the deck's
     np.testing.assert_allclose(before, [0.0, 0.0, 1.0], atol=1e-9)
+
+
+def test_a_foothold_at_a_ramps_foot_stays_in_the_corner(planner):
+    """A concave bend (flat, then up): no edge to slide off, the foothold is kept."""
+    planner.sched.gait = GAITS["static_walk"]()
+    planner.terrain = TerrainEstimator()
+    y = float(planner.anchor["LH"][1])
+    up = [np.array([x, y, max(x - CREST, 0.0) * TAN]) for x in [0.5, 0.62, 0.7, 1.0, 1.15, 1.3]]
+    for i, p in enumerate(up):
+        planner.terrain.add_foothold(("LH", "LF")[i // 3], p)
+    planner.anchor["LH"] = up[1] + [0.0, 0.0, planner._radius["LH"]]
+    near = np.array([0.79, y, 0.0])
+    assert planner.terrain.bend_near(near, [1.0, 0.0]) is not None  # the bend is seen ...
+    np.testing.assert_array_equal(planner._off_bends("LH", near), near)  # ... and the foothold kept
+    assert planner.bend_moves == []

@@ -125,7 +125,7 @@ def test_slope_shortened_climbs_onto_the_platform():
     doc = run(RunConfig("slope", overrides=overrides)).document
     m = _locomotion_targets(doc, 0.5 + 0.6 * np.cos(np.deg2rad(20)) + 0.6)
     assert m["climbed"]
-    # the hind feet had the fore feet's footholds beyond the ramp's foot and crest: they kept off them
+    # the hind feet had the fore feet's footholds beyond the crest: one kept off it
     assert m["footholds_off_bends"] >= 1 and m["footholds_lost"] == 0
 
 

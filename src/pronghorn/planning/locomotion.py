@@ -377,7 +377,7 @@ class LocomotionPlanner:
         self.grip.liftoff(k)
 
     def _off_bends(self, leg: str, p1: np.ndarray) -> np.ndarray:
-        """The foothold moved along its step off a bend in the ground (``estimation.bends``).
+        """The foothold moved along its step off a crest in the ground (``estimation.bends``).
 
         To the nearer side, ``_BEND_CLEARANCE`` from the bend, at that side's height.
         """
@@ -389,7 +389,10 @@ class LocomotionPlanner:
         if float(np.hypot(*step)) < clear:
             return p1
         bend = self.terrain.bend_near(p1, step)
-        if bend is None or abs(bend.s) >= clear:
+        # convex bends only (the ground bends down along the step: a crest), whose edge a foot
+        # slides off; a foot at a ramp's foot is held in the corner, and moving it there made the
+        # 25° climb fall on 1 of 10 seeds (10/10 climbed without, measured)
+        if bend is None or abs(bend.s) >= clear or bend.after[1] >= bend.before[1]:
             return p1
         s = bend.s - clear if bend.s > 0.0 else bend.s + clear
         out = p1.copy()

@@ -266,7 +266,7 @@ class Walk(EstimatedScenario):
             "estimator_in_loop": bool(self._p(p, "estimator_in_loop")),
             "max_base_tilt_rad": float(ctx.series("tilt").max()),  # the true base's, from the vertical
             "footholds_lost": len(self.planner.lost_footholds),  # stance feet that lost the ground
-            "footholds_off_bends": len(self.planner.bend_moves),  # moved off a crest or a ramp's foot
+            "footholds_off_bends": len(self.planner.bend_moves),  # footholds moved off a crest
             **grip_metrics(ctx, self.planner.grip),
         }
         # the walk stops where the estimator says the distance is covered, so the true distance
