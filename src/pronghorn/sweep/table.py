@@ -9,10 +9,13 @@ never half of one.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
 import os
+import signal
+import threading
 from pathlib import Path
 
 __all__ = ["Journal", "read_journal", "write_table"]
@@ -29,13 +32,42 @@ class Journal:
         self.rows: dict[str, dict] = read_journal(self.path)
 
     def append(self, row: dict) -> None:
-        """One finished run, on disk before this returns."""
+        """One finished run, on disk and in ``rows`` before this returns.
+
+        Ctrl-C and SIGTERM wait until both hold: an interrupt between the write and ``rows`` left a
+        row on disk that the partial table lacked (a CI run: a journal of 2 rows, a table of 1).
+        """
         line = json.dumps(row, default=_jsonable, allow_nan=True)
-        with open(self.path, "a") as f:
-            f.write(line + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        self.rows[row["run_id"]] = row
+        with _signals_deferred():
+            with open(self.path, "a") as f:
+                f.write(line + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+            self.rows[row["run_id"]] = row
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """SIGINT and SIGTERM meanwhile are held, then raised to their handlers (main thread only).
+
+    Python runs signal handlers in the main thread whichever thread the signal reached, so blocking
+    it in one thread's mask does not hold it (Ray's driver has threads of its own).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum)) for sig in _DEFERRED}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if caught:
+            signal.raise_signal(caught[0])
+
+
+_DEFERRED = (signal.SIGINT, signal.SIGTERM)
 
 
 def read_journal(path: Path) -> dict[str, dict]:
