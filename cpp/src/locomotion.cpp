@@ -380,9 +380,9 @@ int LocomotionCore::track(double dt) {
       ++k;
       const bool settling = stance_time_[i] < params.settle_s || gait_.kind != GaitKind::kStaticWalk;
       stance_time_[i] += dt;
-      if (settling) rest_[i] = foot_position(leg);
-      if (!settling && gait_.kind == GaitKind::kStaticWalk && params.drop_depth > 0.0 &&
-          nk.dot(rest_[i] - foot_position(leg)) > params.drop_depth) {
+      const Vec3 p_foot = foot_position(leg);
+      if (settling) rest_[i] = p_foot;
+      if (!settling && params.drop_depth > 0.0 && nk.dot(rest_[i] - p_foot) > params.drop_depth) {
         lose_foothold(leg);
         events |= kLostBit << leg;
       } else {

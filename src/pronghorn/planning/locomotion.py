@@ -385,8 +385,9 @@ class LocomotionPlanner:
             return p1
         p0 = self.anchor[leg] - np.array([0.0, 0.0, self._radius[leg]])
         step = p1[:2] - p0[:2]
+        length = float(np.hypot(*step))
         clear = self._size.scale("length", _BEND_CLEARANCE)
-        if float(np.hypot(*step)) < clear:
+        if length < clear:
             return p1
         bend = self.terrain.bend_near(p1, step)
         # convex bends only (the ground bends down along the step: a crest), whose edge a foot
@@ -396,7 +397,7 @@ class LocomotionPlanner:
             return p1
         s = bend.s - clear if bend.s > 0.0 else bend.s + clear
         out = p1.copy()
-        out[:2] += s * step / float(np.hypot(*step))
+        out[:2] += s * step / length
         out[2] = bend.height(s)
         self.bend_moves.append((self._t, leg, float(s)))
         return out
@@ -410,8 +411,9 @@ class LocomotionPlanner:
         # expected ground); the plane through the latest foothold of each foot
         self.terrain.add_foothold(leg, p_foot - self._normal * radius)
         self._normal = np.asarray(self.terrain.plane.normal, dtype=float)
-        side = self._bend_side_normal(previous, p_foot - self._normal * radius)
-        local = side if side is not None else self.terrain.local_normal(p_foot - self._normal * radius)
+        ground = p_foot - self._normal * radius
+        side = self._bend_side_normal(previous, ground)
+        local = side if side is not None else self.terrain.local_normal(ground)
         step = None if local is not None else self._step_normal(previous, p_foot)
         # a foot at a bend: its normal in doubt by half the angle between its two candidates [rad]
         n, doubt = (local, 0.0) if step is None else doubtful_normal(step, self._normal)
@@ -429,12 +431,13 @@ class LocomotionPlanner:
         it, the plane.
         """
         step = ground[:2] - p_prev[:2]
-        if float(np.hypot(*step)) < 1e-3:
+        length = float(np.hypot(*step))
+        if length < 1e-3:
             return None
         bend = self.terrain.bend_near(ground, step)
         if bend is None or abs(bend.s) > self._size.scale("length", _BEND_REACH):
             return None
-        d = step / float(np.hypot(*step))
+        d = step / length
         slope = bend.before[1] if bend.s > 0.0 else bend.after[1]  # the foot is at s = 0
         n = self._normal
         g = np.array([-n[0] / n[2], -n[1] / n[2]])
