@@ -108,6 +108,35 @@ def test_estimator_detects_one_slip_and_reads_mu():
         assert est.foot_mu(k) == params.prior
 
 
+@pytest.mark.parametrize("sink_deg", [0.0, 5.0, 20.0, 30.0])
+def test_a_slide_that_sinks_out_of_its_plane_is_not_read_as_friction(sink_deg):
+    """The same ramped load past μ = 0.2, the foot sliding at ``sink_deg`` down out of its contact plane.
+
+    Up to 11° (``off_plane``: tan 11° = 0.2) it is a slip on its surface and reads μ; steeper it
+    slides along another surface (off the rim of its own): the slip is recorded, its probe would
+    end, and the estimate stays at the prior.
+    """
+    mu_true, gain = 0.2, 20.0
+    params = FrictionParams()
+    est = FrictionEstimator(LEGS, params)
+    _stand(est)
+    direction = np.array([np.cos(np.radians(sink_deg)), 0.0, -np.sin(np.radians(sink_deg))])
+    v0 = 0.0
+    for i in range(int(round(0.4 * RATE)) + 1):
+        t = i * DT
+        r0 = float(np.clip((t - 0.1) / 0.3, 0.0, 1.0) * 0.4)
+        v0 += gain * max(r0 - mu_true, 0.0) * DT
+        vel = np.zeros((4, 3))
+        vel[0] = v0 * direction
+        _tick(est, t, [r0, 0.05, 0.05, 0.05], vel)
+    if np.tan(np.radians(sink_deg)) < params.off_plane:
+        assert [e[1] for e in est.slip_events] == ["LF"] and not est.off_plane_events
+        assert abs(est.estimate - mu_true) < 0.05, est.estimate
+    else:
+        assert not est.slip_events and [e[1] for e in est.off_plane_events] == ["LF"]
+        assert est.estimate == params.prior  # nothing learnt, and no ratchet on the sliding foot
+
+
 def test_no_false_alarm_on_encoder_noise():
     """20 s of four holding feet with σ 0.03 m/s velocity noise per axis: no slip, estimate = prior."""
     params = FrictionParams()
@@ -125,7 +154,8 @@ def test_bad_input_rejected():
     """Inconsistent params, a non-finite bound and a zero probe direction raise ValueError."""
     with pytest.raises(ValueError):
         FrictionParams(floor=0.7).validate()
-    for bad in (dict(probe_ratio=0.7), dict(ratchet=1.0), dict(clear_radius=0.0), dict(rate_hz=5.0)):
+    bad_params = (dict(probe_ratio=0.7), dict(ratchet=1.0), dict(clear_radius=0.0), dict(rate_hz=5.0))
+    for bad in (*bad_params, dict(off_plane=0.0)):
         with pytest.raises(ValueError, match="friction: "):
             FrictionParams(**bad).validate()
     est = FrictionEstimator(LEGS, upper=0.5)

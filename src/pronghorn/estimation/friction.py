@@ -16,6 +16,10 @@ over the ground from the joint encoders and the state estimate, and keeps:
   ``patch_radius`` of remembered footholds starts from the lowest of them, elsewhere from the
   prior (the operator's bound).
 
+A slip whose contact point sinks out of its contact plane (steeper than ``off_plane``) is on
+another surface than its normal assumed (a foot at a ramp's foot sliding down the ramp's face):
+it ends the probe but is not read as friction.
+
 A foot's estimate is the prior until it slips; then the ratio it slipped at (the ratio
 ``onset_ticks`` before the detection, when it began to move). A probe that holds the full
 ``probe_ratio`` clears the patch back to the prior: that ground is not slippery. The robot's
@@ -30,7 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FrictionParams", "FrictionEstimator"]
+from pronghorn.estimation.slip import _reference, holding_reference, slip_onset
+
+__all__ = ["FrictionParams", "FrictionEstimator", "holding_reference", "slip_onset"]
 
 
 @dataclass
@@ -59,6 +65,13 @@ class FrictionParams:
     patch_radius: float = 0.6
     clear_radius: float = 0.25  # a foothold that held the probe clears the memory this close [m]
     patches: int = 24  # footholds remembered
+    # a slip whose contact point sinks out of its contact plane faster than this fraction of its
+    # speed along it (tan 11°) slides along another surface, or off the rim of its own: its ratio
+    # against the assumed normal says nothing of μ. Measured: at the course's 20° ramp a fore foot
+    # landing at its foot, probed, slid down the ramp's face sinking at 0.26-0.52 of its speed,
+    # read μ 0.435-0.45 on dry ground; on the bridge's ice 14 of ~1000 slips sank this steeply
+    # (seeds 0-2, 4-7, 9), every one on a foothold already known slippery
+    off_plane: float = 0.2
 
     def validate(self) -> None:
         """ValueError (one line) on a threshold out of range."""
@@ -76,6 +89,8 @@ class FrictionParams:
             raise ValueError("friction: need ratchet_s > 0 and ratchet in (0, 1)")
         if not (self.patch_radius > 0.0 and self.clear_radius > 0.0):
             raise ValueError("friction: need patch_radius > 0 and clear_radius > 0")
+        if not (0.0 < self.off_plane <= 10.0):
+            raise ValueError(f"friction: off_plane must be in (0, 10], got {self.off_plane}")
 
     @property
     def alpha(self) -> float:
@@ -92,75 +107,6 @@ _HOLD_CONFIRM_S = 0.03  # holding this long, a ratio counts as held [s]
 # updates this many periods apart are a gap: nothing integrates across it (the robot's estimator,
 # at 200 Hz: 50 ms; a fixed time would be every period at a low control rate)
 _GAP_PERIODS = 10
-
-
-def holding_reference(vel: np.ndarray, tol: float) -> np.ndarray:
-    """The velocity the standing feet would have if only they stood still (n × 3 → 3).
-
-    Feet on the ground do not move; all of them but at most one agreeing (within ``tol`` of
-    one another) are taken to hold, and their mean velocity is the estimated base motion's error,
-    which every foot's is measured against: what the kinematics alone say, immune to a slipping
-    foot dragging the estimate. With two feet, or no such majority, zero: the estimated base motion.
-    """
-    return np.array(_reference([list(map(float, v)) for v in np.asarray(vel, dtype=float)], tol))
-
-
-def _reference(vel: list, tol: float) -> list:
-    """``holding_reference`` on Python floats (it runs every tick: NumPy's calls cost more on 4 × 3)."""
-    n = len(vel)
-    if n < 3:
-        return [0.0, 0.0, 0.0]
-    tol2 = tol * tol
-    near = [[(a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2 < tol2 for b in vel] for a in vel]
-    counts = [sum(row) for row in near]
-    best = max(counts)
-    if best < n - 1:
-        return [0.0, 0.0, 0.0]
-    if best == n:
-        group = vel
-    else:
-        tied = [i for i, c in enumerate(counts) if c == best]
-        i = min(tied, key=lambda j: vel[j][0] ** 2 + vel[j][1] ** 2 + vel[j][2] ** 2)  # nearest rest
-        group = [v for v, close in zip(vel, near[i], strict=True) if close]
-    m = len(group)
-    return [sum(v[0] for v in group) / m, sum(v[1] for v in group) / m, sum(v[2] for v in group) / m]
-
-
-def slip_onset(
-    ratios: np.ndarray, speeds: np.ndarray, alpha: float, floor: float, step: float = 0.0025
-) -> float:
-    """The friction coefficient that best explains a foot's speed growing with its force ratio.
-
-    Coulomb: a foot slides once its force ratio r exceeds μ, and the excess accelerates it, so
-    its speed is v_k = c + β Σ_{j ≤ k} max(r_j − μ, 0) (β: the unknown inverse mass over the
-    tick; c: the noise's floor, a speed being a norm), seen through the same low-pass filter as
-    the measured speeds. For each μ on a grid from ``floor`` to the largest ratio, (c, β) is the
-    least-squares fit; the μ with the smallest residual wins. Ticks oldest first.
-    """
-    ratios, speeds = np.asarray(ratios, dtype=float), np.asarray(speeds, dtype=float)
-    hi = float(ratios.max()) if len(ratios) else floor
-    if len(ratios) < 4 or hi <= floor:
-        return max(floor, hi)
-    grid = np.arange(floor, hi, step)
-    excess = np.maximum(ratios[None, :] - grid[:, None], 0.0)  # (grid, ticks)
-    drive = np.cumsum(excess, axis=1)
-    model = np.empty_like(drive)  # the filter's output for each candidate
-    acc = np.zeros(len(grid))
-    for j in range(drive.shape[1]):
-        acc += alpha * (drive[:, j] - acc)
-        model[:, j] = acc
-    # v ≈ c + β m for each candidate (c: the noise's floor, a speed being a norm), least squares
-    n = model.shape[1]
-    m1, mm, mv = model.sum(axis=1), np.einsum("gt,gt->g", model, model), model @ speeds
-    v1 = speeds.sum()
-    det = n * mm - m1 * m1
-    ok = det > 1e-12
-    beta = np.where(ok, (n * mv - m1 * v1) / np.where(ok, det, 1.0), 0.0)
-    beta = np.maximum(beta, 0.0)
-    c = (v1 - beta * m1) / n
-    fit = c[:, None] + beta[:, None] * model
-    residual = np.einsum("gt,gt->g", speeds[None, :] - fit, speeds[None, :] - fit)
-    return float(grid[int(np.argmin(residual))])
 
 
 class _Foot:
@@ -231,6 +177,7 @@ class FrictionEstimator:
         self._t: float | None = None
         self._patches: deque = deque(maxlen=self.params.patches)  # (x, y, μ)
         self.slip_events: list[tuple[float, str, float, bool]] = []  # (t, foot, μ read, in a probe)
+        self.off_plane_events: list[tuple[float, str]] = []  # slips out of the contact plane (t, foot)
         self.t_last_slip = -np.inf
         self.slip_speed = [0.0] * len(self.legs)  # the last tick's, per foot [m/s]
         self.ratio = [0.0] * len(self.legs)  # ... tangential-to-normal ratio of λ*
@@ -399,7 +346,8 @@ class FrictionEstimator:
                 mv[2] += vt[2] * dt
                 moved = math.sqrt(mv[0] * mv[0] + mv[1] * mv[1] + mv[2] * mv[2])
                 if not foot.slipping and speed > p.slip_speed and moved > p.slip_distance:
-                    self._slipped(t, k, foot)
+                    slid = self._slid_off if rn < -p.off_plane * speed else self._slipped
+                    slid(t, k, foot)
                 elif foot.slipping and speed > p.slip_speed and t - foot.t_slip >= p.ratchet_s:
                     self._ratchet(foot, t, speed)
             else:  # holding (a single tick under is often the filtered noise: the distance halves)
@@ -474,6 +422,19 @@ class FrictionEstimator:
         self.t_last_slip = t
         self.slip_events.append((t, self.legs[k], onset, probing))
         self._remember(foot)
+
+    def _slid_off(self, t: float, k: int, foot: _Foot) -> None:
+        """Foot k slides, sinking out of its contact plane: not on the surface its normal assumed.
+
+        A slip all the same (its probe ends; the controller's cone for it is not widened), but
+        what it read is not friction: μ is left as it was, nothing is remembered, and the ratchet
+        does not act on it. Recorded in ``off_plane_events``.
+        """
+        foot.slipping, foot.probe_t0, foot.t_slip = True, None, np.inf
+        foot.reprobe = False
+        foot.slips += 1
+        self.t_last_slip = t
+        self.off_plane_events.append((t, self.legs[k]))
 
     def _patch_mu(self, xy: np.ndarray) -> float:
         r2 = self.params.patch_radius**2

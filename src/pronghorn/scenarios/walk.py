@@ -299,6 +299,7 @@ def grip_metrics(ctx: Context, grip) -> dict:
         "mu_est_final": float(mu[-1]),
         "slip_detections": len(events),
         "probe_slips": sum(1 for e in events if e[3]),
+        "slips_off_plane": len(grip.estimator.off_plane_events),  # not read as friction
         "grip_stop": grip.stopped,  # why it stopped ("": it did not)
         "grip_stopped": bool(grip.stopped),
         "stopped_upright": bool(tilt[-1] < 0.35 and np.linalg.norm(vel[-1]) < 0.05),
