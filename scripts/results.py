@@ -47,7 +47,7 @@ LOCOMOTION = [
     "torque_clipped_ticks",
 ]
 # the friction estimate on the ice (issue 17)
-FRICTION = ["mu_est_at_1s", "mu_est_err_at_1s", "mu_est_min_before_ice", "mu_est_min", "slip_detections"]
+FRICTION = ["mu_est_at_1s", "mu_est_err_at_1s", "mu_est_min_before_ice", "slip_detections"]  # (mu_est_min: LOCOMOTION)
 # the E-stop press and its force feedback (issue 20): the force fed back (the momentum
 # observer's) and eq. 12's, against the simulated contact force after the feedback's filter
 ESTOP = [
@@ -127,14 +127,14 @@ SCENARIOS: dict[str, dict] = {
         f"slope{deg}{'_down' if down else ''}": {
             "scenario": "slope",
             "args": ["--set", f"slope.deg={deg}", *(["--set", "slope.descend=true"] if down else [])],
-            "metrics": ["climbed", "terrain_slope_err_deg", *LOCOMOTION, "torque_clipped_ticks"],
+            "metrics": ["climbed", "terrain_slope_err_deg", *LOCOMOTION],
         }
         for deg in (25, 30)
         for down in (False, True)
     },
     "slope_trot": {
         "args": [],
-        "metrics": ["climbed", "terrain_slope_err_deg", *LOCOMOTION, "torque_clipped_ticks"],
+        "metrics": ["climbed", "terrain_slope_err_deg", *LOCOMOTION],
     },
     "haptic": {
         "args": [],
