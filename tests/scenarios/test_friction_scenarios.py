@@ -55,3 +55,17 @@ def test_trot_on_ice_stops_upright():
     assert m["stopped_upright"]
     assert m["mu_est_final"] <= 0.1
     assert m["max_base_tilt_rad"] <= np.deg2rad(20.0)
+
+
+def test_the_25_degree_ramp_is_climbed_within_2_cm_of_slip():
+    """The whole 25° climb (seed 7; seeds 0-9 in ``make results``): onto the platform, the slip
+    within 2 cm, the ramp's slope estimated within 1°, no clipped torque, and no false alarm of
+    the friction estimate on its dry μ 0.8. Seed 7 has a slip off its plane: read as μ, it took
+    the estimate to 0.4675 and the controller's cone with it, and the slip to 20.8 mm (measured)."""
+    doc = run(RunConfig("slope", overrides=[("slope.deg", "25")], seed=7)).document
+    m = doc["metrics"]
+    assert doc["success"] and not doc["fell"] and m["climbed"], m
+    assert m["max_stance_slip_m"] <= 0.02
+    assert m["terrain_slope_err_deg"] <= 1.0
+    assert m["torque_clipped_ticks"] == 0 and m["qp_failures"] == 0
+    assert m["mu_est_min"] >= 0.5

@@ -88,6 +88,9 @@ def test_a_shortened_course_completes_all_five_stages(tmp_path):
     assert m["thermal_max_c"] > 80.0  # the hot breaker (85 °C) seen by the inspection
     assert m["press"]["pressed"] and m["max_button_travel_m"] >= 0.010
     assert np.isfinite(doc["timing"]["real_time_factor"])
+    # issue 17: no mu step, yet no false alarm on dry ground, and no torque clipped
+    assert m["mu_est_min_dry"] >= 0.5 and m["mu_est_on_ice_min"] < 0.3
+    assert m["torque_clipped_ticks"] == 0
 
 
 def test_the_cli_refuses_a_bad_course_parameter_with_one_line():
