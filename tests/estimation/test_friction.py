@@ -108,13 +108,14 @@ def test_estimator_detects_one_slip_and_reads_mu():
         assert est.foot_mu(k) == params.prior
 
 
-@pytest.mark.parametrize("sink_deg", [0.0, 5.0, 20.0, 30.0])
-def test_a_slide_that_sinks_out_of_its_plane_is_not_read_as_friction(sink_deg):
-    """The same ramped load past μ = 0.2, the foot sliding at ``sink_deg`` down out of its contact plane.
+@pytest.mark.parametrize("sink_deg", [0.0, 5.0, 20.0, 30.0, -30.0, -60.0])
+def test_a_slide_out_of_its_plane_is_not_read_as_friction(sink_deg):
+    """The same ramped load past μ = 0.2, the foot moving at ``sink_deg`` down out of its contact plane.
 
-    Up to 11° (``off_plane``: tan 11° = 0.2) it is a slip on its surface and reads μ; steeper it
-    slides along another surface (off the rim of its own): the slip is recorded, its probe would
-    end, and the estimate stays at the prior.
+    Sinking up to 11° (``off_plane``: tan 11° = 0.2), or rising up to 45° (``off_plane_rise``), it
+    is a slip on its surface and reads μ; sinking steeper it slides along another surface (off
+    the rim of its own), rising steeper it leaves the ground: the slip is recorded, its probe
+    would end, and the estimate stays at the prior.
     """
     mu_true, gain = 0.2, 20.0
     params = FrictionParams()
@@ -129,7 +130,8 @@ def test_a_slide_that_sinks_out_of_its_plane_is_not_read_as_friction(sink_deg):
         vel = np.zeros((4, 3))
         vel[0] = v0 * direction
         _tick(est, t, [r0, 0.05, 0.05, 0.05], vel)
-    if np.tan(np.radians(sink_deg)) < params.off_plane:
+    slope = np.tan(np.radians(sink_deg))
+    if -params.off_plane_rise < slope < params.off_plane:
         assert [e[1] for e in est.slip_events] == ["LF"] and not est.off_plane_events
         assert abs(est.estimate - mu_true) < 0.05, est.estimate
     else:

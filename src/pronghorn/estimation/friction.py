@@ -17,8 +17,9 @@ over the ground from the joint encoders and the state estimate, and keeps:
   prior (the operator's bound).
 
 A slip whose contact point sinks out of its contact plane (steeper than ``off_plane``) is on
-another surface than its normal assumed (a foot at a ramp's foot sliding down the ramp's face):
-it ends the probe but is not read as friction.
+another surface than its normal assumed (a foot at a ramp's foot sliding down the ramp's face);
+one that rises faster than ``off_plane_rise`` is leaving the ground: either ends the probe but is
+not read as friction.
 
 A foot's estimate is the prior until it slips; then the ratio it slipped at (the ratio
 ``onset_ticks`` before the detection, when it began to move). A probe that holds the full
@@ -72,6 +73,11 @@ class FrictionParams:
     # read μ 0.435-0.45 on dry ground; on the bridge's ice 14 of ~1000 slips sank this steeply
     # (seeds 0-2, 4-7, 9), every one on a foothold already known slippery
     off_plane: float = 0.2
+    # ... and one whose contact point rises faster than this fraction of its speed along the plane
+    # (45°) is leaving the ground, not sliding on it: a trot's feet rose at 2.6 times their
+    # tangential speed at λ* ratios of 0.3-0.54 and read μ 0.065-0.41 on a dry 15° ramp; the ice's
+    # slips rose at 0.29 at most (measured)
+    off_plane_rise: float = 1.0
 
     def validate(self) -> None:
         """ValueError (one line) on a threshold out of range."""
@@ -89,8 +95,8 @@ class FrictionParams:
             raise ValueError("friction: need ratchet_s > 0 and ratchet in (0, 1)")
         if not (self.patch_radius > 0.0 and self.clear_radius > 0.0):
             raise ValueError("friction: need patch_radius > 0 and clear_radius > 0")
-        if not (0.0 < self.off_plane <= 10.0):
-            raise ValueError(f"friction: off_plane must be in (0, 10], got {self.off_plane}")
+        if not (0.0 < self.off_plane <= 10.0 and 0.0 < self.off_plane_rise <= 10.0):
+            raise ValueError("friction: off_plane and off_plane_rise must be in (0, 10]")
 
     @property
     def alpha(self) -> float:
@@ -346,7 +352,8 @@ class FrictionEstimator:
                 mv[2] += vt[2] * dt
                 moved = math.sqrt(mv[0] * mv[0] + mv[1] * mv[1] + mv[2] * mv[2])
                 if not foot.slipping and speed > p.slip_speed and moved > p.slip_distance:
-                    slid = self._slid_off if rn < -p.off_plane * speed else self._slipped
+                    off = rn < -p.off_plane * speed or rn > p.off_plane_rise * speed
+                    slid = self._slid_off if off else self._slipped
                     slid(t, k, foot)
                 elif foot.slipping and speed > p.slip_speed and t - foot.t_slip >= p.ratchet_s:
                     self._ratchet(foot, t, speed)
@@ -424,7 +431,7 @@ class FrictionEstimator:
         self._remember(foot)
 
     def _slid_off(self, t: float, k: int, foot: _Foot) -> None:
-        """Foot k slides, sinking out of its contact plane: not on the surface its normal assumed.
+        """Foot k moves out of its contact plane: not on the surface its normal assumed, or lifting.
 
         A slip all the same (its probe ends; the controller's cone for it is not widened), but
         what it read is not friction: μ is left as it was, nothing is remembered, and the ratchet
