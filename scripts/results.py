@@ -46,8 +46,8 @@ LOCOMOTION = [
     "mu_est_min",
     "torque_clipped_ticks",
 ]
-# the friction estimate on the ice (issue 17)
-FRICTION = ["mu_est_at_1s", "mu_est_err_at_1s", "mu_est_min_before_ice", "slip_detections"]  # (mu_est_min: LOCOMOTION)
+# the friction estimate on the ice (issue 17; mu_est_min is in LOCOMOTION)
+FRICTION = ["mu_est_at_1s", "mu_est_err_at_1s", "mu_est_min_before_ice", "slip_detections"]
 # the E-stop press and its force feedback (issue 20): the force fed back (the momentum
 # observer's) and eq. 12's, against the simulated contact force after the feedback's filter
 ESTOP = [

@@ -108,35 +108,74 @@ def test_estimator_detects_one_slip_and_reads_mu():
         assert est.foot_mu(k) == params.prior
 
 
-@pytest.mark.parametrize("sink_deg", [0.0, 5.0, 20.0, 30.0, -30.0, -60.0])
+def _slide(est, sink_deg, until=0.5, flat_after=None):
+    """Foot 0 loaded past μ 0.2 by a ratio ramping 0 → 0.4 over 0.1-0.4 s, probed from 0.05 s.
+
+    It slides at ``sink_deg`` down out of its contact plane (GAIN·∫(r − μ)dt), flat from
+    ``flat_after`` on; the other feet hold.
+    """
+    est.start_probe(0, 0.05, np.array([1.0, 0.0, 0.0]))
+    v0 = 0.0
+    for i in range(int(round(until * RATE)) + 1):
+        t = i * DT
+        r0 = float(np.clip((t - 0.1) / 0.3, 0.0, 1.0) * 0.4)
+        v0 += 20.0 * max(r0 - 0.2, 0.0) * DT
+        deg = 0.0 if flat_after is not None and t >= flat_after else sink_deg
+        vel = np.zeros((4, 3))
+        vel[0] = v0 * np.array([np.cos(np.radians(deg)), 0.0, -np.sin(np.radians(deg))])
+        _tick(est, t, [r0, 0.05, 0.05, 0.05], vel)
+
+
+@pytest.mark.parametrize("sink_deg", [0.0, 5.0, 9.0, 14.0, 20.0, 30.0, -30.0, -40.0, -50.0, -60.0])
 def test_a_slide_out_of_its_plane_is_not_read_as_friction(sink_deg):
-    """The same ramped load past μ = 0.2, the foot moving at ``sink_deg`` down out of its contact plane.
+    """The ramped load past μ = 0.2, the foot moving at ``sink_deg`` down out of its contact plane.
 
     Sinking up to 11° (``off_plane``: tan 11° = 0.2), or rising up to 45° (``off_plane_rise``), it
     is a slip on its surface and reads μ; sinking steeper it slides along another surface (off
     the rim of its own), rising steeper it leaves the ground: the slip is recorded, its probe
-    would end, and the estimate stays at the prior.
+    ends, and the estimate stays at the prior, also 0.1 s on, when a ratchet would have acted.
     """
-    mu_true, gain = 0.2, 20.0
     params = FrictionParams()
     est = FrictionEstimator(LEGS, params)
     _stand(est)
-    direction = np.array([np.cos(np.radians(sink_deg)), 0.0, -np.sin(np.radians(sink_deg))])
-    v0 = 0.0
-    for i in range(int(round(0.4 * RATE)) + 1):
-        t = i * DT
-        r0 = float(np.clip((t - 0.1) / 0.3, 0.0, 1.0) * 0.4)
-        v0 += gain * max(r0 - mu_true, 0.0) * DT
-        vel = np.zeros((4, 3))
-        vel[0] = v0 * direction
-        _tick(est, t, [r0, 0.05, 0.05, 0.05], vel)
+    _slide(est, sink_deg)
+    assert not est.probing(0)
     slope = np.tan(np.radians(sink_deg))
     if -params.off_plane_rise < slope < params.off_plane:
-        assert [e[1] for e in est.slip_events] == ["LF"] and not est.off_plane_events
-        assert abs(est.estimate - mu_true) < 0.05, est.estimate
+        assert [e[1] for e in est.slip_events][:1] == ["LF"] and not est.off_plane_events
+        assert abs(est.slip_events[0][2] - 0.2) < 0.05, est.slip_events
     else:
         assert not est.slip_events and [e[1] for e in est.off_plane_events] == ["LF"]
         assert est.estimate == params.prior  # nothing learnt, and no ratchet on the sliding foot
+
+
+def test_a_slide_back_in_its_plane_after_sliding_out_of_it_is_read():
+    """Sinking at 30° until 0.42 s, then sliding on flat without stopping: read as a slip then."""
+    est = FrictionEstimator(LEGS, FrictionParams())
+    _stand(est)
+    _slide(est, 30.0, flat_after=0.42)
+    assert [e[1] for e in est.off_plane_events] == ["LF"] and est.off_plane_events[0][0] < 0.42
+    assert [e[1] for e in est.slip_events][:1] == ["LF"] and est.slip_events[0][0] > 0.42
+    assert est.estimate < FrictionParams().prior
+
+
+def test_an_in_plane_slide_is_judged_in_plane_through_the_noise():
+    """σ 0.03 m/s of velocity noise per axis (the no-false-alarm test's) on a flat slide: it is read
+    as a slip on 50 of 50 trials (judged on one tick, 14 of 200 such slides went out of the plane)."""
+    rng = np.random.default_rng(11)
+    params = FrictionParams()
+    for _ in range(50):
+        est = FrictionEstimator(LEGS, params)
+        _stand(est)
+        v0 = 0.0
+        for i in range(int(round(0.45 * RATE)) + 1):
+            t = i * DT
+            r0 = float(np.clip((t - 0.1) / 0.3, 0.0, 1.0) * 0.4)
+            v0 += 20.0 * max(r0 - 0.2, 0.0) * DT
+            vel = rng.normal(0.0, 0.03, (4, 3))
+            vel[0, 0] += v0
+            _tick(est, t, [r0, 0.05, 0.05, 0.05], vel)
+        assert not est.off_plane_events and est.slip_events, (est.off_plane_events, est.slip_events)
 
 
 def test_no_false_alarm_on_encoder_noise():

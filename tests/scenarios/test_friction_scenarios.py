@@ -69,3 +69,4 @@ def test_the_25_degree_ramp_is_climbed_within_2_cm_of_slip():
     assert m["terrain_slope_err_deg"] <= 1.0
     assert m["torque_clipped_ticks"] == 0 and m["qp_failures"] == 0
     assert m["mu_est_min"] >= 0.5
+    assert m["slips_off_plane"] >= 1  # the case the rule is for

@@ -7,8 +7,8 @@ over the ground from the joint encoders and the state estimate, and keeps:
 
 - a **slip detector**: the contact point's tangential speed, relative to the other stance feet
   where there are at least three (what the kinematics alone say, immune to the estimator's own
-  use of the feet), else over the estimated base motion, above ``slip_speed`` for
-  ``slip_ticks`` ticks in a row (7.5 ms at 400 Hz);
+  use of the feet), else over the estimated base motion, filtered, above ``slip_speed``
+  once the foot has moved ``slip_distance``;
 - a **probe** (``start_probe``): right after a touchdown the planner asks the foot for a
   tangential load rising to ``probe_ratio`` of its normal force over ``probe_s``; the probe stops
   at the first sign of slip;
@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pronghorn.estimation.slip import _reference, holding_reference, slip_onset
+from pronghorn.estimation.slip import holding_reference, reference_floats, slip_onset
 
 __all__ = ["FrictionParams", "FrictionEstimator", "holding_reference", "slip_onset"]
 
@@ -74,9 +74,9 @@ class FrictionParams:
     # (seeds 0-2, 4-7, 9), every one on a foothold already known slippery
     off_plane: float = 0.2
     # ... and one whose contact point rises faster than this fraction of its speed along the plane
-    # (45°) is leaving the ground, not sliding on it: a trot's feet rose at 2.6 times their
-    # tangential speed at λ* ratios of 0.3-0.54 and read μ 0.065-0.41 on a dry 15° ramp; the ice's
-    # slips rose at 0.29 at most (measured)
+    # (45°) is leaving the ground, not sliding on it: a trot's feet on a dry 15° ramp rose at
+    # 2.1-4.5 times their tangential speed and had read μ 0.37-0.41; the ice's slips rose at 0.29
+    # at most (measured, on single ticks; the rule judges the motion since the foot began to move)
     off_plane_rise: float = 1.0
 
     def validate(self) -> None:
@@ -144,11 +144,9 @@ class _Foot:
         self.pending: deque = deque(maxlen=confirm)
         self.ratios: deque = deque(maxlen=history)  # the last ticks' force ratios, newest last
         self.speeds: deque = deque(maxlen=history)  # ... and filtered speeds
-        self.moved = [
-            0.0,
-            0.0,
-            0.0,
-        ]  # its filtered tangential velocity, integrated since it began to move [m]
+        # its filtered velocity, integrated since it began to move: along its ground (x, y, z),
+        # and along its normal [m]
+        self.moved = [0.0, 0.0, 0.0, 0.0]
         self.t_down = np.inf  # since when it carries min_load (inf: it does not)
         self.probe_t0 = None  # the probe's start [s], None: not probing
         self.probe_top = 0.0  # the ratio it rises to
@@ -226,7 +224,7 @@ class FrictionEstimator:
         foot.mu = self._patch_mu(foot.xy)
         foot.held, foot.slipping, foot.slips, foot.reprobe = 0.0, False, 0, False
         foot.pending.clear()
-        foot.moved = [0.0, 0.0, 0.0]
+        foot.moved = [0.0, 0.0, 0.0, 0.0]
         foot.probe_t0 = None
         return foot.mu
 
@@ -234,7 +232,7 @@ class FrictionEstimator:
         """Foot k joined the contact set at time t (its landing is not a slip)."""
         foot = self._feet[k]
         foot.t_down = np.inf
-        foot.moved = [0.0, 0.0, 0.0]
+        foot.moved = [0.0, 0.0, 0.0, 0.0]
         self._vel[k] = [0.0, 0.0, 0.0]
         foot.slipping = False
 
@@ -321,7 +319,7 @@ class FrictionEstimator:
             v[1] += a * (c[1] - v[1])
             v[2] += a * (c[2] - v[2])
             filt.append(v)
-        ref = _reference(filt, p.agree_speed)
+        ref = reference_floats(filt, p.agree_speed)
         for i, k in enumerate(down):
             foot = self._feet[k]
             n, f, v = nl[i], fl[3 * i : 3 * i + 3], filt[i]
@@ -337,29 +335,18 @@ class FrictionEstimator:
             foot.speeds.append(speed)
             if fn < p.min_load:
                 foot.t_down = np.inf  # (re)loaded from the next tick on
-                foot.moved = [0.0, 0.0, 0.0]
+                foot.moved = [0.0, 0.0, 0.0, 0.0]
                 continue
             if foot.t_down == np.inf:
                 foot.t_down = t
             if t - foot.t_down < p.settle_s:
-                foot.moved = [0.0, 0.0, 0.0]
+                foot.moved = [0.0, 0.0, 0.0, 0.0]
                 continue
             if speed > p.hold_speed:  # moving: how far since it began
-                foot.pending.clear()
-                mv = foot.moved
-                mv[0] += vt[0] * dt
-                mv[1] += vt[1] * dt
-                mv[2] += vt[2] * dt
-                moved = math.sqrt(mv[0] * mv[0] + mv[1] * mv[1] + mv[2] * mv[2])
-                if not foot.slipping and speed > p.slip_speed and moved > p.slip_distance:
-                    off = rn < -p.off_plane * speed or rn > p.off_plane_rise * speed
-                    slid = self._slid_off if off else self._slipped
-                    slid(t, k, foot)
-                elif foot.slipping and speed > p.slip_speed and t - foot.t_slip >= p.ratchet_s:
-                    self._ratchet(foot, t, speed)
+                self._moving(t, k, foot, vt, rn * dt, speed, dt)
             else:  # holding (a single tick under is often the filtered noise: the distance halves)
                 mv = foot.moved
-                mv[0], mv[1], mv[2] = 0.5 * mv[0], 0.5 * mv[1], 0.5 * mv[2]
+                mv[0], mv[1], mv[2], mv[3] = 0.5 * mv[0], 0.5 * mv[1], 0.5 * mv[2], 0.5 * mv[3]
                 foot.slipping = False
                 if len(foot.pending) == foot.pending.maxlen:
                     foot.held = max(foot.held, foot.pending[0])
@@ -370,6 +357,30 @@ class FrictionEstimator:
                     foot.probe_t0, foot.probe_top = t, min(p.probe_ratio, foot.mu)
 
     # ------------------------------------------------------------------ internals
+    def _moving(self, t: float, k: int, foot: _Foot, vt, dn: float, speed: float, dt: float) -> None:
+        """Foot k moves over its ground at ``speed`` (tangential ``vt``), ``dn`` along its normal this tick.
+
+        Whether its motion is in its contact plane is judged on the whole of it since it began
+        (on one tick the filtered noise, ~0.01-0.02 m/s per axis, is the size of the threshold at a
+        detection's speed: an in-plane slide was judged out of it on 14 of 200 noisy trials).
+        """
+        p = self.params
+        foot.pending.clear()
+        mv = foot.moved
+        mv[0] += vt[0] * dt
+        mv[1] += vt[1] * dt
+        mv[2] += vt[2] * dt
+        mv[3] += dn
+        moved = math.sqrt(mv[0] * mv[0] + mv[1] * mv[1] + mv[2] * mv[2])
+        off = mv[3] < -p.off_plane * moved or mv[3] > p.off_plane_rise * moved
+        if speed <= p.slip_speed or moved <= p.slip_distance:
+            return
+        if not foot.slipping or foot.t_slip == np.inf and not off:
+            # a slip; or one that went on in its plane after it slid out of it (``_slid_off``)
+            (self._slid_off if off else self._slipped)(t, k, foot)
+        elif not off and t - foot.t_slip >= p.ratchet_s:
+            self._ratchet(foot, t, speed)
+
     def _restart(self) -> None:
         """After a gap in the updates nothing integrates across it: what the feet did is unknown.
 
@@ -378,7 +389,7 @@ class FrictionEstimator:
         twice saw the robot refuse a trot on an estimate of 0.05 on dry ground, after teleoperation.
         """
         for k, foot in enumerate(self._feet):
-            foot.moved = [0.0, 0.0, 0.0]
+            foot.moved = [0.0, 0.0, 0.0, 0.0]
             foot.t_down = np.inf  # it settles again once it carries min_load
             foot.slipping = False
             for window in (foot.pending, foot.ratios, foot.speeds):
@@ -433,12 +444,15 @@ class FrictionEstimator:
     def _slid_off(self, t: float, k: int, foot: _Foot) -> None:
         """Foot k moves out of its contact plane: not on the surface its normal assumed, or lifting.
 
-        A slip all the same (its probe ends; the controller's cone for it is not widened), but
-        what it read is not friction: μ is left as it was, nothing is remembered, and the ratchet
-        does not act on it. Recorded in ``off_plane_events``.
+        Its probe ends (and a pending second probe of its first reading is dropped), but what it
+        read is not friction: μ is neither raised nor lowered, nothing is remembered, and the
+        ratchet does not act on it. Should it slide on in its plane (judged afresh from here, over
+        ``slip_distance``) that is read as a slip. Recorded in ``off_plane_events``; it does not
+        count toward the grip's sustained-slip stop (a trot's feet lifting would).
         """
         foot.slipping, foot.probe_t0, foot.t_slip = True, None, np.inf
         foot.reprobe = False
+        foot.moved = [0.0, 0.0, 0.0, 0.0]
         foot.slips += 1
         self.t_last_slip = t
         self.off_plane_events.append((t, self.legs[k]))

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["holding_reference", "slip_onset"]
+__all__ = ["holding_reference", "reference_floats", "slip_onset"]
 
 
 def holding_reference(vel: np.ndarray, tol: float) -> np.ndarray:
@@ -18,10 +18,10 @@ def holding_reference(vel: np.ndarray, tol: float) -> np.ndarray:
     which every foot's is measured against: what the kinematics alone say, immune to a slipping
     foot dragging the estimate. With two feet, or no such majority, zero: the estimated base motion.
     """
-    return np.array(_reference([list(map(float, v)) for v in np.asarray(vel, dtype=float)], tol))
+    return np.array(reference_floats([list(map(float, v)) for v in np.asarray(vel, dtype=float)], tol))
 
 
-def _reference(vel: list, tol: float) -> list:
+def reference_floats(vel: list, tol: float) -> list:
     """``holding_reference`` on Python floats (it runs every tick: NumPy's calls cost more on 4 × 3)."""
     n = len(vel)
     if n < 3:

@@ -307,6 +307,7 @@ def _metrics(node, plant, stages: StageTracker, trace: _Trace, control_rate: flo
         "max_torque_ratio_at": f"{saturated[1]:.2f} s, step {saturated[2]}",
         "torque_ratio_by_step": {k: round(v, 3) for k, v in trace.peak_by_step.items()},
         "torque_clipped_ticks": node.loop.clipped_ticks,
+        "slips_off_plane": len(node.planner.grip.estimator.off_plane_events),  # not read as μ
         **_friction_metrics(np.array(trace.mu), np.array(trace.on_ice, dtype=bool), 1.0 / control_rate),
         "safety_state": node.safety.state,
     }
