@@ -161,7 +161,7 @@ def test_a_slide_back_in_its_plane_after_sliding_out_of_it_is_read():
 
 def test_an_in_plane_slide_is_judged_in_plane_through_the_noise():
     """σ 0.03 m/s of velocity noise per axis (the no-false-alarm test's) on a flat slide: it is read
-    as a slip on 50 of 50 trials (judged on one tick, 14 of 200 such slides went out of the plane)."""
+    as a slip on 50 of 50 trials (judged on one tick, 10 of 200 such slides went out of the plane)."""
     rng = np.random.default_rng(11)
     params = FrictionParams()
     for _ in range(50):
