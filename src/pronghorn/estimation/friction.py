@@ -360,10 +360,13 @@ class FrictionEstimator:
     def _moving(self, t: float, k: int, foot: _Foot, vt, dn: float, speed: float, dt: float) -> None:
         """Foot k moves over its ground at ``speed`` (tangential ``vt``), ``dn`` along its normal this tick.
 
-        Whether its motion is in its contact plane is judged on the whole of it since it began
-        (on one tick the filtered noise, ~0.01-0.02 m/s per axis, is the size of the threshold at a
-        detection's speed: an in-plane slide with σ 0.03 m/s of noise was judged out of it on 10
-        of 200 trials, 0 of 200 now, measured).
+        A slip is judged in or out of its contact plane on the tick it is detected: the motion
+        leaves the plane as the foot slides off a rim, after millimetres in it (judged over the
+        whole motion since the foot began to move, the 25° climb's and the bridge's slips were read
+        again: 20.1-22.8 mm of slip, estimates of 0.45, measured). On one tick the filtered noise
+        (~0.01-0.02 m/s per axis) is the size of the threshold at a detection's speed: a noisy
+        in-plane slide judged out of it is read once it slides on in its plane, judged over the
+        motion since (``_slid_off``), as the ratchet is.
         """
         p = self.params
         foot.pending.clear()
@@ -373,12 +376,15 @@ class FrictionEstimator:
         mv[2] += vt[2] * dt
         mv[3] += dn
         moved = math.sqrt(mv[0] * mv[0] + mv[1] * mv[1] + mv[2] * mv[2])
-        off = mv[3] < -p.off_plane * moved or mv[3] > p.off_plane_rise * moved
         if speed <= p.slip_speed or moved <= p.slip_distance:
             return
-        if not foot.slipping or foot.t_slip == np.inf and not off:
-            # a slip; or one that went on in its plane after it slid out of it (``_slid_off``)
-            (self._slid_off if off else self._slipped)(t, k, foot)
+        off = mv[3] < -p.off_plane * moved or mv[3] > p.off_plane_rise * moved  # since it began
+        if not foot.slipping:
+            rn = dn / dt if dt > 0.0 else 0.0
+            off_now = rn < -p.off_plane * speed or rn > p.off_plane_rise * speed
+            (self._slid_off if off_now else self._slipped)(t, k, foot)
+        elif foot.t_slip == np.inf and not off:  # it slid out of its plane, and went on in it
+            self._slipped(t, k, foot)
         elif not off and t - foot.t_slip >= p.ratchet_s:
             self._ratchet(foot, t, speed)
 
