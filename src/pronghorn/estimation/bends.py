@@ -1,11 +1,11 @@
 """Where the ground bends along a foot's step: a ramp's crest or foot, from the recent footholds.
 
 A foot put down on a bend stands on an edge it cannot see: on a 25° descent a hind foot landed on
-the crest's edge, slid off it, and the robot fell (seed 0, measured); in the course a fore foot's
-touchdown probe on the bottom edge of the ramp's slab read a friction of 0.435 on ground of 0.8,
-because the edge's contact normal was not the flat ground's. The feet that went before have
-stood on both sides of the bend: their footholds in a corridor along the step, as height against
-distance along it, lie on two lines, and the bend is where the lines meet.
+the crest's edge, slid off it, and the robot fell (seed 0, measured). The feet that went before
+have stood on both sides of the bend: their footholds in a corridor along the step, as height
+against distance along it, lie on two lines, and the bend is where the lines meet. The first foot
+to reach a bend has none beyond it (at the course's ramp foot such a foot's probe slid down the
+ramp's face, which ``estimation.friction`` tells from its motion out of its plane).
 """
 
 from __future__ import annotations

@@ -76,7 +76,7 @@ class FrictionParams:
     # ... and one whose contact point rises faster than this fraction of its speed along the plane
     # (45°) is leaving the ground, not sliding on it: a trot's feet on a dry 15° ramp rose at
     # 2.1-4.5 times their tangential speed and had read μ 0.37-0.41; the ice's slips rose at 0.29
-    # at most (measured, on single ticks; the rule judges the motion since the foot began to move)
+    # at most (measured; both judged on the tick a slip is detected)
     off_plane_rise: float = 1.0
 
     def validate(self) -> None:
@@ -343,7 +343,7 @@ class FrictionEstimator:
                 foot.moved = [0.0, 0.0, 0.0, 0.0]
                 continue
             if speed > p.hold_speed:  # moving: how far since it began
-                self._moving(t, k, foot, vt, rn * dt, speed, dt)
+                self._moving(t, k, foot, vt, rn, speed, dt)
             else:  # holding (a single tick under is often the filtered noise: the distance halves)
                 mv = foot.moved
                 mv[0], mv[1], mv[2], mv[3] = 0.5 * mv[0], 0.5 * mv[1], 0.5 * mv[2], 0.5 * mv[3]
@@ -357,8 +357,8 @@ class FrictionEstimator:
                     foot.probe_t0, foot.probe_top = t, min(p.probe_ratio, foot.mu)
 
     # ------------------------------------------------------------------ internals
-    def _moving(self, t: float, k: int, foot: _Foot, vt, dn: float, speed: float, dt: float) -> None:
-        """Foot k moves over its ground at ``speed`` (tangential ``vt``), ``dn`` along its normal this tick.
+    def _moving(self, t: float, k: int, foot: _Foot, vt, rn: float, speed: float, dt: float) -> None:
+        """Foot k moves over its ground at ``speed`` (tangential ``vt``), at ``rn`` along its normal.
 
         A slip is judged in or out of its contact plane on the tick it is detected: the motion
         leaves the plane as the foot slides off a rim, after millimetres in it (judged over the
@@ -374,13 +374,12 @@ class FrictionEstimator:
         mv[0] += vt[0] * dt
         mv[1] += vt[1] * dt
         mv[2] += vt[2] * dt
-        mv[3] += dn
+        mv[3] += rn * dt
         moved = math.sqrt(mv[0] * mv[0] + mv[1] * mv[1] + mv[2] * mv[2])
         if speed <= p.slip_speed or moved <= p.slip_distance:
             return
         off = mv[3] < -p.off_plane * moved or mv[3] > p.off_plane_rise * moved  # since it began
         if not foot.slipping:
-            rn = dn / dt if dt > 0.0 else 0.0
             off_now = rn < -p.off_plane * speed or rn > p.off_plane_rise * speed
             (self._slid_off if off_now else self._slipped)(t, k, foot)
         elif foot.t_slip == np.inf and not off:  # it slid out of its plane, and went on in it

@@ -16,7 +16,14 @@ import numpy as np
 from pronghorn.estimation.bends import Bend, find_bend
 from pronghorn.geometry import TerrainPlane
 
-__all__ = ["TerrainEstimator", "doubtful_normal", "gradient_normal", "line_fit", "NORMAL_DOUBT_MIN"]
+__all__ = [
+    "TerrainEstimator",
+    "doubtful_normal",
+    "gradient_normal",
+    "height_gradient",
+    "line_fit",
+    "NORMAL_DOUBT_MIN",
+]
 
 
 def line_fit(points: np.ndarray, plane_normal, min_spread: float):
@@ -32,8 +39,7 @@ def line_fit(points: np.ndarray, plane_normal, min_spread: float):
     if math.sqrt(w[-1] / len(points)) * 2.0 < min_spread:
         return None
     u = vecs[:, -1]
-    n = np.asarray(plane_normal, dtype=float)
-    g = np.array([-n[0] / n[2], -n[1] / n[2]])  # the plane's height gradient
+    g = height_gradient(plane_normal)
     s = xy @ u
     z = points[:, 2] - points[:, :2] @ g
     b = float(s @ (z - z.mean()) / (s @ s))  # slope along u beyond the plane's
@@ -44,6 +50,12 @@ def gradient_normal(g) -> np.ndarray:
     """Unit normal (pointing up) of the surface z = g · (x, y) + c."""
     out = np.array([-g[0], -g[1], 1.0])
     return out / np.linalg.norm(out)
+
+
+def height_gradient(normal) -> np.ndarray:
+    """Height gradient (dz/dx, dz/dy) of a plane with upward ``normal`` (``gradient_normal``'s inverse)."""
+    n = np.asarray(normal, dtype=float)
+    return np.array([-n[0] / n[2], -n[1] / n[2]])
 
 
 # a foot's step and the four-feet plane disagreeing by more than this is a foot at a bend

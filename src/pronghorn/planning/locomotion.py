@@ -24,7 +24,13 @@ import math
 import numpy as np
 
 from pronghorn import _core
-from pronghorn.estimation.terrain import TerrainEstimator, doubtful_normal, gradient_normal, line_fit
+from pronghorn.estimation.terrain import (
+    TerrainEstimator,
+    doubtful_normal,
+    gradient_normal,
+    height_gradient,
+    line_fit,
+)
 from pronghorn.model.scaling import Similarity
 from pronghorn.planning.contact import ContactDetector, DetectorParams
 from pronghorn.planning.footstep import VelocityLimits, clamp_command, raibert_foothold
@@ -439,8 +445,7 @@ class LocomotionPlanner:
             return None
         d = step / length
         slope = bend.before[1] if bend.s > 0.0 else bend.after[1]  # the foot is at s = 0
-        n = self._normal
-        g = np.array([-n[0] / n[2], -n[1] / n[2]])
+        g = height_gradient(self._normal)
         return gradient_normal(g + (slope - float(g @ d)) * d)
 
     def _step_normal(self, p_prev: np.ndarray, p_new: np.ndarray) -> np.ndarray:
