@@ -521,6 +521,14 @@ NB_MODULE(_core, m) {
           },
           "index"_a, "[p − p_d; log(R R_dᵀ)] (world axes) at the last tick.")
       .def(
+          "task_reference",
+          [](const WholeBodyController& c, int i) {
+            if (i < 0 || i >= c.num_tasks()) throw nb::value_error("task index out of range");
+            const Task& t = c.task(i);
+            return std::make_tuple(Eigen::Vector3d(t.p_d), Eigen::VectorXd(t.v_d), Eigen::VectorXd(t.a_d));
+          },
+          "index"_a, "The task's reference (p_d, v_d, a_d) as last set (world axes).")
+      .def(
           "task_velocity",
           [](const WholeBodyController& c, int i) {
             if (i < 0 || i >= c.num_tasks()) throw nb::value_error("task index out of range");
@@ -733,6 +741,14 @@ NB_MODULE(_core, m) {
             c.start_swing(leg_or_raise(leg), p1);
           },
           "leg"_a, "foothold"_a)
+      .def(
+          "retarget_swing",
+          [](LocomotionCore& c, int leg, const Eigen::Vector3d& p1) {
+            if (!p1.allFinite()) throw nb::value_error("foothold contains NaN or Inf");
+            return c.retarget_swing(leg_or_raise(leg), p1);
+          },
+          "leg"_a, "foothold"_a,
+          "Move a swing's foothold on its way (smoothly); False when it is not in the first half of its motion.")
       .def("track", &LocomotionCore::track, "dt"_a,
            "Bits 0–3: legs that touched down; bits 8–11: stance legs whose foothold gave way (late again).")
       .def("finish", &LocomotionCore::finish, "dt"_a)

@@ -193,10 +193,12 @@ void LocomotionCore::reanchor(const std::array<Vec3, kLegs>& anchors, double yaw
   lifted_.fill(false);
   has_reach_.fill(false);
   t_down_.fill(-kInf);  // loaded: no ramp, and the estimator may trust every foot
+  load_ramp_.fill(0.0);
   late_time_.fill(0.0);
   stance_time_.fill(0.0);  // they come to rest where they stand
   rest_ = anchors;
   anchor_ = p0_ = p1_ = anchors;
+  for (auto& d : retarget_) d.setZero();
   detector_ = ContactDetector(detector_.params());
   gait_ = GaitSpec{};  // stand
   t0_ = clock_;
@@ -344,6 +346,7 @@ void LocomotionCore::start_swing(int leg, const Vec3& p1) {
   const auto i = static_cast<std::size_t>(leg);
   p0_[i] = foot_position(leg);
   p1_[i] = p1;
+  retarget_[i].setZero();
   swing_T_[i] = gait_.swing_time();
   stance_[i] = false;
   lifted_[i] = true;
@@ -352,6 +355,18 @@ void LocomotionCore::start_swing(int leg, const Vec3& p1) {
   detector_.update(leg, false, 0.0, 0.0, 0.0, false, 0.0, false);
   std::string err;
   ctrl_->set_task_active(setup_.foot_tasks[i], true, &err);
+}
+
+bool LocomotionCore::retarget_swing(int leg, const Vec3& p1) {
+  const auto i = static_cast<std::size_t>(leg);
+  const FootPhase& ph = phases_[i];
+  const double he = params.horizontal_end;
+  if (stance_[i] || ph.stance || detector_.state(leg) != ContactState::kSwing) return false;
+  if (ph.swing_phase > 0.5 * he || swing_T_[i] <= 0.0 || !retarget_[i].isZero()) return false;
+  retarget_[i] = p1 - p1_[i];
+  retarget_s0_[i] = ph.swing_phase;
+  p1_[i] = p1;
+  return true;
 }
 
 int LocomotionCore::track(double dt) {
@@ -416,6 +431,7 @@ int LocomotionCore::track(double dt) {
         anchor_[i] = p_foot;
         has_reach_[i] = false;
         t_down_[i] = clock_;
+        load_ramp_[i] = ramp_time();
         stance_time_[i] = 0.0;
         events |= 1 << leg;
         continue;
@@ -431,11 +447,21 @@ int LocomotionCore::track(double dt) {
       reach_ref_[i] = pos;
       has_reach_[i] = true;
     } else {
+      const Vec3& d = retarget_[i];
       const SwingSample s =
-          swing_profile(p0_[i], p1_[i], gait_.step_height, ph.swing_phase, swing_T_[i], params.horizontal_end);
+          swing_profile(p0_[i], p1_[i] - d, gait_.step_height, ph.swing_phase, swing_T_[i], params.horizontal_end);
       pos = s.pos;
       v6.head<3>() = s.vel;
       a6.head<3>() = s.acc;
+      if (!d.isZero()) {  // a retargeted swing: the difference blended in over the rest of its motion
+        const double window = params.horizontal_end - retarget_s0_[i];
+        const double x = std::min(std::max((ph.swing_phase - retarget_s0_[i]) / window, 0.0), 1.0);
+        const MinJerk g = min_jerk(x);
+        const double T = window * swing_T_[i];
+        pos += g.m * d;
+        v6.head<3>() += (g.dm / T) * d;
+        a6.head<3>() += (g.ddm / (T * T)) * d;
+      }
     }
     ctrl_->set_task_reference(task, pos, Mat3::Identity(), v6, a6, &err);
   }
@@ -447,6 +473,7 @@ void LocomotionCore::lose_foothold(int leg) {
   const auto i = static_cast<std::size_t>(leg);
   stance_[i] = false;
   p0_[i] = p1_[i] = foot_position(leg);
+  retarget_[i].setZero();
   late_time_[i] = 0.0;
   has_reach_[i] = false;
   detector_.lose(leg);
@@ -460,14 +487,20 @@ void LocomotionCore::finish(double dt) {
 }
 
 void LocomotionCore::apply_force_limits(double tc) {  // _apply_force_limits
+  // A foot loads over the ramp its touchdown began, whatever the gait is now: a static walk
+  // that became a stand on the tick after a touchdown left that foot's bound at 0 N (a stand
+  // has no ramps), and the QP kept it a contact with no load; it rose off the ground, the
+  // estimator trusted it as fixed, and the robot slid 5 cm while it shifted onto three legs
+  // (E-stop at 0.30 m, seed 1, measured). It unloads over this gait's ramp before a lift-off.
   const double ramp = ramp_time();
-  if (ramp <= 0.0) return;
   std::string err;
   int k = 0;
   for (std::size_t i = 0; i < kLegs; ++i) {
     if (!stance_[i]) continue;
-    const double scale = std::min((tc - t_down_[i]) / ramp, phases_[i].time_to_liftoff / ramp);
-    const double f_max = scale < 1.0 ? setup_.weight * scale : kInf;
+    double scale = kInf;
+    if (load_ramp_[i] > 0.0) scale = (tc - t_down_[i]) / load_ramp_[i];
+    if (ramp > 0.0) scale = std::min(scale, phases_[i].time_to_liftoff / ramp);
+    const double f_max = scale < 1.0 ? setup_.weight * std::max(scale, 0.0) : kInf;
     if (!(f_max_sent_[static_cast<std::size_t>(k)] == f_max)) {  // one call per change, not per tick
       ctrl_->set_max_normal_force(k, f_max, &err);
       f_max_sent_[static_cast<std::size_t>(k)] = f_max;

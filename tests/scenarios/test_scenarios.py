@@ -143,10 +143,15 @@ def test_haptic_shortened_meets_the_issue_targets():
     assert m["back_to_stand"] and m["qp_failures"] == 0 and m["body_contacts"] == 0
 
 
-# issue 20's button heights (0.35 m in make results' grid: docs/results_estop.md)
-@pytest.mark.parametrize("height", ["0.30", "0.40", "0.45", "0.50"])
-def test_estop_crosses_the_stretched_knee_and_presses_the_button(height):
-    doc = run(RunConfig("estop", overrides=[("estop.height", height)])).document
+# issue 20's button heights (0.35 m in make results' grid: docs/results_estop.md), and at 0.30 m
+# the seeds that stopped the approach walk as no other did: seed 1's last foot touched down on
+# the tick before the stand, whose bound on its load stayed at 0 N (the robot slid 5 cm on three
+# legs), and seed 7's hind foot lifted one tick before the stop, for a foothold 19 cm ahead
+@pytest.mark.parametrize(
+    ("height", "seed"), [("0.30", 0), ("0.40", 0), ("0.45", 0), ("0.50", 0), ("0.30", 1), ("0.30", 7)]
+)
+def test_estop_crosses_the_stretched_knee_and_presses_the_button(height, seed):
+    doc = run(RunConfig("estop", overrides=[("estop.height", height)], seed=seed)).document
     m = doc["metrics"]
     assert doc["success"] and not doc["fell"], m
     assert m["button_pressed"] and m["max_button_travel_m"] >= 0.010

@@ -139,6 +139,12 @@ class LocomotionCore {
   /// Returns the lift-off legs as bits 0–3, bit 4 when a requested gait took effect.
   int begin(const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Ref<const Eigen::VectorXd>& v, double dt);
   void start_swing(int leg, const Vec3& p1);
+  /// The swing of `leg` goes on to the foothold `p1` instead (the command changed after its
+  /// lift-off): the difference is added over the rest of its horizontal motion as a min-jerk
+  /// blend, so the reference stays smooth (position, velocity and acceleration). False, and
+  /// nothing changes, when the leg is not in a scheduled swing, less than half of its
+  /// horizontal motion's time is left, or it was retargeted already (once per swing).
+  bool retarget_swing(int leg, const Vec3& p1);
   /// Returns the touchdown legs as bits 0–3, and as bits 8–11 the stance legs of a static walk
   /// whose foothold gave way (kLostBit << leg): late again, reaching for the ground.
   int track(double dt);
@@ -207,7 +213,10 @@ class LocomotionCore {
   std::array<FootPhase, kLegs> phases_{};
   std::array<bool, kLegs> stance_{}, sched_stance_{}, lifted_{}, has_reach_{};
   std::array<double, kLegs> t_down_{}, late_time_{}, f_max_sent_{};
+  std::array<double, kLegs> load_ramp_{};  ///< the loading ramp each foot's touchdown began [s] (0: none)
   std::array<Vec3, kLegs> anchor_{}, p0_{}, p1_{}, reach_ref_{};
+  std::array<Vec3, kLegs> retarget_{};       ///< a retargeted swing's added displacement [m]
+  std::array<double, kLegs> retarget_s0_{};  ///< the swing phase it was added at
   std::array<Vec3, kLegs> rest_{};           ///< where each stance foot came to rest after settle_s
   std::array<double, kLegs> stance_time_{};  ///< how long each foot has stood [s] (the clock may stop)
   std::array<Evidence, kLegs> evidence_{};

@@ -47,6 +47,9 @@ _VELOCITY_GAIN_S = 0.03  # the footholds' velocity feedback (Raibert's k_v) [s]
 # sphere's radius (3 cm) and its landing error [m]
 _BEND_CLEARANCE = 0.06
 _BEND_REACH = 0.3  # a foot this close to a bend takes the normal of its side of it [m]
+# a static walk's swing whose foothold, planned again for a new command, moves this far is
+# retargeted on its way (``_retarget``) [m]
+_RETARGET = 0.02
 
 
 class LocomotionPlanner:
@@ -103,6 +106,9 @@ class LocomotionPlanner:
         self._t, self.footholds = 0.0, {}  # the last tick's time [s]; each swing's target (centre)
         self.lost_footholds: list[tuple[float, str]] = []  # (time, leg): stance feet that lost the ground
         self.bend_moves: list[tuple[float, str, float]] = []  # (time, leg, shift [m]) off a bend
+        self.retargets: list[tuple[float, str, float]] = []  # (time, leg, move [m]): swings replanned
+        self._replan = False  # the command changed: a static walk's swings may be replanned
+        self._retargeted: set[str] = set()  # legs whose swing was (once per swing)
         self.grip = Grip(self)  # friction found online: slip detection, probes, per-foot μ
         dp = _core.ContactDetectorParams()
         for name in ("force_on", "force_off", "speed_max", "early_phase", "clearance_tol", "arrive_force"):
@@ -139,9 +145,12 @@ class LocomotionPlanner:
         last = self._last_raw  # validate and clamp only when the command or the limits change
         limits = self.grip.limits(self.limits)  # slower on low friction, zero once it stopped
         if last is None or last[3] is not limits or (vx, vy, wz) != last[:3]:
+            cmd = self.cmd
             self.cmd, self.cmd_clamped = clamp_command([vx, vy, wz], limits)
             self._last_raw = (vx, vy, wz, limits)
             self._core.set_command(self.cmd)
+            # a stop: the swings in flight were planned for the motion it ends (``_retarget``)
+            self._replan = self._replan or (not self.cmd.any() and cmd.any())
         return self.cmd_clamped
 
     def request_gait(self, gait: Gait) -> None:
@@ -264,6 +273,8 @@ class LocomotionPlanner:
                 if events & (1 << k):
                     self._lift_off(k, leg)
                     changed = True
+        if self._replan:
+            self._retarget()
         down = core.track(dt)
         if down:
             for k, leg in enumerate(self.legs):
@@ -351,6 +362,45 @@ class LocomotionPlanner:
 
     def _lift_off(self, k: int, leg: str) -> None:
         """A scheduled lift-off: the foothold (Raibert, on the terrain) for the core's swing."""
+        p1 = self._foothold(leg)
+        self._core.start_swing(k, p1)
+        self.footholds[leg] = p1
+        self._retargeted.discard(leg)
+        self.grip.liftoff(k)
+
+    def _retarget(self) -> None:
+        """On a stop, a static walk's swings take the footholds of the zero command.
+
+        A foothold is planned a swing and half a stance ahead (1.3 s in ANYmal's static walk): a
+        foot that lifted at 0.15 m/s one tick before a stop landed 19 cm ahead of its hip, and the
+        three-legged stance over it put an E-stop press 6 cm closer to the button than it was
+        planned for (seed 7, measured). The core blends the new foothold in over the rest of the
+        swing's motion, in the first half of it only, once per swing (``retarget_swing``).
+        Only a stop: a swing retargeted at the walk's start (19 cm forward) changed every stance
+        after it, and left the 0.50 m press 1.8 cm further from its button (seed 0, measured);
+        other changes of speed are left to the next footholds' velocity feedback.
+        """
+        self._replan = False
+        if self.sched.gait.name != "static_walk":
+            return
+        core, reach = self._core, self._size.scale("length", _RETARGET)
+        half = 0.5 * self.params.horizontal_end
+        for k, leg in enumerate(self.legs):
+            old = self.footholds.get(leg)
+            if old is None or core.stance[k] or leg in self._retargeted:
+                continue
+            stance, phase, _ = core.phase(k)
+            if stance or phase > half:  # (the core refuses these too: this spares the foothold)
+                continue
+            p1 = self._foothold(leg)
+            moved = float(np.linalg.norm(p1 - old))
+            if moved > reach and core.retarget_swing(k, p1):
+                self.footholds[leg] = p1
+                self._retargeted.add(leg)
+                self.retargets.append((self._t, leg, moved))
+
+    def _foothold(self, leg: str) -> np.ndarray:
+        """The foothold (sphere centre) for a swing of ``leg`` that starts now."""
         core = self._core
         g = self.sched.gait
         base_W = core.base_position
@@ -377,10 +427,7 @@ class LocomotionPlanner:
         p1 = self._off_bends(leg, p1)
         # sphere centre above the ground, aimed slightly into it so that a foot arriving
         # on time presses with a few newtons and the detector sees the contact at once
-        p1 = p1 + self._normal * (self._radius[leg] - self.params.touchdown_depth)
-        core.start_swing(k, p1)
-        self.footholds[leg] = p1
-        self.grip.liftoff(k)
+        return p1 + self._normal * (self._radius[leg] - self.params.touchdown_depth)
 
     def _off_bends(self, leg: str, p1: np.ndarray) -> np.ndarray:
         """The foothold moved along its step off a crest in the ground (``estimation.bends``).
