@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pronghorn.estimation.terrain import TerrainEstimator
-from pronghorn.planning import GAITS
+from pronghorn.planning import GAITS, footholds
 
 CREST, CLEAR = 0.8, 0.06  # a 25° descent's crest [m]; the planner's clearance (ANYmal C) [m]
 TAN = math.tan(math.radians(25.0))
@@ -30,7 +30,7 @@ def _walk_over_a_crest(planner, leg="LH"):
 @pytest.mark.parametrize(("x", "moved_to"), [(0.79, CREST - CLEAR), (0.83, CREST + CLEAR)])
 def test_a_foothold_by_a_crest_moves_to_the_nearer_side(planner, x, moved_to):
     y = _walk_over_a_crest(planner)
-    out = planner._off_bends("LH", _ground(x, y))
+    out = footholds.off_bends(planner, "LH", _ground(x, y))
     assert out[0] == pytest.approx(moved_to, abs=1e-9) and out[1] == pytest.approx(y, abs=1e-9)
     assert out[2] == pytest.approx(_ground(moved_to, y)[2], abs=1e-9)  # on that side's ground
     assert [leg for _, leg, _ in planner.bend_moves] == ["LH"]
@@ -39,10 +39,10 @@ def test_a_foothold_by_a_crest_moves_to_the_nearer_side(planner, x, moved_to):
 def test_footholds_clear_of_the_crest_and_a_trots_stay_where_they_are(planner):
     y = _walk_over_a_crest(planner)
     far = _ground(0.95, y)
-    np.testing.assert_array_equal(planner._off_bends("LH", far), far)
+    np.testing.assert_array_equal(footholds.off_bends(planner, "LH", far), far)
     planner.sched.gait = GAITS["trot"]()
     near = _ground(0.79, y)
-    np.testing.assert_array_equal(planner._off_bends("LH", near), near)
+    np.testing.assert_array_equal(footholds.off_bends(planner, "LH", near), near)
     assert planner.bend_moves == []
 
 
@@ -66,5 +66,5 @@ def test_a_foothold_at_a_ramps_foot_stays_in_the_corner(planner):
     planner.anchor["LH"] = up[1] + [0.0, 0.0, planner._radius["LH"]]
     near = np.array([0.79, y, 0.0])
     assert planner.terrain.bend_near(near, [1.0, 0.0]) is not None  # the bend is seen ...
-    np.testing.assert_array_equal(planner._off_bends("LH", near), near)  # ... and the foothold kept
+    np.testing.assert_array_equal(footholds.off_bends(planner, "LH", near), near)  # ... and the foothold kept
     assert planner.bend_moves == []

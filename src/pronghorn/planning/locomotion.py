@@ -32,8 +32,9 @@ from pronghorn.estimation.terrain import (
     line_fit,
 )
 from pronghorn.model.scaling import Similarity
+from pronghorn.planning import footholds
 from pronghorn.planning.contact import ContactDetector, DetectorParams
-from pronghorn.planning.footstep import VelocityLimits, clamp_command, raibert_foothold
+from pronghorn.planning.footstep import VelocityLimits, clamp_command
 from pronghorn.planning.gait import GAITS, Gait, GaitScheduler
 from pronghorn.planning.grip import Grip
 from pronghorn.planning.locomotion_params import CORE_PARAMS, LocomotionParams, scaled_params
@@ -41,15 +42,7 @@ from pronghorn.planning.locomotion_params import CORE_PARAMS, LocomotionParams, 
 __all__ = ["LocomotionPlanner", "LocomotionParams"]
 
 _BASE_HEIGHT_RANGE = (0.25, 0.65)  # what ``set`` accepts, the reference robot's [m]
-_FOOTHOLD_REACH = 0.2  # the farthest a foothold moves from its nominal point [m]
-_VELOCITY_GAIN_S = 0.03  # the footholds' velocity feedback (Raibert's k_v) [s]
-# a static walk's foothold keeps this far from a bend in the ground along its step: the foot
-# sphere's radius (3 cm) and its landing error [m]
-_BEND_CLEARANCE = 0.06
 _BEND_REACH = 0.3  # a foot this close to a bend takes the normal of its side of it [m]
-# a static walk's swing whose foothold, planned again for a new command, moves this far is
-# retargeted on its way (``_retarget``) [m]
-_RETARGET = 0.02
 
 
 class LocomotionPlanner:
@@ -149,7 +142,7 @@ class LocomotionPlanner:
             self.cmd, self.cmd_clamped = clamp_command([vx, vy, wz], limits)
             self._last_raw = (vx, vy, wz, limits)
             self._core.set_command(self.cmd)
-            # a stop: the swings in flight were planned for the motion it ends (``_retarget``)
+            # a stop: the swings in flight were planned for the motion it ends (``footholds``)
             self._replan = self._replan or (not self.cmd.any() and cmd.any())
         return self.cmd_clamped
 
@@ -274,7 +267,7 @@ class LocomotionPlanner:
                     self._lift_off(k, leg)
                     changed = True
         if self._replan:
-            self._retarget()
+            footholds.retarget_on_stop(self)
         down = core.track(dt)
         if down:
             for k, leg in enumerate(self.legs):
@@ -362,98 +355,11 @@ class LocomotionPlanner:
 
     def _lift_off(self, k: int, leg: str) -> None:
         """A scheduled lift-off: the foothold (Raibert, on the terrain) for the core's swing."""
-        p1 = self._foothold(leg)
+        p1 = footholds.plan(self, leg)
         self._core.start_swing(k, p1)
         self.footholds[leg] = p1
         self._retargeted.discard(leg)
         self.grip.liftoff(k)
-
-    def _retarget(self) -> None:
-        """On a stop, a static walk's swings take the footholds of the zero command.
-
-        A foothold is planned a swing and half a stance ahead (1.3 s in ANYmal's static walk): a
-        foot that lifted at 0.15 m/s one tick before a stop landed 19 cm ahead of its hip, and the
-        three-legged stance over it put an E-stop press 6 cm closer to the button than it was
-        planned for (seed 7, measured). The core blends the new foothold in over the rest of the
-        swing's motion, in the first half of it only, once per swing (``retarget_swing``).
-        Only a stop: a swing retargeted at the walk's start (19 cm forward) changed every stance
-        after it, and left the 0.50 m press 1.8 cm further from its button (seed 0, measured);
-        other changes of speed are left to the next footholds' velocity feedback.
-        """
-        self._replan = False
-        if self.sched.gait.name != "static_walk":
-            return
-        core, reach = self._core, self._size.scale("length", _RETARGET)
-        half = 0.5 * self.params.horizontal_end
-        for k, leg in enumerate(self.legs):
-            old = self.footholds.get(leg)
-            if old is None or core.stance[k] or leg in self._retargeted:
-                continue
-            stance, phase, _ = core.phase(k)
-            if stance or phase > half:  # (the core refuses these too: this spares the foothold)
-                continue
-            p1 = self._foothold(leg)
-            moved = float(np.linalg.norm(p1 - old))
-            if moved > reach and core.retarget_swing(k, p1):
-                self.footholds[leg] = p1
-                self._retargeted.add(leg)
-                self.retargets.append((self._t, leg, moved))
-
-    def _foothold(self, leg: str) -> np.ndarray:
-        """The foothold (sphere centre) for a swing of ``leg`` that starts now."""
-        core = self._core
-        g = self.sched.gait
-        base_W = core.base_position
-        v_cmd_W = core.command_velocity_world
-        c, sn = math.cos(core.tick_yaw), math.sin(core.tick_yaw)
-        Ryaw = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
-        nominal = base_W + Ryaw @ self.nominal_B[leg]
-        nominal[2] = self.terrain.plane.height(nominal[0], nominal[1])
-        cmd_W = np.array([v_cmd_W[0], v_cmd_W[1], self.cmd[2]])
-        p1 = raibert_foothold(
-            nominal,
-            base_W,
-            core.base_velocity_world,
-            cmd_W,
-            g.duty * g.period,
-            g.swing_time,
-            self.terrain.plane,
-            k_v=self._size.scale("time", _VELOCITY_GAIN_S),
-            reach=self._size.scale("length", _FOOTHOLD_REACH),
-        )
-        local = self.terrain.local_height(p1[0], p1[1])
-        if local is not None:  # where the ground bends the footholds know better than the plane
-            p1[2] = local
-        p1 = self._off_bends(leg, p1)
-        # sphere centre above the ground, aimed slightly into it so that a foot arriving
-        # on time presses with a few newtons and the detector sees the contact at once
-        return p1 + self._normal * (self._radius[leg] - self.params.touchdown_depth)
-
-    def _off_bends(self, leg: str, p1: np.ndarray) -> np.ndarray:
-        """The foothold moved along its step off a crest in the ground (``estimation.bends``).
-
-        To the nearer side, ``_BEND_CLEARANCE`` from the bend, at that side's height.
-        """
-        if self.sched.gait.name != "static_walk":
-            return p1
-        p0 = self.anchor[leg] - np.array([0.0, 0.0, self._radius[leg]])
-        step = p1[:2] - p0[:2]
-        length = float(np.hypot(*step))
-        clear = self._size.scale("length", _BEND_CLEARANCE)
-        if length < clear:
-            return p1
-        bend = self.terrain.bend_near(p1, step)
-        # convex bends only (the ground bends down along the step: a crest), whose edge a foot
-        # slides off; a foot at a ramp's foot is held in the corner, and moving it there made the
-        # 25° climb fall on 1 of 10 seeds (10/10 climbed without, measured)
-        if bend is None or abs(bend.s) >= clear or bend.after[1] >= bend.before[1]:
-            return p1
-        s = bend.s - clear if bend.s > 0.0 else bend.s + clear
-        out = p1.copy()
-        out[:2] += s * step / length
-        out[2] = bend.height(s)
-        self.bend_moves.append((self._t, leg, float(s)))
-        return out
 
     def _touchdown(self, k: int, leg: str) -> None:
         """A confirmed touchdown (early, on time or late): terrain and the foot's normal."""
