@@ -44,6 +44,25 @@ def test_impossible_course_parameters_are_refused(key, value):
         layout(_params(**{key: value}))
 
 
+def test_a_foot_whose_contact_point_is_on_the_slab_stands_on_the_ice(robot):
+    """The friction metrics' ice: a sphere's contact point, not the whole sphere, over the slab."""
+    from pronghorn.scenarios.orca import _ice_test
+
+    g = layout(_params())
+    on_ice = _ice_test(g, robot)
+    r = robot.contact(robot.foot_names[0]).radius
+    y, z = g["platform_centre"][1], g["rise"] + r
+    lo, hi = g["bridge_from"], g["deck_from"]
+    feet = np.array([[lo - 0.5, y, z]] * 4)
+    assert not on_ice(feet)
+    # course seed 8: a fore foot 2.4 cm onto the slab touched the slab alone (MuJoCo's contact)
+    for x, expected in ((lo - 0.005, False), (lo + 0.024, True), (hi - 0.005, True), (hi + 0.005, False)):
+        feet[0] = [x, y, z]
+        assert on_ice(feet) is expected, x
+    feet[0] = [lo + 0.5, y, z + 0.05]  # in the air over it
+    assert not on_ice(feet)
+
+
 def test_stages_follow_the_simulation():
     node = simulated_node(NodeConfig(), world="orca")
     sim = plant_of(node).sim

@@ -309,17 +309,14 @@ class Bridge(Walk):
 def friction_metrics(ctx: Context, x0: float, x1: float, mu_true: float) -> dict:
     """How the robot's friction estimate (``mu_est``, recorded per tick) met the ice.
 
-    The first foot on the ice is the first tick a foot sphere stands wholly over the slab (its
-    centre a radius past the slab's start, within a centimetre of its surface): before that
-    the robot is on the start deck. ``mu_est_at_1s`` is the estimate 1 s later.
+    The first foot on the ice is the first tick a foot sphere's contact point, under its centre,
+    is on the slab (the centre past the slab's start, within a centimetre of its surface): before
+    that the robot is on the start deck (as the course's ``orca._ice_test``). ``mu_est_at_1s`` is
+    the estimate 1 s later.
     """
     t, mu, feet = ctx.series("time"), ctx.series("mu_est"), ctx.series("feet")
     radius = np.array([ctx.robot.contact(leg).radius for leg in ctx.robot.foot_names])
-    on = (
-        (feet[:, :, 0] > x0 + radius)
-        & (feet[:, :, 0] < x1 - radius)
-        & (np.abs(feet[:, :, 2] - radius) < 0.01)
-    )
+    on = (feet[:, :, 0] > x0) & (feet[:, :, 0] < x1) & (np.abs(feet[:, :, 2] - radius) < 0.01)
     first = np.flatnonzero(on.any(axis=1))
     out = {"mu_est_min": float(mu.min()), "mu_est_final": float(mu[-1])}
     if len(first):
