@@ -2,8 +2,8 @@
 
 Runs ``bridge`` (seed 0) on ice at μ 0.2 and 0.1, the controller's μ never set, and plots each
 run's estimate (``mu_est``: the lowest over the feet, what the controller uses) against the true μ
-under the stance feet (the lowest: the ice once a standing foot's contact point, under its centre,
-is on the slab, else the deck's 0.8), with the ±0.05 band of the issue's target. Writes
+under the stance feet (the lowest: the ice once a standing foot stands on the slab alone,
+``terrain.on_slab``, else the deck's 0.8), with the ±0.05 band of the issue's target. Writes
 ``docs/bridge_friction.png``.
 """
 
@@ -16,6 +16,7 @@ import numpy as np
 
 from pronghorn.runner import RunConfig, run
 from pronghorn.scenarios.plotting import plt, save_figure
+from pronghorn.scenarios.terrain import on_slab
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,7 +26,8 @@ def true_mu_under_feet(ctx, ice: float) -> np.ndarray:
     feet, stance = ctx.series("feet"), ctx.series("stance").astype(bool)
     x0 = ctx.params["bridge.start"]
     x1 = x0 + ctx.params["bridge.length"]
-    on = (feet[:, :, 0] > x0) & (feet[:, :, 0] < x1) & stance  # the contact point, under the centre
+    r = np.array([ctx.robot.contact(leg).radius for leg in ctx.robot.foot_names])
+    on = on_slab(feet[:, :, 0] - x0, x1 - x0, feet[:, :, 2], r) & stance
     dry = float(ctx.params["sim.friction"])
     return np.where(on.any(axis=1), ice, dry)
 

@@ -45,7 +45,7 @@ def test_impossible_course_parameters_are_refused(key, value):
 
 
 def test_a_foot_whose_contact_point_is_on_the_slab_stands_on_the_ice(robot):
-    """The friction metrics' ice: a sphere's contact point, not the whole sphere, over the slab."""
+    """The friction metrics' ice: a sphere touching the slab alone, not only one wholly over it."""
     from pronghorn.scenarios.orca import _ice_test
 
     g = layout(_params())
@@ -55,8 +55,16 @@ def test_a_foot_whose_contact_point_is_on_the_slab_stands_on_the_ice(robot):
     lo, hi = g["bridge_from"], g["deck_from"]
     feet = np.array([[lo - 0.5, y, z]] * 4)
     assert not on_ice(feet)
-    # course seed 8: a fore foot 2.4 cm onto the slab touched the slab alone (MuJoCo's contact)
-    for x, expected in ((lo - 0.005, False), (lo + 0.024, True), (hi - 0.005, True), (hi + 0.005, False)):
+    # course seed 8: a fore foot 2.4 cm onto the slab touched the slab alone (MuJoCo's contacts);
+    # a bridge's fore foot 0.5-2.9 mm onto it touched the deck's edge too, and held
+    for x, expected in (
+        (lo - 0.005, False),
+        (lo + 0.005, False),
+        (lo + 0.024, True),
+        (hi - 0.024, True),
+        (hi - 0.005, False),
+        (hi + 0.005, False),
+    ):
         feet[0] = [x, y, z]
         assert on_ice(feet) is expected, x
     feet[0] = [lo + 0.5, y, z + 0.05]  # in the air over it

@@ -41,6 +41,7 @@ from pronghorn.scenarios.base import Scenario, quat_matrix
 from pronghorn.scenarios.course import DEFAULTS, LATCH_M, STAGES, Course, course_mission, layout
 from pronghorn.scenarios.perception_eval import DetectionTruth
 from pronghorn.scenarios.report import RunResult, document, fallen
+from pronghorn.scenarios.terrain import on_slab
 from pronghorn.scenarios.walk import stance_slip
 from pronghorn.scenarios.worlds import plant_of, simulated_node
 
@@ -215,20 +216,19 @@ class _Trace:
 
 
 def _ice_test(g, robot):
-    """Whether a foot sphere (centres, k × 3) stands on the bridge's slab.
+    """Whether a foot sphere (centres, k × 3) stands on the bridge's slab alone.
 
-    Its contact point, under its centre, on the slab (the centre within a centimetre of its
-    surface). A sphere wholly over the slab was asked before: a fore foot 2.4 cm onto the slab
-    touched the slab alone in MuJoCo (μ 0.2), slid in its probe and read 0.245, which counted
-    as dry ground (course seed 8, measured).
+    ``terrain.on_slab``: its contact point on the slab, clear of the decks' edges. A sphere
+    wholly over the slab was asked before: a fore foot 2.4 cm onto the slab touched the slab
+    alone in MuJoCo (μ 0.2), slid in its probe and read 0.245, which counted as dry ground
+    (course seed 8, measured).
     """
     lo, hi = sorted((g["bridge_from"], g["deck_from"]))
     radius = np.array([robot.contact(leg).radius for leg in robot.foot_names])
     y0, half, z0 = g["platform_centre"][1], 0.5 * g["bridge_width"], g["rise"]
 
     def on_ice(feet: np.ndarray) -> bool:
-        x, y, z = feet[:, 0], feet[:, 1], feet[:, 2]
-        over = (x > lo) & (x < hi) & (np.abs(y - y0) < half) & (np.abs(z - z0 - radius) < 0.01)
+        over = on_slab(feet[:, 0] - lo, hi - lo, feet[:, 2] - z0, radius) & (np.abs(feet[:, 1] - y0) < half)
         return bool(over.any())
 
     return on_ice

@@ -306,17 +306,35 @@ class Bridge(Walk):
         return metrics, bool(ok and metrics["crossed"])
 
 
+# how deep a resting foot sphere sinks into MuJoCo's ground at the most [m] (contact distances of
+# -0.2 to -0.9 mm measured on ANYmal's standing feet)
+REST_SINK = 0.0015
+
+
+def on_slab(x, length: float, z, radius):
+    """Whether foot spheres stand on a slab alone, not also on a deck's edge beside it.
+
+    ``x``: the centres along the slab from its start; ``z``: their height above its surface. The
+    contact point under the centre on the slab, and the centre a resting sphere's reach of
+    an edge, √(2 r · ``REST_SINK``), past it (9.5 mm for a 3 cm foot): nearer, MuJoCo gives the
+    sphere a contact with the deck's edge as well as the slab's (a bridge's fore foot 0.5-2.9 mm
+    onto the slab touched both, at μ 0.8 and 0.2, and held). The centre within a centimetre of
+    the slab's surface: standing.
+    """
+    edge = np.sqrt(2.0 * radius * REST_SINK)
+    return (x > edge) & (x < length - edge) & (np.abs(z - radius) < 0.01)
+
+
 def friction_metrics(ctx: Context, x0: float, x1: float, mu_true: float) -> dict:
     """How the robot's friction estimate (``mu_est``, recorded per tick) met the ice.
 
-    The first foot on the ice is the first tick a foot sphere's contact point, under its centre,
-    is on the slab (the centre past the slab's start, within a centimetre of its surface): before
-    that the robot is on the start deck (as the course's ``orca._ice_test``). ``mu_est_at_1s`` is
-    the estimate 1 s later.
+    The first foot on the ice is the first tick a foot sphere stands on the slab alone
+    (``on_slab``): before that the robot is on the start deck (as the course's
+    ``orca._ice_test``). ``mu_est_at_1s`` is the estimate 1 s later.
     """
     t, mu, feet = ctx.series("time"), ctx.series("mu_est"), ctx.series("feet")
     radius = np.array([ctx.robot.contact(leg).radius for leg in ctx.robot.foot_names])
-    on = (feet[:, :, 0] > x0) & (feet[:, :, 0] < x1) & (np.abs(feet[:, :, 2] - radius) < 0.01)
+    on = on_slab(feet[:, :, 0] - x0, x1 - x0, feet[:, :, 2], radius)
     first = np.flatnonzero(on.any(axis=1))
     out = {"mu_est_min": float(mu.min()), "mu_est_final": float(mu[-1])}
     if len(first):
