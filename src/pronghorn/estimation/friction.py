@@ -158,6 +158,10 @@ class _Foot:
         self.xy = np.zeros(2)
         self.slips = 0  # slip detections in this stance
 
+    def rest(self) -> None:
+        """No motion since it began to move (``moved`` from zero)."""
+        self.moved = [0.0, 0.0, 0.0, 0.0]
+
 
 class FrictionEstimator:
     """Per-foot friction estimates, slip detection and touchdown probes (see the module doc).
@@ -224,7 +228,7 @@ class FrictionEstimator:
         foot.mu = self._patch_mu(foot.xy)
         foot.held, foot.slipping, foot.slips, foot.reprobe = 0.0, False, 0, False
         foot.pending.clear()
-        foot.moved = [0.0, 0.0, 0.0, 0.0]
+        foot.rest()
         foot.probe_t0 = None
         return foot.mu
 
@@ -232,7 +236,7 @@ class FrictionEstimator:
         """Foot k joined the contact set at time t (its landing is not a slip)."""
         foot = self._feet[k]
         foot.t_down = np.inf
-        foot.moved = [0.0, 0.0, 0.0, 0.0]
+        foot.rest()
         self._vel[k] = [0.0, 0.0, 0.0]
         foot.slipping = False
 
@@ -335,12 +339,12 @@ class FrictionEstimator:
             foot.speeds.append(speed)
             if fn < p.min_load:
                 foot.t_down = np.inf  # (re)loaded from the next tick on
-                foot.moved = [0.0, 0.0, 0.0, 0.0]
+                foot.rest()
                 continue
             if foot.t_down == np.inf:
                 foot.t_down = t
             if t - foot.t_down < p.settle_s:
-                foot.moved = [0.0, 0.0, 0.0, 0.0]
+                foot.rest()
                 continue
             if speed > p.hold_speed:  # moving: how far since it began
                 self._moving(t, k, foot, vt, rn, speed, dt)
@@ -395,7 +399,7 @@ class FrictionEstimator:
         twice saw the robot refuse a trot on an estimate of 0.05 on dry ground, after teleoperation.
         """
         for k, foot in enumerate(self._feet):
-            foot.moved = [0.0, 0.0, 0.0, 0.0]
+            foot.rest()
             foot.t_down = np.inf  # it settles again once it carries min_load
             foot.slipping = False
             for window in (foot.pending, foot.ratios, foot.speeds):
@@ -458,7 +462,7 @@ class FrictionEstimator:
         """
         foot.slipping, foot.probe_t0, foot.t_slip = True, None, np.inf
         foot.reprobe = False
-        foot.moved = [0.0, 0.0, 0.0, 0.0]
+        foot.rest()
         foot.slips += 1
         self.t_last_slip = t
         self.off_plane_events.append((t, self.legs[k]))

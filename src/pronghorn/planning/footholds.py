@@ -98,17 +98,16 @@ def retarget_on_stop(planner) -> None:
     if planner.sched.gait.name != "static_walk":
         return
     core, reach = planner._core, planner._size.scale("length", RETARGET)
-    half = 0.5 * planner.params.horizontal_end
     for k, leg in enumerate(planner.legs):
-        old = planner.footholds.get(leg)
-        if old is None or core.stance[k] or leg in planner._retargeted:
+        old = planner.footholds.get(leg)  # (a swing's, until its touchdown)
+        if old is None:
             continue
-        stance, phase, _ = core.phase(k)
-        if stance or phase > half:  # (the core refuses these too: this spares the foothold)
-            continue
+        bends = len(planner.bend_moves)
         p1 = plan(planner, leg)
         moved = float(np.linalg.norm(p1 - old))
+        # the core refuses a swing past the first half of its motion, or retargeted already
         if moved > reach and core.retarget_swing(k, p1):
             planner.footholds[leg] = p1
-            planner._retargeted.add(leg)
             planner.retargets.append((planner._t, leg, moved))
+        else:  # the foothold stays: so does the record of its moves off bends
+            del planner.bend_moves[bends:]

@@ -100,8 +100,7 @@ class LocomotionPlanner:
         self.lost_footholds: list[tuple[float, str]] = []  # (time, leg): stance feet that lost the ground
         self.bend_moves: list[tuple[float, str, float]] = []  # (time, leg, shift [m]) off a bend
         self.retargets: list[tuple[float, str, float]] = []  # (time, leg, move [m]): swings replanned
-        self._replan = False  # the command changed: a static walk's swings may be replanned
-        self._retargeted: set[str] = set()  # legs whose swing was (once per swing)
+        self._replan = False  # the command stopped: a static walk's swings may be replanned
         self.grip = Grip(self)  # friction found online: slip detection, probes, per-foot μ
         dp = _core.ContactDetectorParams()
         for name in ("force_on", "force_off", "speed_max", "early_phase", "clearance_tol", "arrive_force"):
@@ -358,7 +357,6 @@ class LocomotionPlanner:
         p1 = footholds.plan(self, leg)
         self._core.start_swing(k, p1)
         self.footholds[leg] = p1
-        self._retargeted.discard(leg)
         self.grip.liftoff(k)
 
     def _touchdown(self, k: int, leg: str) -> None:
