@@ -99,3 +99,24 @@ def test_estop_button_cap_is_rigid_and_its_spring_takes_the_push():
     face = -0.02 + travel  # the cap's face, pushed in
     assert travel == pytest.approx(25.0 / 1600.0, abs=0.001)
     assert tip - face < 0.001  # into the cap by less than 1 mm
+
+
+def test_a_fall_is_judged_above_the_ground_under_the_base_not_above_z_0(robot):
+    """Walking down a 20° ramp takes the base below z = 0.08 m while it stands 0.5 m above the ramp."""
+    from pronghorn.scenarios.report import fallen
+
+    scenario = get_scenario("slope")
+    params = build_params(scenario, [("slope.deg", "20"), ("slope.descend", "true")])
+    sim = Simulator(robot, scenario.scene(params))
+    x0, a = params["slope.start"], math.radians(20.0)
+    x = x0 + 1.3  # over the ramp, 0.47 m below the deck
+    ramp = -(x - x0) * math.tan(a)
+    sim.data.qpos[0:3] = [x, 0.0, ramp + 0.5]
+    sim.data.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
+    mujoco.mj_forward(sim.model, sim.data)
+    # the ray passes through the robot's own base and legs to the ramp under them
+    assert sim.ground_below(sim.data.qpos[0:3]) == pytest.approx(ramp, abs=1e-6)
+    assert sim.data.qpos[2] < 0.08 and not fallen(sim)
+    sim.data.qpos[2] = ramp + 0.05  # the base 5 cm above the ramp: down
+    mujoco.mj_forward(sim.model, sim.data)
+    assert fallen(sim)

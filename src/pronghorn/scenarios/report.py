@@ -72,6 +72,10 @@ def document(
 
 
 def fallen(sim: Simulator) -> bool:
-    """The base is down (below 8 cm) or tipped past 72° (the run ends as fallen)."""
+    """The base is down (below 8 cm above the ground under it) or tipped past 72° (the run ends as fallen).
+
+    Above the ground under it, not above z = 0: walking down a 20° ramp (``slope.descend``) took the
+    base below z = 0.08 m with 0.56 m to the ramp under it, which ended the run as fallen (measured).
+    """
     R = sim.base_rotation()
-    return bool(sim.data.qpos[2] < 0.08 or R[2, 2] < 0.3)
+    return bool(sim.base_clearance() < 0.08 or R[2, 2] < 0.3)

@@ -88,6 +88,7 @@ class Simulator:
         assert self._truth_dim == _TRUTH_SIZE * len(self._truth_names), "evaluation sensors not contiguous"
         self._no_sensors = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         self._tau_limit = robot.effort_limit.copy()
+        self._ground_cache: np.ndarray | None = None  # (x, y, surface height) under the base
 
     # ---------------------------------------------------------------- state
     @property
@@ -119,6 +120,39 @@ class Simulator:
         R = np.empty(9)
         mujoco.mju_quat2Mat(R, self.data.qpos[3:7])
         return R.reshape(3, 3)
+
+    def ground_below(self, point: np.ndarray) -> float:
+        """Height of the world's surface straight below ``point`` [m]; -inf where there is none.
+
+        A ray down through the robot's own geoms (each of its bodies skipped in turn, as mj_ray
+        excludes one body a call) to the first world-body geom it meets.
+        """
+        m, d = self.model, self.data
+        start = np.array(point, dtype=float)
+        down = np.array([0.0, 0.0, -1.0])
+        geom = np.full(1, -1, dtype=np.int32)
+        skip = -1
+        for _ in range(m.nbody):
+            dist = mujoco.mj_ray(m, d, start, down, None, 1, skip, geom)
+            if dist < 0.0:
+                return -np.inf
+            if m.geom_bodyid[geom[0]] == 0:
+                return float(start[2] - dist)
+            skip = int(m.geom_bodyid[geom[0]])  # a robot geom: on through its body
+            start = start + dist * down
+        return -np.inf
+
+    def base_clearance(self) -> float:
+        """The base origin's height above the world's surface straight below it [m].
+
+        The surface is cast for again once the base has moved 1 cm across (the world's geoms do not
+        move): a ray costs about 16 us, a tenth of a controller tick.
+        """
+        base = self.data.qpos[0:3]
+        cached = self._ground_cache
+        if cached is None or np.hypot(*(base[:2] - cached[:2])) > 0.01:
+            cached = self._ground_cache = np.array([base[0], base[1], self.ground_below(base)])
+        return float(base[2] - cached[2])
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """True state in Pinocchio conventions: (q, v)."""
