@@ -792,6 +792,10 @@ NB_MODULE(_core, m) {
           "Each foot's contact-point velocity (4 × 3, world) at the last begin: v − r ω × n.")
       .def_prop_ro("base_velocity_world",
                    [](const LocomotionCore& c) { return Eigen::Vector3d(c.base_velocity_world()); })
+      .def_prop_rw(
+          "terrain_glide", [](const LocomotionCore& c) { return c.terrain_glide(); },
+          [](LocomotionCore& c, bool on) { c.set_terrain_glide(on); },
+          "Whether the base's tilt and height glide to a new terrain estimate (else: taken at once)")
       .def_prop_ro("command_velocity_world",
                    [](const LocomotionCore& c) { return Eigen::Vector3d(c.command_velocity_world()); })
       .def_prop_ro("reference_xy", [](const LocomotionCore& c) { return Eigen::Vector2d(c.reference_xy()); })

@@ -210,6 +210,7 @@ void LocomotionCore::reanchor(const std::array<Vec3, kLegs>& anchors, double yaw
   ref_xy_ = path_xy_ = base_xy;
   ref_vel_.setZero();
   stop_dir_.setZero();
+  terrain_snap_ = true;  // the planner's next set_terrain is where the robot stands
   contacts_reset();
 }
 
@@ -224,14 +225,23 @@ void LocomotionCore::request_gait(const GaitSpec& g) {
 }
 
 void LocomotionCore::set_terrain(const Vec3& plane_normal, double plane_offset, const Vec3& normal) {
+  const double before = terrain_base_z(ref_xy_);
   plane_n_ = plane_normal;
   plane_offset_ = plane_offset;
-  if (normal != normal_) {  // the tilt changes only with the terrain estimate
-    normal_ = normal;
-    const Vec3 tilt(-normal.y(), normal.x(), 0.0);  // ẑ × n
-    const double st = tilt.norm();
-    tilt_R_ = st > 1e-12 ? Mat3(Eigen::AngleAxisd(std::asin(std::min(st, 1.0)), tilt / st)) : Mat3::Identity();
+  normal_ = normal;
+  if (terrain_snap_ || !glide_) {
+    glide_n_ = normal;
+    glide_nd_.setZero();
+    glide_dz_ = glide_dzd_ = 0.0;
+    terrain_snap_ = false;
+  } else {
+    glide_dz_ += before - terrain_base_z(ref_xy_);  // the height glides from where it was
   }
+}
+
+double LocomotionCore::terrain_base_z(const Eigen::Vector2d& xy) const {
+  const double ground = (plane_offset_ - plane_n_.x() * xy.x() - plane_n_.y() * xy.y()) / plane_n_.z();
+  return ground + params.base_height / normal_.z();
 }
 
 Vec3 LocomotionCore::foot_position(int leg) const {
@@ -308,8 +318,21 @@ int LocomotionCore::begin(const Eigen::Ref<const Eigen::VectorXd>& q, const Eige
     bool all_down = true;
     for (const auto& p : now) all_down = all_down && p.stance;
     if (all_down) {
-      gait_ = pending_;
       t0_ = clock_;
+      if (gait_.kind == GaitKind::kStaticWalk && pending_.kind == GaitKind::kStaticWalk) {
+        // One static walk for another (a slower one on a steep ramp) goes on where it was: the
+        // leg due to lift next still does, as far through its slot's time for the base shift. A
+        // new cycle from its start had a hind leg swing again two slots after its last swing, and
+        // the one it skipped took a 34-cm stride and slid (measured, 25° ramp).
+        std::size_t next = 0;
+        for (std::size_t i = 1; i < kLegs; ++i)
+          if (now[i].time_to_liftoff < now[next].time_to_liftoff) next = i;
+        const double shift_old = gait_.period / kLegs - gait_.swing_time();
+        const double shift_new = pending_.period / kLegs - pending_.swing_time();
+        const double wait = shift_old > 0.0 ? now[next].time_to_liftoff * std::max(shift_new, 0.0) / shift_old : 0.0;
+        t0_ = clock_ - mod1(pending_.offsets[next] - wait / pending_.period) * pending_.period;
+      }
+      gait_ = pending_;
       has_pending_ = false;
       sched_stance_.fill(true);
       events |= 1 << kLegs;
@@ -557,13 +580,37 @@ void LocomotionCore::base_reference(double dt) {  // _base_reference
   const Eigen::Vector2d acc = w * w * (target - ref_xy_) + 2 * w * (v_path - ref_vel_);
   ref_vel_ += acc * dt;
   ref_xy_ += ref_vel_ * dt;
-  // base origin at base_height along the normal above the terrain point under it
-  const double ground = (plane_offset_ - plane_n_.x() * ref_xy_.x() - plane_n_.y() * ref_xy_.y()) / plane_n_.z();
-  const Vec3 p_ref(ref_xy_.x(), ref_xy_.y(), ground + params.base_height / normal_.z());
-  const Mat3 R = tilt_R_ * yaw_rotation(yaw_);
+  // The base's tilt and height follow the terrain estimate, which steps at touchdowns: a step
+  // in the reference asked the base PD for it at once (a 1.8° step in pitch on a 25° ramp:
+  // 3 rad/s² while three feet held it at their friction limits, measured). They glide to it,
+  // critically damped, with their rates and accelerations fed forward.
+  if (!glide_) {  // the terrain estimate as it is, no rates fed forward (set_terrain_glide)
+    glide_n_ = normal_;
+    glide_nd_.setZero();
+    glide_dz_ = glide_dzd_ = 0.0;
+  }
+  const Vec3 n_acc = w * w * (normal_ - glide_n_) - 2 * w * glide_nd_;
+  glide_nd_ += n_acc * dt;
+  glide_n_ = (glide_n_ + glide_nd_ * dt).normalized();
+  glide_nd_ -= glide_n_.dot(glide_nd_) * glide_n_;  // a unit vector's rate is tangent to it
+  const Vec3 omega_tilt = glide_n_.cross(glide_nd_);
+  const Vec3 alpha_tilt = glide_n_.cross(n_acc);
+  const double dz_acc = -w * w * glide_dz_ - 2 * w * glide_dzd_;
+  glide_dzd_ += dz_acc * dt;
+  glide_dz_ += glide_dzd_ * dt;
+  const Vec3 tilt(-glide_n_.y(), glide_n_.x(), 0.0);  // ẑ × n
+  const double st = tilt.norm();
+  const Mat3 tilt_R = st > 1e-12 ? Mat3(Eigen::AngleAxisd(std::asin(std::min(st, 1.0)), tilt / st)) : Mat3::Identity();
+  // base origin at base_height along the normal above the terrain point under it; moving over a
+  // ramp while gliding, it rises along the ramp's gradient
+  const Eigen::Vector2d grad =
+      glide_ ? Eigen::Vector2d(-plane_n_.x() / plane_n_.z(), -plane_n_.y() / plane_n_.z()) : Eigen::Vector2d::Zero();
+  const Vec3 p_ref(ref_xy_.x(), ref_xy_.y(), terrain_base_z(ref_xy_) + glide_dz_);
+  const Mat3 R = tilt_R * yaw_rotation(yaw_);
   Vec6 vref, aref;
-  vref << ref_vel_.x(), ref_vel_.y(), 0.0, 0.0, 0.0, cmd_.z();
-  aref << acc.x(), acc.y(), 0.0, 0.0, 0.0, 0.0;
+  vref << ref_vel_.x(), ref_vel_.y(), grad.dot(ref_vel_) + glide_dzd_, omega_tilt.x(), omega_tilt.y(),
+      omega_tilt.z() + cmd_.z();
+  aref << acc.x(), acc.y(), grad.dot(acc) + dz_acc, alpha_tilt.x(), alpha_tilt.y(), alpha_tilt.z();
   std::string err;
   ctrl_->set_task_reference(setup_.base_task, p_ref, R, vref, aref, &err);
   ctrl_->set_task_reference(setup_.base_rot_task, p_ref, R, vref, aref, &err);

@@ -70,3 +70,17 @@ def test_the_25_degree_ramp_is_climbed_within_2_cm_of_slip():
     assert m["torque_clipped_ticks"] == 0 and m["qp_failures"] == 0
     assert m["mu_est_min"] >= 0.5
     assert m["slips_off_plane"] >= 1  # the case the rule is for
+
+
+def test_the_25_degree_ramp_is_descended_within_2_cm_of_slip():
+    """The whole 25° descent (seed 3, the most slip of seeds 0-9; all ten in ``make results``): down
+    onto the ground with the careful walk (``planning.steep``), the slip within 2 cm, the ramp's
+    slope within 1°, no clipped torque. Before it, every seed fell just past the crest."""
+    doc = run(RunConfig("slope", overrides=[("slope.deg", "25"), ("slope.descend", "true")], seed=3)).document
+    m = doc["metrics"]
+    assert doc["success"] and not doc["fell"] and m["climbed"], m
+    assert m["careful_descents"] == 1
+    assert m["max_stance_slip_m"] <= 0.02
+    assert m["terrain_slope_err_deg"] <= 1.0
+    assert m["torque_clipped_ticks"] == 0 and m["qp_failures"] == 0
+    assert m["mu_est_min"] >= 0.5

@@ -127,7 +127,12 @@ class LocomotionCore {
   void clear_request() { has_pending_ = false; }
   void set_command(const Vec3& cmd) { cmd_ = cmd; }
   /// Terrain plane (normal, offset: n·p = offset) and the normal used for the feet and the base.
+  /// With set_terrain_glide(true), the base's tilt and height glide to a new estimate (critically
+  /// damped at shift_omega) from where they were, their rates and the plane's gradient fed
+  /// forward; after construction or reanchor, the first call sets them at once.
   void set_terrain(const Vec3& plane_normal, double plane_offset, const Vec3& normal);
+  void set_terrain_glide(bool on) { glide_ = on; }
+  bool terrain_glide() const { return glide_; }
   /// The controller's contact set was replaced (its normal-force bounds were lifted).
   void contacts_reset() { f_max_sent_.fill(std::numeric_limits<double>::quiet_NaN()); }
   /// Start again from where the robot is: all four feet down at `anchors` (world), heading
@@ -193,6 +198,8 @@ class LocomotionCore {
   void apply_force_limits(double tc);
   void lose_foothold(int leg);
   void base_reference(double dt);
+  /// The base origin's height the terrain estimate asks for above the point xy (world z) [m].
+  double terrain_base_z(const Eigen::Vector2d& xy) const;
 
   std::shared_ptr<const RobotModel> model_;
   std::shared_ptr<KinematicsData> data_;
@@ -205,7 +212,11 @@ class LocomotionCore {
   Vec3 cmd_ = Vec3::Zero();
   Vec3 plane_n_ = Vec3::UnitZ(), normal_ = Vec3::UnitZ();
   double plane_offset_ = 0.0;
-  Mat3 tilt_R_ = Mat3::Identity();
+  // the base reference's glide to a new terrain estimate (base_reference): its normal and the
+  // normal's rate; its height over the estimate's, and that offset's rate
+  Vec3 glide_n_ = Vec3::UnitZ(), glide_nd_ = Vec3::Zero();
+  double glide_dz_ = 0.0, glide_dzd_ = 0.0;
+  bool terrain_snap_ = true, glide_ = false;
 
   double clock_ = 0.0, yaw_ = 0.0, tick_yaw_ = 0.0;
   bool waiting_ = false, holding_ = false, has_phases_ = false;

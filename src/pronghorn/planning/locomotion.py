@@ -38,6 +38,7 @@ from pronghorn.planning.footstep import VelocityLimits, clamp_command
 from pronghorn.planning.gait import GAITS, Gait, GaitScheduler
 from pronghorn.planning.grip import Grip
 from pronghorn.planning.locomotion_params import CORE_PARAMS, LocomotionParams, scaled_params
+from pronghorn.planning.steep import SteepGround
 
 __all__ = ["LocomotionPlanner", "LocomotionParams"]
 
@@ -102,6 +103,7 @@ class LocomotionPlanner:
         self.retargets: list[tuple[float, str, float]] = []  # (time, leg, move [m]): swings replanned
         self._replan = False  # the command stopped: a static walk's swings may be replanned
         self.grip = Grip(self)  # friction found online: slip detection, probes, per-foot μ
+        self.steep = SteepGround(self)  # a careful static walk on steep ramps
         dp = _core.ContactDetectorParams()
         for name in ("force_on", "force_off", "speed_max", "early_phase", "clearance_tol", "arrive_force"):
             setattr(dp, name, float(getattr(self.detector_params, name)))
@@ -135,7 +137,8 @@ class LocomotionPlanner:
             ValueError: On NaN/Inf (the last valid command is kept).
         """
         last = self._last_raw  # validate and clamp only when the command or the limits change
-        limits = self.grip.limits(self.limits)  # slower on low friction, zero once it stopped
+        # slower on low friction, zero once it stopped, slower on steep ground
+        limits = self.steep.limits(self.grip.limits(self.limits))
         if last is None or last[3] is not limits or (vx, vy, wz) != last[:3]:
             cmd = self.cmd
             self.cmd, self.cmd_clamped = clamp_command([vx, vy, wz], limits)
@@ -147,7 +150,7 @@ class LocomotionPlanner:
 
     def request_gait(self, gait: Gait) -> None:
         """Change gait at the next all-feet-down instant (as the friction estimate allows: ``Grip``)."""
-        self.sched.request(self.grip.admit(gait))
+        self.sched.request(self.steep.admit(self.grip.admit(gait)))
 
     def reanchor(self, q: np.ndarray) -> None:
         """Start again from the robot's pose ``q``: standing, all four feet down where they are.
@@ -210,7 +213,7 @@ class LocomotionPlanner:
             self.ctrl.mu = float(mu)
             self.grip.set_upper(float(mu))
         if gait is not None:
-            self.sched.request(self.grip.admit(gait))
+            self.sched.request(self.steep.admit(self.grip.admit(gait)))
         if velocity is not None:
             self.set_command(*velocity)
         if height is not None:
@@ -378,6 +381,7 @@ class LocomotionPlanner:
         self.normal_pair[leg] = (step, self._normal.copy()) if doubt > 0.0 else None
         self._push_terrain()
         self.grip.touchdown(k, self._t, p_foot)
+        self.steep.judge()
 
     def _bend_side_normal(self, p_prev: np.ndarray, ground: np.ndarray) -> np.ndarray | None:
         """The normal of the ground on the side of a bend a foot stands on, if it stands near one.

@@ -303,6 +303,7 @@ def grip_metrics(ctx: Context, grip) -> dict:
         "grip_stop": grip.stopped,  # why it stopped ("": it did not)
         "grip_stopped": bool(grip.stopped),
         "stopped_upright": bool(tilt[-1] < 0.35 and np.linalg.norm(vel[-1]) < 0.05),
+        "careful_descents": grip.planner.steep.entries,  # the careful walk down a steep ramp (planning.steep)
     }
 
 
