@@ -6,7 +6,7 @@ PIP    := $(VENV)/bin/pip
 STAMP  := $(VENV)/.deps-stamp
 OUT    ?= out
 
-.PHONY: demo test test-long build lint format cpp-test py-test bench results clean ros-msgs
+.PHONY: demo test test-long build lint format cpp-test py-test bench results results-course clean ros-msgs
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -70,6 +70,11 @@ results: build
 	$(PY) scripts/estop_table.py out/results --readme README.md
 	$(PY) scripts/robots.py
 	$(PY) scripts/friction_plot.py
+
+# The course's Monte Carlo report (issue 18): 100 randomized courses on Ray, resumable (a rerun
+# finishes what an interrupted one left); its summary and plots into docs/ and the README
+results-course: build
+	$(PY) scripts/course_mc.py
 
 clean:
 	rm -rf build $(OUT)
