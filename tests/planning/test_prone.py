@@ -49,3 +49,16 @@ def test_fore_leg_references_are_validated(mode):
         mode.set_fore_joints("LF", np.array([0.0, 1.2, -2.0]))
     mode.set_fore_joints("LF", np.array([0.01, 1.0, -2.0]))
     np.testing.assert_allclose(mode.joint_targets["LF"][0], [0.01, 1.0, -2.0])
+
+
+def test_the_filter_trusts_a_fore_foot_only_once_it_carries_the_body(mode, robot):
+    # the fore feet are in the contact set from unload on, but a foot put down on 3 ticks of force
+    # can bounce and slide while it takes its load back: the filter trusts it from the rise
+    legs = list(robot.foot_names)
+    mode.contacts = legs + list(mode.prongs)
+    mode.state = "unload"  # (white box: the rule alone; the course's seed-30 draw is its scenario)
+    assert mode.estimator_contacts() == [leg in robot.hind for leg in legs]
+    mode.contacts, mode.state = legs, "rise"
+    assert mode.estimator_contacts() == [True] * 4
+    mode.contacts, mode.state = list(robot.hind) + list(mode.prongs), "prone"
+    assert mode.estimator_contacts() == [leg in robot.hind for leg in legs]

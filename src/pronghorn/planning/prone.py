@@ -159,8 +159,16 @@ class ProneMode:
 
     # ---------------------------------------------------------------- state
     def estimator_contacts(self) -> list[bool]:
-        """Feet the state estimator may treat as fixed (``legs`` order)."""
-        return [leg in self.contacts for leg in self.legs]
+        """Feet the state estimator may treat as fixed (``legs`` order).
+
+        The feet in contact, but not a fore foot while it takes its load back (``unload``): one put
+        down on 3 ticks of force can still bounce and slide there, and a filter that trusted it
+        turned that into heading (measured on the course: fore feet back up 7 cm and 6 cm sideways
+        in the 0.6 s of unload, the yaw estimate 4.1° off and its gyro bias 0.004 rad/s; the climb
+        after it then walked off the ramp's side). The hind feet fix the heading meanwhile.
+        """
+        settling = self.fore if self.state == "unload" else ()
+        return [leg in self.contacts and leg not in settling for leg in self.legs]
 
     def fore_force(self, foot: str) -> np.ndarray:
         """Eq. 12 force on a fore foot (world) while its foot task is active [N]."""
