@@ -131,3 +131,35 @@ def test_the_cli_refuses_a_bad_course_parameter_with_one_line():
     assert out.stderr.strip().splitlines()[-1].startswith("pronghorn: error:") and "turn_deg" in out.stderr
     assert "Traceback" not in out.stderr
     json.dumps(out.stderr)  # printable
+
+
+def _draw(**values):
+    """A course as the Monte Carlo sweep drew it (scripts/course_mc.py), the robot told the ice's μ."""
+    return [("orca.tell_mu", "true")] + [(f"orca.{k}", str(v)) for k, v in values.items()]
+
+
+def test_the_climb_stays_on_the_ramp_after_the_push():
+    # seed 30's draw at 7efe27b: the fore feet, trusted by the state estimator while they took
+    # their load back after the push, bounced and slid; its heading went 4.4° off and the climb
+    # walked off the ramp's side (fell at 86 s). The estimator now trusts them from the rise on.
+    over = _draw(
+        box_mass=5.2452, slope_deg=16.7562, bridge_friction=0.17397, button_height=0.32473,
+        box_lateral=0.012866, button_lateral=0.27564,
+    )  # fmt: skip
+    doc = run(RunConfig(scenario="orca", overrides=over, seed=30, duration=112.0)).document
+    m = doc["metrics"]
+    assert not doc["fell"] and m["stages"]["slope_climbed"], m["mission_log"]
+
+
+def test_a_high_button_is_pressed_and_the_robot_stands_again():
+    # seed 72's draw (a button 0.48 m up) on the shortened course: with the leg along its hip's
+    # axis, the free hip whipped to its limit as the foot came back (an 18° roll on three legs,
+    # fallen after the press); its motion is now damped while manipulating
+    over = SHORT + _draw(
+        box_mass=6.1715, slope_deg=15.8650, bridge_friction=0.18777, button_height=0.47654,
+        box_lateral=-0.022546, button_lateral=0.21407,
+    )  # fmt: skip
+    doc = run(RunConfig(scenario="orca", overrides=over, seed=72)).document
+    m = doc["metrics"]
+    assert m["stages"] == dict.fromkeys(STAGES, True), m["mission_log"]
+    assert doc["success"] and not doc["fell"] and m["press"]["pressed"]

@@ -53,6 +53,7 @@ class ManipulationParams:
     foot_kd: float = 40.0
     knee_kp: float = 100.0  # the knee-branch task (set_knee), lowest priority
     knee_kd: float = 20.0
+    hip_kd: float = 20.0  # the hip's free motion damped while manipulating (lowest priority) [1/s]
     settle_s: float = 0.3  # hold after each base move before the next phase [s]
 
 
@@ -126,6 +127,15 @@ class ManipulationMode:
         self.knee_task = ctrl.add_joint_task([robot.knee_joint(foot)], 3)
         ctrl.set_task_gains(self.knee_task, np.full(6, self.params.knee_kp), np.full(6, self.params.knee_kd))
         ctrl.set_task_active(self.knee_task, False)
+        # the hip's free motion, damped while manipulating: a lowest-priority joint task, no
+        # stiffness. With the leg along the hip's axis (a button 0.47-0.48 m up) the hip moves the
+        # foot no more and the foot task leaves it free; it drifted at up to 1.3 rad/s, and as the
+        # foot came back from the button the task whipped it to its limit at 7 rad/s (an 18° roll
+        # on three legs, measured on the course). Away from that alignment it has no freedom left.
+        self.hip_task = ctrl.add_joint_task([robot.legs[foot][0]], 3)
+        ctrl.set_task_gains(self.hip_task, np.zeros(6), np.full(6, self.params.hip_kd))
+        ctrl.set_joint_task_reference(self.hip_task, np.zeros(1), np.zeros(1), np.zeros(1))
+        ctrl.set_task_active(self.hip_task, False)
         self.weight = 0.0  # m g [N], from M at start()
         self.state = "stand"
         self.reason = ""  # why the last request was refused or the mode returned early
@@ -382,6 +392,7 @@ class ManipulationMode:
         # while the foot is off the ground the relaxed QP leaves its leg to its task (free, it
         # swung the hip to its limit to push the base about: ``relaxed_keeps_swing``)
         self.ctrl.relaxed_keeps_swing = state in ("lift", "manipulate", "place")
+        self.ctrl.set_task_active(self.hip_task, state == "manipulate")
 
     def _kinematics(self, q: np.ndarray, v: np.ndarray, full: bool = False) -> None:
         # poses every tick; M (for the CoM, which moves slowly relative to the base) at 50 Hz
