@@ -643,7 +643,8 @@ NB_MODULE(_core, m) {
       .def_rw("late_wait_trot_s", &LocomotionCoreParams::late_wait_trot_s)
       .def_rw("horizontal_end", &LocomotionCoreParams::horizontal_end)
       .def_rw("settle_s", &LocomotionCoreParams::settle_s)
-      .def_rw("drop_depth", &LocomotionCoreParams::drop_depth);
+      .def_rw("drop_depth", &LocomotionCoreParams::drop_depth)
+      .def_rw("reach_speed_trot", &LocomotionCoreParams::reach_speed_trot);
 
   nb::class_<LocomotionCore>(m, "LocomotionCore",
                              "The planner's per-tick path: begin → start_swing per lift-off → track → finish.")

@@ -463,10 +463,13 @@ int LocomotionCore::track(double dt) {
     Vec6 v6 = Vec6::Zero(), a6 = Vec6::Zero();
     Vec3 pos;
     if (detector_.state(leg) == ContactState::kLate) {  // keep reaching down along the normal
+      // a trot's foot reaches faster: its diagonal partner and the other pair hold the body
+      // on three feet meanwhile, the clock stopped
+      const double reach = gait_.kind == GaitKind::kTrot ? params.reach_speed_trot : params.reach_speed;
       late_time_[i] += dt;
-      const double depth = std::min(params.reach_speed * late_time_[i], params.reach_depth);
+      const double depth = std::min(reach * late_time_[i], params.reach_depth);
       pos = p1_[i] - depth * n;
-      if (depth < params.reach_depth) v6.head<3>() = -params.reach_speed * n;
+      if (depth < params.reach_depth) v6.head<3>() = -reach * n;
       reach_ref_[i] = pos;
       has_reach_[i] = true;
     } else {

@@ -84,3 +84,16 @@ def test_the_25_degree_ramp_is_descended_within_2_cm_of_slip():
     assert m["terrain_slope_err_deg"] <= 1.0
     assert m["torque_clipped_ticks"] == 0 and m["qp_failures"] == 0
     assert m["mu_est_min"] >= 0.5
+
+
+def test_the_15_degree_ramp_is_trotted_up_onto_the_platform():
+    """The whole 15° trot (seed 0; seeds 0-9 in ``make results``): onto the platform, no fall, no QP
+    failure or clipped torque, the slope within 1°, no false alarm of the friction estimate. The
+    first fore foot past the crest aims for the ramp's plane, 7 cm above the platform; put down
+    there in the air, it was loaded and slammed down, and every seed fell (measured)."""
+    doc = run(RunConfig("slope_trot", seed=0)).document
+    m = doc["metrics"]
+    assert doc["success"] and not doc["fell"] and m["climbed"], m
+    assert m["terrain_slope_err_deg"] <= 1.0
+    assert m["torque_clipped_ticks"] == 0 and m["qp_failures"] == 0
+    assert m["mu_est_min"] >= 0.5

@@ -98,8 +98,9 @@ class ContactDetector {
 struct LocomotionCoreParams {
   double base_height = 0.50, shift_omega = 4.0, margin = 0.04, liftoff_margin = 0.03;
   double load_ramp_max = 0.15, reach_speed = 0.15, reach_depth = 0.08, block_depth = 0.015;
-  double late_wait_s = 0.5, late_wait_trot_s = 0.01, horizontal_end = 0.85, settle_s = 0.08;
-  double drop_depth = 0.015;  ///< a static walk's stance foot this far into its ground lost it [m]
+  double late_wait_s = 0.5, late_wait_trot_s = 0.2, horizontal_end = 0.85, settle_s = 0.08;
+  double drop_depth = 0.015;      ///< a static walk's stance foot this far into its ground lost it [m]
+  double reach_speed_trot = 0.5;  ///< a trot's late foot reaches down this fast [m/s]
 };
 
 /// What the core drives: frames of the feet and their tasks in the controller.

@@ -32,7 +32,14 @@ class LocomotionParams:
     drop_depth: float = 0.015
     block_depth: float = 0.015  # a late foot this far above its reference is on the ground [m]
     late_wait_s: float = 0.5  # longest wait for a late foot in a static walk [s]
-    late_wait_trot_s: float = 0.01  # ... in a trot [s]
+    # ... in a trot [s], and how fast its late foot reaches down [m/s]. A trot's fore foot stepping
+    # past a 15° ramp's crest aims for the ramp's plane, 7 cm above the platform: with a 0.01-s wait
+    # it was declared down in the air, the QP loaded it (relaxed), it slammed down at 1.9 kN and the
+    # robot fell on 10 of 10 seeds; reaching at 0.5 m/s for up to 0.2 s (past the 0.08-m reach) it
+    # found the platform and 10 of 10 climbed. Waiting 0.25 s at the static walk's 0.15 m/s, it
+    # stalled on three legs and fell near the ramp's foot on 4 of 4 (measured)
+    late_wait_trot_s: float = 0.2
+    reach_speed_trot: float = 0.5
     horizontal_end: float = 0.85  # swing phase at which the foot is over its foothold
     settle_s: float = 0.08  # the estimator trusts a stance foot this long after touchdown [s]
     touchdown_depth: float = 0.005  # the swing aims this far below the expected ground [m]
@@ -58,6 +65,7 @@ _PARAM_DIMENSIONS = {
     "block_depth": "length",
     "late_wait_s": "time",
     "late_wait_trot_s": "time",
+    "reach_speed_trot": "speed",
     "settle_s": "time",
     "touchdown_depth": "length",
     "step_normal_min": "length",
@@ -102,6 +110,7 @@ CORE_PARAMS = (
     "block_depth",
     "late_wait_s",
     "late_wait_trot_s",
+    "reach_speed_trot",
     "horizontal_end",
     "settle_s",
 )
