@@ -644,7 +644,8 @@ NB_MODULE(_core, m) {
       .def_rw("horizontal_end", &LocomotionCoreParams::horizontal_end)
       .def_rw("settle_s", &LocomotionCoreParams::settle_s)
       .def_rw("drop_depth", &LocomotionCoreParams::drop_depth)
-      .def_rw("reach_speed_trot", &LocomotionCoreParams::reach_speed_trot);
+      .def_rw("reach_speed_trot", &LocomotionCoreParams::reach_speed_trot)
+      .def_rw("lean_speed", &LocomotionCoreParams::lean_speed);
 
   nb::class_<LocomotionCore>(m, "LocomotionCore",
                              "The planner's per-tick path: begin → start_swing per lift-off → track → finish.")
@@ -793,6 +794,15 @@ NB_MODULE(_core, m) {
           "Each foot's contact-point velocity (4 × 3, world) at the last begin: v − r ω × n.")
       .def_prop_ro("base_velocity_world",
                    [](const LocomotionCore& c) { return Eigen::Vector3d(c.base_velocity_world()); })
+      .def(
+          "set_height_scale",
+          [](LocomotionCore& c, double target) {
+            if (!(std::isfinite(target) && target > 0.0 && target <= 1.0))
+              throw nb::value_error("height scale must be in (0, 1]");
+            c.set_height_scale(target);
+          },
+          "target"_a, "The base's height over the terrain as a fraction of base_height (reached at lean_speed).")
+      .def_prop_ro("height_scale", &LocomotionCore::height_scale)
       .def_prop_rw(
           "terrain_glide", [](const LocomotionCore& c) { return c.terrain_glide(); },
           [](LocomotionCore& c, bool on) { c.set_terrain_glide(on); },

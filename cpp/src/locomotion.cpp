@@ -241,7 +241,7 @@ void LocomotionCore::set_terrain(const Vec3& plane_normal, double plane_offset, 
 
 double LocomotionCore::terrain_base_z(const Eigen::Vector2d& xy) const {
   const double ground = (plane_offset_ - plane_n_.x() * xy.x() - plane_n_.y() * xy.y()) / plane_n_.z();
-  return ground + params.base_height / normal_.z();
+  return ground + height_scale_ * params.base_height / normal_.z();
 }
 
 Vec3 LocomotionCore::foot_position(int leg) const {
@@ -608,10 +608,15 @@ void LocomotionCore::base_reference(double dt) {  // _base_reference
   // ramp while gliding, it rises along the ramp's gradient
   const Eigen::Vector2d grad =
       glide_ ? Eigen::Vector2d(-plane_n_.x() / plane_n_.z(), -plane_n_.y() / plane_n_.z()) : Eigen::Vector2d::Zero();
+  // the height on steep ground (set_height_scale), approached at lean_speed, its rate fed forward
+  const double max_step = params.base_height > 0.0 ? params.lean_speed * dt / params.base_height : 0.0;
+  const double dscale = std::min(std::max(height_target_ - height_scale_, -max_step), max_step);
+  height_scale_ += dscale;
+  const double lean_rate = dt > 0.0 ? dscale / dt * params.base_height / normal_.z() : 0.0;
   const Vec3 p_ref(ref_xy_.x(), ref_xy_.y(), terrain_base_z(ref_xy_) + glide_dz_);
   const Mat3 R = tilt_R * yaw_rotation(yaw_);
   Vec6 vref, aref;
-  vref << ref_vel_.x(), ref_vel_.y(), grad.dot(ref_vel_) + glide_dzd_, omega_tilt.x(), omega_tilt.y(),
+  vref << ref_vel_.x(), ref_vel_.y(), grad.dot(ref_vel_) + glide_dzd_ + lean_rate, omega_tilt.x(), omega_tilt.y(),
       omega_tilt.z() + cmd_.z();
   aref << acc.x(), acc.y(), grad.dot(acc) + dz_acc, alpha_tilt.x(), alpha_tilt.y(), alpha_tilt.z();
   std::string err;

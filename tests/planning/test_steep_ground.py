@@ -14,7 +14,7 @@ from pronghorn import _core
 from pronghorn.control import core_model, make_controller
 from pronghorn.planning.gait import GAITS, GaitScheduler
 from pronghorn.planning.locomotion import LocomotionPlanner
-from pronghorn.planning.steep import STEEP_DEG, SteepGround, careful_walk
+from pronghorn.planning.steep import LEAN_DEG, STEEP_DEG, SteepGround, careful_walk, lean_height
 from pronghorn.planning.tuning import make_gait
 
 DT = 0.0025
@@ -93,11 +93,15 @@ def _fake_planner(normal, stance_normal, v_world):
         legs=legs,
         stance_flags=(True, True, True, True),
         foot_normal=dict.fromkeys(legs, np.asarray(stance_normal, dtype=float)),
+        normal_pair=dict.fromkeys(legs),
         terrain=SimpleNamespace(plane=SimpleNamespace(normal=np.asarray(normal, dtype=float))),
-        _core=SimpleNamespace(command_velocity_world=np.array([*v_world, 0.0]), terrain_glide=False),
+        _core=SimpleNamespace(
+            command_velocity_world=np.array([*v_world, 0.0]), terrain_glide=False, height_scales=[]
+        ),
         sched=GaitScheduler(legs, GAITS["static_walk"](period=2.4, duty=0.9, step_height=0.06)),
     )
     p.request_gait = lambda g: (requests.append(g), p.sched.request(g))
+    p._core.set_height_scale = p._core.height_scales.append
     return p, requests
 
 
@@ -185,3 +189,59 @@ def test_a_walk_changed_for_the_careful_one_goes_on_with_the_leg_due_next(robot)
     shift = walk.period / 4 - walk.swing_time
     shift_careful = careful.period / 4 - careful.swing_time
     assert wait_after == pytest.approx((wait - DT) * shift_careful / shift, abs=2 * DT)
+
+
+def test_the_base_is_lowered_only_on_ground_steeper_than_the_lean_slope():
+    """Above ``LEAN_DEG`` the CoM's downhill lean h·tan θ stays at its ``LEAN_DEG`` value."""
+    assert lean_height(0.0) == lean_height(LEAN_DEG) == 1.0
+    for deg in (26.0, 28.0, 30.0):
+        h = lean_height(deg)
+        assert h * np.tan(np.radians(deg)) == pytest.approx(np.tan(np.radians(LEAN_DEG)))
+    assert lean_height(30.0) == pytest.approx(0.808, abs=1e-3)
+    assert lean_height(60.0) == lean_height(89.9) == 0.75  # no lower than LEAN_MIN
+
+
+@pytest.mark.parametrize("climbing", [True, False])
+def test_a_foot_stepping_onto_a_steep_ramp_lowers_the_base(robot, climbing):
+    """Just onto a 30° ramp the plane reads 12° and a fore foot's normal, between both sides, 21°;
+    its own step measured 30°: the base's height is set for 30°, up or down."""
+    planner, _ = _fake_planner(_ramp_normal(12.0), _ramp_normal(21.0), (-0.1 if climbing else 0.1, 0.0))
+    s = _steep(planner, robot)
+    s.judge()
+    assert planner._core.height_scales == [1.0]
+    planner.normal_pair["LF"] = (_ramp_normal(30.0), _ramp_normal(12.0))
+    s.judge()
+    assert planner._core.height_scales[-1] == pytest.approx(lean_height(30.0))
+    planner.normal_pair["LF"] = None  # all four feet on 25° ground: the height comes back
+    planner.foot_normal = dict.fromkeys(planner.legs, _ramp_normal(25.0))
+    s.judge()
+    assert planner._core.height_scales[-1] == pytest.approx(1.0)
+
+
+def test_the_base_reference_moves_to_its_lowered_height_at_the_lean_speed(robot):
+    planner, q, v = _standing(robot)
+    core, h = planner._core, planner.params.base_height
+    t = 0.0
+    for _ in range(4):
+        t += DT
+        planner.update(t, DT, q, v)
+    z0 = _base_height(planner)
+    for bad in (0.0, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="height scale"):
+            core.set_height_scale(bad)
+    core.set_height_scale(0.8)
+    heights, rates = [], []
+    for _ in range(int(1.5 / DT)):
+        t += DT
+        planner.update(t, DT, q, v)
+        p, vel, _ = planner.ctrl.task_reference(planner.tasks["base"])
+        heights.append(p[2])
+        rates.append(vel[2])
+    heights, rates = np.array(heights), np.array(rates)
+    assert heights[-1] == pytest.approx(z0 - 0.2 * h, abs=1e-9)  # flat ground: along the vertical
+    assert core.height_scale == pytest.approx(0.8)
+    fd = np.diff(heights) / DT
+    moving = fd < -1e-9
+    np.testing.assert_allclose(fd[moving], -planner.params.lean_speed, rtol=1e-6)
+    np.testing.assert_allclose(rates[1:][moving], fd[moving], rtol=1e-6)  # its rate fed forward
+    assert abs(fd[-1]) < 1e-9 and rates[-1] == 0.0

@@ -97,3 +97,16 @@ def test_the_15_degree_ramp_is_trotted_up_onto_the_platform():
     assert m["terrain_slope_err_deg"] <= 1.0
     assert m["torque_clipped_ticks"] == 0 and m["qp_failures"] == 0
     assert m["mu_est_min"] >= 0.5
+
+
+def test_the_30_degree_ramp_is_climbed_with_the_base_lowered():
+    """The whole 30° climb (seed 0; 7 of seeds 0-9 in ``make results``), the operator's friction
+    bound raised to the ground's 0.8 (a 30° stance needs 0.577, past the 0.54 the default allows):
+    onto the platform within 2 cm of slip, the slope within 1°, no clipped torque. With the base at
+    its flat-ground height it fell at the ramp's foot (measured: 14.3 s)."""
+    doc = run(RunConfig("slope", overrides=[("slope.deg", "30"), ("controller.mu", "0.8")], seed=0)).document
+    m = doc["metrics"]
+    assert doc["success"] and not doc["fell"] and m["climbed"], m
+    assert m["max_stance_slip_m"] <= 0.02
+    assert m["terrain_slope_err_deg"] <= 1.0
+    assert m["torque_clipped_ticks"] == 0 and m["qp_failures"] == 0

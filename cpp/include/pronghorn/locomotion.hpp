@@ -101,6 +101,7 @@ struct LocomotionCoreParams {
   double late_wait_s = 0.5, late_wait_trot_s = 0.2, horizontal_end = 0.85, settle_s = 0.08;
   double drop_depth = 0.015;      ///< a static walk's stance foot this far into its ground lost it [m]
   double reach_speed_trot = 0.5;  ///< a trot's late foot reaches down this fast [m/s]
+  double lean_speed = 0.1;        ///< the base moves to its height on steep ground this fast [m/s]
 };
 
 /// What the core drives: frames of the feet and their tasks in the controller.
@@ -133,6 +134,10 @@ class LocomotionCore {
   /// forward; after construction or reanchor, the first call sets them at once.
   void set_terrain(const Vec3& plane_normal, double plane_offset, const Vec3& normal);
   void set_terrain_glide(bool on) { glide_ = on; }
+  /// The base's height over the terrain as a fraction of params.base_height (lower on steep
+  /// ground: planning.steep); the reference moves to it at params.lean_speed.
+  void set_height_scale(double target) { height_target_ = target; }
+  double height_scale() const { return height_scale_; }
   bool terrain_glide() const { return glide_; }
   /// The controller's contact set was replaced (its normal-force bounds were lifted).
   void contacts_reset() { f_max_sent_.fill(std::numeric_limits<double>::quiet_NaN()); }
@@ -218,6 +223,7 @@ class LocomotionCore {
   Vec3 glide_n_ = Vec3::UnitZ(), glide_nd_ = Vec3::Zero();
   double glide_dz_ = 0.0, glide_dzd_ = 0.0;
   bool terrain_snap_ = true, glide_ = false;
+  double height_scale_ = 1.0, height_target_ = 1.0;  // the base's height over base_height, and its target
 
   double clock_ = 0.0, yaw_ = 0.0, tick_yaw_ = 0.0;
   bool waiting_ = false, holding_ = false, has_phases_ = false;

@@ -40,6 +40,7 @@ class LocomotionParams:
     # stalled on three legs and fell near the ramp's foot on 4 of 4 (measured)
     late_wait_trot_s: float = 0.2
     reach_speed_trot: float = 0.5
+    lean_speed: float = 0.1  # the base moves to its height on steep ground this fast [m/s] (planning.steep)
     horizontal_end: float = 0.85  # swing phase at which the foot is over its foothold
     settle_s: float = 0.08  # the estimator trusts a stance foot this long after touchdown [s]
     touchdown_depth: float = 0.005  # the swing aims this far below the expected ground [m]
@@ -66,6 +67,7 @@ _PARAM_DIMENSIONS = {
     "late_wait_s": "time",
     "late_wait_trot_s": "time",
     "reach_speed_trot": "speed",
+    "lean_speed": "speed",
     "settle_s": "time",
     "touchdown_depth": "length",
     "step_normal_min": "length",
@@ -111,6 +113,7 @@ CORE_PARAMS = (
     "late_wait_s",
     "late_wait_trot_s",
     "reach_speed_trot",
+    "lean_speed",
     "horizontal_end",
     "settle_s",
 )

@@ -16,6 +16,13 @@ came down, the stance feet slipping 2.3-13.6 mm. Either alone: the careful walk 
 glide 0 of 4. Going up, the glide made the 25° climb fall on 1-2 of 10 seeds (the tuned walk
 with its reference taken at once: 20 of 20, 13.9-17.9 mm), so a climb keeps the tuned walk.
 
+Up or down a ramp steeper than ``LEAN_DEG`` the base is lowered. Its CoM stands h·tan θ downhill
+of the point h above the ground along the normal, and at 30° a base 0.5 m up must lean 0.29 m back
+over its feet (0.23 m at 25°): the climb fell at the ramp's foot on 10 of 10 seeds, its third
+stance foot unloading to 0 N while a hind foot swung. With the height scaled by tan 25°/tan θ
+(``lean_height``; 0.81 at 30°), approached at 0.1 m/s as the fore feet's steps find the ramp, 7 of
+10 climbed (measured, the operator's friction bound at 0.8; lowered to 0.84 from the start, 8 of 10).
+
 ``STEEP_DEG``: with the glide, the tuned walk came down 22° and 23° ramps on 10 of 10 seeds with
 3.6-11 mm of slip, and 24° on 6 of 6 with 13.5-20 mm. Taking over from 22°, the careful walk fell
 at the ramp's foot on 1 of 10 seeds (25°), from 18° on none.
@@ -32,13 +39,26 @@ from pronghorn.model.scaling import Similarity
 from pronghorn.planning.footstep import VelocityLimits
 from pronghorn.planning.gait import Gait
 
-__all__ = ["SteepGround", "STEEP_DEG", "careful_walk"]
+__all__ = ["SteepGround", "STEEP_DEG", "LEAN_DEG", "careful_walk", "lean_height"]
 
 STEEP_DEG = (18.0, 15.0)  # the careful walk over the first slope [°]; the gait it replaced under the second
 CYCLE = 1.25  # the careful walk's cycle against the walk it replaces
 SWING = 1.875  # ... its swings (0.24 s to 0.45 s for the tuned walk)
 LIMITS = VelocityLimits(vx=0.08, vy=0.04, wz=0.1)  # the reference robot's, on steep ground
 MIN_DUTY = 0.76  # a static walk keeps three feet down (gait.py: duty ≥ 0.75)
+LEAN_DEG = 25.0  # on steeper ground the base is lowered, its CoM's lean kept at this slope's [°]
+LEAN_MIN = 0.75  # ... to at most this fraction of its height
+
+
+def lean_height(deg: float) -> float:
+    """The base's height on ground ``deg`` steep, as a fraction of its height on flat ground.
+
+    Above ``LEAN_DEG`` the CoM's downhill lean h·tan θ is kept at its ``LEAN_DEG`` value, down to
+    ``LEAN_MIN``.
+    """
+    if deg <= LEAN_DEG:
+        return 1.0
+    return max(LEAN_MIN, math.tan(math.radians(LEAN_DEG)) / math.tan(math.radians(min(deg, 89.0))))
 
 
 def careful_walk(gait: Gait) -> Gait:
@@ -81,12 +101,27 @@ class SteepGround:
         n = min(normals, key=lambda m: float(m[2]))
         return math.degrees(math.acos(min(max(float(n[2]), -1.0), 1.0))), n
 
-    def judge(self) -> None:
-        """At a touchdown: the careful walk going down steep ground, the walk it replaced off it.
+    def lean_slope(self) -> float:
+        """The steepest ground under the feet's latest footholds [°], the base's height is set for.
 
-        Going down: the steepest surface falls along the commanded motion (its normal leans that
-        way). While the command is zero the judgement stands.
+        The plane's, each foot's normal, and where a foot's normal is in doubt at a bend, what its
+        own step measured: just onto a ramp the plane through all four feet and a normal between
+        both sides read 12-21° of a 30° ramp, its steps 30°.
         """
+        p = self.planner
+        normals = [np.asarray(p.terrain.plane.normal, dtype=float), *p.foot_normal.values()]
+        normals += [pair[0] for pair in p.normal_pair.values() if pair is not None]
+        nz = min(float(m[2]) for m in normals)
+        return math.degrees(math.acos(min(max(nz, -1.0), 1.0)))
+
+    def judge(self) -> None:
+        """At a touchdown: the base's height for the slope, and the walk for going down it.
+
+        The careful walk going down steep ground, the walk it replaced off it. Going down: the
+        steepest surface falls along the commanded motion (its normal leans that way). While the
+        command is zero the judgement of the walk stands.
+        """
+        self.planner._core.set_height_scale(lean_height(self.lean_slope()))
         deg, n = self.steepest()
         v = np.asarray(self.planner._core.command_velocity_world, dtype=float)[:2]
         speed = float(np.hypot(*v))
