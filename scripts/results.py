@@ -132,6 +132,20 @@ SCENARIOS: dict[str, dict] = {
         for deg in (25, 30)
         for down in (False, True)
     },
+    **{  # a 30° stance needs 0.577, past the 0.54 the default bound allows: the operator raises it
+        f"slope30_mu08{'_down' if down else ''}": {
+            "scenario": "slope",
+            "args": [
+                "--set",
+                "slope.deg=30",
+                "--set",
+                "controller.mu=0.8",
+                *(["--set", "slope.descend=true"] if down else []),
+            ],
+            "metrics": ["climbed", "terrain_slope_err_deg", *LOCOMOTION],
+        }
+        for down in (False, True)
+    },
     "slope_trot": {
         "args": [],
         "metrics": ["climbed", "terrain_slope_err_deg", *LOCOMOTION],
