@@ -7,27 +7,15 @@ lift-off balance check off), so the foot never touches anything: each tick's ref
 core's alone.
 """
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
+from tests.open_loop import DT, standing
 
-from pronghorn import _core
-from pronghorn.control import core_model, make_controller
-from pronghorn.planning.locomotion import LocomotionPlanner
 from pronghorn.planning.tuning import make_gait
-
-DT = 0.0025
 
 
 def test_a_trots_late_foot_reaches_down_and_the_others_wait(robot):
-    kin = _core.Kinematics(core_model(robot))
-    q = np.zeros(19)
-    q[2], q[6] = 0.54, 1.0
-    q[7:] = robot.q_stand
-    v = np.zeros(18)
-    planner = LocomotionPlanner(robot, make_controller(robot), kin, q, make_gait("trot", robot))
-    planner.params = replace(planner.params, liftoff_margin=-1.0)  # no balance hold: q does not move
+    planner, q, v = standing(robot, make_gait("trot", robot))
     p = planner.params
     planner.set_command(0.3, 0.0, 0.0)
     t = 0.0

@@ -4,30 +4,15 @@ The planner runs open-loop here as in ``test_swing_retarget`` (the robot held in
 lift-off balance check off), so each tick's references are the core's alone.
 """
 
-from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from tests.open_loop import DT, base_references, standing
 
-from pronghorn import _core
-from pronghorn.control import core_model, make_controller
 from pronghorn.planning.gait import GAITS, GaitScheduler
-from pronghorn.planning.locomotion import LocomotionPlanner
 from pronghorn.planning.steep import LEAN_DEG, STEEP_DEG, SteepGround, careful_walk, lean_height
 from pronghorn.planning.tuning import make_gait
-
-DT = 0.0025
-
-
-def _standing(robot, gait=None):
-    kin = _core.Kinematics(core_model(robot))
-    q = np.zeros(19)
-    q[2], q[6] = 0.54, 1.0
-    q[7:] = robot.q_stand
-    planner = LocomotionPlanner(robot, make_controller(robot), kin, q, gait or GAITS["stand"]())
-    planner.params = replace(planner.params, liftoff_margin=-1.0)  # no balance hold: q does not move
-    return planner, q, np.zeros(18)
 
 
 def _ramp_normal(deg):
@@ -53,7 +38,7 @@ def _base_height(planner):
 
 @pytest.mark.parametrize("glide", [False, True])
 def test_the_base_reference_glides_to_a_new_terrain_estimate_only_when_asked(robot, glide):
-    planner, q, v = _standing(robot)
+    planner, q, v = standing(robot)
     core = planner._core
     core.terrain_glide = glide
     t = 0.0
@@ -63,14 +48,7 @@ def test_the_base_reference_glides_to_a_new_terrain_estimate_only_when_asked(rob
     z0 = _base_height(planner)
     n = _ramp_normal(20.0)
     core.set_terrain(n, 0.0, n)  # a 20° plane through the origin, the base over it
-    heights, rates = [], []
-    for _ in range(int(1.5 / DT)):
-        t += DT
-        planner.update(t, DT, q, v)
-        p, vel, _ = planner.ctrl.task_reference(planner.tasks["base"])
-        heights.append(p[2])
-        rates.append(vel[2])
-    heights, rates = np.array(heights), np.array(rates)
+    heights, rates = base_references(planner, q, v, t, 1.5)
     if not glide:  # at once, and nothing fed forward (the walk's reference as it was)
         assert abs(heights[0] - heights[-1]) < 1e-9 and abs(heights[0] - z0) > 0.01
         assert np.all(rates == 0.0)
@@ -170,7 +148,7 @@ def _next_to_lift(core):
 def test_a_walk_changed_for_the_careful_one_goes_on_with_the_leg_due_next(robot):
     """A new cycle from its start had a hind leg swing again two slots after its last swing."""
     walk = make_gait("static_walk", robot)
-    planner, q, v = _standing(robot)
+    planner, q, v = standing(robot)
     # mid-cycle: the third slot's shift, the right hind leg due next (the robot held, feet down)
     planner.sched.gait, planner.sched._t0 = walk, -0.52 * walk.period
     t = DT
@@ -219,7 +197,7 @@ def test_a_foot_stepping_onto_a_steep_ramp_lowers_the_base(robot, climbing):
 
 
 def test_the_base_reference_moves_to_its_lowered_height_at_the_lean_speed(robot):
-    planner, q, v = _standing(robot)
+    planner, q, v = standing(robot)
     core, h = planner._core, planner.params.base_height
     t = 0.0
     for _ in range(4):
@@ -230,14 +208,7 @@ def test_the_base_reference_moves_to_its_lowered_height_at_the_lean_speed(robot)
         with pytest.raises(ValueError, match="height scale"):
             core.set_height_scale(bad)
     core.set_height_scale(0.8)
-    heights, rates = [], []
-    for _ in range(int(1.5 / DT)):
-        t += DT
-        planner.update(t, DT, q, v)
-        p, vel, _ = planner.ctrl.task_reference(planner.tasks["base"])
-        heights.append(p[2])
-        rates.append(vel[2])
-    heights, rates = np.array(heights), np.array(rates)
+    heights, rates = base_references(planner, q, v, t, 1.5)
     assert heights[-1] == pytest.approx(z0 - 0.2 * h, abs=1e-9)  # flat ground: along the vertical
     assert core.height_scale == pytest.approx(0.8)
     fd = np.diff(heights) / DT

@@ -4,28 +4,16 @@ The planner runs open-loop here (the robot held in its stand, the lift-off balan
 so each tick's references are the core's alone: ``ctrl.task_reference`` reads them.
 """
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
+from tests.open_loop import DT, standing
 
-from pronghorn import _core
-from pronghorn.control import core_model, make_controller
-from pronghorn.planning.locomotion import LocomotionPlanner
 from pronghorn.planning.tuning import make_gait
-
-DT = 0.0025
 
 
 def _walk(robot, speed):
     """A static walk at ``speed`` from the stand, up to its first lift-off: (planner, leg, q, v, t)."""
-    kin = _core.Kinematics(core_model(robot))
-    q = np.zeros(19)
-    q[2], q[6] = 0.54, 1.0
-    q[7:] = robot.q_stand
-    v = np.zeros(18)
-    planner = LocomotionPlanner(robot, make_controller(robot), kin, q, make_gait("static_walk", robot))
-    planner.params = replace(planner.params, liftoff_margin=-1.0)  # no balance hold: q does not move
+    planner, q, v = standing(robot, make_gait("static_walk", robot))
     planner.set_command(speed, 0.0, 0.0)
     t = 0.0
     while not planner.footholds:
