@@ -9,7 +9,17 @@ from pronghorn.sweep import table
 from pronghorn.sweep.table import Journal, read_journal
 
 
-def test_an_interrupt_during_an_append_waits_until_the_row_is_whole(tmp_path, monkeypatch):
+@pytest.fixture
+def ctrl_c_interrupts():
+    """SIGINT raises KeyboardInterrupt meanwhile: a suite run as a background job (``cmd &``)
+    inherits it ignored, and the test's own Ctrl-C would do nothing (measured: a clean-clone CI
+    started with ``nohup ... &`` failed here, the same commit passed in the foreground)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_an_interrupt_during_an_append_waits_until_the_row_is_whole(tmp_path, monkeypatch, ctrl_c_interrupts):
     journal = Journal(tmp_path)
     real_fsync = os.fsync
 
