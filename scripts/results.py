@@ -123,27 +123,17 @@ SCENARIOS: dict[str, dict] = {
         "args": ["--set", "sim.friction=0.05", "--duration", "8"],
         "metrics": ["stopped_upright", "grip_stopped", "mu_est_final", "max_base_tilt_rad", "distance_m"],
     },
-    **{
-        f"slope{deg}{'_down' if down else ''}": {
-            "scenario": "slope",
-            "args": ["--set", f"slope.deg={deg}", *(["--set", "slope.descend=true"] if down else [])],
-            "metrics": ["climbed", "terrain_slope_err_deg", *LOCOMOTION],
-        }
-        for deg in (25, 30)
-        for down in (False, True)
-    },
     **{  # a 30° stance needs 0.577, past the 0.54 the default bound allows: the operator raises it
-        f"slope30_mu08{'_down' if down else ''}": {
+        f"slope{deg}{'_mu08' if mu else ''}{'_down' if down else ''}": {
             "scenario": "slope",
             "args": [
-                "--set",
-                "slope.deg=30",
-                "--set",
-                "controller.mu=0.8",
-                *(["--set", "slope.descend=true"] if down else []),
+                *("--set", f"slope.deg={deg}"),
+                *(("--set", "controller.mu=0.8") if mu else ()),
+                *(("--set", "slope.descend=true") if down else ()),
             ],
             "metrics": ["climbed", "terrain_slope_err_deg", *LOCOMOTION],
         }
+        for deg, mu in ((25, False), (30, False), (30, True))
         for down in (False, True)
     },
     "slope_trot": {

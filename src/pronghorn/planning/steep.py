@@ -61,6 +61,12 @@ def lean_height(deg: float) -> float:
     return max(LEAN_MIN, math.tan(math.radians(LEAN_DEG)) / math.tan(math.radians(min(deg, 89.0))))
 
 
+def _steepest(normals) -> tuple[float, np.ndarray]:
+    """The steepest of upward unit ``normals``: (its slope [°], it)."""
+    n = min(normals, key=lambda m: float(m[2]))
+    return math.degrees(math.acos(min(max(float(n[2]), -1.0), 1.0))), n
+
+
 def careful_walk(gait: Gait) -> Gait:
     """The static walk ``gait`` with a longer cycle and longer swings (``CYCLE``, ``SWING``)."""
     period = gait.period * CYCLE
@@ -98,8 +104,7 @@ class SteepGround:
         p = self.planner
         normals = [np.asarray(p.terrain.plane.normal, dtype=float)]
         normals += [p.foot_normal[leg] for leg, down in zip(p.legs, p.stance_flags, strict=True) if down]
-        n = min(normals, key=lambda m: float(m[2]))
-        return math.degrees(math.acos(min(max(float(n[2]), -1.0), 1.0))), n
+        return _steepest(normals)
 
     def lean_slope(self) -> float:
         """The steepest ground under the feet's latest footholds [°], the base's height is set for.
@@ -111,8 +116,7 @@ class SteepGround:
         p = self.planner
         normals = [np.asarray(p.terrain.plane.normal, dtype=float), *p.foot_normal.values()]
         normals += [pair[0] for pair in p.normal_pair.values() if pair is not None]
-        nz = min(float(m[2]) for m in normals)
-        return math.degrees(math.acos(min(max(nz, -1.0), 1.0)))
+        return _steepest(normals)[0]
 
     def judge(self) -> None:
         """At a touchdown: the base's height for the slope, and the walk for going down it.
